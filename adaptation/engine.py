@@ -1,0 +1,201 @@
+"""The adaptation engine: per-channel laws, fixed values and therapist pins.
+
+Each channel is driven by exactly one of (highest priority first):
+
+1. a therapist pin (set and released live),
+2. a fixed value,
+3. a law.
+
+A law may drive several channels (the torque-tracking law sets difficulty,
+assistance and transparency from one error window); it is stepped once per
+update and the engine keeps only the channels assigned to it. Every output
+is clamped to the game's :class:`~adaptation.state.ChannelSpecs` and every
+change is logged as a :class:`ParamChange`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+from adaptation.state import CHANNELS, AdaptState, ChannelSpecs
+
+
+@dataclass(frozen=True)
+class Performance:
+    """What a level reports to the adaptation laws each tick.
+
+    Attributes:
+        error: per-joint tracking error this tick (y - y_d), level unit (e.g. N·m).
+        signals: named per-tick signals, e.g. ``speed_healthy`` in mm/s.
+        trial_outcome: set only on the tick a trial or repetition ends: its
+            performance or success in [0, 1].
+        valid: False when the tick's sample was invalid; laws skip such ticks.
+    """
+
+    error: tuple[float, ...] = ()
+    signals: Mapping[str, float] = field(default_factory=dict)
+    trial_outcome: float | None = None
+    valid: bool = True
+
+
+@runtime_checkable
+class Law(Protocol):
+    """An adaptation law: pure state update, no I/O.
+
+    ``update`` returns the new values of the channels it drives (any subset of
+    :data:`~adaptation.state.CHANNELS`); channels it does not return keep
+    their value. ``dt`` is the tick length in seconds.
+    """
+
+    def update(
+        self, state: AdaptState, perf: Performance, dt: float
+    ) -> Mapping[str, tuple[float, ...]]: ...
+
+    def reset(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class ParamChange:
+    """One logged change of a channel or parameter.
+
+    ``t`` is session time in s; ``source`` is "engine", "therapist" or "script".
+    """
+
+    t: float
+    name: str
+    old: tuple[float, ...]
+    new: tuple[float, ...]
+    source: str
+
+
+class AdaptationEngine:
+    """Compose laws per channel, clamp to bounds, honour therapist pins."""
+
+    def __init__(
+        self,
+        specs: ChannelSpecs,
+        laws: Mapping[str, Law] | None = None,
+        fixed: Mapping[str, tuple[float, ...]] | None = None,
+    ) -> None:
+        self.specs = specs
+        self._laws: dict[str, Law] = {}
+        self._fixed: dict[str, tuple[float, ...]] = {}
+        self._pins: dict[str, tuple[float, ...]] = {}
+        for channel, law in (laws or {}).items():
+            self.set_law(channel, law)
+        for channel, values in (fixed or {}).items():
+            self.set_fixed(channel, values)
+        self._t = 0.0
+        self._changes: list[ParamChange] = []
+        self._state = self._apply_static(specs.initial_state())
+
+    # -- configuration ---------------------------------------------------
+    def _check(self, channel: str) -> None:
+        if channel not in CHANNELS:
+            raise KeyError(f"unknown channel {channel!r}; channels are {', '.join(CHANNELS)}")
+
+    def _validate(self, channel: str, values: tuple[float, ...]) -> tuple[float, ...]:
+        self._check(channel)
+        spec = self.specs.get(channel)
+        vals = tuple(float(v) for v in values)
+        if len(vals) != len(spec.labels):
+            raise ValueError(
+                f"{channel} takes {len(spec.labels)} value(s) ({', '.join(spec.labels)}), "
+                f"got {len(vals)}"
+            )
+        for label, v, lo, hi in zip(spec.labels, vals, spec.lower, spec.upper, strict=True):
+            if not math.isfinite(v) or not lo <= v <= hi:
+                raise ValueError(f"{channel}.{label} = {v} is outside [{lo}, {hi}] {spec.unit}")
+        return vals
+
+    def set_law(self, channel: str, law: Law | None) -> None:
+        self._check(channel)
+        if law is None:
+            self._laws.pop(channel, None)
+        else:
+            self._laws[channel] = law
+
+    def set_fixed(self, channel: str, values: tuple[float, ...] | None) -> None:
+        if values is None:
+            self._fixed.pop(channel, None)
+        else:
+            self._fixed[channel] = self._validate(channel, values)
+
+    def pin(self, channel: str, values: tuple[float, ...], source: str = "therapist") -> None:
+        """Hold ``channel`` at ``values`` until :meth:`unpin`. Refuses out-of-range values."""
+        vals = self._validate(channel, values)
+        self._pins[channel] = vals
+        self._set(channel, vals, source)
+
+    def unpin(self, channel: str) -> None:
+        self._check(channel)
+        self._pins.pop(channel, None)
+
+    def is_pinned(self, channel: str) -> bool:
+        return channel in self._pins
+
+    def driver(self, channel: str) -> str:
+        """'pinned', 'fixed', 'law' or 'none': what drives ``channel`` now."""
+        if channel in self._pins:
+            return "pinned"
+        if channel in self._fixed:
+            return "fixed"
+        return "law" if channel in self._laws else "none"
+
+    # -- running ---------------------------------------------------------
+    @property
+    def state(self) -> AdaptState:
+        return self._state
+
+    @property
+    def time(self) -> float:
+        return self._t
+
+    def reset(self, state: AdaptState | None = None) -> None:
+        for law in {id(law): law for law in self._laws.values()}.values():
+            law.reset()
+        self._t = 0.0
+        self._state = self._apply_static(state or self.specs.initial_state())
+
+    def _apply_static(self, state: AdaptState) -> AdaptState:
+        for channel, values in {**self._fixed, **self._pins}.items():
+            state = state.with_channel(channel, values)
+        return state
+
+    def _set(self, channel: str, values: tuple[float, ...], source: str) -> None:
+        old = self._state.get(channel)
+        if values != old:
+            self._state = self._state.with_channel(channel, values)
+            self._changes.append(ParamChange(self._t, channel, old, values, source))
+
+    def update(self, perf: Performance, dt: float) -> AdaptState:
+        """Advance every law by ``dt`` s and return the clamped new state."""
+        self._t += dt
+        outputs: dict[int, Mapping[str, tuple[float, ...]]] = {}
+        for channel in CHANNELS:
+            if channel in self._pins:
+                continue
+            if channel in self._fixed:
+                self._set(channel, self._fixed[channel], "engine")
+                continue
+            law = self._laws.get(channel)
+            if law is None:
+                continue
+            key = id(law)
+            if key not in outputs:
+                outputs[key] = law.update(self._state, perf, dt)
+            values = outputs[key].get(channel)
+            if values is None:
+                continue
+            if not all(math.isfinite(v) for v in values):
+                continue  # a law never pushes NaN into the state; keep the old value
+            self._set(channel, self.specs.get(channel).clamp(tuple(values)), "engine")
+        return self._state
+
+    def drain_changes(self) -> list[ParamChange]:
+        """Return and forget the changes logged since the last call."""
+        out, self._changes = self._changes, []
+        return out

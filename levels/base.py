@@ -1,0 +1,233 @@
+"""Level contract, the level registry and the virtual-player contract.
+
+A level is a model (rules, physics hooks, score; never pygame) plus a view
+(pygame drawing only) plus an optional virtual player and a simulated
+device. Levels register a :class:`LevelSpec`; the app, the CLI and the
+conformance tests only ever go through the registry.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from adaptation.engine import Law, Performance
+from adaptation.state import AdaptState, ChannelSpecs
+from devices.base import Command, Sample, SimulatedDevice
+from levels.params import Parameter, table
+
+
+@dataclass(frozen=True)
+class InputState:
+    """Raw human input this tick, already device-independent.
+
+    Attributes:
+        axes: named analog axes in [-1, 1]: ``lx ly rx ry`` (gamepad sticks,
+            y up is positive), ``lt rt`` triggers in [0, 1].
+        keys: names of held keys as pygame spells them (``"w"``, ``"up"``).
+        pointer: pointer position normalised to the window, (x, y) in [0, 1],
+            y down; None when the pointer is outside or unused.
+        buttons: held mouse/gamepad buttons (``"mouse1"``, ``"a"``).
+    """
+
+    axes: Mapping[str, float] = field(default_factory=dict)
+    keys: frozenset[str] = frozenset()
+    pointer: tuple[float, float] | None = None
+    buttons: frozenset[str] = frozenset()
+
+    def axis(self, name: str) -> float:
+        return float(self.axes.get(name, 0.0))
+
+    def key_axis(self, positive: str, negative: str) -> float:
+        """+1 / -1 / 0 from a pair of keys."""
+        return float(positive in self.keys) - float(negative in self.keys)
+
+
+NO_INPUT = InputState()
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened in a level: ``kind`` plus plain JSON-able data.
+
+    Standard kinds: trial_start, trial_end, run_start, run_end, coin,
+    collision, lap, pause, resume, device_stale, device_ok, protocol_end.
+    """
+
+    kind: str
+    data: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one fixed step of a level produced.
+
+    Attributes:
+        perf: performance for the adaptation engine.
+        events: events that happened during this step.
+        outputs: named scalar outputs recorded with the sample (SI units).
+        done: True once the protocol has finished (the session ends).
+    """
+
+    perf: Performance
+    events: tuple[Event, ...] = ()
+    outputs: Mapping[str, float] = field(default_factory=dict)
+    done: bool = False
+
+
+class Level(abc.ABC):
+    """Model of one game. Deterministic given ``reset(seed)`` and the inputs."""
+
+    #: registry name, e.g. "tunnels"
+    name: str = ""
+
+    @abc.abstractmethod
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new session. All randomness comes from ``np.random.default_rng(seed)``."""
+
+    @abc.abstractmethod
+    def step(
+        self, sample: Sample | None, inputs: InputState, adapt: AdaptState, dt: float
+    ) -> StepResult:
+        """Advance the rules by ``dt`` s. ``sample`` is None or invalid when data is missing."""
+
+    @abc.abstractmethod
+    def device_command(self) -> Command:
+        """The command for the device after the last step (before safety limits)."""
+
+    @abc.abstractmethod
+    def human_effort(self, inputs: InputState, player: np.ndarray | None) -> np.ndarray:
+        """Human effort per DOF of the simulated device, N or N·m.
+
+        ``player`` is the virtual player's effort (NaN entries: that DOF is
+        not played by it); the level maps ``inputs`` onto the other DOFs.
+        """
+
+    @abc.abstractmethod
+    def observation(self) -> Mapping[str, Any]:
+        """What a virtual player may see this tick (cheap, small)."""
+
+    @abc.abstractmethod
+    def snapshot(self) -> dict[str, Any]:
+        """Plain data for the view and the recorder (no numpy scalars needed)."""
+
+    @abc.abstractmethod
+    def metrics(self) -> dict[str, Any]:
+        """Session metrics for the results screen and the ``--json`` summary."""
+
+    @property
+    @abc.abstractmethod
+    def score(self) -> float: ...
+
+    def set_live_parameter(self, name: str, value: Any) -> None:
+        """Apply a validated ``live`` parameter while the session runs.
+
+        Levels override this for their live parameters (e.g. the healthy
+        side's damping); the default refuses.
+        """
+        raise KeyError(f"{self.name}: parameter {name!r} cannot be changed live")
+
+    @property
+    def best_score(self) -> float:
+        return self.score
+
+
+class LevelView(Protocol):
+    """Draws a level snapshot. The only place a level touches pygame."""
+
+    def draw(self, surface: Any, snapshot: Mapping[str, Any], alpha: float) -> None: ...
+
+
+class Player(Protocol):
+    """A virtual player: sees ``observation()``, returns effort per DOF.
+
+    NaN entries mean "this DOF is not mine"; the level maps input devices
+    onto those.
+    """
+
+    def reset(self, rng: np.random.Generator) -> None: ...
+
+    def act(self, observation: Mapping[str, Any], dt: float) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class LevelSpec:
+    """Registry entry of one game.
+
+    All factories take the level's config instance. ``make_view`` imports its
+    pygame module lazily so that models stay importable without pygame.
+
+    Attributes:
+        name: CLI name, e.g. "mirror-square".
+        title: menu title.
+        config_cls: frozen dataclass of the level's parameters (see levels.params).
+        make_model: config -> Level.
+        make_view: config -> LevelView.
+        make_device: config -> SimulatedDevice, the level's simulated device.
+        make_player: (config, options) -> Player; ``options`` are the
+            ``--player virtual:key=value`` pairs, already strings.
+        channel_specs: config -> ChannelSpecs of the adaptation channels.
+        make_laws: (config, protocol, rng) -> {channel: Law}.
+        control_hz: fixed-step rate of the model and physics, Hz.
+        protocols: protocol names this level supports.
+        input_help: one line per input mapping, for docs and the menu.
+    """
+
+    name: str
+    title: str
+    config_cls: type
+    make_model: Callable[[Any], Level]
+    make_view: Callable[[Any], LevelView]
+    make_device: Callable[[Any], SimulatedDevice]
+    channel_specs: Callable[[Any], ChannelSpecs]
+    make_laws: Callable[[Any, str, np.random.Generator], dict[str, Law]]
+    make_player: Callable[[Any, Mapping[str, str]], Player] | None = None
+    control_hz: int = 240
+    protocols: tuple[str, ...] = ("training", "evaluation")
+    input_help: tuple[str, ...] = ()
+    test_only: bool = False
+
+    def parameters(self) -> dict[str, Parameter]:
+        return table(self.config_cls)
+
+    def default_config(self) -> Any:
+        return self.config_cls()
+
+
+_REGISTRY: dict[str, LevelSpec] = {}
+
+
+def register(spec: LevelSpec) -> LevelSpec:
+    """Add a level to the registry (idempotent for the same spec)."""
+    old = _REGISTRY.get(spec.name)
+    if old is not None and old is not spec:
+        raise ValueError(f"level {spec.name!r} is already registered")
+    _REGISTRY[spec.name] = spec
+    return spec
+
+
+def unregister(name: str) -> None:
+    _REGISTRY.pop(name, None)
+
+
+def _load_builtin() -> None:
+    import levels  # noqa: F401  (levels/__init__ imports every game package)
+
+
+def registered(include_test_only: bool = False) -> dict[str, LevelSpec]:
+    """All registered levels by name, real games only unless asked."""
+    _load_builtin()
+    return {n: s for n, s in _REGISTRY.items() if include_test_only or not s.test_only}
+
+
+def get(name: str) -> LevelSpec:
+    """The spec named ``name``; the error lists the valid names."""
+    levels = registered(include_test_only=True)
+    if name not in levels:
+        valid = ", ".join(sorted(registered())) or "(none yet)"
+        raise KeyError(f"unknown game {name!r}; valid games: {valid}")
+    return levels[name]
