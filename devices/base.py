@@ -18,6 +18,19 @@ import numpy as np
 Vector = np.ndarray
 
 
+def _frozen(values: object) -> np.ndarray:
+    arr = np.array(values, dtype=np.float64)
+    if arr.ndim != 1:
+        arr = arr.reshape(-1)
+    arr.flags.writeable = False
+    return arr
+
+
+def _total(arr: np.ndarray) -> float:
+    # builtin sum over tolist() beats ndarray.sum() for the 1-8 elements of a DOF vector
+    return sum(arr.tolist()) if arr.size <= 16 else float(arr.sum())
+
+
 def as_vector(values: object, n: int | None = None, name: str = "value") -> np.ndarray:
     """Return ``values`` as a read-only float64 1-D array, checking the length."""
     arr = np.array(values, dtype=np.float64).reshape(-1)
@@ -60,17 +73,28 @@ class Sample:
         extra: dict[str, float] | None = None,
         valid: bool = True,
     ) -> Sample:
-        """Build a sample, converting to arrays and flagging non-finite values."""
-        pos = as_vector(position)
-        vel = as_vector(velocity, pos.size, "velocity")
-        frc = as_vector(force, pos.size, "force")
-        em = None if emg is None else as_vector(emg)
-        finite = (
-            math.isfinite(t)
-            and bool(np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(frc).all())
-            and (em is None or bool(np.isfinite(em).all()))
-        )
-        return cls(float(t), pos, vel, frc, em, dict(extra or {}), bool(valid and finite))
+        """Build a sample, converting to arrays and flagging non-finite values.
+
+        This runs every control tick, so the finiteness check is one sum: any
+        NaN, inf or overflow makes the sum non-finite.
+        """
+        pos = _frozen(position)
+        vel = _frozen(velocity)
+        frc = _frozen(force)
+        n = pos.size
+        if vel.size != n or frc.size != n:
+            raise ValueError(
+                f"position, velocity and force need the same length, got "
+                f"{n}, {vel.size}, {frc.size}"
+            )
+        total = _total(pos) + _total(vel) + _total(frc)
+        em = None
+        if emg is not None:
+            em = _frozen(emg)
+            total += _total(em)
+        finite = math.isfinite(total) and math.isfinite(t)
+        extra = extra if extra is not None else {}
+        return cls(float(t), pos, vel, frc, em, extra, valid and finite)
 
     @property
     def n_dof(self) -> int:
