@@ -1,0 +1,363 @@
+"""The windowed app: display, clock, fixed-step loop, scene stack and input.
+
+``App`` owns one resizable window (1280×720 by default; F11 toggles
+fullscreen), a :class:`~game.loop.Clock` (real in the app, manual in tests),
+a :class:`~game.loop.FixedStepLoop` whose rate follows the scenes being
+stepped, the :class:`~game.scenes.SceneStack` and the
+:class:`~devices.input_hub.InputHub`, which sees every pygame event.
+
+Nothing here touches pygame at import time: ``pygame.display.init()`` and
+``pygame.font.init()`` run in :meth:`App.__init__`. Tests drive the app one
+frame at a time with :meth:`App.step_frame` under ``SDL_VIDEODRIVER=dummy``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from game.loop import Clock, FixedStepLoop, RealClock, validate_rates
+from game.scenes import Scene, SceneStack
+
+if TYPE_CHECKING:
+    from game.session import SessionOptions
+
+DEFAULT_SIZE = (1280, 720)
+MIN_SIZE = (640, 360)
+TITLE = "motortrain"
+
+
+class FrameStats:
+    """Rolling frame-work times (ms) with median and p99 over the last ``n`` frames."""
+
+    def __init__(self, n: int = 600) -> None:
+        self._ms: deque[float] = deque(maxlen=n)
+        self.frames = 0
+
+    def add(self, ms: float) -> None:
+        self._ms.append(ms)
+        self.frames += 1
+
+    def __len__(self) -> int:
+        return len(self._ms)
+
+    def percentile(self, q: float) -> float:
+        """The ``q``-th percentile (0..100, nearest rank) in ms; NaN before any frame."""
+        if not self._ms:
+            return float("nan")
+        data = sorted(self._ms)
+        k = min(len(data) - 1, max(0, round(q / 100.0 * (len(data) - 1))))
+        return data[k]
+
+    @property
+    def median(self) -> float:
+        return self.percentile(50.0)
+
+    @property
+    def p99(self) -> float:
+        return self.percentile(99.0)
+
+    def summary(self) -> dict[str, float]:
+        return {"median": self.median, "p99": self.p99, "frames": float(self.frames)}
+
+
+@dataclass(frozen=True)
+class FrameInfo:
+    """What one :meth:`App.step_frame` did: fixed steps run and the render alpha."""
+
+    steps: int
+    alpha: float
+    work_ms: float
+
+
+@dataclass
+class Notice:
+    """A short message drawn over every scene for ``remaining`` seconds."""
+
+    text: str
+    remaining: float
+
+
+class App:
+    """The app shell. See the module docstring.
+
+    Args:
+        size: initial window size in pixels.
+        frame_hz: render rate in Hz; every scene's control rate must be an
+            integer multiple of it.
+        clock: time source; a :class:`~game.loop.RealClock` by default.
+        input_hub: the input hub; by default ``devices.input_hub.InputHub()``.
+        max_frames_behind: the loop runs at most this many frames' worth of
+            fixed steps per frame (the rest is dropped, no catch-up spiral).
+        db: session database path; None uses the store's default location.
+        fullscreen: start in fullscreen.
+    """
+
+    def __init__(
+        self,
+        *,
+        size: tuple[int, int] = DEFAULT_SIZE,
+        frame_hz: int = 60,
+        clock: Clock | None = None,
+        input_hub: Any | None = None,
+        max_frames_behind: int = 5,
+        db: str | Path | None = None,
+        fullscreen: bool = False,
+    ) -> None:
+        import pygame
+
+        validate_rates(frame_hz, frame_hz)
+        if max_frames_behind < 1:
+            raise ValueError("max_frames_behind must be >= 1")
+        self.pg = pygame
+        pygame.display.init()
+        pygame.font.init()  # pygame_gui needs it before the first UIManager
+        pygame.display.set_caption(TITLE)
+        self.frame_hz = frame_hz
+        self.max_frames_behind = max_frames_behind
+        self.clock: Clock = clock or RealClock()
+        self.db_path = Path(db) if db is not None else None
+        self._windowed_size = (max(size[0], MIN_SIZE[0]), max(size[1], MIN_SIZE[1]))
+        self.fullscreen = False
+        self.surface = pygame.display.set_mode(self._windowed_size, pygame.RESIZABLE)
+        if fullscreen:
+            self.toggle_fullscreen()
+        if input_hub is None:
+            from devices.input_hub import InputHub
+
+            input_hub = InputHub()
+        self.input_hub = input_hub
+        self.stack = SceneStack(self)
+        self.loop: FixedStepLoop | None = None
+        self.stats = FrameStats()
+        self.running = True
+        self.notices: list[Notice] = []
+        self._fonts: dict[int, Any] = {}
+        self._store: Any | None = None
+        self._last: float | None = None
+        self._timer: Callable[[], float] = time.perf_counter
+
+    # -- resources ---------------------------------------------------------
+    @property
+    def size(self) -> tuple[int, int]:
+        return self.surface.get_size()
+
+    def font(self, px: int) -> Any:
+        """pygame's default font at ``px`` pixels, cached."""
+        font = self._fonts.get(px)
+        if font is None:
+            font = self._fonts[px] = self.pg.font.Font(None, px)
+        return font
+
+    @property
+    def store(self) -> Any:
+        """The shared :class:`~game.store.SessionStore`, opened on first use."""
+        if self._store is None:
+            from game.store import SessionStore, default_db_path
+
+            path = self.db_path if self.db_path is not None else default_db_path()
+            self._store = SessionStore(Path(path))
+        return self._store
+
+    def release_store(self) -> None:
+        """Close the shared store (a session opens its own connection)."""
+        if self._store is not None:
+            self._store.close()
+            self._store = None
+
+    def inputs(self) -> Any:
+        """The device-independent :class:`~levels.base.InputState` of this instant."""
+        return self.input_hub.state(self.size)
+
+    def notify(self, text: str, seconds: float = 4.0) -> None:
+        """Show ``text`` over every scene for ``seconds`` s of frame time."""
+        self.notices.append(Notice(text, seconds))
+        del self.notices[:-4]
+
+    # -- window ------------------------------------------------------------
+    def toggle_fullscreen(self) -> None:
+        pg = self.pg
+        try:
+            if self.fullscreen:
+                self.surface = pg.display.set_mode(self._windowed_size, pg.RESIZABLE)
+            else:
+                self._windowed_size = self.surface.get_size()
+                self.surface = pg.display.set_mode((0, 0), pg.FULLSCREEN)
+            self.fullscreen = not self.fullscreen
+        except pg.error as exc:  # some drivers refuse; keep the window as it was
+            self.surface = pg.display.set_mode(self._windowed_size, pg.RESIZABLE)
+            self.fullscreen = False
+            self.notify(f"fullscreen not available: {exc}")
+        self._resized()
+
+    def _on_window_size(self, size: tuple[int, int]) -> None:
+        w, h = max(size[0], MIN_SIZE[0]), max(size[1], MIN_SIZE[1])
+        if not self.fullscreen:
+            self._windowed_size = (w, h)
+        surf = self.pg.display.get_surface()
+        if surf is None or surf.get_size() != (w, h):
+            surf = self.pg.display.set_mode((w, h), self.pg.RESIZABLE)
+        self.surface = surf
+        self._resized()
+
+    def _resized(self) -> None:
+        for scene in self.stack.scenes:
+            scene.resize(self.size)
+
+    # -- frames ------------------------------------------------------------
+    def _loop_for(self, control_hz: int) -> FixedStepLoop:
+        loop = self.loop
+        if loop is None or loop.control_hz != control_hz:
+            loop = self.loop = FixedStepLoop(control_hz, self.frame_hz, self.max_frames_behind)
+        return loop
+
+    def _filter_events(self, events: Sequence[Any]) -> list[Any]:
+        """Feed the input hub and take the app-wide keys; return the scene's events."""
+        pg = self.pg
+        out = []
+        for ev in events:
+            self.input_hub.handle(ev)
+            if ev.type == pg.QUIT:
+                self.running = False
+                continue
+            if ev.type == pg.KEYDOWN and ev.key == pg.K_F11:
+                self.toggle_fullscreen()
+                continue
+            if ev.type == pg.VIDEORESIZE:
+                self._on_window_size((ev.w, ev.h))
+            out.append(ev)
+        for kind, data in self.input_hub.drain_events():
+            self.notify(_describe_input_event(kind, data))
+        return out
+
+    def step_frame(
+        self,
+        events: Iterable[Any] | None = None,
+        elapsed: float | None = None,
+        *,
+        flip: bool = True,
+    ) -> FrameInfo:
+        """Run one frame: events, fixed steps, frame update, draw, flip.
+
+        Args:
+            events: this frame's pygame events; None reads ``pygame.event.get()``.
+            elapsed: seconds since the last frame; None reads the clock.
+            flip: present the frame (``pygame.display.flip``).
+        """
+        t0 = self._timer()
+        if events is None:
+            events = self.pg.event.get()
+        now = self.clock.now()
+        if elapsed is None:
+            elapsed = 0.0 if self._last is None else now - self._last
+        self._last = now
+        elapsed = max(0.0, float(elapsed))
+
+        scene_events = self._filter_events(list(events))
+        self.stack.handle(scene_events)
+
+        steps, alpha = 0, 1.0
+        rate = self.stack.control_hz()
+        if rate is not None:
+            loop = self._loop_for(rate)
+            steps, alpha = loop.advance(elapsed)
+            stepped = self.stack.stepped()
+            for i in range(steps):
+                for scene in stepped:
+                    scene.fixed_update(loop.dt)
+                current = self.stack.stepped()
+                if current != stepped:  # a scene ended or was replaced mid-frame
+                    steps = i + 1
+                    break
+
+        top = self.stack.top
+        if top is not None:
+            top.update(elapsed)
+        self.draw(alpha)
+        for notice in self.notices:
+            notice.remaining -= elapsed
+        self.notices = [n for n in self.notices if n.remaining > 0]
+        if flip:
+            self.pg.display.flip()
+        if not self.stack:
+            self.running = False
+        work_ms = (self._timer() - t0) * 1000.0
+        self.stats.add(work_ms)
+        return FrameInfo(steps, alpha, work_ms)
+
+    def draw(self, alpha: float) -> None:
+        surface = self.surface
+        visible = self.stack.visible()
+        if not visible:
+            surface.fill((0, 0, 0))
+        for scene in visible:
+            scene.draw(surface, alpha)
+        if self.notices:
+            self._draw_notices(surface)
+
+    def _draw_notices(self, surface: Any) -> None:
+        font = self.font(26)
+        y = surface.get_height() - 12
+        for notice in reversed(self.notices):
+            img = font.render(notice.text, True, (255, 255, 255))
+            box = img.get_rect(bottomright=(surface.get_width() - 12, y))
+            self.pg.draw.rect(surface, (40, 40, 60), box.inflate(16, 10), border_radius=6)
+            surface.blit(img, box)
+            y = box.top - 16
+
+    def run(self) -> None:
+        """Run frames at ``frame_hz`` until the window closes or the stack empties."""
+        pace = self.pg.time.Clock()
+        self._last = self.clock.now()
+        try:
+            while self.running and self.stack:
+                self.step_frame()
+                pace.tick(self.frame_hz)  # sleeps between frames, never inside an update
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        self.stack.clear()
+        self.release_store()
+        self.pg.display.quit()
+
+
+def _describe_input_event(kind: str, data: dict[str, Any]) -> str:
+    name = data.get("name") or data.get("device") or ""
+    if kind == "gamepad_lost":
+        return f"Gamepad disconnected {name}".strip()
+    if kind == "gamepad_added":
+        return f"Gamepad connected {name}".strip()
+    return f"{kind.replace('_', ' ')} {name}".strip()
+
+
+# -- CLI entry points ---------------------------------------------------------
+def run_menu(args: Any) -> int:
+    """``python main.py``: open the window with the main menu. Returns the exit code."""
+    from game.menu import MainMenu
+
+    app = App(db=getattr(args, "db", None), fullscreen=bool(getattr(args, "fullscreen", False)))
+    app.stack.push(MainMenu())
+    app.run()
+    return 0
+
+
+def run_play(options: SessionOptions) -> int:
+    """``python main.py play GAME`` with a window: the game, then its results screen."""
+    from game.play_scene import PlayScene
+
+    app = App(db=options.db)
+    app.stack.push(PlayScene(options))
+    app.run()
+    return 0
+
+
+def make_app_for_scene(scene_factory: Callable[[], Scene], **kwargs: Any) -> App:
+    """An app with ``scene_factory()`` pushed (tests and benchmarks)."""
+    app = App(**kwargs)
+    app.stack.push(scene_factory())
+    return app

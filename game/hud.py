@@ -1,0 +1,110 @@
+"""Heads-up display drawn over a running game: score, time, pause/stale message.
+
+Text images are cached and re-rendered only when their text changes, so the
+HUD costs a few blits per frame (the app shell's overhead budget is 1 ms).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+HUD_FG = (240, 240, 245)
+HUD_BG = (20, 22, 30, 170)
+WARN_BG = (150, 40, 30, 220)
+
+
+def format_clock(seconds: float) -> str:
+    """``m:ss`` for a time in s (negative and NaN show as 0:00)."""
+    if not math.isfinite(seconds) or seconds < 0:
+        seconds = 0.0
+    m, s = divmod(int(seconds), 60)
+    return f"{m}:{s:02d}"
+
+
+def format_score(score: float) -> str:
+    if not math.isfinite(score):
+        return "–"
+    return f"{score:.0f}" if abs(score) >= 100 or float(score).is_integer() else f"{score:.1f}"
+
+
+class TextCache:
+    """Render a line once per distinct text (per slot)."""
+
+    def __init__(self, font: Any, colour: tuple[int, int, int] = HUD_FG) -> None:
+        self.font = font
+        self.colour = colour
+        self._slots: dict[str, tuple[str, Any]] = {}
+
+    def get(self, slot: str, text: str) -> Any:
+        cached = self._slots.get(slot)
+        if cached is not None and cached[0] == text:
+            return cached[1]
+        img = self.font.render(text, True, self.colour)
+        self._slots[slot] = (text, img)
+        return img
+
+
+class Hud:
+    """Top bar with game title, score and time; a centred banner when paused.
+
+    ``draw`` takes plain values so it runs with an empty scene as well (the
+    frame benchmark measures exactly that).
+    """
+
+    def __init__(self, font: Any, big_font: Any) -> None:
+        import pygame
+
+        self.pg = pygame
+        self.text = TextCache(font)
+        self.big = TextCache(big_font)
+        self._bar: Any | None = None
+        self._banner_bg: dict[tuple[int, int], Any] = {}
+
+    def _bar_surface(self, width: int, height: int) -> Any:
+        bar = self._bar
+        if bar is None or bar.get_size() != (width, height):
+            bar = self.pg.Surface((width, height), self.pg.SRCALPHA)
+            bar.fill(HUD_BG)
+            self._bar = bar
+        return bar
+
+    def draw(
+        self,
+        surface: Any,
+        *,
+        title: str,
+        score: float,
+        t: float,
+        duration: float | None = None,
+        paused: str | None = None,
+        hint: str = "Esc pause · F2 therapist",
+    ) -> None:
+        w = surface.get_width()
+        left = self.text.get("title", title)
+        score_img = self.text.get("score", f"Score {format_score(score)}")
+        clock = format_clock(t)
+        if duration is not None and math.isfinite(duration):
+            clock = f"{clock} / {format_clock(duration)}"
+        time_img = self.text.get("time", clock)
+        hint_img = self.text.get("hint", hint)
+        h = max(left.get_height(), score_img.get_height()) + 12
+        surface.blit(self._bar_surface(w, h), (0, 0))
+        surface.blit(left, (12, 6))
+        surface.blit(score_img, (w // 2 - score_img.get_width() // 2, 6))
+        surface.blit(time_img, (w - time_img.get_width() - 12, 6))
+        surface.blit(hint_img, (12, surface.get_height() - hint_img.get_height() - 8))
+        if paused:
+            self.draw_banner(surface, paused)
+
+    def draw_banner(self, surface: Any, text: str) -> None:
+        img = self.big.get("banner", text)
+        rect = img.get_rect(center=(surface.get_width() // 2, surface.get_height() // 3))
+        box = rect.inflate(40, 24)
+        bg = self._banner_bg.get(box.size)
+        if bg is None:
+            bg = self.pg.Surface(box.size, self.pg.SRCALPHA)
+            bg.fill(WARN_BG)
+            self._banner_bg = {box.size: bg}
+        surface.blit(bg, box)
+        surface.blit(img, rect)

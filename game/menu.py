@@ -1,0 +1,419 @@
+"""Main menu (pygame_gui): subject, game, device, protocol; start, settings, quit.
+
+Subjects are pseudonymous IDs (see :func:`validate_subject_id`); the menu
+never asks for a name. Only real games (``levels.base.registered()``) are
+offered; with none installed the menu says so and Start stays disabled.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from game.scenes import GuiScene
+
+SUBJECT_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{1,31}$")
+NO_SUBJECT = "(no subjects yet)"
+
+
+class MenuError(ValueError):
+    """A choice in the menu was refused; the message is shown to the user."""
+
+
+def validate_subject_id(text: str) -> str:
+    """Return the stripped pseudonymous ID or raise :class:`MenuError`.
+
+    An ID is 2–32 characters of letters, digits, ``-`` and ``_``, starts with a
+    letter or digit and contains at least one digit (``S01``, ``P-0042``), so
+    that a plain name such as ``Anna`` is refused: subjects are pseudonymous.
+    """
+    sid = text.strip()
+    if not sid:
+        raise MenuError("Enter a subject ID, e.g. S01.")
+    if not SUBJECT_ID_RE.match(sid):
+        raise MenuError(
+            f"{sid!r} is not a valid subject ID: use 2-32 letters, digits, '-' or '_' (e.g. S01)."
+        )
+    if not any(c.isdigit() for c in sid):
+        raise MenuError(
+            f"{sid!r} looks like a name; subject IDs are pseudonymous and contain a digit "
+            "(e.g. S01)."
+        )
+    return sid
+
+
+def parse_device_options(text: str) -> dict[str, str]:
+    """``"session=3, db=x.db"`` -> ``{"session": "3", "db": "x.db"}``; raises MenuError."""
+    out: dict[str, str] = {}
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        key, sep, value = part.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise MenuError(f"device option {part!r} must look like key=value")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _subject_ids(rows: Any) -> list[str]:
+    ids = []
+    for row in rows:
+        if isinstance(row, str):
+            ids.append(row)
+        elif isinstance(row, Mapping):
+            ids.append(str(row.get("subject_id", row.get("id"))))
+        else:
+            ids.append(str(row[0] if isinstance(row, tuple) else row))
+    return ids
+
+
+@dataclass
+class MenuChoice:
+    """The menu's current selection (kept across rebuilds and resizes)."""
+
+    subject: str | None = None
+    game: str | None = None
+    device: str = "sim"
+    device_options: str = ""
+    protocol: str = "training"
+    overrides: dict[str, dict[str, str]] = field(default_factory=dict)
+
+
+class MainMenu(GuiScene):
+    """The first screen.
+
+    Args:
+        games: ``() -> {name: LevelSpec}``; by default the real registered games.
+        choice: start from this selection (e.g. coming back from the results).
+    """
+
+    name = "main-menu"
+
+    def __init__(
+        self,
+        games: Callable[[], Mapping[str, Any]] | None = None,
+        choice: MenuChoice | None = None,
+    ) -> None:
+        super().__init__()
+        self._games_fn = games
+        self.choice = choice or MenuChoice()
+        self.games: dict[str, Any] = {}
+        self.subjects: list[str] = []
+        self.message = ""
+        self.message_is_error = False
+        self.el: dict[str, Any] = {}
+
+    # -- data ----------------------------------------------------------------
+    def _load(self) -> None:
+        if self._games_fn is None:
+            from levels.base import registered
+
+            self.games = dict(sorted(registered().items()))
+        else:
+            self.games = dict(self._games_fn())
+        try:
+            self.subjects = _subject_ids(self.app.store.list_subjects())
+        except Exception as exc:  # a damaged database must not stop the menu opening
+            self.subjects = []
+            self.say(f"Cannot read the session database: {exc}", error=True)
+        c = self.choice
+        if c.subject not in self.subjects:
+            c.subject = self.subjects[0] if self.subjects else None
+        if c.game not in self.games:
+            c.game = next(iter(self.games), None)
+        spec = self.games.get(c.game) if c.game else None
+        if spec is not None and c.protocol not in spec.protocols:
+            c.protocol = spec.protocols[0]
+        devices = self.device_names()
+        if c.device not in devices:
+            c.device = devices[0]
+
+    @staticmethod
+    def device_names() -> tuple[str, ...]:
+        from devices.registry import DEVICE_NAMES
+
+        return tuple(DEVICE_NAMES)
+
+    def say(self, text: str, *, error: bool = False) -> None:
+        self.message = text
+        self.message_is_error = error
+        label = self.el.get("message")
+        if label is not None:
+            self.rebuild()
+
+    # -- layout --------------------------------------------------------------
+    def enter(self) -> None:
+        self._load()
+        super().enter()
+
+    def build(self) -> None:
+        import pygame
+        from pygame_gui.elements import (
+            UIButton,
+            UIDropDownMenu,
+            UILabel,
+            UITextBox,
+            UITextEntryLine,
+        )
+
+        m = self.manager
+        w, h = self.app.size
+        col_w = 680
+        x0 = (w - col_w) // 2
+        lab_w, gap = 170, 10
+        fx = x0 + lab_w + gap
+        fw = col_w - lab_w - gap
+        row_h, step = 38, 50
+        y = max(20, (h - 660) // 2)
+        el: dict[str, Any] = {}
+        self.el = el
+        c = self.choice
+
+        def label(text: str, yy: int, oid: str | None = None) -> Any:
+            return UILabel(pygame.Rect(x0, yy, lab_w, row_h), text, m, object_id=oid)
+
+        el["title"] = UILabel(
+            pygame.Rect(x0, y, col_w, 56),
+            "motortrain · adaptive motor training",
+            m,
+            object_id="#title",
+        )
+        y += 74
+
+        label("Subject", y)
+        subj_opts = self.subjects or [NO_SUBJECT]
+        el["subject"] = UIDropDownMenu(
+            subj_opts,
+            c.subject or NO_SUBJECT,
+            pygame.Rect(fx, y, fw, row_h),
+            m,
+            expansion_height_limit=260,
+        )
+        if not self.subjects:
+            el["subject"].disable()
+        y += step
+        label("New subject ID", y)
+        el["new_subject"] = UITextEntryLine(pygame.Rect(fx, y, fw - 170, row_h), m)
+        el["new_subject"].set_text_length_limit(32)
+        el["new_subject"].set_forbidden_characters([" ", "\t"])
+        el["add_subject"] = UIButton(
+            pygame.Rect(fx + fw - 160, y, 160, row_h),
+            "Add subject",
+            m,
+            tool_tip_text="Pseudonymous ID only (e.g. S01), never a name",
+        )
+        y += step
+
+        label("Game", y)
+        if self.games:
+            titles = [(spec.title, name) for name, spec in self.games.items()]
+            start = next(t for t in titles if t[1] == c.game)
+            el["game"] = UIDropDownMenu(
+                titles, start, pygame.Rect(fx, y, fw, row_h), m, expansion_height_limit=260
+            )
+        else:
+            el["game_empty"] = UILabel(
+                pygame.Rect(fx, y, fw, row_h),
+                "No games are installed yet - they appear here once added.",
+                m,
+                object_id="#hint",
+            )
+        y += step
+
+        spec = self.games.get(c.game) if c.game else None
+        help_lines = list(spec.input_help) if spec is not None else []
+        help_html = "<br>".join(_escape(s) for s in help_lines) or (
+            "Pick a game to see its controls."
+            if self.games
+            else "Install a game package under levels/ to play."
+        )
+        el["help"] = UITextBox(help_html, pygame.Rect(fx, y, fw, 84), m, object_id="#hint")
+        y += 94
+
+        label("Device", y)
+        devices = self.device_names()
+        el["device"] = UIDropDownMenu(
+            list(devices), c.device, pygame.Rect(fx, y, 200, row_h), m, expansion_height_limit=300
+        )
+        el["device_options"] = UITextEntryLine(
+            pygame.Rect(fx + 210, y, fw - 210, row_h),
+            m,
+            placeholder_text="options: key=value, ... (replay: session=ID)",
+        )
+        el["device_options"].set_text(c.device_options)
+        y += step
+
+        label("Protocol", y)
+        protocols = list(spec.protocols) if spec is not None else ["training"]
+        el["protocol"] = UIDropDownMenu(
+            protocols,
+            c.protocol if c.protocol in protocols else protocols[0],
+            pygame.Rect(fx, y, 200, row_h),
+            m,
+        )
+        if spec is None:
+            el["protocol"].disable()
+        y += step
+
+        el["message"] = UILabel(
+            pygame.Rect(x0, y, col_w, row_h),
+            self.message or " ",
+            m,
+            object_id="#error" if self.message_is_error else "#message",
+        )
+        y += step
+
+        bw = (col_w - 2 * 20) // 3
+        el["start"] = UIButton(pygame.Rect(x0, y, bw, 48), "Start", m, object_id="#primary")
+        el["settings"] = UIButton(pygame.Rect(x0 + bw + 20, y, bw, 48), "Settings", m)
+        el["quit"] = UIButton(
+            pygame.Rect(x0 + 2 * (bw + 20), y, bw, 48), "Quit", m, object_id="#danger"
+        )
+        if spec is None:
+            el["start"].disable()
+            el["settings"].disable()
+
+    # -- events --------------------------------------------------------------
+    def on_event(self, event: Any) -> None:
+        import pygame_gui
+
+        el = self.el
+        if event.type == pygame_gui.UI_BUTTON_PRESSED:
+            if event.ui_element is el.get("add_subject"):
+                self.add_subject(el["new_subject"].get_text())
+            elif event.ui_element is el.get("start"):
+                self.start()
+            elif event.ui_element is el.get("settings"):
+                self.open_settings()
+            elif event.ui_element is el.get("quit"):
+                self.app.running = False
+        elif event.type == pygame_gui.UI_TEXT_ENTRY_FINISHED:
+            if event.ui_element is el.get("new_subject"):
+                self.add_subject(event.text)
+        elif event.type == pygame_gui.UI_TEXT_ENTRY_CHANGED:
+            if event.ui_element is el.get("device_options"):
+                self.choice.device_options = event.text
+        elif event.type == pygame_gui.UI_DROP_DOWN_MENU_CHANGED:
+            self._dropdown_changed(event)
+
+    def _dropdown_changed(self, event: Any) -> None:
+        el = self.el
+        value = _option_id(event.ui_element)
+        if event.ui_element is el.get("subject"):
+            self.choose_subject(value)
+        elif event.ui_element is el.get("game"):
+            self.choose_game(value)
+        elif event.ui_element is el.get("device"):
+            self.choose_device(value)
+        elif event.ui_element is el.get("protocol"):
+            self.choose_protocol(value)
+
+    # -- actions (also the test API) ------------------------------------------
+    def choose_subject(self, subject_id: str) -> None:
+        if subject_id not in self.subjects:
+            raise MenuError(f"unknown subject {subject_id!r}")
+        self.choice.subject = subject_id
+
+    def choose_game(self, name: str) -> None:
+        if name not in self.games:
+            raise MenuError(f"unknown game {name!r}")
+        self.choice.game = name
+        spec = self.games[name]
+        if self.choice.protocol not in spec.protocols:
+            self.choice.protocol = spec.protocols[0]
+        self.rebuild()  # help text and protocols follow the game
+
+    def choose_device(self, name: str) -> None:
+        if name not in self.device_names():
+            raise MenuError(f"unknown device {name!r}")
+        self.choice.device = name
+
+    def choose_protocol(self, name: str) -> None:
+        spec = self.games.get(self.choice.game or "")
+        if spec is None or name not in spec.protocols:
+            raise MenuError(f"unknown protocol {name!r}")
+        self.choice.protocol = name
+
+    def add_subject(self, text: str) -> bool:
+        """Validate and store a new subject; select it. Returns True on success."""
+        try:
+            sid = validate_subject_id(text)
+            if sid in self.subjects:
+                raise MenuError(f"Subject {sid} already exists; it is now selected.")
+            self.app.store.add_subject(sid)
+        except MenuError as exc:
+            if str(exc).startswith("Subject ") and "already exists" in str(exc):
+                self.choice.subject = validate_subject_id(text)
+            self.say(str(exc), error=True)
+            return False
+        except ValueError as exc:  # the store's own validation
+            self.say(str(exc), error=True)
+            return False
+        self.subjects = _subject_ids(self.app.store.list_subjects())
+        self.choice.subject = sid
+        self.say(f"Subject {sid} added.")
+        return True
+
+    def session_options(self) -> Any:
+        """The :class:`~game.session.SessionOptions` for the current choice."""
+        from game.session import SessionOptions
+
+        c = self.choice
+        if c.game is None:
+            raise MenuError("No game is installed yet.")
+        if c.subject is None:
+            raise MenuError("Choose or add a subject first (a pseudonymous ID such as S01).")
+        dev_opts = parse_device_options(c.device_options)
+        device = c.device
+        if dev_opts:
+            device = c.device + ":" + ",".join(f"{k}={v}" for k, v in dev_opts.items())
+        db = str(self.app.db_path) if self.app.db_path is not None else None
+        return SessionOptions(
+            game=c.game,
+            device=device,
+            subject=c.subject,
+            protocol=c.protocol,
+            db=db,
+            overrides=dict(self.saved_overrides(c.game)),
+        )
+
+    def saved_overrides(self, game: str) -> dict[str, str]:
+        from game.settings_menu import load_game_settings
+
+        return load_game_settings(self.app, game)
+
+    def start(self) -> bool:
+        """Build the session and switch to the game; on error stay and say why."""
+        from game.play_scene import PlayScene
+        from game.session import build_session
+
+        try:
+            options = self.session_options()
+            session = build_session(options)
+        except (MenuError, KeyError, ValueError, OSError) as exc:
+            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            self.say(f"Cannot start: {msg}", error=True)
+            return False
+        self.stack.replace(PlayScene(options, session=session, choice=self.choice))
+        return True
+
+    def open_settings(self) -> None:
+        from game.settings_menu import SettingsMenu
+
+        spec = self.games.get(self.choice.game or "")
+        if spec is None:
+            self.say("No game to configure yet.", error=True)
+            return
+        self.stack.push(SettingsMenu(spec))
+
+
+def _option_id(dropdown: Any) -> str:
+    opt = dropdown.selected_option
+    return opt[1] if isinstance(opt, tuple) else opt
+
+
+def _escape(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")

@@ -1,0 +1,256 @@
+"""Scenes and the scene stack (a pushdown automaton, Nystrom's "State" pattern).
+
+A :class:`Scene` is one screen of the app: the main menu, a running game, the
+pause overlay, the results screen. The :class:`SceneStack` holds them; only
+the top scene receives input, and the fixed-step loop steps the top scene
+(plus the scenes below it for as long as a scene says ``passes_update``, as
+the live therapist overlay does). Drawing starts at the highest opaque scene
+and goes up, so a game keeps drawing under an overlay.
+
+Nothing here imports pygame: scenes get a pygame surface and events from the
+app, but the stack itself is plain Python and testable without a display.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from game.app import App
+
+
+class Scene:
+    """One screen. Subclasses override the hooks they need.
+
+    Attributes:
+        control_hz: rate of :meth:`fixed_update` in Hz, an integer multiple of
+            the frame rate; None: this scene has no fixed-step logic (menus,
+            overlays), only the per-frame :meth:`update`.
+        overlay: True when the scene below stays visible (drawn first).
+        passes_update: True when the scenes below keep being stepped while
+            this one is on top (a live overlay); False freezes them.
+        app: the owning :class:`~game.app.App`, set by the stack on push.
+    """
+
+    control_hz: int | None = None
+    overlay: bool = False
+    passes_update: bool = False
+    name: str = "scene"
+
+    def __init__(self) -> None:
+        self.app: App | None = None
+        self.stack: SceneStack | None = None
+
+    # -- lifecycle ---------------------------------------------------------
+    def enter(self) -> None:
+        """Called when pushed (or when it replaces another scene)."""
+
+    def exit(self) -> None:
+        """Called when popped or replaced; release UI elements and resources."""
+
+    def pause(self) -> None:
+        """Called when another scene is pushed on top of this one."""
+
+    def resume(self) -> None:
+        """Called when the scene on top of this one was popped."""
+
+    # -- per frame / per step --------------------------------------------
+    def handle(self, events: Sequence[Any]) -> None:
+        """Input events of this frame (only the top scene gets them)."""
+
+    def fixed_update(self, dt: float) -> None:
+        """One fixed step of ``dt`` s (= 1/control_hz)."""
+
+    def update(self, frame_dt: float) -> None:
+        """Once per frame for the top scene (GUI animation), ``frame_dt`` in s."""
+
+    def draw(self, surface: Any, alpha: float) -> None:
+        """Draw the scene; ``alpha`` in [0, 1] interpolates between the last two steps."""
+
+    def resize(self, size: tuple[int, int]) -> None:
+        """The window changed to ``size`` pixels (width, height)."""
+
+
+class SceneStack:
+    """A stack of scenes; the last element is the top."""
+
+    def __init__(self, app: App | None = None) -> None:
+        self.app = app
+        self._scenes: list[Scene] = []
+
+    def __len__(self) -> int:
+        return len(self._scenes)
+
+    def __iter__(self):
+        return iter(self._scenes)
+
+    def __contains__(self, scene: object) -> bool:
+        return scene in self._scenes
+
+    @property
+    def top(self) -> Scene | None:
+        return self._scenes[-1] if self._scenes else None
+
+    @property
+    def scenes(self) -> tuple[Scene, ...]:
+        return tuple(self._scenes)
+
+    def push(self, scene: Scene) -> Scene:
+        if scene in self._scenes:
+            raise ValueError(f"scene {scene.name!r} is already on the stack")
+        below = self.top
+        if below is not None:
+            below.pause()
+        scene.app = self.app
+        scene.stack = self
+        self._scenes.append(scene)
+        scene.enter()
+        return scene
+
+    def pop(self) -> Scene:
+        if not self._scenes:
+            raise IndexError("pop from an empty scene stack")
+        scene = self._scenes.pop()
+        scene.exit()
+        below = self.top
+        if below is not None:
+            below.resume()
+        return scene
+
+    def pop_to(self, scene: Scene) -> None:
+        """Pop every scene above ``scene`` (which stays)."""
+        if scene not in self._scenes:
+            raise ValueError(f"scene {scene.name!r} is not on the stack")
+        while self.top is not scene:
+            self.pop()
+
+    def replace(self, scene: Scene) -> Scene:
+        """Swap the top scene for ``scene`` (the scene below is not resumed)."""
+        if self._scenes:
+            old = self._scenes.pop()
+            old.exit()
+        scene.app = self.app
+        scene.stack = self
+        self._scenes.append(scene)
+        scene.enter()
+        return scene
+
+    def clear(self) -> None:
+        while self._scenes:
+            self._scenes.pop().exit()
+
+    def reset(self, scene: Scene) -> Scene:
+        """Empty the stack and push ``scene`` (e.g. back to the main menu)."""
+        self.clear()
+        return self.push(scene)
+
+    # -- what runs this frame --------------------------------------------
+    def updating(self) -> list[Scene]:
+        """Scenes stepped this frame, bottom first: the top and those it lets through."""
+        out: list[Scene] = []
+        for scene in reversed(self._scenes):
+            out.append(scene)
+            if not scene.passes_update:
+                break
+        out.reverse()
+        return out
+
+    def stepped(self) -> list[Scene]:
+        """Scenes of :meth:`updating` that have fixed-step logic (``control_hz`` set)."""
+        return [s for s in self.updating() if s.control_hz is not None]
+
+    def control_hz(self) -> int | None:
+        """The fixed-step rate of this frame: the stepped scenes must agree."""
+        rates = {s.control_hz for s in self.stepped()}
+        if len(rates) > 1:
+            raise ValueError(f"stepped scenes disagree on the control rate: {sorted(rates)}")
+        return rates.pop() if rates else None
+
+    def visible(self) -> list[Scene]:
+        """Scenes drawn this frame, bottom first: from the highest opaque scene up."""
+        out: list[Scene] = []
+        for scene in reversed(self._scenes):
+            out.append(scene)
+            if not scene.overlay:
+                break
+        out.reverse()
+        return out
+
+    def handle(self, events: Iterable[Any]) -> None:
+        top = self.top
+        if top is not None:
+            top.handle(list(events))
+
+
+THEME_PATH = Path(__file__).with_name("theme.json")
+
+
+class GuiScene(Scene):
+    """A scene whose widgets are pygame_gui elements in its own ``UIManager``.
+
+    Subclasses build their elements in :meth:`build` (called on enter and
+    after every resize) and react to events in :meth:`on_event`, which gets
+    every event the UI did not consume (including pygame_gui's own
+    ``UI_BUTTON_PRESSED`` and friends).
+    """
+
+    background: tuple[int, int, int] | None = (24, 26, 34)
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.manager: Any = None
+
+    def enter(self) -> None:
+        import pygame_gui
+
+        assert self.app is not None, "push the scene onto an app's stack"
+        theme = str(THEME_PATH) if THEME_PATH.exists() else None
+        self.manager = pygame_gui.UIManager(self.app.size, theme)
+        self.build()
+
+    def exit(self) -> None:
+        if self.manager is not None:
+            self.manager.clear_and_reset()
+
+    def build(self) -> None:
+        """Create the scene's UI elements for the current window size."""
+
+    def rebuild(self) -> None:
+        self.manager.clear_and_reset()
+        self.build()
+
+    def resize(self, size: tuple[int, int]) -> None:
+        if self.manager is not None:
+            self.manager.set_window_resolution(size)
+            self.rebuild()
+
+    def handle(self, events: Sequence[Any]) -> None:
+        for ev in events:
+            if not self.manager.process_events(ev):
+                self.on_event(ev)
+
+    def on_event(self, event: Any) -> None:
+        """An event the UI did not consume."""
+
+    def update(self, frame_dt: float) -> None:
+        self.manager.update(frame_dt)
+
+    def draw(self, surface: Any, alpha: float) -> None:
+        if self.background is not None and not self.overlay:
+            surface.fill(self.background)
+        self.draw_content(surface, alpha)
+        self.manager.draw_ui(surface)
+
+    def draw_content(self, surface: Any, alpha: float) -> None:
+        """Drawing under the widgets (charts, dimming); nothing by default."""
+
+    def text_focused(self) -> bool:
+        """True while a text entry of this scene has keyboard focus."""
+        import pygame_gui
+
+        focus = self.manager.get_focus_set() if self.manager is not None else None
+        return bool(focus) and any(
+            isinstance(el, pygame_gui.elements.UITextEntryLine) for el in focus
+        )
