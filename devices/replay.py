@@ -1,0 +1,148 @@
+"""ReplayDevice: play a recorded session back as if it were the device.
+
+The replay is a :class:`~devices.base.SimulatedDevice` so the session loop
+steps it like a simulation: ``advance(dt)`` moves the replay time and
+``drive()`` is ignored (the recorded human already acted). Commands are
+counted and kept (``last_command``) but change nothing.
+
+Timing: the first ``advance`` after ``open()`` lands on the first recorded
+sample; each later ``advance(dt)`` moves the replay time by ``dt`` s and
+``read()`` returns the last sample whose ``t`` is not later than the replay
+time. Stepping with the recording's own ``dt`` therefore returns every
+recorded sample once, in order. At the end the last sample is held (its
+``t`` stops advancing, so the safety watchdog reports the device stale) and
+``finished`` turns True, unless ``loop=True``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from devices.base import Command, DeviceProfile, DeviceStatus, Sample
+
+# recorded times are sums of dt; allow for the rounding of that sum
+_T_TOL = 1e-7
+
+
+class ReplayDevice:
+    """Replay ``samples`` (recording order, non-decreasing ``t``).
+
+    Args:
+        samples: the recorded samples; at least one.
+        profile: device profile; default one built from the samples' DOF count.
+        name: device name.
+        loop: restart from the first sample after the last one (times keep
+            increasing by the recording's length so that the watchdog stays happy).
+    """
+
+    def __init__(
+        self,
+        samples: Sequence[Sample],
+        profile: DeviceProfile | None = None,
+        name: str = "replay",
+        loop: bool = False,
+    ) -> None:
+        if len(samples) == 0:
+            raise ValueError("a replay needs at least one recorded sample")
+        self._samples = list(samples)
+        self._times = [s.t for s in self._samples]
+        if any(b < a for a, b in zip(self._times, self._times[1:], strict=False)):
+            raise ValueError("recorded sample times must not decrease")
+        n = self._samples[0].n_dof
+        if any(s.n_dof != n for s in self._samples):
+            raise ValueError("all recorded samples need the same number of DOF")
+        self.profile = profile if profile is not None else DeviceProfile(n_dof=n)
+        if self.profile.n_dof != n:
+            raise ValueError(f"profile has {self.profile.n_dof} DOF, recording has {n}")
+        self.name = name
+        self.loop = loop
+        self._status = DeviceStatus.CLOSED
+        self._rewind()
+        self.commands = 0
+        self.last_command: Command | None = None
+
+    def _rewind(self) -> None:
+        self._t: float | None = None
+        self._i = -1
+        self._lap = 0
+        self._current: Sample | None = None
+
+    @property
+    def duration(self) -> float:
+        """Length of the recording, s."""
+        return self._times[-1] - self._times[0]
+
+    @property
+    def finished(self) -> bool:
+        return not self.loop and self._i == len(self._samples) - 1 and self._t is not None
+
+    @property
+    def time(self) -> float | None:
+        """Replay time in recording time, s (None before the first advance)."""
+        return self._t
+
+    @property
+    def status(self) -> DeviceStatus:
+        if self._status is DeviceStatus.CLOSED:
+            return self._status
+        if self._current is None:
+            return DeviceStatus.WAITING
+        if self.finished and self._t > self._times[-1] + _T_TOL:
+            return DeviceStatus.STALE
+        return DeviceStatus.OK
+
+    def open(self) -> None:
+        self._rewind()
+        self._status = DeviceStatus.OK
+
+    def close(self) -> None:
+        self._status = DeviceStatus.CLOSED
+
+    def read(self) -> Sample | None:
+        return self._current if self._status is not DeviceStatus.CLOSED else None
+
+    def command(self, cmd: Command) -> None:
+        self.commands += 1
+        self.last_command = cmd
+
+    def drive(self, effort: np.ndarray) -> None:
+        """Ignored: the recorded human already acted."""
+
+    def advance(self, dt: float) -> None:
+        if self._status is DeviceStatus.CLOSED:
+            return
+        if not (math.isfinite(dt) and dt >= 0):
+            raise ValueError(f"dt must be finite and >= 0, got {dt}")
+        times = self._times
+        if self._t is None:
+            self._t = times[0]
+        else:
+            self._t += dt
+        last = len(times) - 1
+        lap_len = self._lap_length()
+        moved = False
+        while True:
+            offset = self._lap * lap_len
+            while self._i < last and times[self._i + 1] + offset <= self._t + _T_TOL:
+                self._i += 1
+                moved = True
+            if self.loop and self._i == last and times[0] + offset + lap_len <= self._t + _T_TOL:
+                self._lap += 1
+                self._i = -1
+                continue
+            break
+        if moved:
+            s = self._samples[self._i]
+            if self._lap:
+                s = replace(s, t=s.t + self._lap * lap_len)
+            self._current = s
+
+    def _lap_length(self) -> float:
+        # one recorded step between the last sample and the first one of the next lap
+        times = self._times
+        step = (times[1] - times[0]) if len(times) > 1 else 0.0
+        return (times[-1] - times[0]) + (step if step > 0 else 1.0)

@@ -1,0 +1,403 @@
+"""SafetyLimits: clamps, NaN handling, force rate, watchdog, resume ramp."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from devtest_helpers import PointMassDevice
+from hypothesis import given
+from hypothesis import strategies as st
+
+from devices.base import Command, DeviceProfile, DeviceStatus, Sample
+from devices.safety import SafetyLimits, check_profile, safe_command
+from game.loop import ManualClock
+
+DT = 1.0 / 600.0
+
+
+def make(profile: DeviceProfile | None = None) -> tuple[SafetyLimits, PointMassDevice, ManualClock]:
+    dev = PointMassDevice()
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock, profile)
+    safety.open()
+    return safety, dev, clock
+
+
+def tick(safety: SafetyLimits, dev: PointMassDevice, clock: ManualClock, dt: float = DT) -> None:
+    clock.advance(dt)
+    dev.advance(dt)
+    safety.read()
+
+
+def arr(*v: float) -> np.ndarray:
+    return np.array(v, dtype=float)
+
+
+def running() -> tuple[SafetyLimits, PointMassDevice, ManualClock]:
+    safety, dev, clock = make()
+    tick(safety, dev, clock)
+    return safety, dev, clock
+
+
+# ---------------------------------------------------------------- profile
+
+
+def test_default_profile_is_device_profile() -> None:
+    dev = PointMassDevice()
+    assert SafetyLimits(dev, ManualClock()).profile is dev.profile
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"max_force": 6.0},
+        {"max_force_rate": 1000.0},
+        {"max_stiffness": 51.0},
+        {"damping_range": (0.0, 3.0)},
+        {"damping_range": (-0.1, 1.0)},
+        {"position_range": (-2.0, 1.0)},
+        {"stale_after_s": 1.0},
+        {"resume_ramp_s": 0.1},
+        {"n_dof": 3},
+    ],
+)
+def test_profile_cannot_raise_limits(change: dict) -> None:
+    dev = PointMassDevice()
+    base = dev.profile
+    fields = {k: getattr(base, k) for k in base.__dataclass_fields__}
+    fields.update(change)
+    with pytest.raises(ValueError, match="raises device limits"):
+        SafetyLimits(dev, ManualClock(), DeviceProfile(**fields))
+
+
+def test_tighter_profile_is_accepted_and_used() -> None:
+    dev = PointMassDevice()
+    tight = DeviceProfile(
+        n_dof=2, max_force=1.0, max_force_rate=100.0, damping_range=(0.1, 1.0),
+        safe_damping=0.5, position_range=(-0.5, 0.5), max_stiffness=10.0,
+        stale_after_s=0.05, resume_ramp_s=0.5,
+    )  # fmt: skip
+    check_profile(tight, dev.profile)
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock, tight)
+    safety.open()
+    tick(safety, dev, clock, 0.02)
+    sent = safety.command(Command(force=arr(4.0, -4.0)))
+    assert sent.force.tolist() == [1.0, -1.0]
+
+
+# ------------------------------------------------------------- clamping
+
+
+def test_in_range_command_passes_through_unchanged() -> None:
+    safety, dev, clock = running()
+    cmd = Command(force=arr(0.1, -0.1), damping=arr(0.3, 0.4))
+    assert safety.command(cmd) is cmd
+    assert dev.commands[-1] is cmd
+    assert safety.drain_events() == []
+
+
+def test_clamps_every_field_and_reports_once() -> None:
+    safety, dev, clock = running()
+    clock.advance(1.0)  # the rate limit allows 100 N now
+    dev.advance(DT)
+    safety.read()
+    cmd = Command(
+        force=arr(9.0, -0.2),
+        position=arr(3.0, -3.0),
+        damping=arr(5.0, -1.0),
+        stiffness=arr(500.0, -5.0),
+    )
+    sent = safety.command(cmd)
+    assert sent.force.tolist() == [5.0, -0.2]
+    assert sent.position.tolist() == [1.0, -1.0]
+    assert sent.damping.tolist() == [2.0, 0.0]
+    assert sent.stiffness.tolist() == [50.0, 0.0]
+    assert dev.commands[-1] is sent
+    kinds = [(k, d["field"]) for k, d in safety.drain_events() if k == "clamp"]
+    assert sorted(f for _, f in kinds) == ["damping", "force", "position", "stiffness"]
+    ev = {"force": ([9.0, -0.2], [5.0, -0.2])}
+    tick(safety, dev, clock)
+    safety.command(cmd)
+    assert safety.drain_events() == []  # still clamped: no new event
+    assert safety.counters["clamped_force"] == 2
+    tick(safety, dev, clock)
+    safety.command(Command(force=arr(4.99, 0.0)))
+    tick(safety, dev, clock)
+    safety.command(cmd)
+    events = [d for k, d in safety.drain_events() if k == "clamp" and d["field"] == "force"]
+    assert [(d["requested"], d["sent"]) for d in events] == [ev["force"]]
+
+
+def test_force_rate_limit() -> None:
+    safety, dev, clock = running()
+    tick(safety, dev, clock, 0.01)  # 0.01 s since the last command -> 1 N allowed
+    sent = safety.command(Command(force=arr(5.0, -5.0)))
+    step = 100.0 * (0.01 + DT)  # rate x time since open
+    assert sent.force.tolist() == pytest.approx([step, -step])
+    tick(safety, dev, clock, 0.01)
+    sent = safety.command(Command(force=arr(5.0, -5.0)))
+    assert sent.force.tolist() == pytest.approx([step + 1.0, -step - 1.0])
+    # "no force" is also reached at the limited rate
+    tick(safety, dev, clock, 0.01)
+    sent = safety.command(Command())
+    assert sent.force.tolist() == pytest.approx([step, -step])
+    assert any(k == "clamp" and d["field"] == "force_rate" for k, d in safety.drain_events())
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("field", ["force", "position", "damping", "stiffness"])
+def test_nonfinite_command_becomes_safe(field: str, bad: float) -> None:
+    safety, dev, clock = running()
+    sent = safety.command(Command(**{field: arr(0.0, bad)}))
+    assert sent.damping.tolist() == [0.5, 0.5]
+    assert sent.force is None and sent.position is None and sent.stiffness is None
+    assert dev.commands[-1] is sent
+    assert safety.counters["nonfinite_commands"] == 1
+    assert [k for k, _ in safety.drain_events()] == ["invalid_command"]
+
+
+def test_wrong_length_command_becomes_safe() -> None:
+    safety, dev, clock = running()
+    sent = safety.command(Command(force=arr(1.0, 1.0, 1.0)))
+    assert sent.force is None
+    assert safety.counters["bad_shape_commands"] == 1
+
+
+def test_huge_finite_values_are_clamped_not_overflowed() -> None:
+    safety, dev, clock = running()
+    tick(safety, dev, clock, 1.0)
+    sent = safety.command(Command(force=arr(1e308, 1e308), damping=arr(1e308, 1e308)))
+    assert sent.force.tolist() == [5.0, 5.0]
+    assert sent.damping.tolist() == [2.0, 2.0]
+
+
+def test_safe_command_without_safe_damping() -> None:
+    profile = DeviceProfile(n_dof=3)
+    assert safe_command(profile).is_safe()
+
+
+# ----------------------------------------------------- hypothesis properties
+
+values = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0.0, 1e308, -1e308, 5.0, -5.0, math.nan, math.inf]),
+)
+field_values = st.one_of(st.none(), st.lists(values, min_size=2, max_size=2))
+commands = st.builds(
+    lambda f, p, d, k: Command(
+        force=None if f is None else np.array(f),
+        position=None if p is None else np.array(p),
+        damping=None if d is None else np.array(d),
+        stiffness=None if k is None else np.array(k),
+    ),
+    field_values,
+    field_values,
+    field_values,
+    field_values,
+)
+steps = st.lists(
+    st.tuples(commands, st.sampled_from([0.0, DT, 0.01, 0.03]), st.booleans()),
+    min_size=1,
+    max_size=30,
+)
+
+
+def within_limits(sent: Command, profile: DeviceProfile) -> None:
+    for name in ("force", "position", "damping", "stiffness"):
+        v = getattr(sent, name)
+        if v is not None:
+            assert v.shape == (profile.n_dof,)
+            assert np.isfinite(v).all(), (name, v)
+    if sent.force is not None:
+        assert (np.abs(sent.force) <= profile.max_force).all()
+    if sent.position is not None:
+        lo, hi = profile.position_range
+        assert ((sent.position >= lo) & (sent.position <= hi)).all()
+    if sent.damping is not None:
+        lo, hi = profile.damping_range
+        assert ((sent.damping >= lo) & (sent.damping <= hi)).all()
+    if sent.stiffness is not None:
+        assert ((sent.stiffness >= 0) & (sent.stiffness <= profile.max_stiffness)).all()
+
+
+@given(steps)
+def test_any_command_sequence_stays_within_limits(seq: list) -> None:
+    safety, dev, clock = make()
+    p = safety.profile
+    prev_force = np.zeros(2)
+    prev_t = clock.now()
+    for cmd, dt, fresh in seq:
+        clock.advance(dt)
+        if fresh:
+            dev.advance(DT)
+        safety.read()
+        n_safe = safety.counters["safe_commands"]
+        sent = safety.command(cmd)
+        assert dev.commands[-1] is sent
+        within_limits(sent, p)
+        force = np.zeros(2) if sent.force is None else sent.force
+        if safety.counters["safe_commands"] == n_safe:  # limited, not replaced
+            limit = p.max_force_rate * (clock.now() - prev_t) + 1e-9
+            assert (np.abs(force - prev_force) <= limit).all()
+        if safety.stale:
+            assert sent.force is None and sent.stiffness is None and sent.position is None
+        # the resume ramp bounds force while assistance comes back
+        assert (np.abs(force) <= p.max_force * safety.assistance_scale + 1e-9).all()
+        prev_force, prev_t = force, clock.now()
+
+
+@given(st.lists(commands, min_size=1, max_size=10))
+def test_stale_device_always_gets_the_safe_command(cmds: list[Command]) -> None:
+    safety, dev, clock = running()
+    clock.advance(0.2)  # no fresh sample for longer than stale_after_s
+    safety.read()
+    assert safety.stale and safety.status is DeviceStatus.STALE
+    for cmd in cmds:
+        clock.advance(DT)
+        safety.read()  # the device repeats its old sample: not fresh
+        sent = safety.command(cmd)
+        assert sent.force is None and sent.position is None and sent.stiffness is None
+        assert sent.damping.tolist() == [0.5, 0.5]
+        assert dev.commands[-1] is sent
+
+
+# ---------------------------------------------------------- watchdog/ramp
+
+
+def test_watchdog_goes_stale_and_recovers_with_ramp() -> None:
+    safety, dev, clock = running()
+    assert safety.status is DeviceStatus.OK and not safety.stale
+    safety.drain_events()
+    # time passes but the sample's t does not advance
+    for _ in range(30):
+        clock.advance(DT)
+        s = safety.read()
+    assert not safety.stale  # 30/600 s = 0.05 s is not more than stale_after_s
+    clock.advance(DT)
+    s = safety.read()
+    assert safety.stale and safety.status is DeviceStatus.STALE
+    assert s is not None and not s.valid  # the level sees missing data
+    assert [k for k, _ in safety.drain_events()] == ["device_stale"]
+    assert safety.command(Command(force=arr(1.0, 1.0))).force is None
+    assert safety.assistance_scale == 0.0
+    # data is back: ramp 0 -> 1 over resume_ramp_s = 0.5 s
+    tick(safety, dev, clock)
+    assert not safety.stale
+    assert [k for k, _ in safety.drain_events()] == ["device_ok"]
+    clock.advance(0.25)
+    dev.advance(0.25)
+    safety.read()
+    assert safety.assistance_scale == pytest.approx(0.5)
+    sent = safety.command(Command(force=arr(4.0, -2.0)))
+    assert sent.force.tolist() == pytest.approx([2.0, -1.0])
+    clock.advance(0.3)
+    dev.advance(0.3)
+    safety.read()
+    assert safety.assistance_scale == 1.0
+    assert safety.command(Command(force=arr(4.0, -2.0))).force.tolist() == [4.0, -2.0]
+    assert safety.counters["stale_episodes"] == 1
+
+
+def test_no_data_after_open_goes_stale() -> None:
+    safety, dev, clock = make()
+    assert safety.status is DeviceStatus.WAITING
+    assert safety.read() is None
+    assert safety.command(Command(force=arr(1.0, 1.0))).force is None  # no data yet: safe
+    clock.advance(0.06)
+    assert safety.read() is None
+    assert safety.stale
+    assert safety.drain_events()[0][1]["reason"] == "no data"
+
+
+def test_invalid_samples_count_and_lead_to_stale() -> None:
+    class NaNDevice(PointMassDevice):
+        def read(self) -> Sample | None:
+            return Sample.make(self.t, [math.nan, 0.0], [0.0, 0.0], [0.0, 0.0])
+
+    dev = NaNDevice()
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock)
+    safety.open()
+    for _ in range(40):
+        clock.advance(DT)
+        dev.advance(DT)
+        safety.read()
+    assert safety.counters["invalid_samples"] == 40
+    assert safety.stale
+    kinds = [k for k, _ in safety.drain_events()]
+    assert kinds.count("invalid_sample") == 1 and "device_stale" in kinds
+
+
+def test_directly_built_nonfinite_sample_is_invalid() -> None:
+    class Raw(PointMassDevice):
+        def read(self) -> Sample | None:
+            z = np.zeros(2)
+            return Sample(self.t, np.array([0.0, math.inf]), z, z)
+
+    dev = Raw()
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock)
+    safety.open()
+    tick(safety, dev, clock)
+    assert safety.counters["invalid_samples"] == 1 and safety.counters["fresh_samples"] == 0
+
+
+def test_command_alone_runs_the_watchdog() -> None:
+    safety, dev, clock = running()
+    clock.advance(0.1)
+    sent = safety.command(Command(force=arr(1.0, 1.0)))
+    assert safety.stale and sent.force is None
+
+
+def test_lost_device_is_stale_at_once() -> None:
+    safety, dev, clock = running()
+    from devices.base import DeviceStatus as S
+
+    dev._status = S.LOST
+    clock.advance(DT)
+    safety.read()
+    assert safety.stale and safety.status is S.LOST
+    assert safety.command(Command(force=arr(1.0, 1.0))).force is None
+
+
+def test_backend_exceptions_never_escape() -> None:
+    class Broken(PointMassDevice):
+        def read(self) -> Sample | None:
+            raise OSError("cable pulled")
+
+        def command(self, cmd: Command) -> None:
+            raise OSError("cable pulled")
+
+        def close(self) -> None:
+            raise OSError("cable pulled")
+
+    dev = Broken()
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock)
+    safety.open()
+    clock.advance(1.0)
+    assert safety.read() is None
+    safety.command(Command(force=arr(1.0, 1.0)))
+    safety.close()
+    safety.close()
+    assert safety.counters["device_errors"] >= 3
+    assert safety.stale
+
+
+def test_close_sends_safe_command_once() -> None:
+    safety, dev, clock = running()
+    safety.command(Command(force=arr(0.01, 0.0)))
+    n = len(dev.commands)
+    safety.close()
+    assert len(dev.commands) == n + 1 and dev.commands[-1].force is None
+    safety.close()
+    assert len(dev.commands) == n + 1
+    assert safety.status is DeviceStatus.CLOSED
+
+
+def test_inner_is_reachable_for_simulation() -> None:
+    safety, dev, clock = make()
+    assert safety.inner is dev
