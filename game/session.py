@@ -1,0 +1,673 @@
+"""The session runner: one game session, one tick at a time.
+
+A :class:`Session` wires a level, its device (behind :class:`SafetyLimits`),
+the adaptation engine, an optional virtual player, an optional script and the
+recorder, and advances them by one fixed step per :meth:`Session.tick`, in the
+order of docs/ARCHITECTURE.md::
+
+    effort = level.human_effort(inputs, player.act(level.observation(), dt))
+    sim.drive(effort); sim.advance(dt)                 # simulated devices only
+    sample = safety.read()
+    result = level.step(sample, inputs, engine.state, dt)
+    safety.command(level.device_command())
+    engine.update(result.perf, dt)
+    recorder.record(t, sample, engine.state, result)
+
+Session time ``t`` (s) comes from a :class:`~game.loop.ManualClock` advanced by
+``dt = 1/control_hz`` each tick, in the app as well as headless; the app's
+fixed-step loop decides how many ticks run per frame. The safety watchdog uses
+that clock for simulated devices and the injected (real) clock otherwise.
+
+Session time keeps running while paused (so scripted resumes fire); the level,
+the engine and the recorder only advance while the session is not paused.
+
+Randomness: one seed per session, stored with it; every generator is spawned
+from ``np.random.SeedSequence(seed)`` (level, player, laws, device).
+
+Virtual players may keep state across sessions of a subject (e.g. a learned
+skill): a player that has ``persistent_state() -> dict`` and
+``restore_state(dict)`` gets the subject's saved state back after ``reset``
+(keys given explicitly with ``--player virtual:key=value`` win) and has it
+saved by :meth:`Session.finish`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import secrets
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adaptation.engine import AdaptationEngine, ParamChange
+from adaptation.state import CHANNELS
+from devices.base import Command, Sample
+from game.loop import Clock, ManualClock, RealClock, validate_rates
+from levels import base as levels_base
+from levels.base import NO_INPUT, InputState, LevelSpec, StepResult
+from levels.params import ParameterError, apply_overrides
+
+FRAME_HZ = 60
+RENDER_SIZE = (1280, 720)
+STALE_MESSAGE = "Device signal lost - paused until data is back"
+PLAYER_STATE_KEY = "player/{game}"
+
+
+class SessionError(ValueError):
+    """The session cannot be built as asked (bad option); the message says why."""
+
+
+@dataclass
+class SessionOptions:
+    """What to run. Mirrors ``python main.py play``.
+
+    Attributes:
+        game: registry name of the level.
+        device: device name (see devices.registry), "sim" = the level's simulated device.
+        subject: pseudonymous subject ID; must exist in the store.
+        protocol: one of the level's protocols.
+        seed: session seed; None draws one (it is stored with the session).
+        db: session store path; None = the per-user default.
+        config_file: TOML file of level parameters.
+        overrides: ``--set NAME=VALUE`` pairs (applied over the config file).
+        player: ``"virtual"`` or ``"virtual:key=value,..."``; None = human input only.
+        seconds: stop after this much session time, s; None = until the protocol ends.
+        script: scripted playthrough (TOML, docs/scripts.md).
+        record: write the session to the store.
+        device_options: backend options (e.g. replay ``session=ID``).
+    """
+
+    game: str
+    device: str = "sim"
+    subject: str | None = None
+    protocol: str = "training"
+    seed: int | None = None
+    db: Path | None = None
+    config_file: Path | None = None
+    overrides: dict[str, str] = field(default_factory=dict)
+    player: str | None = None
+    seconds: float | None = None
+    script: Path | None = None
+    record: bool = True
+    device_options: dict[str, str] = field(default_factory=dict)
+
+
+def parse_player(text: str | None) -> tuple[str, dict[str, str]] | None:
+    """``"virtual:skill=0.3,noise=0.1"`` -> ``("virtual", {"skill": "0.3", ...})``."""
+    if text is None:
+        return None
+    kind, _, rest = text.partition(":")
+    kind = kind.strip()
+    if kind != "virtual":
+        raise SessionError(f"unknown player {kind!r}; the only player is 'virtual'")
+    return kind, parse_options(rest, "--player virtual")
+
+
+def parse_options(text: str, what: str) -> dict[str, str]:
+    """``"a=1,b=x"`` -> ``{"a": "1", "b": "x"}``; empty text -> ``{}``."""
+    out: dict[str, str] = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, eq, value = part.partition("=")
+        if not eq or not key.strip():
+            raise SessionError(f"{what}: expected key=value, got {part!r}")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def new_seed() -> int:
+    """A fresh session seed (63 bits, so it fits an SQLite integer)."""
+    return secrets.randbits(63)
+
+
+def _int_seed(ss: np.random.SeedSequence) -> int:
+    return int(ss.generate_state(1, np.uint64)[0])
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON types for summaries (numpy scalars/arrays, tuples, paths, NaN -> None)."""
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | set | frozenset):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [jsonable(v) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, bool | int | float | str) or value is None:
+        return value
+    if isinstance(value, Path):
+        return str(value)
+    return str(value)
+
+
+def _is_simulated(device: Any) -> bool:
+    return callable(getattr(device, "drive", None)) and callable(getattr(device, "advance", None))
+
+
+def _make_device(name: str, spec: LevelSpec, config: Any, options: Mapping[str, str]) -> Any:
+    from devices.registry import make_device
+
+    return make_device(name, spec, config, options)
+
+
+def _make_safety(device: Any, clock: Clock) -> Any:
+    from devices.safety import SafetyLimits
+
+    return SafetyLimits(device, clock)
+
+
+class Session:
+    """One running session. Build it with :func:`build_session`."""
+
+    def __init__(
+        self,
+        *,
+        options: SessionOptions,
+        spec: LevelSpec,
+        config: Any,
+        seed: int,
+        device: Any,
+        engine: AdaptationEngine,
+        player: Any | None,
+        script: Any | None,
+        store: Any | None,
+        recorder: Any | None,
+        session_id: int | None,
+        clock: ManualClock,
+        player_key: str | None,
+    ) -> None:
+        self.options = options
+        self.spec = spec
+        self.config = config
+        self.seed = seed
+        self.device = device
+        self.engine = engine
+        self.player = player
+        self.script = script
+        self.store = store
+        self.recorder = recorder
+        self.session_id = session_id
+        self.clock = clock
+        self.dt = 1.0 / spec.control_hz
+        self.steps_per_frame = validate_rates(spec.control_hz, FRAME_HZ)
+        self.level = spec.make_model(config)
+        self.t = 0.0
+        self.ticks = 0
+        self.samples = 0
+        self.done = False
+        self.status: str | None = None
+        self.last_result: StepResult | None = None
+        self.frame_ms: list[float] = []
+        self._player_key = player_key
+        self._user_pause: str | None = None
+        self._stale = False
+        self._summary: dict[str, Any] | None = None
+        self._changes: list[ParamChange] = []
+        self._events: list[tuple[float, str, dict[str, Any]]] = []
+        self._inner = getattr(device, "inner", device)
+        n_dof = int(getattr(getattr(self._inner, "profile", None), "n_dof", 1))
+        self._zero_effort = np.zeros(n_dof)
+        self._sim = self._inner if _is_simulated(self._inner) else None
+        self._cursor = None
+        if script is not None:
+            from game.script import ScriptCursor
+
+            self._cursor = ScriptCursor(script)
+        self._end_t = options.seconds
+        if script is not None and script.end is not None:
+            self._end_t = script.end if self._end_t is None else min(self._end_t, script.end)
+        self._wall_start = time.perf_counter()
+
+    # -- state -----------------------------------------------------------
+    @property
+    def paused(self) -> str | None:
+        """Why the session is paused (shown on screen), or None while it runs."""
+        if self._stale:
+            return STALE_MESSAGE
+        return self._user_pause
+
+    @property
+    def control_hz(self) -> int:
+        return self.spec.control_hz
+
+    @property
+    def score(self) -> float:
+        return float(self.level.score)
+
+    def snapshot(self) -> dict[str, Any]:
+        """The level snapshot plus ``adapt``, ``drivers``, ``t``, ``paused``, ``score``."""
+        snap = dict(self.level.snapshot())
+        snap["adapt"] = self.engine.state.as_dict()
+        snap["drivers"] = {c: self.engine.driver(c) for c in CHANNELS}
+        snap["t"] = self.t
+        snap["paused"] = self.paused
+        snap["score"] = self.score
+        snap["assistance_scale"] = float(getattr(self.device, "assistance_scale", 1.0))
+        return snap
+
+    # -- recording helpers -------------------------------------------------
+    def _event(self, kind: str, data: Mapping[str, Any] | None = None) -> None:
+        payload = jsonable(dict(data or {}))
+        self._events.append((self.t, kind, payload))
+        if self.recorder is not None:
+            self.recorder.event(self.t, kind, payload)
+
+    def _log_changes(self, changes: Sequence[ParamChange]) -> None:
+        t = self.t
+        rec = self.recorder
+        for ch in changes:
+            if ch.t != t:
+                ch = dataclasses.replace(ch, t=t)  # engine time stops while paused
+            self._changes.append(ch)
+            if rec is not None:
+                rec.param_change(ch)
+
+    @property
+    def param_changes(self) -> list[ParamChange]:
+        """Every change logged so far (engine, therapist, script), in session time."""
+        return list(self._changes)
+
+    @property
+    def events(self) -> list[tuple[float, str, dict[str, Any]]]:
+        """Every (t, kind, data) event of this session so far."""
+        return list(self._events)
+
+    # -- therapist / script actions -----------------------------------------
+    def pin(self, channel: str, values: Sequence[float], source: str = "therapist") -> None:
+        """Hold ``channel`` at ``values``; refuses bad channels/values (ParameterError)."""
+        try:
+            vals = tuple(float(v) for v in values)
+            self.engine.pin(channel, vals, source)
+        except KeyError as exc:
+            raise ParameterError(str(exc.args[0])) from None
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(str(exc)) from None
+        self._event("pin", {"channel": channel, "values": list(vals), "source": source})
+        self._log_changes(self.engine.drain_changes())
+
+    def unpin(self, channel: str, source: str = "therapist") -> None:
+        """Give ``channel`` back to its law or fixed value."""
+        if channel not in CHANNELS:
+            raise ParameterError(f"unknown channel {channel!r}; channels are {', '.join(CHANNELS)}")
+        was = self.engine.is_pinned(channel)
+        self.engine.unpin(channel)
+        if was:
+            self._event("unpin", {"channel": channel, "source": source})
+
+    def set_parameter(self, name: str, raw: Any, source: str = "therapist") -> Any:
+        """Change a ``live`` level parameter now; returns the parsed value.
+
+        Raises :class:`ParameterError` (naming the parameter and its range) and
+        keeps the old value when ``raw`` is refused or the parameter is not live.
+        """
+        rows = self.spec.parameters()
+        row = rows.get(name)
+        if row is None:
+            known = ", ".join(sorted(rows)) or "(none)"
+            raise ParameterError(f"unknown parameter {name!r}; known parameters: {known}")
+        if not row.live:
+            live = ", ".join(sorted(n for n, r in rows.items() if r.live)) or "(none)"
+            raise ParameterError(
+                f"{name} cannot be changed while a session runs; live parameters: {live}"
+            )
+        new_config = apply_overrides(self.config, {name: raw})
+        old = getattr(self.config, name)
+        value = getattr(new_config, name)
+        try:
+            self.level.set_live_parameter(name, value)
+        except (KeyError, ValueError) as exc:
+            msg = exc.args[0] if exc.args else str(exc)
+            raise ParameterError(str(msg)) from None
+        self.config = new_config
+        self._log_changes([ParamChange(self.t, name, (old,), (value,), source)])
+        return value
+
+    def pause(self, reason: str = "Paused") -> None:
+        """Stop the level (time keeps running); the device gets the safe command."""
+        if self._user_pause is None:
+            self._user_pause = reason
+            self._event("pause", {"reason": reason})
+            self.device.command(Command.safe())
+
+    def resume(self) -> None:
+        """Undo :meth:`pause`; a stale device still keeps the session paused."""
+        if self._user_pause is not None:
+            self._user_pause = None
+            self._event("resume", {})
+
+    def record_frame(self, ms: float) -> None:
+        """Note one drawn frame's time (ms) for the summary's ``frame_ms``."""
+        self.frame_ms.append(float(ms))
+
+    def _run_action(self, act: Any) -> None:
+        try:
+            if act.kind == "pin":
+                self.pin(act.target, act.values, source="script")
+            elif act.kind == "unpin":
+                self.unpin(act.target, source="script")
+            elif act.kind == "set":
+                self.set_parameter(act.target, act.value, source="script")
+            elif act.kind == "pause":
+                self.pause(act.reason)
+            elif act.kind == "resume":
+                self.resume()
+        except ParameterError as exc:
+            # checked at load; a refusal here (e.g. a level's own check) is logged, not fatal
+            self._event("script_error", {"action": act.describe(), "error": str(exc)})
+
+    # -- the tick ------------------------------------------------------------
+    def tick(self, inputs: InputState = NO_INPUT) -> StepResult | None:
+        """Run one fixed step of ``dt`` s; None when nothing stepped (paused or done)."""
+        if self.done:
+            return None
+        dt = self.dt
+        self.ticks += 1
+        self.t = t = self.ticks * dt  # no drift over hours of ticks
+        self.clock.advance(t - self.clock.now())
+        cursor = self._cursor
+        if cursor is not None:
+            for act in cursor.due_actions(t):
+                self._run_action(act)
+            inputs = cursor.inputs(t, inputs)
+        level = self.level
+        device = self.device
+        sim = self._sim
+        paused = self._stale or self._user_pause is not None
+        if sim is not None:
+            if paused:
+                sim.drive(self._zero_effort)
+            else:
+                player = self.player
+                act = player.act(level.observation(), dt) if player is not None else None
+                sim.drive(level.human_effort(inputs, act))
+            sim.advance(dt)
+        sample = device.read()
+        for kind, data in device.drain_events():
+            self._event(kind, data)
+        if device.stale != self._stale:
+            self._stale = not self._stale
+            self._event("pause" if self._stale else "resume", {"reason": STALE_MESSAGE})
+            paused = self._stale or self._user_pause is not None
+        result = None
+        if paused:
+            device.command(_SAFE)
+        else:
+            result = level.step(sample, inputs, self.engine.state, dt)
+            device.command(level.device_command())
+            engine = self.engine
+            engine.update(result.perf, dt)
+            changes = engine.drain_changes()
+            if changes:
+                self._log_changes(changes)
+            rec = self.recorder
+            if sample is not None:
+                if rec is not None:
+                    rec.record(t, sample, engine.state, result)
+                self.samples += 1
+            if result.events:
+                for ev in result.events:
+                    self._event(ev.kind, ev.data)
+            self.last_result = result
+            if result.done:
+                self.done = True
+        end = self._end_t
+        if end is not None and t >= end - 1e-9:
+            self.done = True
+        return result
+
+    def run(self, seconds: float, inputs: InputState = NO_INPUT) -> int:
+        """Tick for ``seconds`` of session time (or until done); returns ticks run."""
+        n = round(seconds * self.spec.control_hz)
+        ran = 0
+        for _ in range(n):
+            if self.done:
+                break
+            self.tick(inputs)
+            ran += 1
+        return ran
+
+    # -- the end -------------------------------------------------------------
+    def finish(self, status: str = "complete") -> dict[str, Any]:
+        """End the session (idempotent) and return the summary (the ``--json`` object)."""
+        if self._summary is not None:
+            return self._summary
+        wall = time.perf_counter() - self._wall_start
+        self.done = True
+        self.status = status
+        try:
+            self.device.command(_SAFE)
+        finally:
+            self.device.close()
+        metrics = jsonable(self.level.metrics())
+        score = self.score
+        duration = self.t
+        if self.store is not None and self._player_key and self.player is not None:
+            saver = getattr(self.player, "persistent_state", None)
+            if callable(saver) and self.options.subject is not None:
+                self.store.set_subject_state(
+                    self.options.subject, self._player_key, jsonable(saver())
+                )
+        if self.recorder is not None:
+            self.recorder.close(status, score, duration, metrics)
+        if self.store is not None:
+            self.store.close()
+        summary: dict[str, Any] = {
+            "game": self.spec.name,
+            "session_id": self.session_id,
+            "seed": self.seed,
+            "status": status,
+            "protocol": self.options.protocol,
+            "device": self.options.device,
+            "subject": self.options.subject,
+            "duration_s": duration,
+            "samples": self.samples,
+            "score": score,
+            "metrics": metrics,
+            "adaptation": self.engine.state.as_dict(),
+            "wall_s": wall,
+            "realtime_factor": (duration / wall) if wall > 0 else None,
+        }
+        counters = getattr(self.device, "counters", None)
+        if counters:
+            summary["safety"] = jsonable(dict(counters))
+        if self.frame_ms:
+            ms = np.asarray(self.frame_ms)
+            summary["frame_ms"] = {
+                "median": float(np.median(ms)),
+                "p99": float(np.percentile(ms, 99)),
+                "frames": int(ms.size),
+            }
+        self._summary = jsonable(summary)
+        return self._summary
+
+
+_SAFE = Command.safe()
+
+
+def load_config(spec: LevelSpec, options: SessionOptions) -> Any:
+    """The level config: defaults, then the TOML file, then ``--set`` (all validated first)."""
+    values: dict[str, Any] = {}
+    if options.config_file is not None:
+        from game.settings import read_config_file
+
+        values.update(read_config_file(options.config_file, spec))
+    values.update(options.overrides)
+    return apply_overrides(spec.default_config(), values)
+
+
+def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Session:
+    """Build (and start recording) a session; raises SessionError/KeyError/ParameterError.
+
+    ``clock`` is the wall clock for the watchdog of real devices (default
+    :class:`RealClock`); simulated devices always run on session time.
+    """
+    spec = levels_base.get(options.game)  # KeyError lists the valid games
+    if options.protocol not in spec.protocols:
+        raise SessionError(
+            f"{spec.name} has no protocol {options.protocol!r}; "
+            f"protocols: {', '.join(spec.protocols)}"
+        )
+    if options.seconds is not None and not (math.isfinite(options.seconds) and options.seconds > 0):
+        raise SessionError(f"--seconds must be a positive number, got {options.seconds!r}")
+    player_opts = parse_player(options.player)
+    if player_opts is not None and spec.make_player is None:
+        raise SessionError(f"{spec.name} has no virtual player")
+    config = load_config(spec, options)
+    script = None
+    if options.script is not None:
+        from game.script import load_script
+
+        script = load_script(options.script)
+        script.check_against(spec, config)
+
+    seed = new_seed() if options.seed is None else int(options.seed)
+    if seed < 0:
+        raise SessionError(f"--seed must be >= 0, got {seed}")
+    ss_level, ss_player, ss_laws, ss_device = np.random.SeedSequence(seed).spawn(4)
+
+    store = None
+    if options.record or (options.subject is not None and player_opts is not None):
+        from game.store import SessionStore, default_db_path
+
+        store = SessionStore(Path(options.db) if options.db is not None else default_db_path())
+    try:
+        if options.subject is not None and store is not None:
+            known = {_subject_id(s) for s in store.list_subjects()}
+            if options.subject not in known:
+                raise SessionError(
+                    f"unknown subject {options.subject!r}; add it with "
+                    f"'python main.py subjects add {options.subject}'"
+                )
+        session_clock = ManualClock()
+        device = _make_device(options.device, spec, config, options.device_options)
+        simulated = _is_simulated(device)
+        reseed = getattr(device, "reseed", None)
+        if callable(reseed):
+            reseed(np.random.Generator(np.random.PCG64(ss_device)))
+        safety = _make_safety(device, session_clock if simulated else (clock or RealClock()))
+        engine = AdaptationEngine(
+            spec.channel_specs(config),
+            spec.make_laws(config, options.protocol, np.random.Generator(np.random.PCG64(ss_laws))),
+        )
+        player = None
+        player_key = None
+        if player_opts is not None:
+            assert spec.make_player is not None
+            player = spec.make_player(config, player_opts[1])
+            player.reset(np.random.Generator(np.random.PCG64(ss_player)))
+            player_key = PLAYER_STATE_KEY.format(game=spec.name)
+            restore = getattr(player, "restore_state", None)
+            if callable(restore) and store is not None and options.subject is not None:
+                saved = store.get_subject_state(options.subject, player_key, None)
+                if isinstance(saved, dict):
+                    keep = {k: v for k, v in saved.items() if k not in player_opts[1]}
+                    if keep:
+                        restore(keep)
+        recorder = None
+        session_id = None
+        if options.record:
+            assert store is not None
+            stored_config = {
+                "params": jsonable(dataclasses.asdict(config)),
+                "overrides": dict(options.overrides),
+                "config_file": str(options.config_file) if options.config_file else None,
+                "player": options.player,
+                "script": str(options.script) if options.script else None,
+                "seconds": options.seconds,
+                "device_options": dict(options.device_options),
+                "control_hz": spec.control_hz,
+            }
+            session_id = store.start_session(
+                options.subject, spec.name, options.device, options.protocol, seed, stored_config
+            )
+            from game.store import SessionRecorder
+
+            recorder = SessionRecorder(store, session_id)
+        safety.open()
+        session = Session(
+            options=options,
+            spec=spec,
+            config=config,
+            seed=seed,
+            device=safety,
+            engine=engine,
+            player=player,
+            script=script,
+            store=store,
+            recorder=recorder,
+            session_id=session_id,
+            clock=session_clock,
+            player_key=player_key,
+        )
+    except BaseException:
+        if store is not None:
+            store.close()
+        raise
+    session.level.reset(seed=_int_seed(ss_level))
+    session._event("session_start", {"seed": seed, "protocol": options.protocol})
+    return session
+
+
+def _subject_id(row: Any) -> str:
+    if isinstance(row, str):
+        return row
+    if isinstance(row, Mapping):
+        return str(row.get("subject_id", row.get("id")))
+    return str(row)
+
+
+def run_headless(options: SessionOptions, *, render: bool = False) -> dict[str, Any]:
+    """Run a whole session on the manual clock as fast as the CPU allows; return the summary.
+
+    With ``render`` every frame (every ``control_hz/60`` ticks) is drawn to an
+    off-screen 1280x720 surface by the level's view and timed for ``frame_ms``.
+    """
+    session = build_session(options)
+    surface = view = None
+    if render:
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        import pygame
+
+        pygame.display.init()
+        pygame.font.init()
+        surface = pygame.Surface(RENDER_SIZE)
+        view = session.spec.make_view(session.config)
+    status = "aborted"
+    try:
+        tick = session.tick
+        per_frame = session.steps_per_frame
+        perf = time.perf_counter
+        while not session.done:
+            for _ in range(per_frame):
+                tick(NO_INPUT)
+                if session.done:
+                    break
+            if view is not None:
+                t0 = perf()
+                view.draw(surface, session.snapshot(), 1.0)
+                session.record_frame((perf() - t0) * 1000.0)
+        status = "complete"
+    finally:
+        summary = session.finish(status)
+    return summary
+
+
+__all__ = [
+    "SessionError",
+    "SessionOptions",
+    "Session",
+    "Sample",
+    "build_session",
+    "run_headless",
+    "parse_player",
+    "parse_options",
+    "jsonable",
+]
