@@ -1,0 +1,367 @@
+"""UDP backend for a real robot (packet format: docs/protocols.md).
+
+A device thread owns the socket. It keeps only the latest valid sample,
+counts malformed and out-of-order packets (never raising on them), and sends
+the latest command at the device rate, also as a heartbeat when the game
+sends nothing new. The game thread only swaps references (``read`` returns
+the latest sample, ``command`` stores the next command), so it never blocks
+on I/O.
+
+The socket is bound in :meth:`UDPDevice.open` only, to 127.0.0.1 unless a
+host is given.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import select
+import socket
+import struct
+import threading
+import time
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from devices.base import Command, DeviceProfile, DeviceStatus, Sample
+from devices.safety import safe_command
+
+VERSION = 1
+SAMPLE_MAGIC = b"MTRS"
+COMMAND_MAGIC = b"MTRC"
+MAX_DOF = 32
+MAX_EMG = 64
+# magic, version, flags, n_dof, n_emg|reserved, sequence, timestamp
+HEADER = struct.Struct("<4sBBBBId")
+CRC = struct.Struct("<I")
+SAMPLE_VALID = 0x01
+FIELD_BITS = (("force", 0x01), ("position", 0x02), ("damping", 0x04), ("stiffness", 0x08))
+MAX_PACKET = HEADER.size + 8 * (3 * MAX_DOF + MAX_EMG) + CRC.size
+# this many consecutive "older" packets mean the peer restarted its sequence
+RESYNC_AFTER = 16
+
+
+class PacketError(ValueError):
+    """A packet that does not follow the protocol; ``reason`` is a short counter key."""
+
+    def __init__(self, reason: str, detail: str = "") -> None:
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class SamplePacket:
+    seq: int
+    t: float
+    position: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    emg: np.ndarray | None
+    valid: bool
+
+
+def _check_crc(data: bytes) -> None:
+    if len(data) < HEADER.size + CRC.size:
+        raise PacketError("short", f"{len(data)} bytes")
+    (crc,) = CRC.unpack_from(data, len(data) - CRC.size)
+    if zlib.crc32(data[: -CRC.size]) != crc:
+        raise PacketError("crc")
+
+
+def encode_sample(
+    seq: int,
+    t: float,
+    position: object,
+    velocity: object,
+    force: object,
+    emg: object | None = None,
+    valid: bool = True,
+) -> bytes:
+    """Pack one robot sample (robot → game). Arrays go out as little-endian float64."""
+    pos = np.asarray(position, dtype=np.float64).reshape(-1)
+    n = pos.size
+    vel = np.asarray(velocity, dtype=np.float64).reshape(-1)
+    frc = np.asarray(force, dtype=np.float64).reshape(-1)
+    em = np.zeros(0) if emg is None else np.asarray(emg, dtype=np.float64).reshape(-1)
+    if not 1 <= n <= MAX_DOF or vel.size != n or frc.size != n or em.size > MAX_EMG:
+        raise ValueError("bad sample shape for the UDP protocol")
+    flags = SAMPLE_VALID if valid else 0
+    body = HEADER.pack(SAMPLE_MAGIC, VERSION, flags, n, em.size, seq & 0xFFFFFFFF, float(t))
+    values = np.concatenate([pos, vel, frc, em]).astype("<f8").tobytes()
+    payload = body + values
+    return payload + CRC.pack(zlib.crc32(payload))
+
+
+def decode_sample(data: bytes, n_dof: int | None = None) -> SamplePacket:
+    """Unpack a robot sample; raises :class:`PacketError` for anything malformed."""
+    _check_crc(data)
+    magic, version, flags, n, n_emg, seq, t = HEADER.unpack_from(data, 0)
+    if magic != SAMPLE_MAGIC:
+        raise PacketError("magic", repr(magic))
+    if version != VERSION:
+        raise PacketError("version", str(version))
+    if not math.isfinite(t):
+        raise PacketError("timestamp", repr(t))
+    if not 1 <= n <= MAX_DOF or n_emg > MAX_EMG or (n_dof is not None and n != n_dof):
+        raise PacketError("n_dof", f"n_dof={n} n_emg={n_emg}")
+    count = 3 * n + n_emg
+    if len(data) != HEADER.size + 8 * count + CRC.size:
+        raise PacketError("size", f"{len(data)} bytes for n_dof={n} n_emg={n_emg}")
+    vals = np.frombuffer(data, dtype="<f8", count=count, offset=HEADER.size).copy()
+    vals.flags.writeable = False
+    return SamplePacket(
+        seq=seq,
+        t=t,
+        position=vals[:n],
+        velocity=vals[n : 2 * n],
+        force=vals[2 * n : 3 * n],
+        emg=vals[3 * n :] if n_emg else None,
+        valid=bool(flags & SAMPLE_VALID),
+    )
+
+
+def encode_command(seq: int, t: float, cmd: Command, n_dof: int) -> bytes:
+    """Pack one command (game → robot). No field set means the safe command."""
+    fields = 0
+    parts = []
+    for name, bit in FIELD_BITS:
+        v = getattr(cmd, name)
+        if v is not None:
+            if v.size != n_dof:
+                raise ValueError(f"command {name} needs {n_dof} values")
+            fields |= bit
+            parts.append(np.asarray(v, dtype="<f8").tobytes())
+    body = HEADER.pack(COMMAND_MAGIC, VERSION, fields, n_dof, 0, seq & 0xFFFFFFFF, float(t))
+    payload = body + b"".join(parts)
+    return payload + CRC.pack(zlib.crc32(payload))
+
+
+def decode_command(data: bytes) -> tuple[int, float, Command]:
+    """Unpack a command packet (the robot side; used by tests and fake robots)."""
+    _check_crc(data)
+    magic, version, fields, n, _reserved, seq, t = HEADER.unpack_from(data, 0)
+    if magic != COMMAND_MAGIC:
+        raise PacketError("magic", repr(magic))
+    if version != VERSION:
+        raise PacketError("version", str(version))
+    if not 1 <= n <= MAX_DOF or fields & ~0x0F:
+        raise PacketError("n_dof", f"n_dof={n} fields={fields:#x}")
+    present = [name for name, bit in FIELD_BITS if fields & bit]
+    if len(data) != HEADER.size + 8 * n * len(present) + CRC.size:
+        raise PacketError("size", f"{len(data)} bytes")
+    out = {}
+    offset = HEADER.size
+    for name in present:
+        arr = np.frombuffer(data, dtype="<f8", count=n, offset=offset).copy()
+        arr.flags.writeable = False
+        out[name] = arr
+        offset += 8 * n
+    return seq, t, Command(**out)
+
+
+def seq_newer(seq: int, last: int) -> bool:
+    """Serial-number order (RFC 1982 style) on 32 bits: is ``seq`` after ``last``?"""
+    diff = (seq - last) & 0xFFFFFFFF
+    return 0 < diff < 0x80000000
+
+
+class UDPDevice:
+    """A robot that streams samples over UDP and takes commands back.
+
+    Args:
+        profile: the robot's hard limits (usually the level's simulated
+            device profile, which models this robot); ``n_dof`` must match
+            the packets.
+        host: local address to bind, loopback by default.
+        port: local port; 0 picks a free one (see ``local_address``).
+        robot: (host, port) to send commands to; default: the source address
+            of the latest accepted sample.
+        rate_hz: command rate, Hz.
+        name: device name.
+    """
+
+    def __init__(
+        self,
+        profile: DeviceProfile,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        robot: tuple[str, int] | None = None,
+        rate_hz: float = 500.0,
+        name: str = "udp",
+    ) -> None:
+        if not rate_hz > 0:
+            raise ValueError("rate_hz must be > 0")
+        if not 0 <= int(port) <= 65535:
+            raise ValueError(f"port {port} out of range")
+        self.profile = profile
+        self.name = name
+        self.host = host
+        self.port = int(port)
+        self.robot = robot
+        self.rate_hz = float(rate_hz)
+        self.counters: dict[str, int] = {
+            "packets": 0,
+            "accepted": 0,
+            "malformed": 0,
+            "out_of_order": 0,
+            "resyncs": 0,
+            "sent": 0,
+            "send_errors": 0,
+        }
+        self.malformed_reasons: dict[str, int] = {}
+        self._sock: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._latest: Sample | None = None
+        self._cmd: Command = Command.safe()
+        self._status = DeviceStatus.CLOSED
+        self._peer: tuple[str, int] | None = None
+        self.error: str | None = None
+
+    # ----------------------------------------------------------- protocol
+    @property
+    def status(self) -> DeviceStatus:
+        return self._status
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """(host, port) actually bound, once open."""
+        return self._sock.getsockname()[:2] if self._sock is not None else None
+
+    def open(self) -> None:
+        if self._thread is not None:
+            return
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind((self.host, self.port))
+        except OSError:
+            sock.close()
+            raise
+        sock.setblocking(False)
+        self._sock = sock
+        self._stop.clear()
+        self._latest = None
+        self._cmd = Command.safe()
+        self._peer = self.robot
+        self._status = DeviceStatus.WAITING
+        self._thread = threading.Thread(target=self._run, name=f"{self.name}-io", daemon=True)
+        self._thread.start()
+
+    def read(self) -> Sample | None:
+        return self._latest
+
+    def command(self, cmd: Command) -> None:
+        self._cmd = cmd
+
+    def close(self) -> None:
+        """Stop the thread (it sends one last safe command) and free the socket."""
+        thread = self._thread
+        if thread is not None:
+            self._stop.set()
+            thread.join(timeout=2.0)
+            self._thread = None
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+        self._status = DeviceStatus.CLOSED
+
+    # -------------------------------------------------------------- thread
+    def _run(self) -> None:
+        sock = self._sock
+        assert sock is not None
+        n = self.profile.n_dof
+        period = 1.0 / self.rate_hz
+        stale_after = self.profile.stale_after_s
+        last_seq: int | None = None
+        older_run = 0
+        t_offset = 0.0
+        last_t = -float("inf")
+        last_rx: float | None = None
+        send_seq = 0
+        next_send = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                timeout = max(0.0, next_send - time.monotonic())
+                ready, _, _ = select.select([sock], [], [], timeout)
+                if ready:
+                    for _ in range(256):  # drain what has queued up, keep the newest
+                        try:
+                            data, addr = sock.recvfrom(MAX_PACKET + 1)
+                        except (BlockingIOError, InterruptedError):
+                            break
+                        except ConnectionRefusedError:
+                            continue  # ICMP from a peer that went away; the watchdog handles it
+                        self.counters["packets"] += 1
+                        try:
+                            pkt = decode_sample(data, n)
+                        except PacketError as exc:
+                            self.counters["malformed"] += 1
+                            self.malformed_reasons[exc.reason] = (
+                                self.malformed_reasons.get(exc.reason, 0) + 1
+                            )
+                            continue
+                        if last_seq is not None and not seq_newer(pkt.seq, last_seq):
+                            older_run += 1
+                            if older_run < RESYNC_AFTER:
+                                self.counters["out_of_order"] += 1
+                                continue
+                            # the peer restarted: follow its new numbering and clock
+                            self.counters["resyncs"] += 1
+                        older_run = 0
+                        last_seq = pkt.seq
+                        t = pkt.t + t_offset
+                        if t <= last_t:  # keep t increasing across a peer restart
+                            t_offset += last_t - t + period
+                            t = pkt.t + t_offset
+                        last_t = t
+                        finite = bool(np.isfinite(pkt.position).all()) and (
+                            bool(np.isfinite(pkt.velocity).all())
+                            and bool(np.isfinite(pkt.force).all())
+                            and (pkt.emg is None or bool(np.isfinite(pkt.emg).all()))
+                        )
+                        self._latest = Sample(
+                            t,
+                            pkt.position,
+                            pkt.velocity,
+                            pkt.force,
+                            pkt.emg,
+                            {"seq": float(pkt.seq)},
+                            pkt.valid and finite,
+                        )
+                        self.counters["accepted"] += 1
+                        last_rx = time.monotonic()
+                        if self.robot is None:
+                            self._peer = addr
+                now = time.monotonic()
+                if last_rx is not None:
+                    stale = now - last_rx > stale_after
+                    self._status = DeviceStatus.STALE if stale else DeviceStatus.OK
+                if now >= next_send:
+                    send_seq = self._send(sock, send_seq, self._cmd, n)
+                    next_send += period
+                    if next_send < now:  # we fell behind: do not burst
+                        next_send = now + period
+            self._send(sock, send_seq, safe_command(self.profile), n)
+        except OSError as exc:
+            if exc.errno != errno.EBADF or not self._stop.is_set():
+                self.error = repr(exc)
+                self._status = DeviceStatus.LOST
+
+    def _send(self, sock: socket.socket, seq: int, cmd: Command, n: int) -> int:
+        peer = self._peer
+        if peer is None:
+            return seq
+        try:
+            packet = encode_command(seq, time.monotonic(), cmd, n)
+        except ValueError:
+            packet = encode_command(seq, time.monotonic(), Command.safe(), n)
+        try:
+            sock.sendto(packet, peer)
+            self.counters["sent"] += 1
+        except (BlockingIOError, ConnectionRefusedError, OSError) as exc:
+            if isinstance(exc, OSError) and exc.errno == errno.EBADF:
+                raise
+            self.counters["send_errors"] += 1
+        return (seq + 1) & 0xFFFFFFFF

@@ -1,0 +1,318 @@
+"""UDP backend: packet format, fake robot on loopback, garbage, a vanishing peer."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import socket
+import struct
+import time
+import zlib
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from devices.base import Command, DeviceProfile, DeviceStatus
+from devices.safety import SafetyLimits
+from devices.udp import (
+    HEADER,
+    PacketError,
+    UDPDevice,
+    decode_command,
+    decode_sample,
+    encode_command,
+    encode_sample,
+    seq_newer,
+)
+from game.loop import ManualClock
+
+PROFILE = DeviceProfile(
+    n_dof=2, max_force=3.0, max_force_rate=1e6, damping_range=(0.0, 1.0), safe_damping=0.2,
+    stale_after_s=0.1, resume_ramp_s=0.0,
+)  # fmt: skip
+
+
+def wait_for(cond: Callable[[], bool], what: str, timeout: float = 5.0) -> None:
+    """Liveness wait for the device thread (a generous bound, not a speed check)."""
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.002)
+
+
+class FakeRobot:
+    """The robot side: sends sample packets, receives command packets."""
+
+    def __init__(self, device_addr: tuple[str, int]) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(2.0)
+        self.dest = device_addr
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendto(data, self.dest)
+
+    def sample(self, seq: int, t: float, pos=(0.1, 0.2), vel=(0.0, 0.0), frc=(1.0, -1.0), **kw):
+        self.send(encode_sample(seq, t, pos, vel, frc, **kw))
+
+    def commands(self, n: int) -> list[Command]:
+        out = []
+        while len(out) < n:
+            data, _ = self.sock.recvfrom(4096)
+            out.append(decode_command(data)[2])
+        return out
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+@pytest.fixture
+def rig():
+    dev = UDPDevice(PROFILE, rate_hz=200.0)
+    dev.open()
+    robot = FakeRobot(dev.local_address)
+    yield dev, robot
+    dev.close()
+    robot.close()
+
+
+# ------------------------------------------------------------ packet format
+
+
+def test_sample_packet_layout_matches_the_documented_bytes() -> None:
+    # built by hand from docs/protocols.md, not with encode_sample
+    body = b"MTRS" + bytes([1, 0x01, 2, 1]) + struct.pack("<I", 7) + struct.pack("<d", 1.5)
+    body += struct.pack("<7d", 0.5, -0.5, 1.0, 2.0, 3.0, 4.0, 100.0)
+    packet = body + struct.pack("<I", zlib.crc32(body))
+    assert encode_sample(7, 1.5, [0.5, -0.5], [1, 2], [3, 4], emg=[100]) == packet
+    pkt = decode_sample(packet, 2)
+    assert (pkt.seq, pkt.t, pkt.valid) == (7, 1.5, True)
+    assert pkt.position.tolist() == [0.5, -0.5] and pkt.emg.tolist() == [100.0]
+    assert HEADER.size == 20
+
+
+def test_command_packet_layout_matches_the_documented_bytes() -> None:
+    cmd = Command(force=np.array([1.0, -2.0]), damping=np.array([0.25, 0.5]))
+    body = b"MTRC" + bytes([1, 0x05, 2, 0]) + struct.pack("<I", 3) + struct.pack("<d", 9.0)
+    body += struct.pack("<4d", 1.0, -2.0, 0.25, 0.5)
+    packet = body + struct.pack("<I", zlib.crc32(body))
+    assert encode_command(3, 9.0, cmd, 2) == packet
+    seq, t, back = decode_command(packet)
+    assert (seq, t) == (3, 9.0)
+    assert back.force.tolist() == [1.0, -2.0] and back.damping.tolist() == [0.25, 0.5]
+    assert back.position is None and back.stiffness is None
+    assert decode_command(encode_command(0, 0.0, Command.safe(), 2))[2].is_safe()
+
+
+@pytest.mark.parametrize(
+    ("mutate", "reason"),
+    [
+        (lambda p: p[:10], "short"),
+        (lambda p: p[:-1] + bytes([p[-1] ^ 1]), "crc"),
+        (lambda p: b"XXXX" + p[4:], "crc"),
+        (lambda p: p + b"\0", "crc"),
+    ],
+)
+def test_corrupt_packets_raise_packet_error(mutate, reason: str) -> None:
+    good = encode_sample(1, 0.0, [0, 0], [0, 0], [0, 0])
+    with pytest.raises(PacketError) as info:
+        decode_sample(mutate(good), 2)
+    assert info.value.reason == reason
+
+
+def _with_crc(body: bytes) -> bytes:
+    return body + struct.pack("<I", zlib.crc32(body))
+
+
+@pytest.mark.parametrize(
+    ("body", "reason"),
+    [
+        (b"XXXX" + bytes([1, 1, 2, 0]) + bytes(12) + bytes(48), "magic"),
+        (b"MTRS" + bytes([9, 1, 2, 0]) + bytes(12) + bytes(48), "version"),
+        (b"MTRS" + bytes([1, 1, 3, 0]) + bytes(12) + bytes(72), "n_dof"),
+        (b"MTRS" + bytes([1, 1, 2, 0]) + bytes(12) + bytes(20), "size"),
+        (
+            b"MTRS" + bytes([1, 1, 2, 0]) + bytes(4) + struct.pack("<d", math.nan) + bytes(48),
+            "timestamp",
+        ),
+    ],
+)
+def test_well_checksummed_but_invalid_packets(body: bytes, reason: str) -> None:
+    with pytest.raises(PacketError) as info:
+        decode_sample(_with_crc(body), 2)
+    assert info.value.reason == reason
+
+
+@given(st.binary(max_size=200))
+def test_decoder_never_raises_anything_but_packet_error(data: bytes) -> None:
+    with contextlib.suppress(PacketError):
+        decode_sample(data, 2)
+    with contextlib.suppress(PacketError):
+        decode_command(data)
+
+
+@given(
+    st.integers(0, 2**32 - 1),
+    st.floats(-1e9, 1e9),
+    st.lists(st.floats(allow_nan=False), min_size=1, max_size=8),
+)
+def test_sample_round_trip(seq: int, t: float, pos: list[float]) -> None:
+    n = len(pos)
+    pkt = decode_sample(encode_sample(seq, t, pos, pos[::-1], [0.0] * n), n)
+    assert pkt.seq == seq and pkt.t == t
+    assert pkt.position.tolist() == pos and pkt.velocity.tolist() == pos[::-1]
+
+
+def test_sequence_order_wraps() -> None:
+    assert seq_newer(1, 0) and not seq_newer(0, 1) and not seq_newer(5, 5)
+    assert seq_newer(0, 2**32 - 1) and not seq_newer(2**32 - 1, 0)
+
+
+# ---------------------------------------------------------------- loopback
+
+
+def test_constructor_binds_nothing() -> None:
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    dev = UDPDevice(PROFILE, port=port)
+    assert dev.local_address is None and dev.status is DeviceStatus.CLOSED
+    again = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    again.bind(("127.0.0.1", port))  # still free
+    again.close()
+    dev.close()  # closing a never-opened device is fine
+
+
+def test_binds_loopback_by_default(rig) -> None:
+    dev, _ = rig
+    assert dev.local_address[0] == "127.0.0.1"
+
+
+def test_samples_in_commands_out(rig) -> None:
+    dev, robot = rig
+    assert dev.status is DeviceStatus.WAITING and dev.read() is None
+    robot.sample(1, 0.01, emg=[5.0, -5.0])
+    wait_for(lambda: dev.read() is not None, "first sample")
+    s = dev.read()
+    assert s.t == 0.01 and s.valid and s.emg.tolist() == [5.0, -5.0]
+    assert s.position.tolist() == pytest.approx([0.1, 0.2])
+    assert dev.status is DeviceStatus.OK
+    dev.command(Command(force=np.array([0.5, -0.5])))
+    # the thread repeats the latest command at the device rate (a heartbeat)
+    wait_for(lambda: dev.counters["sent"] >= 3, "heartbeat")
+    cmds = robot.commands(5)
+    assert cmds[-1].force.tolist() == [0.5, -0.5]
+
+
+def test_keeps_only_latest_and_drops_out_of_order(rig) -> None:
+    dev, robot = rig
+    for seq in (1, 2, 5):
+        robot.sample(seq, seq * 0.01)
+    wait_for(lambda: dev.counters["accepted"] == 3, "three samples")
+    robot.sample(3, 0.03)  # late
+    robot.sample(5, 0.05)  # duplicate
+    robot.sample(6, 0.06)
+    wait_for(lambda: dev.counters["packets"] == 6, "all packets")
+    assert dev.counters["out_of_order"] == 2
+    assert dev.read().t == 0.06 and dev.read().extra["seq"] == 6.0
+
+
+def test_garbage_never_crashes_and_is_counted(rig) -> None:
+    dev, robot = rig
+    rng = np.random.default_rng(3)
+    good = encode_sample(1, 0.01, [0, 0], [0, 0], [0, 0])
+    garbage = [rng.bytes(int(rng.integers(0, 120))) for _ in range(20)]
+    garbage += [
+        good[:-1],
+        good[:-4] + b"\0\0\0\0",
+        b"",
+        encode_sample(1, 0.0, [0, 0, 0], *[[0] * 3] * 2),
+    ]
+    for g in garbage:
+        robot.send(g)
+    robot.sample(2, 0.02)
+    wait_for(lambda: dev.counters["accepted"] == 1, "the good packet")
+    wait_for(lambda: dev.counters["packets"] == len(garbage) + 1, "all packets")
+    assert dev.counters["malformed"] == len(garbage)
+    assert sum(dev.malformed_reasons.values()) == len(garbage)
+    assert dev.read().t == 0.02 and dev.status is DeviceStatus.OK
+
+
+def test_nan_values_arrive_as_an_invalid_sample(rig) -> None:
+    dev, robot = rig
+    robot.sample(1, 0.01, pos=(math.nan, 0.0))
+    wait_for(lambda: dev.read() is not None, "sample")
+    assert not dev.read().valid
+
+
+def test_peer_restart_resyncs_and_time_keeps_increasing(rig) -> None:
+    dev, robot = rig
+    robot.sample(1000, 50.0)
+    wait_for(lambda: dev.counters["accepted"] == 1, "first")
+    for k in range(20):  # the robot restarted: seq and clock from zero
+        robot.sample(k, 0.01 * k)
+    wait_for(lambda: dev.counters["packets"] == 21, "all")
+    assert dev.counters["resyncs"] == 1
+    assert dev.read().extra["seq"] == 19.0
+    assert dev.read().t > 50.0
+
+
+def test_peer_that_disappears_goes_stale_through_safety(rig) -> None:
+    dev, robot = rig
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock)  # already open: the watchdog starts at first use
+    for k in range(1, 4):
+        robot.sample(k, 0.01 * k)
+        wait_for(lambda k=k: dev.counters["accepted"] == k, "sample")
+        clock.advance(0.01)
+        safety.read()
+    sent = safety.command(Command(force=np.array([9.0, 0.0])))
+    assert sent.force.tolist() == [3.0, 0.0]
+    robot.close()  # the robot is gone
+    for _ in range(20):
+        clock.advance(0.01)
+        safety.read()
+    assert safety.stale
+    sent = safety.command(Command(force=np.array([1.0, 1.0])))
+    assert sent.force is None and sent.damping.tolist() == [0.2, 0.2]
+    wait_for(lambda: dev.status is DeviceStatus.STALE, "device-side stale status")
+    assert dev._cmd is sent  # the thread now repeats the safe command
+
+
+def test_close_is_idempotent_and_sends_safe_command(rig) -> None:
+    dev, robot = rig
+    robot.sample(1, 0.01)
+    wait_for(lambda: dev.counters["accepted"] == 1, "sample")
+    dev.command(Command(force=np.array([1.0, 1.0])))
+    dev.close()
+    dev.close()
+    assert dev.status is DeviceStatus.CLOSED and dev.local_address is None
+    seen = []
+    robot.sock.settimeout(0.2)
+    try:
+        while True:
+            seen.append(decode_command(robot.sock.recvfrom(4096)[0])[2])
+    except TimeoutError:
+        pass
+    except OSError:
+        pass
+    assert seen and seen[-1].force is None and seen[-1].damping.tolist() == [0.2, 0.2]
+
+
+def test_fixed_robot_address_gets_commands_before_any_sample() -> None:
+    robot_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    robot_sock.bind(("127.0.0.1", 0))
+    robot_sock.settimeout(2.0)
+    dev = UDPDevice(PROFILE, robot=robot_sock.getsockname(), rate_hz=200.0)
+    dev.open()
+    try:
+        seq, _, cmd = decode_command(robot_sock.recvfrom(4096)[0])
+        assert cmd.is_safe()
+    finally:
+        dev.close()
+        robot_sock.close()
