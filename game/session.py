@@ -47,7 +47,7 @@ import numpy as np
 
 from adaptation.engine import AdaptationEngine, ParamChange
 from adaptation.state import CHANNELS
-from devices.base import Command, Sample
+from devices.base import Command
 from game.loop import Clock, ManualClock, RealClock, validate_rates
 from levels import base as levels_base
 from levels.base import NO_INPUT, InputState, LevelSpec, StepResult
@@ -153,8 +153,12 @@ def _is_simulated(device: Any) -> bool:
 
 
 def _make_device(name: str, spec: LevelSpec, config: Any, options: Mapping[str, str]) -> Any:
-    from devices.registry import make_device
-
+    try:
+        from devices.registry import make_device
+    except ModuleNotFoundError as exc:  # registry not installed yet: only the level's own sim
+        if exc.name != "devices.registry" or name != "sim":
+            raise
+        return spec.make_device(config)
     return make_device(name, spec, config, options)
 
 
@@ -625,23 +629,29 @@ def _subject_id(row: Any) -> str:
 
 
 def run_headless(options: SessionOptions, *, render: bool = False) -> dict[str, Any]:
-    """Run a whole session on the manual clock as fast as the CPU allows; return the summary.
+    """Build and run a whole session headless (see :func:`run_session`); return the summary."""
+    return run_session(build_session(options), render=render)
 
-    With ``render`` every frame (every ``control_hz/60`` ticks) is drawn to an
-    off-screen 1280x720 surface by the level's view and timed for ``frame_ms``.
+
+def run_session(session: Session, *, render: bool = False) -> dict[str, Any]:
+    """Tick ``session`` on its manual clock as fast as the CPU allows, then finish it.
+
+    No sleeping. With ``render`` every frame (every ``control_hz/60`` ticks) is
+    drawn to an off-screen 1280x720 surface by the level's view and timed for
+    the summary's ``frame_ms``. An exception or Ctrl-C ends the session as
+    ``aborted`` (the data recorded so far is kept) and propagates.
     """
-    session = build_session(options)
     surface = view = None
-    if render:
-        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-        import pygame
-
-        pygame.display.init()
-        pygame.font.init()
-        surface = pygame.Surface(RENDER_SIZE)
-        view = session.spec.make_view(session.config)
     status = "aborted"
     try:
+        if render:
+            os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+            import pygame
+
+            pygame.display.init()
+            pygame.font.init()
+            surface = pygame.Surface(RENDER_SIZE)
+            view = session.spec.make_view(session.config)
         tick = session.tick
         per_frame = session.steps_per_frame
         perf = time.perf_counter
@@ -664,9 +674,9 @@ __all__ = [
     "SessionError",
     "SessionOptions",
     "Session",
-    "Sample",
     "build_session",
     "run_headless",
+    "run_session",
     "parse_player",
     "parse_options",
     "jsonable",
