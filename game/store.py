@@ -1,0 +1,1461 @@
+"""Session store: one SQLite file (WAL) with subjects, sessions and recordings.
+
+:class:`SessionStore` opens (or creates) the file, migrates its schema to
+:data:`SCHEMA_VERSION` and marks sessions whose writer process is gone as
+``aborted``. :class:`SessionRecorder` buffers the per-tick rows of one session
+and commits them in batches, so a killed process loses at most the last batch.
+Every table and CSV column is documented in ``docs/data-format.md``.
+
+Durability: WAL with ``synchronous=NORMAL``. A committed batch survives the
+writer being killed (``kill -9``); after a power cut the last few batches may
+be lost but the file stays consistent.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import datetime as _dt
+import hashlib
+import json
+import logging
+import math
+import os
+import re
+import socket
+import sqlite3
+import struct
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adaptation.engine import ParamChange
+from adaptation.state import CHANNELS, AdaptState
+from devices.base import Sample
+from levels.base import StepResult
+
+log = logging.getLogger(__name__)
+
+APP_NAME = "motortrain"
+DB_ENV = "MOTORTRAIN_DB"
+SQLITE_MAGIC = b"SQLite format 3\x00"
+SUBJECT_ID_PATTERN = re.compile(r"[A-Za-z0-9_-]{1,32}")
+STATUSES = ("running", "complete", "aborted")
+_F64 = np.dtype("<f8")
+
+
+class StoreError(Exception):
+    """The session database cannot be used; the message names the file."""
+
+
+class CorruptStoreError(StoreError):
+    """The file is not a session database (or is damaged). It is never overwritten."""
+
+
+class SchemaVersionError(StoreError):
+    """The file was written by a newer program version. It is left untouched."""
+
+
+class SubjectIdError(StoreError, ValueError):
+    """A subject ID is not a pseudonymous code."""
+
+
+# ---------------------------------------------------------------------------
+# schema and migrations
+# ---------------------------------------------------------------------------
+
+#: Migration N brings a file from schema N-1 to N; each runs in one transaction.
+MIGRATIONS: tuple[tuple[str, ...], ...] = (
+    # 1: the core tables
+    (
+        """CREATE TABLE subjects (
+            id TEXT PRIMARY KEY,
+            created_at TEXT NOT NULL
+        )""",
+        """CREATE TABLE subject_state (
+            subject_id TEXT NOT NULL REFERENCES subjects(id),
+            key TEXT NOT NULL,
+            value TEXT NOT NULL,
+            updated_at TEXT NOT NULL,
+            PRIMARY KEY (subject_id, key)
+        )""",
+        """CREATE TABLE sessions (
+            id INTEGER PRIMARY KEY AUTOINCREMENT,
+            subject_id TEXT REFERENCES subjects(id),
+            game TEXT NOT NULL,
+            device TEXT NOT NULL,
+            protocol TEXT NOT NULL,
+            seed,
+            config TEXT NOT NULL,
+            started_at TEXT NOT NULL,
+            ended_at TEXT,
+            status TEXT NOT NULL CHECK (status IN ('running', 'complete', 'aborted')),
+            score REAL,
+            duration_s REAL,
+            metrics TEXT
+        )""",
+        """CREATE TABLE layouts (
+            session_id INTEGER NOT NULL REFERENCES sessions(id),
+            id INTEGER NOT NULL,
+            spec TEXT NOT NULL,
+            PRIMARY KEY (session_id, id)
+        ) WITHOUT ROWID""",
+        """CREATE TABLE samples (
+            session_id INTEGER NOT NULL REFERENCES sessions(id),
+            seq INTEGER NOT NULL,
+            t REAL,
+            sample_t REAL,
+            valid INTEGER,
+            trial_outcome REAL,
+            layout INTEGER NOT NULL,
+            data BLOB NOT NULL,
+            PRIMARY KEY (session_id, seq)
+        ) WITHOUT ROWID""",
+        """CREATE TABLE events (
+            session_id INTEGER NOT NULL REFERENCES sessions(id),
+            seq INTEGER NOT NULL,
+            t REAL,
+            kind TEXT NOT NULL,
+            data TEXT NOT NULL,
+            PRIMARY KEY (session_id, seq)
+        ) WITHOUT ROWID""",
+        """CREATE TABLE param_changes (
+            session_id INTEGER NOT NULL REFERENCES sessions(id),
+            seq INTEGER NOT NULL,
+            t REAL,
+            name TEXT NOT NULL,
+            source TEXT NOT NULL,
+            old TEXT NOT NULL,
+            new TEXT NOT NULL,
+            PRIMARY KEY (session_id, seq)
+        ) WITHOUT ROWID""",
+    ),
+    # 2: crash-recovery bookkeeping and the per-subject history index
+    (
+        "ALTER TABLE sessions ADD COLUMN writer TEXT",
+        "ALTER TABLE sessions ADD COLUMN last_commit_at TEXT",
+        "ALTER TABLE sessions ADD COLUMN n_samples INTEGER NOT NULL DEFAULT 0",
+        "UPDATE sessions SET n_samples = "
+        "(SELECT count(*) FROM samples WHERE samples.session_id = sessions.id)",
+        "CREATE INDEX sessions_by_subject ON sessions (subject_id, started_at)",
+    ),
+)
+SCHEMA_VERSION = len(MIGRATIONS)
+_OUR_TABLES = {"subjects", "subject_state", "sessions", "samples", "events", "param_changes"}
+
+
+def migrate(conn: sqlite3.Connection, target: int = SCHEMA_VERSION) -> int:
+    """Apply the migrations after the file's ``user_version`` up to ``target``.
+
+    Each migration and its version bump commit together, so an interrupted
+    migration leaves the previous version intact. Returns the new version.
+    """
+    version = conn.execute("PRAGMA user_version").fetchone()[0]
+    for number in range(version + 1, target + 1):
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            for statement in MIGRATIONS[number - 1]:
+                conn.execute(statement)
+            conn.execute(f"PRAGMA user_version = {number:d}")
+            conn.execute("COMMIT")
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+        version = number
+    return version
+
+
+# ---------------------------------------------------------------------------
+# small helpers
+# ---------------------------------------------------------------------------
+
+
+def default_db_path() -> Path:
+    """``$MOTORTRAIN_DB`` if set, else ``sessions.db`` in the per-user data directory."""
+    env = os.environ.get(DB_ENV)
+    if env:
+        return Path(env).expanduser()
+    import platformdirs
+
+    return Path(platformdirs.user_data_path(APP_NAME, appauthor=False)) / "sessions.db"
+
+
+def validate_subject_id(subject_id: object) -> str:
+    """Return ``subject_id`` if it is a pseudonymous code, else raise :class:`SubjectIdError`.
+
+    A code is 1-32 letters, digits, ``_`` or ``-`` (e.g. ``S014``). Names are
+    refused: the store must never hold personal data.
+    """
+    if not isinstance(subject_id, str):
+        raise SubjectIdError(f"subject ID must be a string, got {type(subject_id).__name__}")
+    if SUBJECT_ID_PATTERN.fullmatch(subject_id):
+        return subject_id
+    if not subject_id.strip():
+        why = "it is empty"
+    elif any(c.isspace() for c in subject_id):
+        why = "it contains spaces (it looks like a name)"
+    elif len(subject_id) > 32:
+        why = "it is longer than 32 characters"
+    else:
+        why = "it contains characters other than letters, digits, _ and -"
+    raise SubjectIdError(
+        f"invalid subject ID: {why}. Use a pseudonymous code of 1-32 letters, digits, "
+        "_ or - (e.g. S014); never a person's name."
+    )
+
+
+def _utc_now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds")
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (set, frozenset)):
+        return sorted(obj, key=repr)
+    if isinstance(obj, Path):
+        return str(obj)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return dataclasses.asdict(obj)
+    if isinstance(obj, AdaptState):
+        return obj.as_dict()
+    raise TypeError(f"{type(obj).__name__} is not JSON serializable")
+
+
+def dumps(obj: Any) -> str:
+    """JSON text for the store: numpy scalars/arrays, tuples, sets and dataclasses allowed."""
+    return json.dumps(obj, default=_json_default, separators=(",", ":"), sort_keys=False)
+
+
+_PACKERS: dict[int, Callable[..., bytes]] = {}
+
+
+def _packer(n: int) -> Callable[..., bytes]:
+    pack = _PACKERS.get(n)
+    if pack is None:
+        pack = _PACKERS[n] = struct.Struct(f"<{n}d").pack
+    return pack
+
+
+def pack_floats(values: Iterable[float]) -> bytes:
+    """Little-endian float64 blob of ``values`` (the store's array encoding)."""
+    vals = tuple(values)
+    return _packer(len(vals))(*vals)
+
+
+def unpack_floats(blob: bytes | None) -> tuple[float, ...]:
+    """Inverse of :func:`pack_floats`; ``None`` gives ``()``."""
+    if not blob:
+        return ()
+    return struct.unpack(f"<{len(blob) // 8}d", blob)
+
+
+def _array_blob(values: Any) -> bytes:
+    """Slow path of the per-tick packing: anything array-like to a float64 blob."""
+    return np.ascontiguousarray(values, dtype=_F64).reshape(-1).tobytes()
+
+
+def _array(blob: bytes | None) -> np.ndarray | None:
+    if blob is None:
+        return None
+    return np.frombuffer(blob, dtype=_F64)  # read-only, like Sample.make's arrays
+
+
+def _nan_if_none(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
+# -- writer liveness (crash recovery) ---------------------------------------
+
+
+def _proc_start_token(pid: int) -> str | None:
+    """Start time of ``pid`` from /proc (Linux), to tell a reused PID apart."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            stat = fh.read()
+    except OSError:
+        return None
+    fields = stat[stat.rfind(b")") + 2 :].split()
+    if fields and fields[0] in (b"Z", b"X"):
+        return "zombie"
+    return fields[19].decode() if len(fields) > 19 else None
+
+
+def _writer_identity() -> dict[str, Any]:
+    pid = os.getpid()
+    return {"host": socket.gethostname(), "pid": pid, "start": _proc_start_token(pid)}
+
+
+def _pid_alive(pid: int) -> bool:
+    if sys.platform == "win32":  # pragma: no cover - exercised on Windows only
+        import ctypes
+
+        kernel32 = ctypes.windll.kernel32  # type: ignore[attr-defined]
+        handle = kernel32.OpenProcess(0x1000, False, pid)  # PROCESS_QUERY_LIMITED_INFORMATION
+        if not handle:
+            return False
+        try:
+            code = ctypes.c_ulong()
+            ok = kernel32.GetExitCodeProcess(handle, ctypes.byref(code))
+            return bool(ok) and code.value == 259  # STILL_ACTIVE
+        finally:
+            kernel32.CloseHandle(handle)
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def writer_alive(writer_json: str | None) -> bool:
+    """True when the process recorded in a session's ``writer`` column still runs here.
+
+    Unknown writers (older files, another host, unreadable JSON) count as gone.
+    """
+    if not writer_json:
+        return False
+    try:
+        writer = json.loads(writer_json)
+        host, pid, start = writer["host"], int(writer["pid"]), writer.get("start")
+    except (ValueError, TypeError, KeyError):
+        return False
+    if host != socket.gethostname():
+        return False
+    if pid == os.getpid():
+        return True
+    if not _pid_alive(pid):
+        return False
+    now = _proc_start_token(pid)
+    if now == "zombie":
+        return False
+    return start is None or now is None or now == start
+
+
+# ---------------------------------------------------------------------------
+# read-back records
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Record:
+    """One recorded tick, read back from ``samples``.
+
+    Attributes:
+        seq: row number within the session, from 0.
+        t: session time, s.
+        sample: the device sample, or None when the device had none that tick.
+        adapt: the adaptation state recorded with the tick.
+        error: ``perf.error`` per joint, level unit.
+        trial_outcome: ``perf.trial_outcome`` (set on the tick a trial ends).
+        signals: ``perf.signals``.
+        outputs: the level's ``StepResult.outputs``.
+    """
+
+    seq: int
+    t: float
+    sample: Sample | None
+    adapt: AdaptState
+    error: tuple[float, ...] = ()
+    trial_outcome: float | None = None
+    signals: Mapping[str, float] = field(default_factory=dict)
+    outputs: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RecordedEvent:
+    """One row of ``events``: session time in s, kind and JSON data."""
+
+    t: float
+    kind: str
+    data: Any
+
+
+#: Segments of ``samples.data`` in the order they are packed.
+SEGMENTS: tuple[str, ...] = (
+    "position",
+    "velocity",
+    "force",
+    "emg",
+    "extra",
+    "difficulty",
+    "transparency",
+    "assistance",
+    "damping",
+    "error",
+    "signals",
+    "outputs",
+)
+_NAMED = ("extra", "signals", "outputs")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How one ``samples.data`` blob splits into channels (see docs/data-format.md).
+
+    Counts are float64 elements; named segments list their names in order.
+    ``emg`` is None when the sample carried no EMG.
+    """
+
+    position: int = 0
+    velocity: int = 0
+    force: int = 0
+    emg: int | None = None
+    extra: tuple[str, ...] = ()
+    difficulty: int = 0
+    transparency: int = 0
+    assistance: int = 0
+    damping: int = 0
+    error: int = 0
+    signals: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+
+    def to_json(self) -> str:
+        return dumps({k: getattr(self, k) for k in SEGMENTS})
+
+    @classmethod
+    def from_json(cls, text: str) -> Layout:
+        d = json.loads(text)
+        return cls(**{k: tuple(d[k]) if k in _NAMED else d[k] for k in SEGMENTS if k in d})
+
+    def width(self, segment: str) -> int:
+        v = getattr(self, segment)
+        return len(v) if segment in _NAMED else (v or 0)
+
+    def bounds(self) -> dict[str, tuple[int, int]]:
+        """``segment -> (start, stop)`` element offsets into the data blob."""
+        out, i = {}, 0
+        for k in SEGMENTS:
+            n = self.width(k)
+            out[k] = (i, i + n)
+            i += n
+        return out
+
+    @property
+    def size(self) -> int:
+        return sum(self.width(k) for k in SEGMENTS)
+
+
+_SAMPLE_COLUMNS = "seq, t, sample_t, valid, trial_outcome, layout, data"
+_INSERT_EVENT = "INSERT INTO events (session_id, seq, t, kind, data) VALUES (?, ?, ?, ?, ?)"
+_INSERT_CHANGE = (
+    "INSERT INTO param_changes (session_id, seq, t, name, source, old, new) "
+    "VALUES (?, ?, ?, ?, ?, ?, ?)"
+)
+_INSERT_LAYOUT = "INSERT INTO layouts (session_id, id, spec) VALUES (?, ?, ?)"
+_SESSION_COLUMNS = (
+    "id",
+    "subject_id",
+    "game",
+    "device",
+    "protocol",
+    "seed",
+    "config",
+    "started_at",
+    "ended_at",
+    "status",
+    "score",
+    "duration_s",
+    "metrics",
+    "n_samples",
+    "last_commit_at",
+)
+
+
+# ---------------------------------------------------------------------------
+# the store
+# ---------------------------------------------------------------------------
+
+
+class SessionStore:
+    """One SQLite session database (see ``docs/data-format.md``).
+
+    Opening creates the file (and its directory) if needed, refuses files that
+    are not session databases or come from a newer schema (both untouched),
+    migrates older schemas, and marks ``running`` sessions whose writer process
+    has gone as ``aborted`` (see :meth:`recover`).
+
+    Args:
+        path: the database file.
+        busy_timeout_s: how long a write waits for another process's lock, s.
+        now: wall-clock timestamp source (ISO 8601 UTC strings), for tests.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        busy_timeout_s: float = 5.0,
+        now: Callable[[], str] = _utc_now,
+    ) -> None:
+        self.path = Path(path)
+        self._now = now
+        self._conn: sqlite3.Connection | None = None
+        self._check_file()
+        if not self.path.parent.exists():
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            conn = sqlite3.connect(str(self.path), timeout=busy_timeout_s, isolation_level=None)
+        except sqlite3.Error as exc:
+            raise StoreError(f"{self.path}: cannot open session database: {exc}") from exc
+        try:
+            self._open(conn)
+        except BaseException:
+            conn.close()
+            raise
+        self._conn = conn
+        self.recovered: list[int] = self.recover()
+
+    # -- opening -----------------------------------------------------------
+    def _check_file(self) -> None:
+        p = self.path
+        if p.is_dir():
+            raise StoreError(f"{p}: is a directory, not a session database file")
+        if not p.exists():
+            return
+        try:
+            with open(p, "rb") as fh:
+                head = fh.read(len(SQLITE_MAGIC))
+        except OSError as exc:
+            raise StoreError(f"{p}: cannot read session database: {exc}") from exc
+        if head and head != SQLITE_MAGIC:
+            raise CorruptStoreError(
+                f"{p}: not a SQLite session database (unknown header); the file was left "
+                "untouched. Move it away or choose another file with --db."
+            )
+
+    def _open(self, conn: sqlite3.Connection) -> None:
+        p = self.path
+        try:
+            version = conn.execute("PRAGMA user_version").fetchone()[0]
+            tables = {
+                r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")
+            }
+        except sqlite3.DatabaseError as exc:
+            raise CorruptStoreError(
+                f"{p}: damaged or not a session database ({exc}); the file was left untouched. "
+                "Move it away or choose another file with --db."
+            ) from exc
+        if version > SCHEMA_VERSION:
+            raise SchemaVersionError(
+                f"{p}: written by a newer version of {APP_NAME} (schema {version}; this version "
+                f"reads up to {SCHEMA_VERSION}). Upgrade {APP_NAME} to open it; the file was "
+                "left untouched."
+            )
+        if version == 0 and tables - {"sqlite_sequence"}:
+            raise CorruptStoreError(
+                f"{p}: a SQLite database but not a {APP_NAME} session store (tables: "
+                f"{', '.join(sorted(tables))}); the file was left untouched."
+            )
+        if version > 0 and not tables >= _OUR_TABLES:
+            raise CorruptStoreError(
+                f"{p}: schema {version} but tables are missing "
+                f"({', '.join(sorted(_OUR_TABLES - tables))}); the file was left untouched."
+            )
+        try:
+            mode = conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
+            if str(mode).lower() != "wal":
+                log.warning("%s: journal mode is %s, not WAL", p, mode)
+            conn.execute("PRAGMA synchronous=NORMAL")
+            conn.execute("PRAGMA foreign_keys=ON")
+            self.schema_version = migrate(conn)
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{p}: cannot prepare session database: {exc}") from exc
+
+    @property
+    def conn(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise StoreError(f"{self.path}: the session store is closed")
+        return self._conn
+
+    def close(self) -> None:
+        """Close the database (idempotent). Open recorders must be closed first."""
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+    def __enter__(self) -> SessionStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def integrity_check(self) -> list[str]:
+        """``PRAGMA integrity_check`` messages; ``["ok"]`` for a sound file."""
+        return [r[0] for r in self.conn.execute("PRAGMA integrity_check")]
+
+    def _write(self, sql: str, params: Sequence[Any] = ()) -> sqlite3.Cursor:
+        return self.conn.execute(sql, params)
+
+    # -- recovery ------------------------------------------------------------
+    def recover(self) -> list[int]:
+        """Mark ``running`` sessions whose writer process is gone as ``aborted``.
+
+        ``ended_at`` becomes the time of the last committed batch,
+        ``duration_s`` the session time of the last committed sample, and an
+        ``aborted`` event records why. Returns the ids of the sessions marked.
+        """
+        conn = self.conn
+        rows = conn.execute(
+            "SELECT id, writer, started_at, last_commit_at FROM sessions WHERE status='running'"
+        ).fetchall()
+        marked: list[int] = []
+        for sid, writer, started_at, last_commit in rows:
+            if writer_alive(writer):
+                continue
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                cur = conn.execute(
+                    "SELECT t FROM samples WHERE session_id=? ORDER BY seq DESC LIMIT 1", (sid,)
+                ).fetchone()
+                last_t = cur[0] if cur else None
+                seq = conn.execute(
+                    "SELECT coalesce(max(seq) + 1, 0) FROM events WHERE session_id=?", (sid,)
+                ).fetchone()[0]
+                updated = conn.execute(
+                    "UPDATE sessions SET status='aborted', ended_at=?, duration_s=? "
+                    "WHERE id=? AND status='running'",
+                    (last_commit or started_at, last_t, sid),
+                ).rowcount
+                if updated:
+                    conn.execute(
+                        _INSERT_EVENT,
+                        (
+                            sid,
+                            seq,
+                            last_t,
+                            "aborted",
+                            dumps({"reason": "the recording process ended without closing"}),
+                        ),
+                    )
+                conn.execute("COMMIT")
+            except BaseException:
+                conn.execute("ROLLBACK")
+                raise
+            if updated:
+                log.warning("%s: session %d was left running; marked aborted", self.path, sid)
+                marked.append(sid)
+        return marked
+
+    # -- subjects --------------------------------------------------------------
+    def add_subject(self, subject_id: str) -> str:
+        """Create a subject (idempotent); returns the validated ID."""
+        sid = validate_subject_id(subject_id)
+        self._write(
+            "INSERT OR IGNORE INTO subjects (id, created_at) VALUES (?, ?)", (sid, self._now())
+        )
+        return sid
+
+    def list_subjects(self) -> list[str]:
+        return [r[0] for r in self.conn.execute("SELECT id FROM subjects ORDER BY id")]
+
+    def has_subject(self, subject_id: str) -> bool:
+        row = self.conn.execute("SELECT 1 FROM subjects WHERE id=?", (subject_id,)).fetchone()
+        return row is not None
+
+    def get_subject_state(self, subject_id: str, key: str, default: Any = None) -> Any:
+        """The JSON value stored under ``key`` for the subject, or ``default``."""
+        row = self.conn.execute(
+            "SELECT value FROM subject_state WHERE subject_id=? AND key=?", (subject_id, key)
+        ).fetchone()
+        return default if row is None else json.loads(row[0])
+
+    def set_subject_state(self, subject_id: str, key: str, value: Any) -> None:
+        """Store a JSON-able ``value`` (skill estimate, model path, AAN state) for the subject.
+
+        Creates the subject if needed. Refuses values JSON cannot hold.
+        """
+        if not isinstance(key, str) or not key:
+            raise ValueError("subject state key must be a non-empty string")
+        try:
+            text = dumps(value)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"subject state {key!r} is not JSON-serializable: {exc}") from exc
+        sid = self.add_subject(subject_id)
+        self._write(
+            "INSERT INTO subject_state (subject_id, key, value, updated_at) VALUES (?, ?, ?, ?) "
+            "ON CONFLICT (subject_id, key) DO UPDATE SET value=excluded.value, "
+            "updated_at=excluded.updated_at",
+            (sid, key, text, self._now()),
+        )
+
+    def subject_state(self, subject_id: str) -> dict[str, Any]:
+        """Every state key of the subject."""
+        return {
+            k: json.loads(v)
+            for k, v in self.conn.execute(
+                "SELECT key, value FROM subject_state WHERE subject_id=? ORDER BY key",
+                (subject_id,),
+            )
+        }
+
+    # -- sessions ----------------------------------------------------------------
+    def start_session(
+        self,
+        subject_id: str | None,
+        game: str,
+        device: str,
+        protocol: str,
+        seed: int | None,
+        config: Mapping[str, Any] | Any,
+    ) -> int:
+        """Create a ``running`` session and return its id.
+
+        ``subject_id`` None records an anonymous session; an unknown (valid)
+        subject is created. ``config`` is stored as JSON (a dataclass is
+        converted field by field). Seeds beyond 64 bits are stored as text.
+        """
+        sid = None if subject_id is None else self.add_subject(subject_id)
+        for name, value in (("game", game), ("device", device), ("protocol", protocol)):
+            if not isinstance(value, str) or not value:
+                raise ValueError(f"{name} must be a non-empty string")
+        if seed is not None:
+            seed = int(seed)
+            seed_value: int | str | None = seed if -(2**63) <= seed < 2**63 else str(seed)
+        else:
+            seed_value = None
+        try:
+            config_text = dumps(config)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"session config is not JSON-serializable: {exc}") from exc
+        cur = self._write(
+            "INSERT INTO sessions (subject_id, game, device, protocol, seed, config, started_at, "
+            "status, writer) VALUES (?, ?, ?, ?, ?, ?, ?, 'running', ?)",
+            (sid, game, device, protocol, seed_value, config_text, self._now(),
+             dumps(_writer_identity())),
+        )  # fmt: skip
+        assert cur.lastrowid is not None
+        return int(cur.lastrowid)
+
+    def end_session(
+        self,
+        session_id: int,
+        status: str = "complete",
+        score: float | None = None,
+        duration_s: float | None = None,
+        metrics: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Close a running session as ``complete`` or ``aborted``."""
+        if status not in ("complete", "aborted"):
+            raise ValueError(f"status must be 'complete' or 'aborted', got {status!r}")
+        try:
+            metrics_text = dumps(dict(metrics or {}))
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"session metrics are not JSON-serializable: {exc}") from exc
+        current = self.get_session(session_id)["status"]
+        if current != "running":
+            raise StoreError(f"{self.path}: session {session_id} is already {current}")
+        self._write(
+            "UPDATE sessions SET status=?, ended_at=?, score=?, duration_s=?, metrics=? "
+            "WHERE id=? AND status='running'",
+            (
+                status,
+                self._now(),
+                None if score is None else float(score),
+                None if duration_s is None else float(duration_s),
+                metrics_text,
+                session_id,
+            ),
+        )
+
+    @staticmethod
+    def _session_dict(row: Sequence[Any]) -> dict[str, Any]:
+        d = dict(zip(_SESSION_COLUMNS, row, strict=True))
+        if isinstance(d["seed"], str):
+            d["seed"] = int(d["seed"])
+        d["config"] = json.loads(d["config"]) if d["config"] else {}
+        d["metrics"] = json.loads(d["metrics"]) if d["metrics"] else {}
+        return d
+
+    def get_session(self, session_id: int) -> dict[str, Any]:
+        """One session row as a dict (config and metrics parsed); KeyError if unknown."""
+        row = self.conn.execute(
+            f"SELECT {', '.join(_SESSION_COLUMNS)} FROM sessions WHERE id=?", (int(session_id),)
+        ).fetchone()
+        if row is None:
+            raise KeyError(f"no session {session_id} in {self.path}")
+        return self._session_dict(row)
+
+    def list_sessions(self, subject_id: str | None = None) -> list[dict[str, Any]]:
+        """Sessions, oldest first, optionally of one subject (see :meth:`get_session`)."""
+        sql = f"SELECT {', '.join(_SESSION_COLUMNS)} FROM sessions"
+        params: tuple[Any, ...] = ()
+        if subject_id is not None:
+            sql += " WHERE subject_id=?"
+            params = (subject_id,)
+        return [self._session_dict(r) for r in self.conn.execute(sql + " ORDER BY id", params)]
+
+    def scores(self, subject_id: str, game: str | None = None) -> list[tuple[int, str, float]]:
+        """``(session_id, started_at, score)`` of the subject's complete, scored sessions."""
+        sql = (
+            "SELECT id, started_at, score FROM sessions WHERE subject_id=? "
+            "AND status='complete' AND score IS NOT NULL"
+        )
+        params: list[Any] = [subject_id]
+        if game is not None:
+            sql += " AND game=?"
+            params.append(game)
+        return [
+            (int(i), s, float(v)) for i, s, v in self.conn.execute(sql + " ORDER BY id", params)
+        ]
+
+    def recorder(self, session_id: int, **options: Any) -> SessionRecorder:
+        """A :class:`SessionRecorder` for ``session_id`` (options as its constructor)."""
+        return SessionRecorder(self, session_id, **options)
+
+    # -- reading recordings --------------------------------------------------------
+    def _layouts(self, session_id: int) -> dict[int, Layout]:
+        return {
+            i: Layout.from_json(spec)
+            for i, spec in self.conn.execute(
+                "SELECT id, spec FROM layouts WHERE session_id=?", (session_id,)
+            )
+        }
+
+    def iter_records(self, session_id: int) -> Iterator[Record]:
+        """Every recorded tick of the session in order, decoded exactly as written."""
+        self.get_session(session_id)
+        layouts = self._layouts(session_id)
+        decoders: dict[int, Callable[..., Record]] = {}
+        cur = self.conn.execute(
+            f"SELECT {_SAMPLE_COLUMNS} FROM samples WHERE session_id=? ORDER BY seq",
+            (session_id,),
+        )
+        for seq, t, sample_t, valid, outcome, layout, data in cur:
+            decode = decoders.get(layout)
+            if decode is None:
+                if layout not in layouts:
+                    raise CorruptStoreError(
+                        f"{self.path}: session {session_id} sample {seq} uses unknown layout "
+                        f"{layout}"
+                    )
+                decode = decoders[layout] = _decoder(layouts[layout])
+            yield decode(seq, t, sample_t, valid, outcome, data)
+
+    def read_records(self, session_id: int) -> list[Record]:
+        return list(self.iter_records(session_id))
+
+    def read_samples(self, session_id: int) -> list[Sample]:
+        """The device samples of the session in order (ticks without a sample skipped)."""
+        return [r.sample for r in self.iter_records(session_id) if r.sample is not None]
+
+    def read_events(self, session_id: int) -> list[RecordedEvent]:
+        self.get_session(session_id)
+        return [
+            RecordedEvent(_nan_if_none(t), kind, json.loads(data))
+            for t, kind, data in self.conn.execute(
+                "SELECT t, kind, data FROM events WHERE session_id=? ORDER BY seq", (session_id,)
+            )
+        ]
+
+    def read_param_changes(self, session_id: int) -> list[ParamChange]:
+        """Logged changes; list values come back as tuples, as :class:`ParamChange` has them."""
+        self.get_session(session_id)
+
+        def value(text: str) -> Any:
+            v = json.loads(text)
+            return tuple(v) if isinstance(v, list) else v
+
+        return [
+            ParamChange(_nan_if_none(t), name, value(old), value(new), source)
+            for t, name, source, old, new in self.conn.execute(
+                "SELECT t, name, source, old, new FROM param_changes WHERE session_id=? "
+                "ORDER BY seq",
+                (session_id,),
+            )
+        ]
+
+    # -- determinism support -----------------------------------------------------
+    def session_digest(self, session_id: int) -> str:
+        """SHA-256 over everything recorded in the session (samples, events, changes).
+
+        Wall-clock columns and the session id are left out, so two runs with the
+        same seed, script and config give the same digest.
+        """
+        self.get_session(session_id)
+        h = hashlib.sha256()
+
+        def feed(table: str, cols: str) -> None:
+            h.update(table.encode())
+            for row in self.conn.execute(
+                f"SELECT {cols} FROM {table} WHERE session_id=? ORDER BY seq", (session_id,)
+            ):
+                for v in row:
+                    if v is None:
+                        h.update(b"N")
+                    elif isinstance(v, float):
+                        h.update(b"F" + struct.pack("<d", v))
+                    elif isinstance(v, int):
+                        h.update(b"I" + str(v).encode() + b";")
+                    elif isinstance(v, bytes):
+                        h.update(b"B" + str(len(v)).encode() + b":" + v)
+                    else:
+                        s = str(v).encode()
+                        h.update(b"S" + str(len(s)).encode() + b":" + s)
+
+        layouts = self._layouts(session_id)
+        h.update(dumps([(i, lay.to_json()) for i, lay in sorted(layouts.items())]).encode())
+        feed("samples", _SAMPLE_COLUMNS)
+        feed("events", "seq, t, kind, data")
+        feed("param_changes", "seq, t, name, source, old, new")
+        return h.hexdigest()
+
+    def first_difference(self, session_a: int, session_b: int) -> str | None:
+        """None if two sessions recorded the same thing, else where they first differ."""
+        ra, rb = self.iter_records(session_a), self.iter_records(session_b)
+        sentinel = object()
+        for a, b in _zip_longest(ra, rb, sentinel):
+            if a is sentinel or b is sentinel:
+                longer = session_b if a is sentinel else session_a
+                return f"session {longer} has more samples (from seq {getattr(b, 'seq', None)})"
+            why = _record_difference(a, b)  # type: ignore[arg-type]
+            if why:
+                return f"sample seq {a.seq} (t={a.t!r} s): {why}"  # type: ignore[union-attr]
+        for what, read in (("event", self.read_events), ("param change", self.read_param_changes)):
+            xa, xb = read(session_a), read(session_b)
+            for i, (a, b) in enumerate(zip(xa, xb, strict=False)):
+                if _canonical(a) != _canonical(b):
+                    return f"{what} {i}: {a!r} != {b!r}"
+            if len(xa) != len(xb):
+                return f"{what} count differs: {len(xa)} != {len(xb)}"
+        return None
+
+    # -- CSV export ------------------------------------------------------------------
+    def export_csv(self, session_id: int, out_dir: str | os.PathLike[str]) -> list[Path]:
+        """Write ``samples.csv``, ``events.csv``, ``param_changes.csv`` and ``session.json``.
+
+        Columns are documented in ``docs/data-format.md``. Files are written
+        under temporary names and renamed, so a reader never sees half a file.
+        Returns the paths written.
+        """
+        session = self.get_session(session_id)
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        layouts = [lay for _, lay in sorted(self._layouts(session_id).items())]
+        width = {k: max((lay.width(k) for lay in layouts), default=0) for k in SEGMENTS}
+        names: dict[str, dict[str, None]] = {k: {} for k in _NAMED}
+        for lay in layouts:
+            for k in _NAMED:
+                names[k].update(dict.fromkeys(getattr(lay, k)))
+        prefix = {"extra": "extra_", "signals": "signal_", "outputs": "out_"}
+        header = ["t", "sample_t", "valid"]
+        for k in SEGMENTS:
+            if k in _NAMED:
+                header += [prefix[k] + n for n in names[k]]
+            else:
+                col = f"adapt_{k}" if k in CHANNELS else k
+                header += [f"{col}_{i}" for i in range(width[k])]
+            if k == "error":
+                header.append("trial_outcome")
+
+        def cells(values: Sequence[float], n: int) -> list[str]:
+            return [repr(v) for v in values] + [""] * (n - len(values))
+
+        def named(d: Mapping[str, float], cols: Iterable[str]) -> list[str]:
+            return [repr(d[n]) if n in d else "" for n in cols]
+
+        n_sample_cols = sum(width[k] for k in ("position", "velocity", "force", "emg")) + len(
+            names["extra"]
+        )
+
+        def sample_rows() -> Iterator[list[str]]:
+            for r in self.iter_records(session_id):
+                s = r.sample
+                row = [repr(r.t)]
+                if s is None:
+                    row += ["", ""] + [""] * n_sample_cols
+                else:
+                    row += [repr(s.t), "1" if s.valid else "0"]
+                    for k in ("position", "velocity", "force"):
+                        row += cells(getattr(s, k).tolist(), width[k])
+                    row += cells([] if s.emg is None else s.emg.tolist(), width["emg"])
+                    row += named(s.extra, names["extra"])
+                for channel in CHANNELS:
+                    row += cells(r.adapt.get(channel), width[channel])
+                row += cells(r.error, width["error"])
+                row.append("" if r.trial_outcome is None else repr(r.trial_outcome))
+                row += named(r.signals, names["signals"])
+                row += named(r.outputs, names["outputs"])
+                yield row
+
+        written = [
+            _write_csv(out / "samples.csv", header, sample_rows()),
+            _write_csv(
+                out / "events.csv",
+                ["t", "kind", "data"],
+                ([repr(e.t), e.kind, dumps(e.data)] for e in self.read_events(session_id)),
+            ),
+            _write_csv(
+                out / "param_changes.csv",
+                ["t", "name", "source", "old", "new"],
+                (
+                    [repr(c.t), c.name, c.source, dumps(c.old), dumps(c.new)]
+                    for c in self.read_param_changes(session_id)
+                ),
+            ),
+        ]
+        meta = out / "session.json"
+        tmp = meta.with_name(meta.name + ".tmp")
+        tmp.write_text(
+            json.dumps({**session, "schema_version": SCHEMA_VERSION}, indent=2, default=str) + "\n",
+            encoding="utf-8",
+        )
+        os.replace(tmp, meta)
+        written.append(meta)
+        return written
+
+
+def _decoder(layout: Layout) -> Callable[..., Record]:
+    """A row decoder for one layout (offsets computed once)."""
+    b = layout.bounds()
+    size = layout.size * 8
+    p0, p1 = b["position"]
+    v0, v1 = b["velocity"]
+    f0, f1 = b["force"]
+    m0, m1 = b["emg"]
+    x0, x1 = b["extra"]
+    a0, a1 = b["difficulty"][0], b["damping"][1]
+    cuts = [(b[c][0] - a0, b[c][1] - a0) for c in CHANNELS]
+    r0, r1 = b["error"]
+    s0, s1 = b["signals"]
+    o0, o1 = b["outputs"]
+    has_emg = layout.emg is not None
+    extra_names, signal_names, output_names = layout.extra, layout.signals, layout.outputs
+    adapt_cache: dict[bytes, AdaptState] = {}
+
+    def decode(
+        seq: int,
+        t: float | None,
+        sample_t: float | None,
+        valid: int | None,
+        outcome: float | None,
+        data: bytes,
+    ) -> Record:
+        if len(data) != size:
+            raise CorruptStoreError(
+                f"sample {seq}: data has {len(data)} bytes, its layout needs {size}"
+            )
+        arr = np.frombuffer(data, dtype=_F64)
+        sample = None
+        if valid is not None:
+            sample = Sample(
+                _nan_if_none(sample_t),
+                arr[p0:p1],
+                arr[v0:v1],
+                arr[f0:f1],
+                arr[m0:m1] if has_emg else None,
+                dict(zip(extra_names, arr[x0:x1].tolist(), strict=True)),
+                bool(valid),
+            )
+        key = data[a0 * 8 : a1 * 8]
+        adapt = adapt_cache.get(key)
+        if adapt is None:
+            vals = arr[a0:a1].tolist()
+            adapt = adapt_cache[key] = AdaptState(*(tuple(vals[i:j]) for i, j in cuts))
+        return Record(
+            seq=seq,
+            t=_nan_if_none(t),
+            sample=sample,
+            adapt=adapt,
+            error=tuple(arr[r0:r1].tolist()),
+            trial_outcome=outcome,
+            signals=dict(zip(signal_names, arr[s0:s1].tolist(), strict=True)),
+            outputs=dict(zip(output_names, arr[o0:o1].tolist(), strict=True)),
+        )
+
+    return decode
+
+
+def _write_csv(path: Path, header: list[str], rows: Iterable[list[str]]) -> Path:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(header)
+        writer.writerows(rows)
+    os.replace(tmp, path)
+    return path
+
+
+def _zip_longest(a: Iterator[Any], b: Iterator[Any], fill: object) -> Iterator[tuple[Any, Any]]:
+    while True:
+        x, y = next(a, fill), next(b, fill)
+        if x is fill and y is fill:
+            return
+        yield x, y
+
+
+def _canonical(obj: Any) -> Any:
+    """Comparable form in which NaN equals NaN and -0.0 differs from 0.0 (bitwise)."""
+    if isinstance(obj, float):
+        return ("f", struct.pack("<d", obj))
+    if isinstance(obj, (list, tuple)):
+        return tuple(_canonical(x) for x in obj)
+    if isinstance(obj, Mapping):
+        return tuple((k, _canonical(v)) for k, v in obj.items())
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return tuple(_canonical(getattr(obj, f.name)) for f in dataclasses.fields(obj))
+    if isinstance(obj, np.ndarray):
+        return ("a", obj.dtype.str, obj.shape, obj.tobytes())
+    return obj
+
+
+def _record_difference(a: Record, b: Record) -> str | None:
+    if _canonical(a.t) != _canonical(b.t):
+        return f"t {a.t!r} != {b.t!r}"
+    if (a.sample is None) != (b.sample is None):
+        return "one run had no device sample"
+    if a.sample is not None and b.sample is not None:
+        for name in ("t", "valid", "position", "velocity", "force", "emg", "extra"):
+            va, vb = getattr(a.sample, name), getattr(b.sample, name)
+            if _canonical(va) != _canonical(vb):
+                return f"sample.{name} {va!r} != {vb!r}"
+    for channel in CHANNELS:
+        va, vb = a.adapt.get(channel), b.adapt.get(channel)
+        if _canonical(va) != _canonical(vb):
+            return f"adapt.{channel} {va!r} != {vb!r}"
+    for name in ("error", "trial_outcome", "signals", "outputs"):
+        va, vb = getattr(a, name), getattr(b, name)
+        if _canonical(va) != _canonical(vb):
+            return f"{name} {va!r} != {vb!r}"
+    return None
+
+
+# ---------------------------------------------------------------------------
+# the recorder
+# ---------------------------------------------------------------------------
+
+
+class SessionRecorder:
+    """Buffers one session's rows and commits them in batches.
+
+    A batch commits when ``max_interval_s`` of wall-clock time (from
+    ``clock``) has passed since the last commit, or when ``max_rows`` rows are
+    pending, whichever comes first; so a headless run faster than real time
+    still commits every ``max_rows`` rows and a real-time run at least
+    ``1 / max_interval_s`` times per second while rows arrive. A failed
+    commit triggered from :meth:`record` (database locked, disk full) is
+    logged and retried with the next batch; :meth:`flush` and :meth:`close`
+    raise.
+
+    Args:
+        store: the open store.
+        session_id: a ``running`` session of ``store``.
+        clock: wall-clock seconds (a callable or an object with ``now()``).
+        max_interval_s: longest time between commits while rows arrive, s (> 0).
+        max_rows: most rows (samples + events + changes) per batch (>= 1).
+        max_pending: rows kept across failed commits before giving up.
+    """
+
+    def __init__(
+        self,
+        store: SessionStore,
+        session_id: int,
+        *,
+        clock: Callable[[], float] | Any = time.monotonic,
+        max_interval_s: float = 0.05,
+        max_rows: int = 2000,
+        max_pending: int = 2_000_000,
+    ) -> None:
+        if not max_interval_s > 0:
+            raise ValueError("max_interval_s must be > 0")
+        if max_rows < 1:
+            raise ValueError("max_rows must be >= 1")
+        self.store = store
+        self.session_id = int(session_id)
+        status = store.get_session(self.session_id)["status"]
+        if status != "running":
+            raise StoreError(f"{store.path}: session {session_id} is {status}, not running")
+        self._clock: Callable[[], float] = clock.now if hasattr(clock, "now") else clock
+        self.max_interval_s = float(max_interval_s)
+        self.max_rows = int(max_rows)
+        self.max_pending = int(max_pending)
+        conn = store.conn
+
+        def next_seq(table: str) -> int:
+            row = conn.execute(
+                f"SELECT coalesce(max(seq) + 1, 0) FROM {table} WHERE session_id=?",
+                (self.session_id,),
+            ).fetchone()
+            return int(row[0])
+
+        self._seq = next_seq("samples")
+        self._event_seq = next_seq("events")
+        self._change_seq = next_seq("param_changes")
+        self._layouts: dict[Layout, int] = {
+            v: k for k, v in store._layouts(self.session_id).items()
+        }
+        self._layout_rows: list[tuple[Any, ...]] = []
+        # the session id is a trusted int: binding one parameter fewer per row is cheaper
+        self._insert_sample = (
+            f"INSERT INTO samples (session_id, {_SAMPLE_COLUMNS}) "
+            f"VALUES ({self.session_id:d}, ?, ?, ?, ?, ?, ?, ?)"
+        )
+        self._key: tuple[Any, ...] = ()
+        self._layout = -1
+        self._adapt_obj: AdaptState | None = None
+        self._adapt_blob = b""
+        self._adapt_lens: tuple[int, ...] = ()
+        self._samples: list[tuple[Any, ...]] = []
+        self._events: list[tuple[Any, ...]] = []
+        self._changes: list[tuple[Any, ...]] = []
+        self._pending = 0
+        self._last_commit = self._clock()
+        self._last_t: float | None = None
+        self.closed = False
+        #: committed batches, committed sample rows, failed commit attempts
+        self.commits = 0
+        self.rows_committed = 0
+        self.failed_commits = 0
+        self.last_error: Exception | None = None
+
+    # -- hot path -------------------------------------------------------------
+    def _layout_for(self, key: tuple[Any, ...]) -> int:
+        """Layout id for a key of byte lengths and names (see :meth:`record`)."""
+        lp, lv, lf, le, ek, (ld, lt, la, lm), lerr, sk, ok = key
+        lay = Layout(
+            lp // 8, lv // 8, lf // 8, None if le is None else le // 8, ek,
+            ld // 8, lt // 8, la // 8, lm // 8, lerr // 8, sk, ok,
+        )  # fmt: skip
+        layout = self._layouts.get(lay)
+        if layout is None:
+            layout = max(self._layouts.values(), default=-1) + 1
+            self._layouts[lay] = layout
+            self._layout_rows.append((self.session_id, layout, lay.to_json()))
+        return layout
+
+    def record(
+        self, t: float, sample: Sample | None, adapt: AdaptState, result: StepResult
+    ) -> None:
+        """Buffer one tick: the sample, the adaptation state and the level's outputs.
+
+        ``result.events`` are recorded too (at ``t``); the shell records its own
+        events (pause, device stale) with :meth:`event`. Values are packed now,
+        so later mutation of the inputs cannot change the recording.
+        """
+        if self.closed:
+            raise StoreError(f"session {self.session_id}: the recorder is closed")
+        t = float(t)
+        if sample is None:
+            sample_t = valid = None
+            pb = vb = fb = mb = xb = b""
+            le = None
+            ek: tuple[str, ...] = ()
+        else:
+            sample_t = float(sample.t)
+            valid = 1 if sample.valid else 0
+            a = sample.position
+            pb = a.tobytes() if type(a) is np.ndarray and a.dtype is _F64 else _array_blob(a)
+            a = sample.velocity
+            vb = a.tobytes() if type(a) is np.ndarray and a.dtype is _F64 else _array_blob(a)
+            a = sample.force
+            fb = a.tobytes() if type(a) is np.ndarray and a.dtype is _F64 else _array_blob(a)
+            a = sample.emg
+            if a is None:
+                mb, le = b"", None
+            else:
+                mb = a.tobytes() if type(a) is np.ndarray and a.dtype is _F64 else _array_blob(a)
+                le = len(mb)
+            x = sample.extra
+            if x:
+                ek = tuple(x)
+                xb = self._pack_named(x, ek, "sample.extra")
+            else:
+                ek, xb = (), b""
+        if adapt is not self._adapt_obj:
+            blobs = [pack_floats(adapt.get(c)) for c in CHANNELS]
+            self._adapt_obj = adapt
+            self._adapt_blob = b"".join(blobs)
+            self._adapt_lens = tuple(len(b) for b in blobs)
+        perf = result.perf
+        x = perf.error
+        rb = _packer(len(x))(*x) if x else b""
+        outcome = perf.trial_outcome
+        if outcome is not None:
+            outcome = float(outcome)
+        x = perf.signals
+        if x:
+            sk = tuple(x)
+            sb = self._pack_named(x, sk, "perf.signals")
+        else:
+            sk, sb = (), b""
+        x = result.outputs
+        if x:
+            ok = tuple(x)
+            ob = self._pack_named(x, ok, "outputs")
+        else:
+            ok, ob = (), b""
+        key = (len(pb), len(vb), len(fb), le, ek, self._adapt_lens, len(rb), sk, ok)
+        if key != self._key:
+            self._key = key
+            self._layout = self._layout_for(key)
+        seq = self._seq
+        self._seq = seq + 1
+        self._samples.append(
+            (seq, t, sample_t, valid, outcome, self._layout,
+             b"".join((pb, vb, fb, mb, xb, self._adapt_blob, rb, sb, ob)))
+        )  # fmt: skip
+        self._last_t = t
+        self._pending += 1
+        if result.events:
+            for ev in result.events:
+                self._add_event(t, ev.kind, ev.data)
+        if self._pending >= self.max_rows or (
+            self._clock() - self._last_commit >= self.max_interval_s
+        ):
+            self._flush(raise_errors=False)
+
+    @staticmethod
+    def _pack_named(values: Mapping[str, float], names: tuple[str, ...], what: str) -> bytes:
+        try:
+            return _packer(len(names))(*values.values())
+        except (struct.error, TypeError) as exc:
+            bad = [k for k, v in values.items() if not isinstance(v, (int, float, np.number))]
+            raise TypeError(f"{what} must be numeric scalars; not numeric: {bad}") from exc
+
+    # -- other rows -------------------------------------------------------------
+    def _add_event(self, t: float, kind: str, data: Any) -> None:
+        if not isinstance(kind, str) or not kind:
+            raise ValueError("event kind must be a non-empty string")
+        try:
+            text = dumps(dict(data) if isinstance(data, Mapping) else data)
+        except (TypeError, ValueError):
+            # never lose an event (or crash the game) over one odd value
+            text = dumps({"repr": repr(data)})
+        self._events.append((self.session_id, self._event_seq, float(t), kind, text))
+        self._event_seq += 1
+        self._pending += 1
+
+    def event(self, t: float, kind: str, data: Mapping[str, Any] | None = None) -> None:
+        """Buffer a shell event (``pause``, ``device_stale``, ...) at session time ``t`` s."""
+        if self.closed:
+            raise StoreError(f"session {self.session_id}: the recorder is closed")
+        self._add_event(t, kind, {} if data is None else data)
+        self.maybe_flush()
+
+    def param_change(self, change: ParamChange) -> None:
+        """Buffer a logged channel or parameter change (engine, therapist or script)."""
+        if self.closed:
+            raise StoreError(f"session {self.session_id}: the recorder is closed")
+
+        def text(v: Any) -> str:
+            try:
+                return dumps(v)
+            except (TypeError, ValueError):
+                return dumps(repr(v))
+
+        self._changes.append(
+            (self.session_id, self._change_seq, float(change.t), str(change.name),
+             str(change.source), text(change.old), text(change.new))
+        )  # fmt: skip
+        self._change_seq += 1
+        self._pending += 1
+        self.maybe_flush()
+
+    # -- committing -------------------------------------------------------------
+    @property
+    def pending(self) -> int:
+        """Rows buffered but not committed yet."""
+        return self._pending
+
+    @property
+    def rows_recorded(self) -> int:
+        """Sample rows recorded so far (committed or pending)."""
+        return self._seq
+
+    def maybe_flush(self) -> bool:
+        """Commit if rows are pending and the interval has passed (call once per frame)."""
+        if self._pending and (
+            self._pending >= self.max_rows
+            or self._clock() - self._last_commit >= self.max_interval_s
+        ):
+            return self._flush(raise_errors=False)
+        return False
+
+    def flush(self) -> None:
+        """Commit every pending row now; raises on database errors."""
+        self._flush(raise_errors=True)
+
+    def _flush(self, raise_errors: bool) -> bool:
+        if not self._pending and not self._layout_rows:
+            self._last_commit = self._clock()
+            return False
+        conn = self.store.conn
+        samples, events, changes, layouts = (
+            self._samples,
+            self._events,
+            self._changes,
+            self._layout_rows,
+        )
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                if layouts:
+                    conn.executemany(_INSERT_LAYOUT, layouts)
+                if samples:
+                    conn.executemany(self._insert_sample, samples)
+                if events:
+                    conn.executemany(_INSERT_EVENT, events)
+                if changes:
+                    conn.executemany(_INSERT_CHANGE, changes)
+                conn.execute(
+                    "UPDATE sessions SET n_samples = n_samples + ?, last_commit_at = ? "
+                    "WHERE id = ?",
+                    (len(samples), _utc_now(), self.session_id),
+                )
+                conn.execute("COMMIT")
+            except BaseException:
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
+                raise
+        except sqlite3.OperationalError as exc:
+            self.failed_commits += 1
+            self.last_error = exc
+            self._last_commit = self._clock()
+            if raise_errors or self._pending > self.max_pending:
+                raise StoreError(
+                    f"{self.store.path}: cannot commit session {self.session_id} "
+                    f"({self._pending} rows pending): {exc}"
+                ) from exc
+            log.warning(
+                "%s: commit failed (%s); retrying with the next batch", self.store.path, exc
+            )
+            return False
+        self._samples, self._events, self._changes, self._layout_rows = [], [], [], []
+        self.rows_committed += len(samples)
+        self.commits += 1
+        self._pending = 0
+        self._last_commit = self._clock()
+        return True
+
+    def close(
+        self,
+        status: str = "complete",
+        score: float | None = None,
+        duration_s: float | None = None,
+        metrics: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Commit what is pending and end the session (``duration_s`` defaults to the last t)."""
+        if self.closed:
+            raise StoreError(f"session {self.session_id}: the recorder is already closed")
+        self.flush()
+        if duration_s is None:
+            duration_s = self._last_t
+        self.store.end_session(self.session_id, status, score, duration_s, metrics)
+        self.closed = True
+
+    def __enter__(self) -> SessionRecorder:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if not self.closed:
+            self.close("aborted" if exc_type is not None else "complete")
