@@ -1238,9 +1238,9 @@ class SessionRecorder:
     ) -> None:
         """Buffer one tick: the sample, the adaptation state and the level's outputs.
 
-        ``result.events`` are recorded too (at ``t``); the shell records its own
-        events (pause, device stale) with :meth:`event`. Values are packed now,
-        so later mutation of the inputs cannot change the recording.
+        ``result.events`` are not written here: the shell passes them, with its
+        own events (pause, device stale), to :meth:`event`. Values are packed
+        now, so later mutation of the inputs cannot change the recording.
         """
         if self.closed:
             raise StoreError(f"session {self.session_id}: the recorder is closed")
@@ -1306,9 +1306,6 @@ class SessionRecorder:
         )  # fmt: skip
         self._last_t = t
         self._pending += 1
-        if result.events:
-            for ev in result.events:
-                self._add_event(t, ev.kind, ev.data)
         if self._pending >= self.max_rows or (
             self._clock() - self._last_commit >= self.max_interval_s
         ):
