@@ -94,6 +94,7 @@ class App:
         max_frames_behind: the loop runs at most this many frames' worth of
             fixed steps per frame (the rest is dropped, no catch-up spiral).
         db: session database path; None uses the store's default location.
+        settings_path: per-user settings file; None uses the default location.
         fullscreen: start in fullscreen.
     """
 
@@ -106,6 +107,7 @@ class App:
         input_hub: Any | None = None,
         max_frames_behind: int = 5,
         db: str | Path | None = None,
+        settings_path: str | Path | None = None,
         fullscreen: bool = False,
     ) -> None:
         import pygame
@@ -121,6 +123,8 @@ class App:
         self.max_frames_behind = max_frames_behind
         self.clock: Clock = clock or RealClock()
         self.db_path = Path(db) if db is not None else None
+        self.settings_path = Path(settings_path) if settings_path is not None else None
+        self._settings: Any | None = None
         self._windowed_size = (max(size[0], MIN_SIZE[0]), max(size[1], MIN_SIZE[1]))
         self.fullscreen = False
         self.surface = pygame.display.set_mode(self._windowed_size, pygame.RESIZABLE)
@@ -162,6 +166,15 @@ class App:
             path = self.db_path if self.db_path is not None else default_db_path()
             self._store = SessionStore(Path(path))
         return self._store
+
+    @property
+    def settings(self) -> Any:
+        """The per-user :class:`~game.settings.UserSettings`, loaded on first use."""
+        if self._settings is None:
+            from game.settings import UserSettings
+
+            self._settings = UserSettings.load(self.settings_path)
+        return self._settings
 
     def release_store(self) -> None:
         """Close the shared store (a session opens its own connection)."""

@@ -7,6 +7,7 @@ offered; with none installed the menu says so and Start stays disabled.
 
 from __future__ import annotations
 
+import contextlib
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -100,6 +101,7 @@ class MainMenu(GuiScene):
         super().__init__()
         self._games_fn = games
         self.choice = choice or MenuChoice()
+        self._restored = choice is not None
         self.games: dict[str, Any] = {}
         self.subjects: list[str] = []
         self.message = ""
@@ -120,6 +122,16 @@ class MainMenu(GuiScene):
             self.subjects = []
             self.say(f"Cannot read the session database: {exc}", error=True)
         c = self.choice
+        settings = self.app.settings
+        if settings.error:
+            self.say(settings.error, error=True)
+        if not self._restored:  # the last choice made on this computer
+            self._restored = True
+            for key in ("subject", "game", "device", "protocol"):
+                if getattr(c, key) in (None, MenuChoice.__dataclass_fields__[key].default):
+                    saved = settings.get(key)
+                    if isinstance(saved, str):
+                        setattr(c, key, saved)
         if c.subject not in self.subjects:
             c.subject = self.subjects[0] if self.subjects else None
         if c.game not in self.games:
@@ -133,16 +145,22 @@ class MainMenu(GuiScene):
 
     @staticmethod
     def device_names() -> tuple[str, ...]:
-        from devices.registry import DEVICE_NAMES
-
+        try:
+            from devices.registry import DEVICE_NAMES
+        except ModuleNotFoundError as exc:  # no registry installed: only the level's own sim
+            if exc.name != "devices.registry":
+                raise
+            return ("sim",)
         return tuple(DEVICE_NAMES)
 
     def say(self, text: str, *, error: bool = False) -> None:
+        """Show ``text`` under the choices (red when ``error``)."""
         self.message = text
         self.message_is_error = error
         label = self.el.get("message")
         if label is not None:
-            self.rebuild()
+            label.set_text(text or " ")
+            label.change_object_id("#error" if error else "#message")
 
     # -- layout --------------------------------------------------------------
     def enter(self) -> None:
@@ -339,22 +357,27 @@ class MainMenu(GuiScene):
 
     def add_subject(self, text: str) -> bool:
         """Validate and store a new subject; select it. Returns True on success."""
+        from game.store import StoreError
+
         try:
             sid = validate_subject_id(text)
-            if sid in self.subjects:
-                raise MenuError(f"Subject {sid} already exists; it is now selected.")
-            self.app.store.add_subject(sid)
         except MenuError as exc:
-            if str(exc).startswith("Subject ") and "already exists" in str(exc):
-                self.choice.subject = validate_subject_id(text)
             self.say(str(exc), error=True)
             return False
-        except ValueError as exc:  # the store's own validation
-            self.say(str(exc), error=True)
+        if sid in self.subjects:
+            self.choice.subject = sid
+            self.say(f"Subject {sid} already exists; it is now selected.")
+            self.rebuild()
             return False
-        self.subjects = _subject_ids(self.app.store.list_subjects())
+        try:
+            self.app.store.add_subject(sid)
+            self.subjects = _subject_ids(self.app.store.list_subjects())
+        except (ValueError, OSError, StoreError) as exc:  # the store's validation, a locked file
+            self.say(f"Cannot add subject: {exc}", error=True)
+            return False
         self.choice.subject = sid
-        self.say(f"Subject {sid} added.")
+        self.message, self.message_is_error = f"Subject {sid} added and selected.", False
+        self.rebuild()
         return True
 
     def session_options(self) -> Any:
@@ -366,37 +389,55 @@ class MainMenu(GuiScene):
             raise MenuError("No game is installed yet.")
         if c.subject is None:
             raise MenuError("Choose or add a subject first (a pseudonymous ID such as S01).")
-        dev_opts = parse_device_options(c.device_options)
-        device = c.device
-        if dev_opts:
-            device = c.device + ":" + ",".join(f"{k}={v}" for k, v in dev_opts.items())
-        db = str(self.app.db_path) if self.app.db_path is not None else None
         return SessionOptions(
             game=c.game,
-            device=device,
+            device=c.device,
+            device_options=parse_device_options(c.device_options),
             subject=c.subject,
             protocol=c.protocol,
-            db=db,
-            overrides=dict(self.saved_overrides(c.game)),
+            db=self.app.db_path,
+            overrides=self.saved_overrides(c.game),
         )
 
     def saved_overrides(self, game: str) -> dict[str, str]:
-        from game.settings_menu import load_game_settings
+        """The game's parameters saved by the settings menu, as ``--set`` strings."""
+        from game.settings import SettingsError
 
-        return load_game_settings(self.app, game)
+        spec = self.games[game]
+        try:
+            values = self.app.settings.game_values(spec)
+        except (SettingsError, ValueError) as exc:
+            raise MenuError(f"saved settings of {spec.title} are invalid: {exc}") from None
+        return {k: _raw(v) for k, v in values.items()}
+
+    def remember_choice(self) -> None:
+        """Keep subject/game/device/protocol in the user settings for next time."""
+        from game.settings import SettingsError
+
+        settings = self.app.settings
+        c = self.choice
+        for key in ("subject", "game", "device", "protocol"):
+            value = getattr(c, key)
+            if value is not None:
+                settings.set(key, value)
+        # a broken settings file is reported on the menu and never overwritten
+        with contextlib.suppress(SettingsError, OSError):
+            settings.save()
 
     def start(self) -> bool:
         """Build the session and switch to the game; on error stay and say why."""
         from game.play_scene import PlayScene
         from game.session import build_session
+        from game.store import StoreError
 
         try:
             options = self.session_options()
-            session = build_session(options)
-        except (MenuError, KeyError, ValueError, OSError) as exc:
+            session = build_session(options, clock=self.app.clock)
+        except (MenuError, KeyError, ValueError, OSError, StoreError) as exc:
             msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
             self.say(f"Cannot start: {msg}", error=True)
             return False
+        self.remember_choice()
         self.stack.replace(PlayScene(options, session=session, choice=self.choice))
         return True
 
@@ -413,6 +454,12 @@ class MainMenu(GuiScene):
 def _option_id(dropdown: Any) -> str:
     opt = dropdown.selected_option
     return opt[1] if isinstance(opt, tuple) else opt
+
+
+def _raw(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
 
 
 def _escape(text: str) -> str:

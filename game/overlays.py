@@ -1,0 +1,454 @@
+"""Overlays pushed over a running game: the pause overlay and the therapist overlay.
+
+- :class:`PauseOverlay` (Esc) freezes the game (it is not stepped, the device
+  gets the safe command) and offers Resume, the therapist overlay and End
+  session.
+- :class:`TherapistOverlay` (F2) lets the game run underneath and shows the
+  live :class:`~adaptation.state.AdaptState` with the labels and units of the
+  level's :class:`~adaptation.state.ChannelSpecs` (negative assistance is
+  labelled error augmentation). Any channel can be pinned to typed values or
+  to its current value, and unpinned; any ``live`` level parameter can be
+  edited. Bad values are refused with the session's message; the old value
+  stays.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from adaptation.state import CHANNELS, ChannelSpec
+from game.scenes import GuiScene
+
+CHANNEL_TITLES = {
+    "difficulty": "Difficulty",
+    "transparency": "Feedback transparency",
+    "assistance": "Assistance",
+    "damping": "Damping",
+}
+DRIVER_TEXT = {
+    "pinned": "pinned by therapist",
+    "fixed": "fixed",
+    "law": "adaptive",
+    "none": "not adapted",
+}
+
+
+def format_value(v: float) -> str:
+    if not math.isfinite(v):
+        return str(v)
+    return f"{v:.4g}"
+
+
+def describe_channel(channel: str, values: Sequence[float], spec: ChannelSpec) -> str:
+    """One line per channel: ``label value unit`` per element.
+
+    Assistance is signed: > 0 is haptic guidance, < 0 error augmentation
+    (shown as its magnitude with that name), 0 none.
+    """
+    unit = f" {spec.unit}" if spec.unit else ""
+    parts = []
+    for label, v in zip(spec.labels, values, strict=False):
+        if channel == "assistance":
+            if v < 0:
+                parts.append(f"{label}: error augmentation {format_value(-v)}{unit}")
+            elif v > 0:
+                parts.append(f"{label}: guidance {format_value(v)}{unit}")
+            else:
+                parts.append(f"{label}: none (0{unit})")
+        else:
+            parts.append(f"{label} {format_value(v)}{unit}")
+    return ", ".join(parts)
+
+
+def describe_range(spec: ChannelSpec) -> str:
+    unit = f" {spec.unit}" if spec.unit else ""
+    return "; ".join(
+        f"{label} [{format_value(lo)}, {format_value(hi)}]{unit}"
+        for label, lo, hi in zip(spec.labels, spec.lower, spec.upper, strict=True)
+    )
+
+
+def parse_values(text: str, channel: str, spec: ChannelSpec) -> tuple[float, ...]:
+    """``"0.5, -0.2"`` -> floats, one per element of ``spec``; raises ValueError."""
+    parts = [p for p in text.replace(";", ",").replace(" ", ",").split(",") if p]
+    n = len(spec.labels)
+    if len(parts) != n:
+        raise ValueError(
+            f"{channel} takes {n} value(s) ({', '.join(spec.labels)}), got {len(parts)}"
+        )
+    try:
+        return tuple(float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"{channel}: {text!r} is not a list of numbers") from None
+
+
+class _OverlayBase(GuiScene):
+    overlay = True
+    dim = (0, 0, 0, 120)
+
+    def __init__(self, play: Any) -> None:
+        super().__init__()
+        self.play = play
+        self._dim_surface: Any = None
+
+    @property
+    def session(self) -> Any:
+        return self.play.session
+
+    def draw_content(self, surface: Any, alpha: float) -> None:
+        if self.dim is None:
+            return
+        import pygame
+
+        dim = self._dim_surface
+        if dim is None or dim.get_size() != surface.get_size():
+            dim = self._dim_surface = pygame.Surface(surface.get_size(), pygame.SRCALPHA)
+            dim.fill(self.dim)
+        surface.blit(dim, (0, 0))
+
+
+class PauseOverlay(_OverlayBase):
+    """Esc: the game is frozen until Resume (Esc again) or End session."""
+
+    name = "pause"
+    passes_update = False
+    hides_banner = True
+
+    def __init__(self, play: Any) -> None:
+        super().__init__(play)
+        self.ending = False
+        self.el: dict[str, Any] = {}
+
+    def enter(self) -> None:
+        self.session.pause("Paused")
+        super().enter()
+
+    def exit(self) -> None:
+        if not self.ending and self.play.summary is None:
+            self.session.resume()
+        super().exit()
+
+    def build(self) -> None:
+        import pygame
+        from pygame_gui.elements import UIButton, UILabel, UIPanel
+
+        m = self.manager
+        w, h = self.app.size
+        pw, ph = 440, 320
+        rect = pygame.Rect((w - pw) // 2, (h - ph) // 2, pw, ph)
+        panel = UIPanel(rect, manager=m, object_id="#overlay_panel")
+        el = {"panel": panel}
+        el["title"] = UILabel(
+            pygame.Rect(0, 16, pw - 6, 50), "Paused", m, panel, object_id="#title"
+        )
+        reason = self.session.paused
+        stale = reason not in (None, "Paused")
+        el["reason"] = UILabel(
+            pygame.Rect(20, 66, pw - 46, 30),
+            reason if stale else "The device holds its safe state.",
+            m,
+            panel,
+            object_id="#error" if stale else "#hint",
+        )
+        bx, bw, y = 40, pw - 86, 110
+        el["resume"] = UIButton(
+            pygame.Rect(bx, y, bw, 50), "Resume (Esc)", m, panel, object_id="#primary"
+        )
+        el["therapist"] = UIButton(pygame.Rect(bx, y + 66, bw, 50), "Therapist (F2)", m, panel)
+        el["end"] = UIButton(
+            pygame.Rect(bx, y + 132, bw, 50), "End session", m, panel, object_id="#danger"
+        )
+        self.el = el
+
+    def on_event(self, event: Any) -> None:
+        import pygame
+        import pygame_gui
+
+        if event.type == pygame.KEYDOWN:
+            if event.key == pygame.K_ESCAPE:
+                self.resume_game()
+            elif event.key == pygame.K_F2:
+                self.open_therapist()
+        elif event.type == pygame_gui.UI_BUTTON_PRESSED:
+            if event.ui_element is self.el.get("resume"):
+                self.resume_game()
+            elif event.ui_element is self.el.get("therapist"):
+                self.open_therapist()
+            elif event.ui_element is self.el.get("end"):
+                self.end_session()
+
+    def update(self, frame_dt: float) -> None:
+        reason = self.session.paused
+        label = self.el.get("reason")
+        if label is not None and reason not in (None, "Paused") and label.text != reason:
+            label.set_text(reason)
+        super().update(frame_dt)
+
+    def resume_game(self) -> None:
+        if self.stack.top is self:
+            self.stack.pop()
+
+    def open_therapist(self) -> Any:
+        return self.stack.push(TherapistOverlay(self.play))
+
+    def end_session(self) -> None:
+        self.ending = True
+        self.play.end("aborted")
+
+
+class TherapistOverlay(_OverlayBase):
+    """F2: live adaptation state, pin/unpin channels, edit live parameters."""
+
+    name = "therapist"
+    passes_update = True  # the game keeps running under it
+    dim = None
+    refresh_s = 0.2
+
+    def __init__(self, play: Any) -> None:
+        super().__init__(play)
+        self.el: dict[str, Any] = {}
+        self.rows: dict[str, dict[str, Any]] = {}
+        self.message = ""
+        self.message_is_error = False
+        self._since_refresh = 0.0
+        self.param_name: str | None = None
+
+    def captures_keyboard(self) -> bool:
+        return self.manager is not None and self.text_focused()
+
+    # -- data --------------------------------------------------------------------
+    @property
+    def specs(self) -> Any:
+        return self.session.engine.specs
+
+    def used_channels(self) -> list[str]:
+        return [c for c in CHANNELS if self.specs.get(c).labels]
+
+    def live_parameters(self) -> dict[str, Any]:
+        return {n: r for n, r in self.session.spec.parameters().items() if r.live}
+
+    # -- layout --------------------------------------------------------------------
+    def build(self) -> None:
+        import pygame
+        from pygame_gui.elements import (
+            UIButton,
+            UIDropDownMenu,
+            UILabel,
+            UIPanel,
+            UIScrollingContainer,
+            UITextEntryLine,
+        )
+
+        m = self.manager
+        w, h = self.app.size
+        pw = min(560, w - 40)
+        rect = pygame.Rect(w - pw - 12, 48, pw, h - 96)
+        panel = UIPanel(rect, manager=m, object_id="#overlay_panel")
+        el: dict[str, Any] = {"panel": panel}
+        self.el = el
+        iw = pw - 12
+        el["title"] = UILabel(
+            pygame.Rect(12, 6, iw - 130, 34),
+            "Therapist · live adaptation",
+            m,
+            panel,
+            object_id="#heading",
+        )
+        el["close"] = UIButton(pygame.Rect(iw - 110, 6, 104, 34), "Close (F2)", m, panel)
+        scroll_h = rect.height - 140
+        scroll = UIScrollingContainer(
+            pygame.Rect(0, 46, iw, scroll_h), m, container=panel, allow_scroll_x=False
+        )
+        el["scroll"] = scroll
+        cw = iw - 24
+        y = 0
+        self.rows = {}
+        for channel in self.used_channels():
+            spec = self.specs.get(channel)
+            row: dict[str, Any] = {}
+            row["heading"] = UILabel(pygame.Rect(8, y, cw, 26), "", m, scroll)
+            row["value"] = UILabel(pygame.Rect(8, y + 26, cw, 26), "", m, scroll)
+            row["entry"] = UITextEntryLine(
+                pygame.Rect(8, y + 56, cw - 220, 34),
+                m,
+                scroll,
+                placeholder_text=", ".join(spec.labels),
+            )
+            row["pin"] = UIButton(
+                pygame.Rect(cw - 204, y + 56, 100, 34),
+                "Pin",
+                m,
+                scroll,
+                tool_tip_text=f"Hold at the typed values (empty: the current ones). "
+                f"Range: {describe_range(spec)}",
+            )
+            row["unpin"] = UIButton(pygame.Rect(cw - 96, y + 56, 100, 34), "Unpin", m, scroll)
+            self.rows[channel] = row
+            y += 104
+        live = self.live_parameters()
+        el["param_heading"] = UILabel(
+            pygame.Rect(8, y, cw, 26),
+            "Live parameters" if live else "This game has no live parameters.",
+            m,
+            scroll,
+        )
+        y += 30
+        if live:
+            names = sorted(live)
+            if self.param_name not in live:
+                self.param_name = names[0]
+            el["param"] = UIDropDownMenu(
+                names,
+                self.param_name,
+                pygame.Rect(8, y, cw - 220, 34),
+                m,
+                scroll,
+                expansion_height_limit=200,
+            )
+            el["param_entry"] = UITextEntryLine(pygame.Rect(cw - 204, y, 100, 34), m, scroll)
+            el["param_set"] = UIButton(pygame.Rect(cw - 96, y, 100, 34), "Set", m, scroll)
+            el["param_info"] = UILabel(
+                pygame.Rect(8, y + 38, cw, 26), "", m, scroll, object_id="#hint"
+            )
+            y += 70
+        scroll.set_scrollable_area_dimensions((iw - 20, max(y + 10, 10)))
+        el["message"] = UILabel(
+            pygame.Rect(12, rect.height - 88, iw - 12, 28),
+            self.message or " ",
+            m,
+            panel,
+            object_id="#error" if self.message_is_error else "#message",
+        )
+        el["hint"] = UILabel(
+            pygame.Rect(12, rect.height - 58, iw - 12, 24),
+            "The game keeps running. Pin with an empty field to hold the current value.",
+            m,
+            panel,
+            object_id="#hint",
+        )
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Re-read the live state into the labels (only changed texts are re-rendered)."""
+        state = self.session.engine.state
+        engine = self.session.engine
+        for channel, row in self.rows.items():
+            spec = self.specs.get(channel)
+            title = CHANNEL_TITLES.get(channel, channel)
+            heading = f"{title} · {DRIVER_TEXT.get(engine.driver(channel), '')}"
+            _set_text(row["heading"], heading)
+            _set_text(row["value"], describe_channel(channel, state.get(channel), spec))
+            button = row["unpin"]
+            if engine.is_pinned(channel) != button.is_enabled:
+                button.enable() if engine.is_pinned(channel) else button.disable()
+        info = self.el.get("param_info")
+        if info is not None and self.param_name is not None:
+            r = self.live_parameters()[self.param_name]
+            current = getattr(self.session.config, self.param_name)
+            unit = f" {r.unit}" if r.unit else ""
+            _set_text(info, f"now {current}{unit}; allowed {r.describe_range()}")
+
+    def say(self, text: str, *, error: bool = False) -> None:
+        self.message, self.message_is_error = text, error
+        label = self.el.get("message")
+        if label is not None:
+            label.set_text(text or " ")
+            label.change_object_id("#error" if error else "#message")
+
+    # -- events --------------------------------------------------------------------
+    def on_event(self, event: Any) -> None:
+        import pygame
+        import pygame_gui
+
+        if event.type == pygame.KEYDOWN and event.key in (pygame.K_F2, pygame.K_ESCAPE):
+            self.close()
+            return
+        if event.type == pygame_gui.UI_BUTTON_PRESSED:
+            el = event.ui_element
+            if el is self.el.get("close"):
+                self.close()
+            elif el is self.el.get("param_set"):
+                self.set_parameter(self.param_name or "", self.el["param_entry"].get_text())
+            for channel, row in self.rows.items():
+                if el is row["pin"]:
+                    self.pin(channel, row["entry"].get_text())
+                elif el is row["unpin"]:
+                    self.unpin(channel)
+        elif event.type == pygame_gui.UI_TEXT_ENTRY_FINISHED:
+            if event.ui_element is self.el.get("param_entry"):
+                self.set_parameter(self.param_name or "", event.text)
+            for channel, row in self.rows.items():
+                if event.ui_element is row["entry"]:
+                    self.pin(channel, event.text)
+        elif event.type == pygame_gui.UI_DROP_DOWN_MENU_CHANGED and event.ui_element is self.el.get(
+            "param"
+        ):
+            opt = event.ui_element.selected_option
+            self.param_name = opt[1] if isinstance(opt, tuple) else opt
+            self.refresh()
+
+    def update(self, frame_dt: float) -> None:
+        self._since_refresh += frame_dt
+        if self._since_refresh >= self.refresh_s:
+            self._since_refresh = 0.0
+            self.refresh()
+        super().update(frame_dt)
+
+    # -- actions (also the test API) --------------------------------------------------
+    def close(self) -> None:
+        if self.stack.top is self:
+            self.stack.pop()
+
+    def pin(self, channel: str, text: str = "") -> bool:
+        """Pin ``channel`` to the values in ``text`` (empty: hold the current value)."""
+        from levels.params import ParameterError
+
+        spec = self.specs.get(channel)
+        try:
+            if text.strip():
+                values = parse_values(text, channel, spec)
+            else:
+                values = self.session.engine.state.get(channel)
+            self.session.pin(channel, values)
+        except (ParameterError, ValueError) as exc:
+            self.say(f"Refused: {_clean(exc)}. The old value stays.", error=True)
+            return False
+        self.say(f"{CHANNEL_TITLES[channel]} pinned: {describe_channel(channel, values, spec)}")
+        self.rows[channel]["entry"].set_text("")
+        self.refresh()
+        return True
+
+    def unpin(self, channel: str) -> None:
+        self.session.unpin(channel)
+        driver = DRIVER_TEXT[self.session.engine.driver(channel)]
+        self.say(f"{CHANNEL_TITLES[channel]} released ({driver}).")
+        self.refresh()
+
+    def set_parameter(self, name: str, text: str) -> bool:
+        from levels.params import ParameterError
+
+        if not name:
+            self.say("This game has no live parameters.", error=True)
+            return False
+        try:
+            value = self.session.set_parameter(name, text)
+        except ParameterError as exc:
+            self.say(f"Refused: {_clean(exc)}. The old value stays.", error=True)
+            return False
+        self.say(f"{name} set to {value}.")
+        entry = self.el.get("param_entry")
+        if entry is not None:
+            entry.set_text("")
+        self.refresh()
+        return True
+
+
+def _clean(exc: BaseException) -> str:
+    return str(exc).strip().rstrip(".").strip()
+
+
+def _set_text(label: Any, text: str) -> None:
+    if label.text != text:
+        label.set_text(text)

@@ -1,0 +1,140 @@
+"""The running game: a :class:`~game.session.Session` stepped at the level's rate.
+
+Each fixed step runs one ``Session.tick`` with this frame's input; each frame
+draws the level view (interpolated with ``alpha``) and the HUD. Esc pushes
+the pause overlay (which freezes the game), F2 the therapist overlay (which
+lets it run). When the session is done, or quit from the pause overlay, the
+scene finishes the session and switches to the results screen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from game.hud import Hud
+from game.scenes import Scene
+
+
+class PlayScene(Scene):
+    """Play one session.
+
+    Args:
+        options: the :class:`~game.session.SessionOptions` (kept for "play again").
+        session: an already built session; None builds it from ``options`` on enter.
+        choice: the menu's selection, handed back to the menu afterwards.
+    """
+
+    name = "play"
+    overlay = False
+
+    def __init__(self, options: Any, *, session: Any | None = None, choice: Any = None) -> None:
+        super().__init__()
+        self.options = options
+        self.session = session
+        self.choice = choice
+        self.view: Any = None
+        self.hud: Hud | None = None
+        self.summary: dict[str, Any] | None = None
+        self._inputs: Any = None
+        self._inputs_frame = -1
+        self._draw_ms = 0.0
+
+    # -- lifecycle -------------------------------------------------------------
+    def enter(self) -> None:
+        assert self.app is not None
+        if self.session is None:
+            from game.session import build_session
+
+            self.session = build_session(self.options, clock=self.app.clock)
+        self.control_hz = int(self.session.spec.control_hz)
+        self.view = self.session.spec.make_view(self.session.config)
+        self.hud = Hud(self.app.font(30), self.app.font(46))
+
+    def exit(self) -> None:
+        # leaving without finishing (window closed, stack cleared): keep the data, mark aborted
+        if self.session is not None and self.summary is None:
+            self.summary = self.session.finish("aborted")
+
+    @property
+    def title(self) -> str:
+        return self.session.spec.title if self.session is not None else ""
+
+    # -- input -----------------------------------------------------------------
+    def handle(self, events: Sequence[Any]) -> None:
+        import pygame
+
+        for ev in events:
+            if ev.type != pygame.KEYDOWN:
+                continue
+            if ev.key == pygame.K_ESCAPE:
+                self.open_pause()
+            elif ev.key == pygame.K_F2:
+                self.open_therapist()
+
+    def open_pause(self) -> Any:
+        from game.overlays import PauseOverlay
+
+        return self.stack.push(PauseOverlay(self))
+
+    def open_therapist(self) -> Any:
+        from game.overlays import TherapistOverlay
+
+        return self.stack.push(TherapistOverlay(self))
+
+    def _frame_inputs(self) -> Any:
+        app = self.app
+        frame = app.stats.frames
+        if frame != self._inputs_frame:
+            self._inputs_frame = frame
+            inputs = app.inputs()
+            top = self.stack.top
+            if top is not self and getattr(top, "captures_keyboard", lambda: False)():
+                # the therapist is typing in the overlay: those keys are not game input
+                inputs = dataclasses.replace(inputs, keys=frozenset())
+            self._inputs = inputs
+        return self._inputs
+
+    # -- stepping --------------------------------------------------------------
+    def fixed_update(self, dt: float) -> None:
+        session = self.session
+        if self.summary is not None:
+            return
+        if not session.done:
+            session.tick(self._frame_inputs())
+        if session.done:
+            self.end("complete")
+
+    def end(self, status: str) -> None:
+        """Finish the session and show the results (pops any overlay first)."""
+        if self.summary is not None:
+            return
+        from game.results import ResultsScene
+
+        self.summary = self.session.finish(status)
+        if self.stack.top is not self:
+            self.stack.pop_to(self)
+        self.stack.replace(ResultsScene(self.summary, options=self.options, choice=self.choice))
+
+    # -- drawing ---------------------------------------------------------------
+    def draw(self, surface: Any, alpha: float) -> None:
+        t0 = time.perf_counter()
+        session = self.session
+        snap = session.snapshot()
+        self.view.draw(surface, snap, alpha)
+        paused = session.paused
+        top = self.stack.top
+        if top is not self and getattr(top, "hides_banner", False):
+            paused = None  # the pause overlay says it itself
+        self.hud.draw(
+            surface,
+            title=self.title,
+            score=float(snap.get("score", session.score)),
+            t=float(session.t),
+            duration=self.options.seconds,
+            paused=paused,
+        )
+        self._draw_ms = (time.perf_counter() - t0) * 1000.0
+        session.record_frame(self._draw_ms)

@@ -1,0 +1,285 @@
+"""Results screen after a session: score, duration, key metrics, score history chart.
+
+The chart shows this subject's scores in this game across sessions
+(``SessionStore.scores``: complete sessions only; a session that ended early
+is added as a hollow marker). It is drawn once with pygame primitives into a
+cached surface (on enter and on resize), never per frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from game.hud import format_clock, format_score
+from game.scenes import GuiScene
+
+MAX_METRICS = 10
+
+
+def _pretty(name: str) -> str:
+    return name.replace("_", " ").strip().capitalize()
+
+
+def format_metric(value: Any) -> str | None:
+    """A short text for a metric value; None for values that do not fit one line."""
+    if value is None:
+        return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.4g}" if math.isfinite(value) else "–"
+    if isinstance(value, str):
+        return value if len(value) <= 40 else value[:37] + "..."
+    if (
+        isinstance(value, Sequence)
+        and len(value) <= 4
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    ):
+        return ", ".join(f"{float(v):.3g}" for v in value)
+    return None
+
+
+def key_metrics(metrics: Mapping[str, Any], limit: int = MAX_METRICS) -> list[tuple[str, str]]:
+    """(label, text) of the level's scalar metrics in the level's order, at most ``limit``."""
+    out = []
+    for name, value in metrics.items():
+        text = format_metric(value)
+        if text is not None:
+            out.append((_pretty(name), text))
+        if len(out) >= limit:
+            break
+    return out
+
+
+def chart_points(
+    scores: Sequence[tuple[int, str, float]], current: tuple[int | None, float, bool] | None
+) -> list[tuple[int | None, float, bool]]:
+    """(session_id, score, complete) in session order, with the current session included."""
+    pts = [(sid, float(score), True) for sid, _started, score in scores]
+    if current is not None:
+        sid, score, complete = current
+        if sid is None or all(p[0] != sid for p in pts):
+            pts.append((sid, float(score), complete))
+    return pts
+
+
+def draw_score_chart(
+    surface: Any,
+    rect: Any,
+    points: Sequence[tuple[int | None, float, bool]],
+    font: Any,
+    *,
+    current_id: int | None = None,
+    title: str = "",
+) -> None:
+    """Line chart of scores (y) over sessions 1..N (x) in ``rect`` of ``surface``."""
+    import pygame
+
+    pygame.draw.rect(surface, (30, 33, 44), rect, border_radius=8)
+    pygame.draw.rect(surface, (70, 76, 96), rect, 1, border_radius=8)
+    fg, grid, line = (225, 228, 238), (55, 60, 78), (90, 170, 250)
+    if title:
+        surface.blit(font.render(title, True, fg), (rect.x + 12, rect.y + 8))
+    plot = pygame.Rect(rect.x + 64, rect.y + 40, rect.width - 88, rect.height - 80)
+    if not points:
+        msg = font.render("No scored sessions yet.", True, fg)
+        surface.blit(msg, msg.get_rect(center=plot.center))
+        return
+    ys = [p[1] for p in points]
+    lo, hi = min(ys + [0.0]), max(ys)
+    if hi - lo < 1e-9:
+        hi = lo + 1.0
+    pad = 0.05 * (hi - lo)
+    lo, hi = lo - (pad if lo < 0 else 0.0), hi + pad
+    n = len(points)
+
+    def xy(i: int, v: float) -> tuple[int, int]:
+        x = plot.centerx if n == 1 else plot.x + round(i * plot.width / (n - 1))
+        y = plot.bottom - round((v - lo) / (hi - lo) * plot.height)
+        return x, y
+
+    for k in range(5):  # horizontal grid with score labels
+        v = lo + (hi - lo) * k / 4
+        y = plot.bottom - round(k * plot.height / 4)
+        pygame.draw.line(surface, grid, (plot.x, y), (plot.right, y))
+        lab = font.render(format_score(v), True, fg)
+        surface.blit(lab, (plot.x - lab.get_width() - 8, y - lab.get_height() // 2))
+    pygame.draw.line(surface, fg, plot.bottomleft, plot.bottomright)
+    pygame.draw.line(surface, fg, plot.bottomleft, plot.topleft)
+    label_every = max(1, math.ceil(n / 10))
+    for i in range(0, n, label_every):
+        lab = font.render(str(i + 1), True, fg)
+        x, _ = xy(i, lo)
+        surface.blit(lab, (x - lab.get_width() // 2, plot.bottom + 6))
+    axis = font.render("session", True, (160, 165, 180))
+    surface.blit(axis, (plot.right - axis.get_width(), rect.bottom - axis.get_height() - 4))
+    coords = [xy(i, p[1]) for i, p in enumerate(points)]
+    if n > 1:
+        pygame.draw.lines(surface, line, False, coords, 2)
+    for (sid, _v, complete), c in zip(points, coords, strict=True):
+        is_current = sid is not None and sid == current_id
+        colour = (250, 200, 70) if is_current else line
+        radius = 7 if is_current else 4
+        pygame.draw.circle(surface, colour, c, radius, 0 if complete else 2)
+
+
+class ResultsScene(GuiScene):
+    """Shown after a session; buttons: Play again, Main menu, Quit.
+
+    Args:
+        summary: ``Session.finish()``'s dict (score, duration_s, metrics, ...).
+        options: the session's options (for Play again); None hides that button.
+        choice: the menu selection to return to.
+    """
+
+    name = "results"
+
+    def __init__(self, summary: Mapping[str, Any], *, options: Any = None, choice: Any = None):
+        super().__init__()
+        self.summary = dict(summary)
+        self.options = options
+        self.choice = choice
+        self.scores: list[tuple[int, str, float]] = []
+        self.history_error: str | None = None
+        self.chart: Any = None
+        self.chart_rect: Any = None
+        self.el: dict[str, Any] = {}
+
+    @property
+    def complete(self) -> bool:
+        return self.summary.get("status", "complete") == "complete"
+
+    def enter(self) -> None:
+        subject = self.summary.get("subject")
+        if subject:
+            try:
+                self.scores = list(self.app.store.scores(subject, self.summary.get("game")))
+            except Exception as exc:  # the results must show even if the history cannot be read
+                self.history_error = f"History unavailable: {exc}"
+        super().enter()
+
+    def points(self) -> list[tuple[int | None, float, bool]]:
+        current = (
+            self.summary.get("session_id"),
+            float(self.summary.get("score", 0.0)),
+            self.complete,
+        )
+        return chart_points(self.scores, current)
+
+    def build(self) -> None:
+        import pygame
+        from pygame_gui.elements import UIButton, UILabel
+
+        m = self.manager
+        w, h = self.app.size
+        s = self.summary
+        el: dict[str, Any] = {}
+        self.el = el
+        title = "Session complete" if self.complete else "Session ended early"
+        el["title"] = UILabel(pygame.Rect(0, 20, w, 50), title, m, object_id="#title")
+        x0, y = 40, 96
+        lw = min(420, w // 2 - 60)
+        rows = [
+            ("Score", format_score(float(s.get("score", float("nan"))))),
+            ("Duration", format_clock(float(s.get("duration_s", 0.0)))),
+            ("Game", str(s.get("game", ""))),
+            ("Subject", str(s.get("subject") or "–")),
+            ("Session", str(s.get("session_id") if s.get("session_id") is not None else "–")),
+        ]
+        rows += key_metrics(s.get("metrics") or {})
+        el["rows"] = []
+        for i, (name, text) in enumerate(rows):
+            big = i == 0
+            oid = "#heading" if big else None
+            hh = 40 if big else 30
+            el["rows"].append(
+                (
+                    UILabel(pygame.Rect(x0, y, lw // 2, hh), name, m, object_id=oid),
+                    UILabel(pygame.Rect(x0 + lw // 2, y, lw // 2, hh), text, m, object_id=oid),
+                )
+            )
+            y += hh + 2
+        if self.history_error:
+            el["history_error"] = UILabel(
+                pygame.Rect(x0, y + 8, lw, 28), self.history_error, m, object_id="#error"
+            )
+        bw, by = 200, h - 76
+        el["again"] = UIButton(
+            pygame.Rect(w // 2 - bw * 3 // 2 - 20, by, bw, 50),
+            "Play again",
+            m,
+            object_id="#primary",
+        )
+        if self.options is None:
+            el["again"].disable()
+        el["menu"] = UIButton(pygame.Rect(w // 2 - bw // 2, by, bw, 50), "Main menu", m)
+        el["quit"] = UIButton(
+            pygame.Rect(w // 2 + bw // 2 + 20, by, bw, 50), "Quit", m, object_id="#danger"
+        )
+        el["message"] = UILabel(pygame.Rect(40, by - 40, w - 80, 30), " ", m, object_id="#error")
+        self.render_chart(pygame.Rect(x0 + lw + 40, 96, w - (x0 + lw + 40) - 40, by - 150))
+
+    def render_chart(self, rect: Any) -> None:
+        """Draw the history chart once into a cached surface."""
+        import pygame
+
+        self.chart_rect = rect
+        surf = pygame.Surface(rect.size, pygame.SRCALPHA)
+        subject = self.summary.get("subject")
+        game = self.summary.get("game", "")
+        title = f"Scores of {subject} in {game}" if subject else "No subject: no score history"
+        draw_score_chart(
+            surf,
+            surf.get_rect(),
+            self.points() if subject else [],
+            self.app.font(24),
+            current_id=self.summary.get("session_id"),
+            title=title,
+        )
+        self.chart = surf
+
+    def draw_content(self, surface: Any, alpha: float) -> None:
+        if self.chart is not None:
+            surface.blit(self.chart, self.chart_rect)
+
+    def on_event(self, event: Any) -> None:
+        import pygame
+        import pygame_gui
+
+        if event.type == pygame_gui.UI_BUTTON_PRESSED:
+            if event.ui_element is self.el.get("again"):
+                self.play_again()
+            elif event.ui_element is self.el.get("menu"):
+                self.to_menu()
+            elif event.ui_element is self.el.get("quit"):
+                self.app.running = False
+        elif event.type == pygame.KEYDOWN and event.key in (pygame.K_RETURN, pygame.K_ESCAPE):
+            self.to_menu()
+
+    def to_menu(self) -> None:
+        from game.menu import MainMenu
+
+        self.stack.replace(MainMenu(choice=self.choice))
+
+    def play_again(self) -> bool:
+        """Same game, subject, device and settings; a new seed."""
+        import dataclasses
+
+        from game.play_scene import PlayScene
+        from game.session import build_session
+        from game.store import StoreError
+
+        if self.options is None:
+            return False
+        options = dataclasses.replace(self.options, seed=None)
+        try:
+            session = build_session(options, clock=self.app.clock)
+        except (KeyError, ValueError, OSError, StoreError) as exc:
+            self.el["message"].set_text(f"Cannot start: {exc}")
+            return False
+        self.stack.replace(PlayScene(options, session=session, choice=self.choice))
+        return True

@@ -1,0 +1,214 @@
+"""Settings menu: edit one game's parameters from its parameter table.
+
+Every row of ``levels.params.table`` is shown with its value, range, unit and
+help. A value is checked when it is entered (Enter or Save): a bad value is
+refused with a message naming the parameter and its range and the field goes
+back to the old value. Save validates all changes together (nothing is partly
+applied, the game's own cross-checks included) and writes them through
+:class:`game.settings.UserSettings`; a settings file that could not be read
+is never overwritten.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from game.scenes import GuiScene
+
+ROW_H = 62
+
+
+def show_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+class SettingsMenu(GuiScene):
+    """Parameters of one game (a ``LevelSpec``), saved per user."""
+
+    name = "settings"
+
+    def __init__(self, spec: Any) -> None:
+        super().__init__()
+        self.spec = spec
+        self.rows = spec.parameters()
+        self.values: dict[str, Any] = {}  # current (saved or default) value per parameter
+        self.entries: dict[str, Any] = {}
+        self.el: dict[str, Any] = {}
+        self.message = ""
+        self.message_is_error = False
+
+    def enter(self) -> None:
+        self._load_values()
+        super().enter()
+
+    def _load_values(self) -> None:
+        from game.settings import SettingsError
+
+        settings = self.app.settings
+        self.values = {n: r.default for n, r in self.rows.items()}
+        if settings.error:
+            self.message, self.message_is_error = settings.error, True
+            return
+        try:
+            self.values.update(settings.game_values(self.spec))
+        except (SettingsError, ValueError) as exc:
+            self.message, self.message_is_error = f"Saved values ignored: {exc}", True
+
+    # -- layout ---------------------------------------------------------------
+    def build(self) -> None:
+        import pygame
+        from pygame_gui.elements import UIButton, UILabel, UIScrollingContainer, UITextEntryLine
+
+        m = self.manager
+        w, h = self.app.size
+        cw = min(1100, w - 60)
+        x0 = (w - cw) // 2
+        el: dict[str, Any] = {}
+        self.el = el
+        el["title"] = UILabel(
+            pygame.Rect(x0, 16, cw, 48), f"Settings · {self.spec.title}", m, object_id="#title"
+        )
+        el["hint"] = UILabel(
+            pygame.Rect(x0, 64, cw, 26),
+            "Type a value and press Enter to check it; Save keeps the changes for this game. "
+            "Parameters marked live can also be changed during a session (F2).",
+            m,
+            object_id="#hint",
+        )
+        sh = h - 96 - 130
+        scroll = UIScrollingContainer(pygame.Rect(x0, 96, cw, sh), m, allow_scroll_x=False)
+        el["scroll"] = scroll
+        self.entries = {}
+        y = 0
+        iw = cw - 30
+        if not self.rows:
+            UILabel(pygame.Rect(8, 0, iw, 30), "This game has no parameters.", m, scroll)
+            y = 40
+        for name, row in self.rows.items():
+            title = name + ("  (live)" if row.live else "")
+            UILabel(pygame.Rect(8, y, 330, 30), title, m, scroll)
+            entry = UITextEntryLine(pygame.Rect(344, y, 180, 32), m, scroll)
+            entry.set_text(show_value(self.values[name]))
+            self.entries[name] = entry
+            default = f"default {show_value(row.default)}"
+            UILabel(
+                pygame.Rect(536, y, iw - 536, 30), f"{row.describe_range()} · {default}", m, scroll
+            )
+            UILabel(
+                pygame.Rect(24, y + 30, iw - 24, 26), row.help or " ", m, scroll, object_id="#hint"
+            )
+            y += ROW_H
+        scroll.set_scrollable_area_dimensions((iw, max(y, 10)))
+        by = h - 120
+        el["message"] = UILabel(
+            pygame.Rect(x0, by, cw, 30),
+            self.message or " ",
+            m,
+            object_id="#error" if self.message_is_error else "#message",
+        )
+        bw = 200
+        el["save"] = UIButton(pygame.Rect(x0, by + 44, bw, 50), "Save", m, object_id="#primary")
+        el["defaults"] = UIButton(
+            pygame.Rect(x0 + bw + 20, by + 44, bw, 50),
+            "Defaults",
+            m,
+            tool_tip_text="Put every field back to its default value",
+        )
+        el["back"] = UIButton(pygame.Rect(x0 + cw - bw, by + 44, bw, 50), "Back (Esc)", m)
+
+    def say(self, text: str, *, error: bool = False) -> None:
+        self.message, self.message_is_error = text, error
+        label = self.el.get("message")
+        if label is not None:
+            label.set_text(text or " ")
+            label.change_object_id("#error" if error else "#message")
+
+    # -- events ------------------------------------------------------------------
+    def on_event(self, event: Any) -> None:
+        import pygame
+        import pygame_gui
+
+        if event.type == pygame_gui.UI_BUTTON_PRESSED:
+            if event.ui_element is self.el.get("save"):
+                self.save()
+            elif event.ui_element is self.el.get("defaults"):
+                self.defaults()
+            elif event.ui_element is self.el.get("back"):
+                self.back()
+        elif event.type == pygame_gui.UI_TEXT_ENTRY_FINISHED:
+            for name, entry in self.entries.items():
+                if event.ui_element is entry:
+                    self.check(name, event.text)
+        elif event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
+            self.back()
+
+    # -- actions (also the test API) ------------------------------------------------
+    def set_field(self, name: str, text: str) -> None:
+        self.entries[name].set_text(text)
+
+    def check(self, name: str, text: str) -> bool:
+        """Validate one field; a refused value goes back to the old one."""
+        from levels.params import ParameterError
+
+        row = self.rows[name]
+        try:
+            value = row.parse(text)
+        except ParameterError as exc:
+            self.entries[name].set_text(show_value(self.values[name]))
+            self.say(f"Refused: {exc}. The old value stays.", error=True)
+            return False
+        self.say(f"{name} = {show_value(value)} (not saved yet)")
+        return True
+
+    def pending(self) -> dict[str, str]:
+        """Fields whose text differs from the current value."""
+        return {
+            n: e.get_text().strip()
+            for n, e in self.entries.items()
+            if e.get_text().strip() != show_value(self.values[n])
+        }
+
+    def save(self) -> bool:
+        """Validate every changed field together and write them; all or nothing."""
+        from game.settings import SettingsError
+        from levels.params import ParameterError
+
+        changes = self.pending()
+        if not changes:
+            self.say("Nothing changed.")
+            return True
+        settings = self.app.settings
+        before = {k: dict(v) for k, v in settings.games.items()}
+        try:
+            config = settings.set_game_values(self.spec, changes)
+            settings.save()
+        except ParameterError as exc:
+            settings.games = before
+            bad = next((n for n in changes if n in str(exc)), None)
+            if bad is not None:
+                self.entries[bad].set_text(show_value(self.values[bad]))
+            self.say(f"Not saved: {exc}", error=True)
+            return False
+        except (SettingsError, OSError) as exc:
+            settings.games = before
+            self.say(f"Not saved: {exc}", error=True)
+            return False
+        for name in self.rows:
+            self.values[name] = getattr(config, name)
+            self.entries[name].set_text(show_value(self.values[name]))
+        self.say(f"Saved {len(changes)} change(s) for {self.spec.title}.")
+        return True
+
+    def defaults(self) -> None:
+        for name, row in self.rows.items():
+            self.entries[name].set_text(show_value(row.default))
+        self.say("Defaults filled in; press Save to keep them.")
+
+    def back(self) -> None:
+        if self.pending():
+            self.say("Unsaved changes discarded.")
+        self.stack.pop()
