@@ -1,0 +1,252 @@
+"""Lab Streaming Layer inlet: EMG, force or pose streams as a Device.
+
+pylsl is imported inside :meth:`LSLDevice.open`. A device thread resolves
+the stream (bounded timeouts, retried until the stream appears, so a stream
+started after the game, or restarted during it, is picked up), pulls chunks,
+keeps the latest sample and a bounded backlog of raw samples, and never lets
+an LSL error reach the game thread.
+
+Channel layout (see docs/protocols.md): ``fields`` names the blocks of
+``n_dof`` channels at the start of each LSL sample, in order, out of
+``position``, ``velocity`` and ``force``; every remaining channel is EMG.
+With ``fields=()`` (the default, an EMG stream) all channels are EMG and
+position/velocity/force are zero. LSL is input-only here: commands are
+counted and dropped.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import math
+import threading
+from collections.abc import Sequence
+from typing import Any
+
+from devices.base import Command, DeviceProfile, DeviceStatus, Sample
+
+FIELDS = ("position", "velocity", "force")
+
+
+def check_fields(fields: Sequence[str]) -> tuple[str, ...]:
+    """Validate a channel layout; returns it as a tuple."""
+    fields = tuple(fields)
+    bad = [f for f in fields if f not in FIELDS]
+    if bad or len(set(fields)) != len(fields):
+        raise ValueError(f"fields must be distinct names from {FIELDS}, got {fields}")
+    return fields
+
+
+def lsl_to_sample(
+    t: float, values: Sequence[float], n_dof: int, fields: Sequence[str] = ()
+) -> Sample:
+    """Convert one LSL sample (timestamp ``t`` in s, channel values) to a :class:`Sample`.
+
+    Raises:
+        ValueError: when the sample has fewer channels than ``fields`` need.
+    """
+    vals = [float(v) for v in values]
+    need = n_dof * len(fields)
+    if len(vals) < need:
+        raise ValueError(f"layout {tuple(fields)} needs {need} channels, sample has {len(vals)}")
+    blocks = {"position": None, "velocity": None, "force": None}
+    for k, name in enumerate(fields):
+        blocks[name] = vals[k * n_dof : (k + 1) * n_dof]
+    zeros = [0.0] * n_dof
+    rest = vals[need:]
+    return Sample.make(
+        t,
+        blocks["position"] or zeros,
+        blocks["velocity"] or zeros,
+        blocks["force"] or zeros,
+        emg=rest if rest else None,
+    )
+
+
+class LSLDevice:
+    """An LSL inlet as a device.
+
+    Args:
+        profile: limits (input-only, but the watchdog timeout applies).
+        stream_type: LSL stream type to resolve, e.g. "EMG".
+        stream_name: LSL stream name to resolve instead of (or with) the type.
+        source_id: LSL source id; the most specific selector.
+        fields: channel layout (module docstring).
+        resolve_timeout_s: bound of one resolve attempt, s.
+        name: device name.
+        backlog: raw samples kept for :meth:`drain_chunk`.
+    """
+
+    def __init__(
+        self,
+        profile: DeviceProfile,
+        stream_type: str | None = "EMG",
+        stream_name: str | None = None,
+        source_id: str | None = None,
+        fields: Sequence[str] = (),
+        resolve_timeout_s: float = 1.0,
+        name: str = "lsl",
+        backlog: int = 4096,
+    ) -> None:
+        if not (stream_type or stream_name or source_id):
+            raise ValueError("give a stream type, name or source id to resolve")
+        if not resolve_timeout_s > 0:
+            raise ValueError("resolve_timeout_s must be > 0")
+        self.profile = profile
+        self.name = name
+        self.stream_type = stream_type
+        self.stream_name = stream_name
+        self.source_id = source_id
+        self.fields = check_fields(fields)
+        self.resolve_timeout_s = float(resolve_timeout_s)
+        self.counters: dict[str, int] = {
+            "samples": 0,
+            "bad_samples": 0,
+            "resolves": 0,
+            "errors": 0,
+            "commands_dropped": 0,
+        }
+        self.error: str | None = None
+        self.stream_info: dict[str, Any] | None = None
+        self._backlog: collections.deque[tuple[float, tuple[float, ...]]] = collections.deque(
+            maxlen=backlog
+        )
+        self._lock = threading.Lock()
+        self._latest: Sample | None = None
+        self._status = DeviceStatus.CLOSED
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._pylsl: Any = None
+
+    def _predicate(self) -> str:
+        parts = []
+        for key, value in (
+            ("type", self.stream_type),
+            ("name", self.stream_name),
+            ("source_id", self.source_id),
+        ):
+            if value:
+                if "'" in value:
+                    raise ValueError(f"LSL {key} must not contain quotes: {value!r}")
+                parts.append(f"{key}='{value}'")
+        return " and ".join(parts)
+
+    @property
+    def status(self) -> DeviceStatus:
+        return self._status
+
+    def open(self) -> None:
+        if self._thread is not None:
+            return
+        try:
+            import pylsl
+        except Exception as exc:  # ImportError, or liblsl missing (RuntimeError)
+            raise RuntimeError(f"LSL device needs pylsl and liblsl: {exc}") from exc
+        self._pylsl = pylsl
+        self._predicate()  # validate before starting the thread
+        self._latest = None
+        self._backlog.clear()
+        self._stop.clear()
+        self._status = DeviceStatus.WAITING
+        self._thread = threading.Thread(target=self._run, name=f"{self.name}-lsl", daemon=True)
+        self._thread.start()
+
+    def read(self) -> Sample | None:
+        return self._latest
+
+    def drain_chunk(self) -> list[tuple[float, tuple[float, ...]]]:
+        """Raw (t, channels) samples received since the last call (bounded backlog)."""
+        with self._lock:
+            out = list(self._backlog)
+            self._backlog.clear()
+        return out
+
+    def command(self, cmd: Command) -> None:
+        self.counters["commands_dropped"] += 1
+
+    def close(self) -> None:
+        thread = self._thread
+        if thread is not None:
+            self._stop.set()
+            thread.join(timeout=3.0)
+            self._thread = None
+        self._status = DeviceStatus.CLOSED
+
+    # -------------------------------------------------------------- thread
+    def _run(self) -> None:
+        pylsl = self._pylsl
+        inlet = None
+        correction = 0.0
+        last_correction = -math.inf
+        last_rx: float | None = None
+        n = self.profile.n_dof
+        stale_after = self.profile.stale_after_s
+        pred = self._predicate()
+        while not self._stop.is_set():
+            try:
+                if inlet is None:
+                    self.counters["resolves"] += 1
+                    found = pylsl.resolve_bypred(pred, 1, self.resolve_timeout_s)
+                    if not found:
+                        continue
+                    info = found[0]
+                    if info.channel_count() < n * len(self.fields):
+                        self.error = (
+                            f"stream {info.name()!r} has {info.channel_count()} channels; "
+                            f"layout {self.fields} needs {n * len(self.fields)}"
+                        )
+                        self._status = DeviceStatus.LOST
+                        self._stop.wait(self.resolve_timeout_s)
+                        continue
+                    inlet = pylsl.StreamInlet(info, max_buflen=1, recover=True)
+                    inlet.open_stream(timeout=self.resolve_timeout_s)
+                    self.stream_info = {
+                        "name": info.name(),
+                        "type": info.type(),
+                        "channels": info.channel_count(),
+                        "rate_hz": info.nominal_srate(),
+                        "source_id": info.source_id(),
+                    }
+                    last_correction = -math.inf
+                now = pylsl.local_clock()
+                if now - last_correction > 5.0:
+                    correction = inlet.time_correction(timeout=self.resolve_timeout_s)
+                    last_correction = now
+                chunk, stamps = inlet.pull_chunk(timeout=0.02, max_samples=1024)
+                if chunk:
+                    self._accept(chunk, stamps, correction, n)
+                    last_rx = pylsl.local_clock()
+                    self._status = DeviceStatus.OK
+                elif last_rx is not None and pylsl.local_clock() - last_rx > stale_after:
+                    self._status = DeviceStatus.STALE
+            except Exception as exc:  # pylsl raises LostError, TimeoutError, RuntimeError
+                self.counters["errors"] += 1
+                self.error = repr(exc)
+                if last_rx is not None:
+                    self._status = DeviceStatus.STALE
+                if inlet is not None:
+                    with contextlib.suppress(Exception):
+                        inlet.close_stream()
+                    inlet = None
+                self._stop.wait(0.05)
+        if inlet is not None:
+            try:
+                inlet.close_stream()
+            except Exception:
+                self.counters["errors"] += 1
+
+    def _accept(self, chunk: list, stamps: list, correction: float, n: int) -> None:
+        latest = None
+        with self._lock:
+            for values, ts in zip(chunk, stamps, strict=False):
+                t = float(ts) + correction
+                self._backlog.append((t, tuple(float(v) for v in values)))
+        for values, ts in zip(reversed(chunk), reversed(stamps), strict=False):
+            try:
+                latest = lsl_to_sample(float(ts) + correction, values, n, self.fields)
+                break
+            except (ValueError, TypeError):
+                self.counters["bad_samples"] += 1
+        self.counters["samples"] += len(chunk)
+        if latest is not None:
+            self._latest = latest

@@ -1,0 +1,172 @@
+"""LSL inlet: channel-layout conversion (no network) and a loopback outlet."""
+
+from __future__ import annotations
+
+import math
+import time
+import uuid
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from devices.base import Command, DeviceProfile, DeviceStatus
+from devices.lsl import LSLDevice, check_fields, lsl_to_sample
+from devices.safety import SafetyLimits
+from game.loop import ManualClock
+
+PROFILE = DeviceProfile(n_dof=2, stale_after_s=0.1)
+
+
+def wait_for(cond: Callable[[], bool], what: str, timeout: float = 8.0) -> None:
+    """Liveness wait for the device thread (a generous bound, not a speed check)."""
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.005)
+
+
+# ------------------------------------------------------------ conversion
+
+
+def test_emg_layout_puts_every_channel_in_emg() -> None:
+    s = lsl_to_sample(2.5, [1, -2, 3, 4], 2)
+    assert s.t == 2.5 and s.valid
+    assert s.emg.tolist() == [1.0, -2.0, 3.0, 4.0]
+    assert s.position.tolist() == [0.0, 0.0] and s.force.tolist() == [0.0, 0.0]
+
+
+def test_force_then_position_layout_and_rest_emg() -> None:
+    s = lsl_to_sample(1.0, [1, 2, 3, 4, 9], 2, ("force", "position"))
+    assert s.force.tolist() == [1.0, 2.0]
+    assert s.position.tolist() == [3.0, 4.0]
+    assert s.velocity.tolist() == [0.0, 0.0]
+    assert s.emg.tolist() == [9.0]
+
+
+def test_nan_channel_makes_an_invalid_sample() -> None:
+    assert not lsl_to_sample(1.0, [math.nan, 0.0], 2, ("force",)).valid
+
+
+def test_too_few_channels_is_refused() -> None:
+    with pytest.raises(ValueError, match="needs 4 channels"):
+        lsl_to_sample(1.0, [1, 2, 3], 2, ("force", "position"))
+
+
+@pytest.mark.parametrize("fields", [("force", "force"), ("torque",)])
+def test_bad_layouts(fields: tuple[str, ...]) -> None:
+    with pytest.raises(ValueError):
+        check_fields(fields)
+
+
+def test_constructor_does_not_touch_lsl(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pylsl", None)  # importing it would now fail
+    dev = LSLDevice(PROFILE, source_id="x")
+    assert dev.status is DeviceStatus.CLOSED and dev.read() is None
+    with pytest.raises(RuntimeError, match="pylsl"):
+        dev.open()
+    dev.close()
+
+
+def test_quotes_in_selectors_are_refused() -> None:
+    with pytest.raises(ValueError, match="quotes"):
+        LSLDevice(PROFILE, stream_name="a' or name='b")._predicate()
+
+
+# ------------------------------------------------------------ loopback
+
+
+def _lsl_or_skip():
+    try:
+        import pylsl
+
+        pylsl.local_clock()
+        return pylsl
+    except Exception as exc:  # no liblsl on this machine
+        pytest.skip(f"liblsl cannot run here: {exc}")
+
+
+@pytest.fixture
+def outlet_factory():
+    pylsl = _lsl_or_skip()
+
+    def make(source_id: str, channels: int = 6):
+        info = pylsl.StreamInfo("motortrain-test", "EMG", channels, 200.0, "float32", source_id)
+        return pylsl.StreamOutlet(info)
+
+    return pylsl, make
+
+
+def _connected_device(pylsl, make, fields=("force",)) -> tuple[LSLDevice, object, str]:
+    source = f"mt-{uuid.uuid4().hex}"
+    outlet = make(source)
+    # bounded check that discovery works on this host's loopback at all
+    if not pylsl.resolve_bypred(f"source_id='{source}'", 1, 3.0):
+        pytest.skip("LSL stream discovery does not work on this host")
+    dev = LSLDevice(PROFILE, stream_type=None, source_id=source, fields=fields)
+    dev.open()
+    wait_for(lambda: dev.stream_info is not None, "inlet")
+    return dev, outlet, source
+
+
+def test_loopback_stream_arrives_as_samples(outlet_factory) -> None:
+    pylsl, make = outlet_factory
+    dev, outlet, _ = _connected_device(pylsl, make)
+    try:
+        assert dev.stream_info["channels"] == 6
+        k = 0
+
+        def pushed_and_seen() -> bool:
+            nonlocal k
+            k += 1
+            outlet.push_sample([k, -k, 1, 2, 3, 4])
+            s = dev.read()
+            return s is not None and s.force[0] >= 3
+
+        wait_for(pushed_and_seen, "samples through LSL")
+        s = dev.read()
+        assert s.valid and s.force[1] == -s.force[0]
+        assert s.emg.tolist() == [1.0, 2.0, 3.0, 4.0]
+        assert abs(s.t - pylsl.local_clock()) < 60.0  # LSL time base, corrected
+        assert dev.status is DeviceStatus.OK
+        chunk = dev.drain_chunk()
+        assert chunk and chunk[-1][1][2:] == (1.0, 2.0, 3.0, 4.0)
+        dev.command(Command(force=np.zeros(2)))
+        assert dev.counters["commands_dropped"] == 1
+    finally:
+        dev.close()
+        dev.close()
+    assert dev.status is DeviceStatus.CLOSED
+
+
+def test_lost_stream_goes_stale_and_never_raises(outlet_factory) -> None:
+    pylsl, make = outlet_factory
+    dev, outlet, _ = _connected_device(pylsl, make)
+    outlets = [outlet]
+    del outlet
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock)
+    try:
+        k = 0
+
+        def fresh() -> bool:
+            nonlocal k
+            k += 1
+            outlets[0].push_sample([k, k, 0, 0, 0, 0])
+            clock.advance(0.01)
+            safety.read()
+            return safety.status is DeviceStatus.OK
+
+        wait_for(fresh, "fresh samples")
+        outlets.clear()  # the amplifier is switched off: the outlet is destroyed
+        for _ in range(30):
+            clock.advance(0.01)
+            safety.read()
+        assert safety.stale
+        assert safety.command(Command(force=np.ones(2))).force is None
+        wait_for(lambda: dev.status is DeviceStatus.STALE, "device-side stale")
+    finally:
+        safety.close()
