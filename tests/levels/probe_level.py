@@ -50,7 +50,7 @@ class ProbeConfig:
     trial_s: float = param(1.0, min=0.1, max=60.0, unit="s", help="trial length")
     session_s: float = param(4.0, min=0.1, max=3600.0, unit="s", help="protocol length")
     e0: float = param(0.01, min=1e-4, max=1.0, unit="m", help="error scale e0 (P3)")
-    noise: float = param(0.0, min=0.0, max=0.01, unit="m", help="position sensor noise (1 σ)")
+    noise: float = param(0.0002, min=0.0, max=0.01, unit="m", help="position sensor noise (1 σ)")
     dropout_start_s: float = param(
         -1.0, min=-1.0, max=3600.0, unit="s", help="device stops sending at (−1: never)"
     )
