@@ -1,0 +1,272 @@
+"""Session runner: tick order, stale-device pause/resume, therapist actions, seeds, summary."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "levels"))
+import probe_level  # noqa: E402
+
+from game.session import (  # noqa: E402
+    STALE_MESSAGE,
+    SessionError,
+    SessionOptions,
+    build_session,
+    parse_player,
+    run_headless,
+)
+from game.store import SessionStore  # noqa: E402
+from levels.base import NO_INPUT  # noqa: E402
+from levels.params import ParameterError  # noqa: E402
+
+GAME = probe_level.NAME
+SUMMARY_KEYS = {
+    "game",
+    "session_id",
+    "seed",
+    "duration_s",
+    "samples",
+    "score",
+    "metrics",
+    "adaptation",
+    "wall_s",
+    "realtime_factor",
+}
+
+
+def opts(db: Path | None = None, **kw: object) -> SessionOptions:
+    base: dict[str, object] = {"game": GAME, "seed": 11, "db": db, "record": db is not None}
+    base.update(kw)
+    return SessionOptions(**base)  # type: ignore[arg-type]
+
+
+def test_parse_player() -> None:
+    assert parse_player(None) is None
+    assert parse_player("virtual") == ("virtual", {})
+    assert parse_player("virtual:skill=0.3, learn=2") == ("virtual", {"skill": "0.3", "learn": "2"})
+    with pytest.raises(SessionError, match="only player"):
+        parse_player("robot")
+    with pytest.raises(SessionError, match="key=value"):
+        parse_player("virtual:skill")
+
+
+def test_summary_keys_and_duration(tmp_path: Path) -> None:
+    s = run_headless(opts(tmp_path / "s.db", seconds=1.5, player="virtual"))
+    assert set(s) >= SUMMARY_KEYS
+    assert "frame_ms" not in s
+    assert s["game"] == GAME and s["seed"] == 11 and s["status"] == "complete"
+    assert s["duration_s"] == pytest.approx(1.5)
+    assert s["samples"] == 360  # 1.5 s at 240 Hz, a fresh sample every tick
+    assert s["metrics"]["trials"] == 1
+    assert set(s["adaptation"]) == {"difficulty", "transparency", "assistance", "damping"}
+    store = SessionStore(tmp_path / "s.db")
+    try:
+        row = store.get_session(s["session_id"])
+        assert row["status"] == "complete" and row["seed"] == 11
+        assert row["config"]["params"]["amplitude"] == 0.05
+        assert len(store.read_samples(s["session_id"])) == 360
+    finally:
+        store.close()
+
+
+def test_protocol_end_stops_the_session() -> None:
+    s = run_headless(opts(player="virtual", overrides={"session_s": "1.25", "trial_s": "0.5"}))
+    assert s["duration_s"] == pytest.approx(1.25)
+    assert s["metrics"]["trials"] == 2
+
+
+def test_random_seed_is_drawn_and_reported() -> None:
+    a = run_headless(opts(seed=None, seconds=0.2))
+    b = run_headless(opts(seed=None, seconds=0.2))
+    assert isinstance(a["seed"], int) and 0 <= a["seed"] < 2**63
+    assert a["seed"] != b["seed"]
+
+
+def test_same_seed_same_recording_other_seed_differs(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    ids = [
+        run_headless(opts(db, seed=seed, seconds=1.0, player="virtual"))["session_id"]
+        for seed in (5, 5, 6)
+    ]
+    store = SessionStore(db)
+    try:
+        assert store.first_difference(ids[0], ids[1]) is None
+        assert store.first_difference(ids[0], ids[2]) is not None
+    finally:
+        store.close()
+
+
+def test_stale_device_pauses_and_resumes_with_ramp(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    s = build_session(
+        opts(
+            db,
+            seconds=3.0,
+            player="virtual",
+            overrides={"dropout_start_s": "1.0", "dropout_s": "0.5", "session_s": "10"},
+        )
+    )
+    s.pin("assistance", (1.0,))
+    inner = s.device.inner
+    saw_stale_tick = saw_ramp = False
+    level_t_at_stale = None
+    while not s.done:
+        result = s.tick(NO_INPUT)
+        if s.paused is not None:
+            assert s.paused == STALE_MESSAGE
+            assert result is None
+            assert inner.assist == 0.0, "a stale device must get the safe command"
+            if level_t_at_stale is None:
+                level_t_at_stale = s.level.t
+            assert s.level.t == level_t_at_stale, "the level must not step while stale"
+            saw_stale_tick = True
+        elif saw_stale_tick and not saw_ramp:
+            assert 0.0 <= s.device.assistance_scale < 1.0
+            saw_ramp = True
+    assert saw_stale_tick and saw_ramp
+    assert s.device.assistance_scale == 1.0
+    kinds = [(round(t, 3), k) for t, k, _ in s.events if k in ("device_stale", "device_ok")]
+    assert [k for _, k in kinds] == ["device_stale", "device_ok"]
+    t_stale, t_ok = kinds[0][0], kinds[1][0]
+    assert 1.0 < t_stale <= 1.0 + 0.1 + 2 / 240  # watchdog timeout of the probe device
+    assert t_ok == pytest.approx(1.5, abs=2 / 240)
+    summary = s.finish()
+    assert summary["safety"]["stale_episodes"] == 1
+    assert summary["duration_s"] == pytest.approx(3.0)
+    assert summary["samples"] < 3.0 * 240
+    store = SessionStore(db)
+    try:
+        events = [e.kind for e in store.read_events(summary["session_id"])]
+        assert "device_stale" in events and "device_ok" in events
+        ts = [smp.t for smp in store.read_samples(summary["session_id"])]
+        gaps = [b - a for a, b in zip(ts, ts[1:], strict=False)]
+        assert max(gaps) > 0.3  # no samples recorded while paused
+    finally:
+        store.close()
+
+
+def test_user_pause_keeps_time_but_not_the_level() -> None:
+    s = build_session(opts(seconds=2.0, player="virtual"))
+    s.run(0.5)
+    s.pause("Break")
+    assert s.paused == "Break"
+    lt = s.level.t
+    assert s.tick() is None
+    s.run(0.25)
+    assert s.level.t == lt and s.t == pytest.approx(0.75 + 1 / 240)
+    s.resume()
+    assert s.paused is None
+    assert s.tick() is not None
+    assert [k for _, k, _ in s.events if k in ("pause", "resume")] == ["pause", "resume"]
+    s.finish()
+
+
+def test_pin_and_parameter_changes_are_checked_and_logged(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    s = build_session(opts(db, seconds=2.0, player="virtual"))
+    s.run(0.5)
+    with pytest.raises(ParameterError, match=r"outside \[-1"):
+        s.pin("assistance", (5.0,))
+    with pytest.raises(ParameterError, match="channels are"):
+        s.pin("speed", (1.0,))
+    s.pin("assistance", (0.5,))
+    assert s.engine.state.assistance == (0.5,)
+    with pytest.raises(ParameterError, match=r"damping = 999 is out of range \[0, 50\]"):
+        s.set_parameter("damping", "999")
+    with pytest.raises(ParameterError, match="cannot be changed while a session runs"):
+        s.set_parameter("mass", "2")
+    with pytest.raises(ParameterError, match="unknown parameter"):
+        s.set_parameter("nope", "2")
+    assert s.level.damping == 2.0 and s.config.damping == 2.0  # old values stay
+    assert s.set_parameter("damping", "5.5") == 5.5
+    assert s.level.damping == 5.5 and s.config.damping == 5.5
+    s.run(0.5)
+    s.unpin("assistance")
+    summary = s.finish()
+    store = SessionStore(db)
+    try:
+        changes = store.read_param_changes(summary["session_id"])
+    finally:
+        store.close()
+    therapist = [(c.name, c.new, c.source) for c in changes if c.source == "therapist"]
+    assert ("assistance", (0.5,), "therapist") in therapist
+    assert any(c.name == "damping" and c.new == (5.5,) and c.old == (2.0,) for c in changes)
+    pin = next(c for c in changes if c.name == "assistance")
+    assert pin.t == pytest.approx(0.5)
+    assert any(c.source == "engine" and c.name == "difficulty" for c in changes)
+
+
+def test_player_state_persists_per_subject(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    store = SessionStore(db)
+    store.add_subject("S01")
+    store.close()
+    first = build_session(opts(db, subject="S01", seconds=1.0, player="virtual:skill=0.3,learn=60"))
+    assert first.player.skill == 0.3
+    first.run(1.0)
+    learned = first.player.skill
+    assert learned > 0.3
+    first.finish()
+    second = build_session(opts(db, subject="S01", seconds=1.0, player="virtual:learn=60"))
+    assert second.player.skill == pytest.approx(learned)
+    second.finish()
+    explicit = build_session(opts(db, subject="S01", seconds=1.0, player="virtual:skill=0.1"))
+    assert explicit.player.skill == 0.1  # an explicit option wins over the saved state
+    explicit.finish()
+
+
+def test_bad_options_are_refused(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    with pytest.raises(SessionError, match="unknown subject 'S99'.*subjects add S99"):
+        build_session(opts(db, subject="S99"))
+    with pytest.raises(SessionError, match="protocols: training, evaluation"):
+        build_session(opts(protocol="warmup"))
+    with pytest.raises(SessionError, match="--seconds"):
+        build_session(opts(seconds=-1.0))
+    with pytest.raises(KeyError, match="valid games"):
+        build_session(SessionOptions(game="nope", record=False))
+    with pytest.raises(ParameterError, match="trial_s"):
+        build_session(opts(overrides={"trial_s": "9", "session_s": "4"}))
+    store = SessionStore(db)
+    try:
+        assert store.list_sessions() == []  # nothing started for a refused session
+    finally:
+        store.close()
+
+
+def test_exception_in_a_run_marks_the_session_aborted(tmp_path: Path, monkeypatch) -> None:
+    from game.session import run_session
+
+    db = tmp_path / "s.db"
+    s = build_session(opts(db, seconds=1.0, player="virtual"))
+
+    def boom(*_a: object) -> None:
+        raise RuntimeError("boom")
+
+    s.run(0.25)
+    monkeypatch.setattr(s.level, "step", boom)
+    with pytest.raises(RuntimeError, match="boom"):
+        run_session(s)
+    store = SessionStore(db)
+    try:
+        row = store.get_session(s.session_id)
+        assert row["status"] == "aborted"
+        assert len(store.read_samples(s.session_id)) == 60
+    finally:
+        store.close()
+
+
+def test_render_times_every_frame() -> None:
+    s = run_headless(opts(seconds=0.5, player="virtual"), render=True)
+    assert s["frame_ms"]["frames"] == 30
+    assert set(s["frame_ms"]) >= {"median", "p99"}
+
+
+def test_evaluation_protocol_has_no_engine_changes() -> None:
+    s = build_session(opts(protocol="evaluation", seconds=2.0, player="virtual"))
+    s.run(2.0)
+    assert not [c for c in s.param_changes if c.source == "engine"]
+    s.finish()
