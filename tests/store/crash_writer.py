@@ -14,8 +14,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the project root
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from game.store import SessionRecorder, SessionStore  # noqa: E402
 from storetest_helpers import tick_row  # noqa: E402
+
+from game.store import SessionRecorder, SessionStore  # noqa: E402
 
 
 def main() -> int:
