@@ -207,16 +207,16 @@ def _parse_input(i: int, entry: Any, where_file: str) -> tuple[float, float | No
     where = f"{where_file}: input #{i + 1}"
     if not isinstance(entry, dict):
         raise ScriptError(f"{where}: must be a table, got {entry!r}")
+    if "t" not in entry:
+        raise ScriptError(f"{where}: missing t (start time in s)")
+    t = _time(entry["t"], where)
+    where = f"{where_file}: input #{i + 1} (t = {t:g} s)"
     unknown = set(entry) - _INPUT_KEYS
     if unknown:
         raise ScriptError(
             f"{where}: unknown key(s) {', '.join(sorted(unknown))}; "
             f"allowed: {', '.join(sorted(_INPUT_KEYS))}"
         )
-    if "t" not in entry:
-        raise ScriptError(f"{where}: missing t (start time in s)")
-    t = _time(entry["t"], where)
-    where = f"{where_file}: input #{i + 1} (t = {t:g} s)"
     until = None
     if "until" in entry:
         until = _time(entry["until"], where, "until")
