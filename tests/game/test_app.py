@@ -1,0 +1,205 @@
+"""The app shell under the dummy video driver, driven by a manual clock."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pygame
+import pytest
+from test_app_gui_support import FRAME, RecordingHub, frame, key, make_app
+
+from game.loop import RateError
+from game.scenes import Scene
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+class Counter(Scene):
+    """Counts fixed steps and draws; records events and resizes."""
+
+    def __init__(self, hz: int | None = 240, *, overlay: bool = False, passes: bool = False):
+        super().__init__()
+        self.control_hz = hz
+        self.overlay = overlay
+        self.passes_update = passes
+        self.steps = 0
+        self.draws: list[float] = []
+        self.events: list[int] = []
+        self.sizes: list[tuple[int, int]] = []
+        self.frame_dts: list[float] = []
+
+    def fixed_update(self, dt: float) -> None:
+        self.steps += 1
+
+    def handle(self, events) -> None:
+        self.events.extend(ev.type for ev in events)
+
+    def update(self, frame_dt: float) -> None:
+        self.frame_dts.append(frame_dt)
+
+    def draw(self, surface, alpha: float) -> None:
+        self.draws.append(alpha)
+
+    def resize(self, size) -> None:
+        self.sizes.append(size)
+
+
+@pytest.fixture
+def app(tmp_path):
+    a = make_app(tmp_path)
+    yield a
+    a.close()
+
+
+def test_window_is_resizable_1280x720(app) -> None:
+    assert app.size == (1280, 720)
+    assert app.surface.get_flags() & pygame.RESIZABLE
+
+
+def test_fixed_steps_follow_the_top_scenes_rate(app) -> None:
+    scene = app.stack.push(Counter(240))
+    info = frame(app, elapsed=FRAME)
+    assert info.steps == 4 and scene.steps == 4
+    assert app.loop is not None and app.loop.control_hz == 240
+    info = frame(app, elapsed=FRAME / 2)  # half a frame: 2 steps, alpha 0
+    assert info.steps == 2 and info.alpha == pytest.approx(0.0, abs=1e-6)
+    info = frame(app, elapsed=FRAME / 8)  # half a step
+    assert info.steps == 0 and info.alpha == pytest.approx(0.5, abs=1e-6)
+    assert scene.draws[-1] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_steps_per_frame_are_capped(app) -> None:
+    scene = app.stack.push(Counter(600))
+    info = frame(app, elapsed=10.0)  # a 10 s stall
+    assert info.steps == app.loop.max_steps == 10 * app.max_frames_behind
+    assert scene.steps == info.steps and app.loop.dropped_steps > 0
+
+
+def test_rates_are_validated(app) -> None:
+    app.stack.push(Counter(250))  # not a multiple of 60 Hz
+    with pytest.raises(RateError, match="integer multiple"):
+        frame(app)
+
+
+def test_pause_overlay_freezes_and_live_overlay_does_not(app) -> None:
+    game = app.stack.push(Counter(240))
+    frame(app)
+    app.stack.push(Counter(None, overlay=True))
+    frame(app)
+    frame(app)
+    assert game.steps == 4 and len(game.draws) == 3  # frozen, still drawn
+    app.stack.pop()
+    app.stack.push(Counter(None, overlay=True, passes=True))
+    frame(app)
+    assert game.steps == 8
+
+
+def test_only_the_top_scene_gets_events_and_updates(app) -> None:
+    below = app.stack.push(Counter(None))
+    top = app.stack.push(Counter(None))
+    frame(app, [key(pygame.K_a)], elapsed=0.02)
+    assert top.events == [pygame.KEYDOWN] and below.events == []
+    assert top.frame_dts == [pytest.approx(0.02)] and below.frame_dts == []
+    assert below.draws == []  # an opaque scene hides the one below
+
+
+def test_input_hub_sees_every_event_including_app_keys(tmp_path) -> None:
+    hub = RecordingHub()
+    app = make_app(tmp_path, hub)
+    try:
+        scene = app.stack.push(Counter(None))
+        evs = [
+            key(pygame.K_LEFT),
+            key(pygame.K_F11),
+            pygame.event.Event(pygame.JOYDEVICEADDED, device_index=0),
+        ]
+        frame(app, evs)
+        assert hub.seen[: len(evs)] == evs
+        assert pygame.KEYDOWN in scene.events and pygame.JOYDEVICEADDED in scene.events
+        assert scene.events.count(pygame.KEYDOWN) == 1  # F11 is the app's
+        hub.pending.append(("gamepad_lost", {"name": "pad 0"}))
+        frame(app)
+        assert any("Gamepad disconnected" in n.text for n in app.notices)
+    finally:
+        app.close()
+
+
+def test_f11_toggles_fullscreen_and_back(app) -> None:
+    scene = app.stack.push(Counter(None))
+    frame(app, [key(pygame.K_F11)])
+    assert app.fullscreen is True or app.notices  # a driver may refuse; then it says so
+    if app.fullscreen:
+        frame(app, [key(pygame.K_F11)])
+        assert app.fullscreen is False
+    assert app.size == (1280, 720)
+    assert scene.sizes  # scenes were told
+
+
+def test_window_resize_reaches_scenes(app) -> None:
+    a = app.stack.push(Counter(None))
+    frame(app, [pygame.event.Event(pygame.VIDEORESIZE, w=1000, h=600, size=(1000, 600))])
+    assert app.size == (1000, 600) and a.sizes[-1] == (1000, 600)
+    frame(app, [pygame.event.Event(pygame.VIDEORESIZE, w=100, h=100, size=(100, 100))])
+    assert app.size == (640, 360)  # the minimum
+
+
+def test_quit_event_and_empty_stack_stop_the_app(app) -> None:
+    app.stack.push(Counter(None))
+    frame(app)
+    assert app.running
+    frame(app, [pygame.event.Event(pygame.QUIT)])
+    assert not app.running
+    app.running = True
+    app.stack.clear()
+    frame(app)
+    assert not app.running
+
+
+def test_elapsed_comes_from_the_clock_when_not_given(app) -> None:
+    scene = app.stack.push(Counter(240))
+    app.step_frame([])  # first frame: no elapsed time yet
+    app.clock.advance(2 * FRAME)
+    info = app.step_frame([])
+    assert info.steps == 8 and scene.steps == 8
+
+
+def test_frame_stats_are_collected(app) -> None:
+    app.stack.push(Counter(240))
+    for _ in range(5):
+        frame(app)
+    assert app.stats.frames == 5 and app.stats.median >= 0.0
+
+
+def test_run_loops_until_quit(app) -> None:
+    class QuitAfter(Counter):
+        def update(self, frame_dt: float) -> None:
+            super().update(frame_dt)
+            if len(self.frame_dts) >= 3:
+                self.app.running = False
+
+    scene = app.stack.push(QuitAfter(None))
+    app.run()
+    assert len(scene.frame_dts) == 3
+    assert not pygame.display.get_init()  # run() closes the display
+
+
+def test_nothing_opens_a_display_or_font_at_import() -> None:
+    code = (
+        "import json, pygame\n"
+        "import game.app, game.scenes, game.menu, game.settings_menu, game.overlays\n"
+        "import game.results, game.hud, game.play_scene\n"
+        "print(json.dumps([pygame.display.get_init(), pygame.font.get_init(),\n"
+        "                  pygame.display.get_surface() is None]))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"SDL_VIDEODRIVER": "dummy", "PYGAME_HIDE_SUPPORT_PROMPT": "1", "PATH": ""},
+    )
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == [False, False, True]
