@@ -1,0 +1,57 @@
+"""Mirror-square: bilateral mirror training with BLS / fixed-step damping adaptation."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from levels.base import LevelSpec, register
+from levels.mirror_square.config import MirrorSquareConfig
+from levels.mirror_square.laws import channel_specs, make_laws
+
+
+def _make_model(config: MirrorSquareConfig) -> Any:
+    from levels.mirror_square.model import MirrorSquareLevel
+
+    return MirrorSquareLevel(config)
+
+
+def _make_view(config: MirrorSquareConfig) -> Any:
+    from levels.mirror_square.view import MirrorSquareView
+
+    return MirrorSquareView(config)
+
+
+def _make_device(config: MirrorSquareConfig) -> Any:
+    from levels.mirror_square.device import MirrorHandlesDevice
+    from levels.mirror_square.model import start_positions
+
+    k = (config.healthy_damping,) * 2 + (config.impaired_damping,) * 2
+    return MirrorHandlesDevice(config.mass_kg, k, start_positions(config.half_side_m))
+
+
+def _make_player(config: MirrorSquareConfig, options: Any) -> Any:
+    from levels.mirror_square.player import make_player
+
+    return make_player(config, options)
+
+
+SPEC = register(
+    LevelSpec(
+        name="mirror-square",
+        title="Mirror square",
+        config_cls=MirrorSquareConfig,
+        make_model=_make_model,
+        make_view=_make_view,
+        make_device=_make_device,
+        channel_specs=channel_specs,
+        make_laws=make_laws,
+        make_player=_make_player,
+        control_hz=240,
+        protocols=("training", "evaluation"),
+        input_help=(
+            "impaired handle: mouse (virtual spring, capped force) or left stick",
+            "healthy handle: W/A/S/D or arrow keys, or right stick",
+            "--player virtual:healthy=virtual|replay|none,impaired=virtual|none,impairment=0.7",
+        ),
+    )
+)

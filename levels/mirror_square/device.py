@@ -1,0 +1,224 @@
+"""Simulated bilateral device: two uncoupled planar handles in pymunk.
+
+Each handle is a pymunk body of mass ``M`` moving in the horizontal plane
+under the hand force ``F_h`` and a viscous damping ``K`` per axis::
+
+    M q̈ + K q̇ = F_h                                   (issue 5, handle model)
+
+DOF layout (4 DOFs): ``[H_x, H_y, I_x, I_y]``: handle H (healthy, master)
+then handle I (impaired, slave), each in its own frame with the origin at
+the centre of its square. ``Sample`` units are SI (m, m/s, N); damping is
+commanded per DOF in N·s/mm (the source robot's unit, 1 N·s/mm = 1000 N·s/m)
+within ``profile.damping_range`` (0.001..0.015 N·s/mm by default).
+
+The velocity update over one step is the exact solution of the linear ODE
+for a force held constant over the step,
+``v' = v e^{-K dt/M} + (F/K)(1 - e^{-K dt/M})``, so the terminal velocity is
+exactly ``F/K`` and the integration is stable for any ``K dt / M``; pymunk
+integrates the position and keeps each handle inside its workspace (a
+static box, the robot's end stops).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from devices.base import Command, DeviceProfile, DeviceStatus, Sample
+
+N_DOF = 4
+DOF_NAMES = ("H_x", "H_y", "I_x", "I_y")
+MM = 1000.0  # N·s/mm -> N·s/m
+
+
+def default_profile() -> DeviceProfile:
+    """Limits of the simulated bilateral robot (damping in N·s/mm)."""
+    return DeviceProfile(
+        n_dof=N_DOF,
+        max_force=10.0,
+        max_force_rate=500.0,
+        damping_range=(0.001, 0.015),
+        damping_unit="N·s/mm",
+        safe_damping=0.015,  # the most resistive damping: a lost link slows both hands
+        position_range=(-0.25, 0.25),
+        max_stiffness=0.0,
+        stale_after_s=0.2,
+        resume_ramp_s=1.0,
+    )
+
+
+class MirrorHandlesDevice:
+    """Two pymunk handles driven by hand forces (a :class:`SimulatedDevice`).
+
+    Args:
+        mass_kg: moving mass ``M`` of each handle, kg (> 0).
+        damping: initial damping per DOF, N·s/mm (4 values, or 1 for all).
+        start: initial positions ``[H_x, H_y, I_x, I_y]``, m.
+        workspace_m: half width of each handle's square workspace, m.
+        profile: device limits; damping commands are clipped to its range.
+    """
+
+    name = "mirror-sim"
+
+    def __init__(
+        self,
+        mass_kg: float = 0.5,
+        damping: Sequence[float] | float = 0.006,
+        start: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
+        workspace_m: float = 0.2,
+        profile: DeviceProfile | None = None,
+    ) -> None:
+        if not mass_kg > 0:
+            raise ValueError(f"mass_kg must be > 0, got {mass_kg}")
+        self.profile = profile or default_profile()
+        self.mass = float(mass_kg)
+        d = [float(damping)] * N_DOF if isinstance(damping, (int, float)) else list(damping)
+        if len(d) != N_DOF:
+            raise ValueError(f"damping needs {N_DOF} values, got {len(d)}")
+        lo, hi = self.profile.damping_range
+        self._k = [min(max(v, lo), hi) for v in d]  # N·s/mm per DOF
+        self._start = [float(v) for v in start]
+        if len(self._start) != N_DOF:
+            raise ValueError(f"start needs {N_DOF} values, got {len(self._start)}")
+        self.workspace = float(workspace_m)
+        self._force = [0.0] * N_DOF
+        self._t = 0.0
+        self._space = None
+        self._bodies: list = []
+        self._status = DeviceStatus.CLOSED
+        self._dt = 0.0
+        self._decay = [1.0] * N_DOF
+        self._gain = [0.0] * N_DOF
+        self._coef_dt = -1.0
+        self._last_cmd: Command | None = None
+
+    # -- Device protocol -------------------------------------------------
+    def open(self) -> None:
+        import pymunk
+
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        bodies = []
+        w = self.workspace
+        for h in range(2):
+            body = pymunk.Body(self.mass, math.inf)  # no rotation: a handle translates
+            body.position = (self._start[2 * h], self._start[2 * h + 1])
+            shape = pymunk.Circle(body, 0.01)
+            shape.filter = pymunk.ShapeFilter(group=h + 1, categories=1 << h, mask=1 << h)
+            space.add(body, shape)
+            walls = [
+                pymunk.Segment(space.static_body, a, b, 0.002)
+                for a, b in (
+                    ((-w, -w), (w, -w)),
+                    ((w, -w), (w, w)),
+                    ((w, w), (-w, w)),
+                    ((-w, w), (-w, -w)),
+                )
+            ]
+            for seg in walls:
+                seg.filter = pymunk.ShapeFilter(categories=1 << h, mask=1 << h)
+                seg.elasticity = 0.0
+                seg.friction = 0.0
+            space.add(*walls)
+            bodies.append(body)
+        self._space = space
+        self._bodies = bodies
+        self._t = 0.0
+        self._status = DeviceStatus.OK
+
+    def close(self) -> None:
+        self._space = None
+        self._bodies = []
+        self._status = DeviceStatus.CLOSED
+
+    @property
+    def status(self) -> DeviceStatus:
+        return self._status
+
+    def read(self) -> Sample | None:
+        if self._space is None:
+            return None
+        (hx, hy), (ix, iy) = self._bodies[0].position, self._bodies[1].position
+        (hvx, hvy), (ivx, ivy) = self._bodies[0].velocity, self._bodies[1].velocity
+        return Sample.make(self._t, (hx, hy, ix, iy), (hvx, hvy, ivx, ivy), tuple(self._force))
+
+    def command(self, cmd: Command) -> None:
+        """Apply the requested damping per DOF; a command without damping means safe damping."""
+        if cmd is self._last_cmd:
+            return  # the same (immutable) command as last tick
+        self._last_cmd = cmd
+        if cmd.damping is None:
+            safe = self.profile.safe_damping
+            if safe is not None:
+                self.set_damping([safe] * N_DOF)
+            return
+        self.set_damping(cmd.damping)
+
+    # -- SimulatedDevice -------------------------------------------------
+    def drive(self, effort: np.ndarray | Sequence[float]) -> None:
+        """Hand force per DOF, N; non-finite entries count as no force."""
+        f = self._force
+        for i in range(N_DOF):
+            v = float(effort[i])
+            f[i] = v if math.isfinite(v) else 0.0
+
+    def advance(self, dt: float) -> None:
+        if self._space is None:
+            raise RuntimeError("open() the device before advancing it")
+        if dt <= 0:
+            return
+        if dt != self._coef_dt:
+            self._coef_dt = dt
+            self._refresh_coefficients()
+        # exact velocity update set before the step (pymunk then moves the bodies
+        # with it); cheaper than a per-body Python velocity callback
+        decay, gain, force, w = self._decay, self._gain, self._force, self.workspace
+        for h, body in enumerate(self._bodies):
+            i = 2 * h
+            vx, vy = body.velocity
+            vx = vx * decay[i] + force[i] * gain[i]
+            vy = vy * decay[i + 1] + force[i + 1] * gain[i + 1]
+            px, py = body.position
+            # end stops: no velocity further out once a handle touches its workspace edge
+            if (px >= w and vx > 0.0) or (px <= -w and vx < 0.0):
+                vx = 0.0
+            if (py >= w and vy > 0.0) or (py <= -w and vy < 0.0):
+                vy = 0.0
+            body.velocity = (vx, vy)
+        self._space.step(dt)
+        self._t += dt
+
+    # -- helpers -----------------------------------------------------------
+    @property
+    def damping(self) -> tuple[float, ...]:
+        """Current damping per DOF, N·s/mm."""
+        return tuple(self._k)
+
+    @property
+    def time(self) -> float:
+        return self._t
+
+    def set_damping(self, values: Sequence[float]) -> None:
+        """Set damping per DOF (N·s/mm), clipped to the profile range; effective next step."""
+        lo, hi = self.profile.damping_range
+        changed = False
+        for i in range(N_DOF):
+            v = float(values[i])
+            if not math.isfinite(v):
+                continue
+            v = min(max(v, lo), hi)
+            if v != self._k[i]:
+                self._k[i] = v
+                changed = True
+        if changed and self._coef_dt > 0:
+            self._refresh_coefficients()
+
+    def _refresh_coefficients(self) -> None:
+        dt, m = self._coef_dt, self.mass
+        for i in range(N_DOF):
+            k = self._k[i] * MM  # N·s/m
+            e = math.exp(-k * dt / m)
+            self._decay[i] = e
+            self._gain[i] = (1.0 - e) / k  # times F: velocity reached over the step

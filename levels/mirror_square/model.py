@@ -1,0 +1,463 @@
+"""Mirror-square model: bilateral mirror training around a 20 cm square.
+
+The subject moves the healthy handle H clockwise and the impaired handle I
+counter-clockwise around their squares, in mirror symmetry (see
+:mod:`levels.mirror_square.geometry`). The healthy damping is the challenge
+level (``healthy_damping``, live); the impaired damping comes from the
+adaptation engine's ``damping`` channel ``(k_healthy, k_impaired)`` in N·s/mm,
+driven by the condition's law (none, fixed-step, BLS, or the pre-train sweep).
+
+Per tick the model reports ``perf.signals["speed_healthy"]`` and
+``["speed_impaired"]`` (mm/s) and commands the damping per DOF
+``(k_H, k_H, k_I, k_I)``. Per window of ``window_s`` it computes the
+kinematic features (mean speed, peak speed, number of peaks; eq. 1.1 of
+docs/adaptation.md) of both sides and their dissimilarity
+``L = Σ (x^I − x^H)²`` over normalized features (eq. 1.2).
+
+Score: 10 points per second in symmetry (mirror error below
+``symmetry_tol_mm``) plus 100 per lap completed by both hands.
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from adaptation.engine import Performance
+from adaptation.state import AdaptState
+from devices.base import Command, Sample, as_vector
+from levels.base import Event, InputState, Level, StepResult
+from levels.mirror_square.config import MirrorSquareConfig
+from levels.mirror_square.geometry import perimeter, pointer_to_impaired, progress, wrap_delta
+
+NAN = float("nan")
+
+
+def start_positions(a: float) -> tuple[float, float, float, float]:
+    """Start corners ``[H_x, H_y, I_x, I_y]`` (m): mirrored bottom corners."""
+    return (-a, -a, a, -a)
+
+
+class ScaleNormalizer:
+    """Fallback feature normalizer: divide by fixed scales (100 mm/s, 100 mm/s, 3 peaks).
+
+    Used only when no BLS bundle (and so no fitted FeatureNormalizer) exists.
+    """
+
+    scales = np.array([100.0, 100.0, 3.0])
+
+    def transform(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(x, dtype=float) / self.scales
+
+
+def adjustment_delay(times: np.ndarray, values: np.ndarray, tail: float = 0.25) -> float:
+    """Time until a dissimilarity series enters its steady band and stays (s).
+
+    The steady value is the median of the last ``tail`` fraction of windows;
+    the band is ``median + max(2 · MAD, 0.25 · median, 0.02)`` (MAD: median
+    absolute deviation of that tail). A 3-window running median smooths single
+    outlier windows first. Returns the time of the first window from which the
+    smoothed series stays at or below the band; NaN with fewer than 4 windows.
+    """
+    n = len(values)
+    if n < 4:
+        return NAN
+    v = np.asarray(values, dtype=float)
+    sm = v.copy()
+    sm[1:-1] = np.median(np.stack([v[:-2], v[1:-1], v[2:]]), axis=0)
+    k = max(2, int(math.ceil(tail * n)))
+    steady = float(np.median(v[-k:]))
+    mad = float(np.median(np.abs(v[-k:] - steady)))
+    band = steady + max(2.0 * mad, 0.25 * steady, 0.02)
+    above = np.flatnonzero(sm > band)
+    first = 0 if above.size == 0 else int(above[-1]) + 1
+    first = min(first, n - 1)
+    return float(times[first])
+
+
+class MirrorSquareLevel(Level):
+    """The mirror-square game model (no pygame)."""
+
+    name = "mirror-square"
+
+    def __init__(self, config: MirrorSquareConfig, normalizer: Any = None) -> None:
+        self.cfg = config
+        self.a = config.half_side_m
+        self._normalizer = normalizer
+        self._notice: str | None = None
+        self.model_source = "none"
+        self.reset(None)
+
+    # -- set-up ------------------------------------------------------------
+    def _load_normalizer(self) -> None:
+        if self._normalizer is not None:
+            return
+        from levels.mirror_square.bundle import resolve_model
+
+        try:
+            bundle, message = resolve_model(self.cfg.model_path)
+        except ImportError as exc:  # adaptation.damping / bls not present
+            bundle, message = None, f"BLS support unavailable ({exc})"
+        self._notice = message
+        if bundle is not None:
+            self._normalizer = bundle.normalizer
+            self.model_source = bundle.source
+        else:
+            self._normalizer = ScaleNormalizer()
+
+    def reset(self, seed: int | None = None) -> None:
+        cfg = self.cfg
+        self.rng = np.random.default_rng(seed)
+        self._load_normalizer()
+        self.t = 0.0
+        self._dt = 0.0
+        self.k_healthy = cfg.healthy_damping
+        self.k_impaired = cfg.impaired_damping
+        self._cmd: Command | None = None
+        self._cmd_k = (NAN, NAN)
+        x0 = start_positions(self.a)
+        self._h = (x0[0], x0[1], 0.0, 0.0)
+        self._i = (x0[2], x0[3], 0.0, 0.0)
+        self._obs: dict[str, Any] = {"t": 0.0, "a": self.a, "h": self._h, "i": self._i}
+        self._fh = (0.0, 0.0)
+        self._fi = (0.0, 0.0)
+        self.speed_h = self.speed_i = 0.0
+        self._lp = [0.0, 0.0, 0.0, 0.0]  # speed low-pass states (h1, h2, i1, i2), mm/s
+        self._lp_dt = -1.0
+        self._lp_a = 1.0
+        self.mirror_err_mm = 0.0
+        # laps: unwrapped progress along each side's own path, m
+        self._s_h = progress(x0[0], x0[1], self.a)
+        self._s_i = progress(-x0[2], x0[3], self.a)
+        self._cum_h = self._cum_i = 0.0
+        self.laps_h = self.laps_i = 0
+        self.time_in_symmetry = 0.0
+        self.in_symmetry = False
+        # per-tick accumulators
+        self._n = 0
+        self._sum_err = 0.0
+        self._sum_fdiff = 0.0
+        self.speeds_h = array("d")
+        self.speeds_i = array("d")
+        self.trace_h: list[tuple[float, float]] = []
+        self._trace_every = 4
+        # windows
+        self._win_h: list[float] = []
+        self._win_i: list[float] = []
+        self._win_n = 0
+        self.windows: list[dict[str, float]] = []
+        self.last_dissimilarity = NAN
+        self._events: list[Event] = []
+        self._started = False
+        self._done = False
+        self._sweep_trained: dict[str, Any] | None = None
+        if cfg.condition == "sweep":
+            from levels.mirror_square.laws import sweep_values
+
+            self.sweep_schedule = sweep_values(cfg)
+            self.duration = len(self.sweep_schedule) * cfg.sweep_hold_s
+        else:
+            self.sweep_schedule = np.zeros(0)
+            self.duration = cfg.duration_s
+
+    # -- inputs ------------------------------------------------------------
+    def observation(self) -> Mapping[str, Any]:
+        obs = self._obs
+        obs["t"] = self.t
+        obs["h"] = self._h
+        obs["i"] = self._i
+        return obs
+
+    def human_effort(self, inputs: InputState, player: np.ndarray | None) -> np.ndarray:
+        """Hand force per DOF (N): the virtual player's, else the human inputs.
+
+        Healthy handle: W/A/S/D or arrow keys (``key_force`` per axis) plus the
+        right stick. Impaired handle: a virtual spring from the mouse pointer
+        (``mouse_stiffness``, capped at ``mouse_force_cap``) plus the left stick.
+        """
+        cfg = self.cfg
+        f = [float(v) for v in player] if player is not None else [NAN, NAN, NAN, NAN]
+        if f[0] != f[0] or f[1] != f[1]:
+            kx = inputs.key_axis("d", "a") + inputs.key_axis("right", "left")
+            ky = inputs.key_axis("w", "s") + inputs.key_axis("up", "down")
+            kx, ky = max(-1.0, min(1.0, kx)), max(-1.0, min(1.0, ky))
+            norm = math.hypot(kx, ky)
+            if norm > 1.0:
+                kx, ky = kx / norm, ky / norm
+            fx = cfg.key_force * kx + cfg.stick_force * inputs.axis("rx")
+            fy = cfg.key_force * ky + cfg.stick_force * inputs.axis("ry")
+            f[0], f[1] = fx, fy
+        if f[2] != f[2] or f[3] != f[3]:
+            fx = cfg.stick_force * inputs.axis("lx")
+            fy = cfg.stick_force * inputs.axis("ly")
+            if inputs.pointer is not None:
+                tx, ty = pointer_to_impaired(inputs.pointer[0], inputs.pointer[1], self.a)
+                sx = cfg.mouse_stiffness * (tx - self._i[0])
+                sy = cfg.mouse_stiffness * (ty - self._i[1])
+                n = math.hypot(sx, sy)
+                cap = cfg.mouse_force_cap
+                if n > cap:
+                    sx, sy = (sx * cap / n, sy * cap / n) if n > 0 else (0.0, 0.0)
+                fx += sx
+                fy += sy
+            f[2], f[3] = fx, fy
+        return np.array(f)
+
+    def set_live_parameter(self, name: str, value: Any) -> None:
+        if name != "healthy_damping":
+            super().set_live_parameter(name, value)
+        v = float(value)
+        if not (math.isfinite(v) and 0.001 <= v <= 0.015):
+            raise ValueError(f"healthy_damping = {v:g} is out of range [0.001, 0.015] N·s/mm")
+        self.k_healthy = v
+        self._events.append(Event("challenge", {"healthy_damping": v}))
+
+    # -- the step ------------------------------------------------------------
+    def step(
+        self, sample: Sample | None, inputs: InputState, adapt: AdaptState, dt: float
+    ) -> StepResult:
+        self.t += dt
+        self._dt = dt
+        cfg = self.cfg
+        events = self._events
+        self._events = []
+        if not self._started:
+            self._started = True
+            events.append(Event("trial_start", {"condition": cfg.condition}))
+            if self._notice:
+                events.append(Event("model_fallback", {"message": self._notice}))
+        damp = adapt.damping
+        if len(damp) == 2:
+            self.k_impaired = damp[1]
+        if sample is None or not sample.valid:
+            return StepResult(Performance(valid=False), tuple(events))
+        hx, hy, ix, iy = sample.position.tolist()
+        hvx, hvy, ivx, ivy = sample.velocity.tolist()
+        fhx, fhy, fix, fiy = sample.force.tolist()
+        self._h = (hx, hy, hvx, hvy)
+        self._i = (ix, iy, ivx, ivy)
+        sh = math.sqrt(hvx * hvx + hvy * hvy) * 1000.0
+        si = math.sqrt(ivx * ivx + ivy * ivy) * 1000.0
+        if cfg.speed_filter_hz > 0.0:
+            if dt != self._lp_dt:
+                self._lp_dt = dt
+                self._lp_a = 1.0 - math.exp(-2.0 * math.pi * cfg.speed_filter_hz * dt)
+            lp, al = self._lp, self._lp_a
+            lp[0] += al * (sh - lp[0])
+            lp[1] += al * (lp[0] - lp[1])
+            lp[2] += al * (si - lp[2])
+            lp[3] += al * (lp[2] - lp[3])
+            sh, si = lp[1], lp[3]
+        self.speed_h, self.speed_i = sh, si
+        ex, ey = -ix - hx, iy - hy
+        err = math.sqrt(ex * ex + ey * ey) * 1000.0
+        self.mirror_err_mm = err
+        self._n += 1
+        self._sum_err += err
+        self._sum_fdiff += abs(math.sqrt(fhx * fhx + fhy * fhy) - math.sqrt(fix * fix + fiy * fiy))
+        self.speeds_h.append(sh)
+        self.speeds_i.append(si)
+        if self._n % self._trace_every == 0:
+            self.trace_h.append((hx, hy))
+            if len(self.trace_h) > 600:
+                del self.trace_h[:100]
+        self.in_symmetry = err <= cfg.symmetry_tol_mm
+        if self.in_symmetry:
+            self.time_in_symmetry += dt
+        self._laps(hx, hy, ix, iy, events)
+        self._win_h.append(sh)
+        self._win_i.append(si)
+        if len(self._win_h) * dt >= cfg.window_s - 1e-9:
+            self._close_window(1.0 / dt)
+        done = self.t >= self.duration - 1e-9
+        if done and not self._done:
+            self._done = True
+            if cfg.condition == "sweep":
+                events.append(Event("sweep_done", self._finish_sweep()))
+            events.append(Event("trial_end", {"score": self.score}))
+        perf = Performance(signals={"speed_healthy": sh, "speed_impaired": si})
+        return StepResult(
+            perf,
+            tuple(events),
+            {"mirror_error_mm": err, "k_healthy": self.k_healthy, "k_impaired": self.k_impaired},
+            done,
+        )
+
+    def _laps(self, hx: float, hy: float, ix: float, iy: float, events: list[Event]) -> None:
+        a = self.a
+        per = perimeter(a)
+        s = progress(hx, hy, a)
+        self._cum_h += wrap_delta(s - self._s_h, per)
+        self._s_h = s
+        s = progress(-ix, iy, a)
+        self._cum_i += wrap_delta(s - self._s_i, per)
+        self._s_i = s
+        lh = int(max(self._cum_h, 0.0) // per)
+        li = int(max(self._cum_i, 0.0) // per)
+        if lh > self.laps_h:
+            self.laps_h = lh
+            events.append(Event("lap", {"side": "healthy", "laps": lh}))
+        if li > self.laps_i:
+            self.laps_i = li
+            events.append(Event("lap", {"side": "impaired", "laps": li}))
+
+    def _close_window(self, fs: float) -> None:
+        from adaptation.performance import kinematic_features
+
+        wh = np.asarray(self._win_h)
+        wi = np.asarray(self._win_i)
+        self._win_h = []
+        self._win_i = []
+        fh = kinematic_features(wh, fs)
+        fi = kinematic_features(wi, fs)
+        norm = self._normalizer.transform(np.array([fh, fi], dtype=float))
+        d = norm[1] - norm[0]
+        L = float(d @ d)
+        self.last_dissimilarity = L
+        self.windows.append(
+            {
+                "t": self.t,
+                "mean_h": fh[0],
+                "peak_h": fh[1],
+                "peaks_h": fh[2],
+                "mean_i": fi[0],
+                "peak_i": fi[1],
+                "peaks_i": fi[2],
+                "L": L,
+                "k_healthy": self.k_healthy,
+                "k_impaired": self.k_impaired,
+            }
+        )
+
+    def _finish_sweep(self) -> dict[str, Any]:
+        from levels.mirror_square.training import sweep_records, train_bundle
+
+        records = sweep_records(self.windows, self.cfg)
+        info: dict[str, Any] = {"windows": len(records["k_impaired"])}
+        try:
+            bundle, meta = train_bundle([records], seed=int(self.rng.integers(2**31)))
+        except (ValueError, ImportError) as exc:
+            info["error"] = f"training failed: {exc}"
+            self._sweep_trained = info
+            return info
+        info.update(meta)
+        if self.cfg.model_out:
+            from levels.mirror_square.bundle import save_bundle
+
+            try:
+                info["model_path"] = str(
+                    save_bundle(self.cfg.model_out, bundle.model, bundle.normalizer, meta)
+                )
+            except OSError as exc:
+                info["error"] = f"cannot save the model to {self.cfg.model_out}: {exc}"
+        self.sweep_records = records
+        self._sweep_trained = info
+        return info
+
+    # -- outputs -------------------------------------------------------------
+    def device_command(self) -> Command:
+        k = (self.k_healthy, self.k_impaired)
+        if k != self._cmd_k:
+            self._cmd_k = k
+            self._cmd = Command(damping=as_vector((k[0], k[0], k[1], k[1])))
+        assert self._cmd is not None
+        return self._cmd
+
+    @property
+    def laps(self) -> int:
+        return min(self.laps_h, self.laps_i)
+
+    @property
+    def score(self) -> float:
+        return round(10.0 * self.time_in_symmetry + 100.0 * self.laps, 1)
+
+    def snapshot(self) -> dict[str, Any]:
+        return {
+            "t": self.t,
+            "duration": self.duration,
+            "condition": self.cfg.condition,
+            "half_side_m": self.a,
+            "healthy": list(self._h),
+            "impaired": list(self._i),
+            "speed_healthy": self.speed_h,
+            "speed_impaired": self.speed_i,
+            "mirror_error_mm": self.mirror_err_mm,
+            "symmetry_tol_mm": self.cfg.symmetry_tol_mm,
+            "in_symmetry": self.in_symmetry,
+            "time_in_symmetry": self.time_in_symmetry,
+            "laps": self.laps,
+            "laps_healthy": self.laps_h,
+            "laps_impaired": self.laps_i,
+            "k_healthy": self.k_healthy,
+            "k_impaired": self.k_impaired,
+            "dissimilarity": self.last_dissimilarity,
+            "trace_healthy": self.trace_h[-300:],
+            "notice": self._notice,
+            "score": self.score,
+        }
+
+    def metrics(self) -> dict[str, Any]:
+        """Evaluation metrics of the trial (issue 5, section 5).
+
+        Bilateral errors are the means over windows of ``|x^I − x^H|``: mean
+        speed (mm/s), peak speed (mm/s), number of peaks. ``force_difference_n``
+        is the mean of ``| |F_H| − |F_I| |`` (N); ``position_error_mm`` the mean
+        mirror error ``‖mirror(p_I) − p_H‖`` (mm); SPARC per side is the mean
+        over windows; ``adjustment_delay_s`` see :func:`adjustment_delay`.
+        """
+        from adaptation.performance import sparc
+
+        w = self.windows
+        fs = 1.0 / self._dt if self._dt > 0 else 0.0
+        out: dict[str, Any] = {
+            "condition": self.cfg.condition,
+            "duration_s": self.t,
+            "windows": len(w),
+            "time_in_symmetry_s": self.time_in_symmetry,
+            "laps": self.laps,
+            "laps_healthy": self.laps_h,
+            "laps_impaired": self.laps_i,
+            "damping_healthy": self.k_healthy,
+            "damping_impaired": self.k_impaired,
+            "model_source": self.model_source,
+            "model_notice": self._notice,
+            "position_error_mm": self._sum_err / self._n if self._n else NAN,
+            "force_difference_n": self._sum_fdiff / self._n if self._n else NAN,
+        }
+        if w:
+            get = lambda key: np.array([r[key] for r in w], dtype=float)  # noqa: E731
+            L = get("L")
+            out["dissimilarity_mean"] = float(L.mean())
+            out["dissimilarity_final"] = float(np.mean(L[-max(1, len(L) // 4) :]))
+            out["adjustment_delay_s"] = adjustment_delay(get("t"), L)
+            out["mean_velocity_error"] = float(np.mean(np.abs(get("mean_i") - get("mean_h"))))
+            out["peak_velocity_error"] = float(np.mean(np.abs(get("peak_i") - get("peak_h"))))
+            out["n_peaks_error"] = float(np.mean(np.abs(get("peaks_i") - get("peaks_h"))))
+            out["speed_healthy_mean"] = float(get("mean_h").mean())
+            out["speed_impaired_mean"] = float(get("mean_i").mean())
+        else:
+            for key in (
+                "dissimilarity_mean",
+                "dissimilarity_final",
+                "adjustment_delay_s",
+                "mean_velocity_error",
+                "peak_velocity_error",
+                "n_peaks_error",
+            ):
+                out[key] = NAN
+        nwin = max(1, int(round(self.cfg.window_s * fs))) if fs else 0
+        for side, speeds in (("healthy", self.speeds_h), ("impaired", self.speeds_i)):
+            vals = []
+            arr = np.frombuffer(speeds, dtype=float) if len(speeds) else np.zeros(0)
+            for k in range(0, arr.size - nwin + 1, nwin) if nwin else ():
+                seg = arr[k : k + nwin]
+                if seg.max() > 1e-6:
+                    vals.append(sparc(seg, fs))
+            out[f"sparc_{side}"] = float(np.mean(vals)) if vals else NAN
+        if self._sweep_trained is not None:
+            out["sweep"] = self._sweep_trained
+        return out

@@ -1,0 +1,393 @@
+"""Virtual players and the recorded-trajectory replay for mirror-square.
+
+All players return hand forces in N per DOF ``[H_x, H_y, I_x, I_y]`` (NaN:
+"not mine", the level maps a human input there). They read the level's
+``observation()``: ``t`` (s), ``a`` (half side, m), ``h`` and ``i``: the
+healthy and impaired handle states ``(x, y, vx, vy)`` in m and m/s.
+
+- :class:`HealthyPlayer`: strong and smooth. A target runs clockwise around
+  the square with a minimum-jerk profile along each side (one bell-shaped
+  speed peak per side, mean speed ``2a / side_time_s``); the hand tracks it
+  with a PD force capped at ``force_cap`` and the target waits while the
+  hand lags (a person waits for their hand).
+- :class:`ImpairedPlayer`: force-limited, slower and jerkier, driven by the
+  impairment ``i`` in [0, 1]. It tries to mirror the healthy hand it sees,
+  with a reaction lag, updating its aim intermittently (submovements) and
+  with a tremor force; its force cap falls with ``i``.
+- :class:`ReplayPlayer`: a strong hand that follows a recorded trajectory
+  (CSV, see :func:`load_trajectory`), as the source replayed a strong
+  subject's recording on the healthy side.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from levels.mirror_square.geometry import direction_at, min_jerk, point_at
+
+NAN = float("nan")
+ASSETS = Path(__file__).resolve().parents[2] / "assets" / "mirror_square"
+DEFAULT_TRAJECTORY = ASSETS / "healthy_trajectory.csv"
+TRAJECTORY_HEADER = ("t_s", "x_mm", "y_mm")
+MIN_TRAJECTORY_S = 2.0
+MIN_TRAJECTORY_ROWS = 20
+
+
+def _cap(fx: float, fy: float, cap: float) -> tuple[float, float]:
+    n = math.sqrt(fx * fx + fy * fy)
+    if n > cap > 0.0:
+        s = cap / n
+        return fx * s, fy * s
+    if cap <= 0.0:
+        return 0.0, 0.0
+    return fx, fy
+
+
+class _Tremor:
+    """2-D first-order low-pass Gaussian noise (AR(1)), std ``sigma`` N, corner ``fc`` Hz."""
+
+    def __init__(self, sigma: float, fc: float) -> None:
+        self.sigma, self.fc = sigma, fc
+        self.x = self.y = 0.0
+        self._rng: np.random.Generator | None = None
+        self._buf: list[float] = []
+        self._k = 0
+        self._dt = -1.0
+        self._a = self._b = 0.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self.x = self.y = 0.0
+        self._buf = []
+        self._k = 0
+
+    def __call__(self, dt: float) -> tuple[float, float]:
+        if self.sigma <= 0.0 or self._rng is None:
+            return 0.0, 0.0
+        if dt != self._dt:
+            self._dt = dt
+            self._a = math.exp(-2.0 * math.pi * self.fc * dt)
+            self._b = self.sigma * math.sqrt(1.0 - self._a * self._a)
+        if self._k + 2 > len(self._buf):  # draw in blocks: cheap per tick, same stream
+            self._buf = self._rng.standard_normal(4096).tolist()
+            self._k = 0
+        buf = self._buf
+        self.x = self._a * self.x + self._b * buf[self._k]
+        self.y = self._a * self.y + self._b * buf[self._k + 1]
+        self._k += 2
+        return self.x, self.y
+
+
+class HealthyPlayer:
+    """Strong, smooth hand on the healthy handle (see the module docstring).
+
+    Args:
+        side_time_s: time per side of the square at full pace, s.
+        force_cap: maximal hand force, N.
+        kp: tracking stiffness, N/m. kd: tracking damping, N·s/m.
+        tremor_n: std of the (small) physiological tremor force, N.
+    """
+
+    def __init__(
+        self,
+        side_time_s: float = 2.0,
+        force_cap: float = 6.0,
+        kp: float = 150.0,
+        kd: float = 15.0,
+        tremor_n: float = 0.01,
+    ) -> None:
+        if not side_time_s > 0:
+            raise ValueError("side_time_s must be > 0")
+        self.side_time_s, self.force_cap, self.kp, self.kd = side_time_s, force_cap, kp, kd
+        self.tremor = _Tremor(tremor_n, 8.0)
+        self.phase = 0.0  # sides done, fractional
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.phase = 0.0
+        self.tremor.reset(rng)
+
+    def target(self, a: float) -> tuple[float, float, float, float]:
+        """Target position (m) and velocity (m/s) at the current phase."""
+        n = math.floor(self.phase)
+        p, dp = min_jerk(self.phase - n)
+        s = (n + p) * 2.0 * a
+        x, y = point_at(s, a)
+        ux, uy = direction_at(s, a)
+        v = dp * 2.0 * a / self.side_time_s
+        return x, y, ux * v, uy * v
+
+    def force(self, state: tuple[float, ...], a: float, dt: float) -> tuple[float, float]:
+        x, y, vx, vy = state
+        tx, ty, tvx, tvy = self.target(a)
+        lag = math.hypot(tx - x, ty - y)
+        # the target waits while the hand lags 15..45 mm behind
+        rate = min(1.0, max(0.0, (0.045 - lag) / 0.03))
+        self.phase += rate * dt / self.side_time_s
+        nx, ny = self.tremor(dt)
+        fx = self.kp * (tx - x) + self.kd * (tvx - vx) + nx
+        fy = self.kp * (ty - y) + self.kd * (tvy - vy) + ny
+        return _cap(fx, fy, self.force_cap)
+
+
+class ImpairedPlayer:
+    """Force-limited, slower and jerkier hand that mirrors the healthy one.
+
+    Args:
+        impairment: 0 (as strong as the healthy hand) .. 1 (barely moves).
+    Derived (documented for reports): force cap ``0.3 + 5.7 (1 - i)^2`` N,
+    reaction lag ``0.05 + 0.15 i`` s, aim updated every ``0.05 + 0.25 i`` s
+    (±30 % jitter), tremor std ``0.03 i`` N, 4 Hz low-pass.
+    """
+
+    def __init__(self, impairment: float = 0.7, kp: float = 150.0, kd: float = 10.0) -> None:
+        if not 0.0 <= impairment <= 1.0:
+            raise ValueError(f"impairment must be in [0, 1], got {impairment}")
+        self.impairment = impairment
+        i = impairment
+        self.force_cap = 0.3 + 5.7 * (1.0 - i) ** 2
+        self.lag_s = 0.05 + 0.15 * i
+        self.interval_s = 0.05 + 0.25 * i
+        self.kp, self.kd = kp, kd
+        self.tremor = _Tremor(0.03 * i, 4.0)
+        self._rng: np.random.Generator | None = None
+        self._hist: list[tuple[float, float]] = []
+        self._head = 0
+        self._aim = (0.0, 0.0)
+        self._next = 0.0
+        self._t = 0.0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self.tremor.reset(rng)
+        self._hist = []
+        self._head = 0
+        self._t = 0.0
+        self._next = 0.0
+        self._aim = (NAN, NAN)
+
+    def force(
+        self, state: tuple[float, ...], healthy: tuple[float, ...], dt: float
+    ) -> tuple[float, float]:
+        x, y, vx, vy = state
+        n = max(1, int(round(self.lag_s / dt)))
+        if len(self._hist) < n:  # ring buffer of the healthy positions seen
+            self._hist = [(-healthy[0], healthy[1])] * n
+            self._head = 0
+        delayed = self._hist[self._head]
+        self._hist[self._head] = (-healthy[0], healthy[1])
+        self._head = (self._head + 1) % n
+        self._t += dt
+        if self._t >= self._next or self._aim[0] != self._aim[0]:
+            self._aim = delayed
+            jitter = 1.0 + 0.3 * (2.0 * float(self._rng.random()) - 1.0) if self._rng else 1.0
+            self._next = self._t + self.interval_s * jitter
+        ax, ay = self._aim
+        nx, ny = self.tremor(dt)
+        fx = self.kp * (ax - x) - self.kd * vx + nx
+        fy = self.kp * (ay - y) - self.kd * vy + ny
+        return _cap(fx, fy, self.force_cap)
+
+
+class TrajectoryError(ValueError):
+    """A recorded trajectory file is missing, malformed or too short (names the file)."""
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A recorded healthy-handle path: times (s) and positions (m), healthy frame."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    source: str = ""
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+
+def load_trajectory(path: str | Path) -> Trajectory:
+    """Read a CSV with header ``t_s,x_mm,y_mm`` (s, mm; healthy frame).
+
+    Raises :class:`TrajectoryError` naming the file when it is missing,
+    unreadable, lacks the header, holds a non-numeric or non-finite value, has
+    non-increasing times, or lasts less than 2 s / 20 rows.
+    """
+    p = Path(path)
+    try:
+        with p.open(newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise TrajectoryError(f"trajectory file {p}: cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise TrajectoryError(f"trajectory file {p}: not a text CSV file") from None
+    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    if not rows:
+        raise TrajectoryError(f"trajectory file {p}: empty")
+    header = tuple(c.strip() for c in rows[0])
+    if header[:3] != TRAJECTORY_HEADER:
+        raise TrajectoryError(
+            f"trajectory file {p}: header must be {','.join(TRAJECTORY_HEADER)}, "
+            f"got {','.join(header)}"
+        )
+    data = []
+    for n, row in enumerate(rows[1:], start=2):
+        try:
+            vals = [float(c) for c in row[:3]]
+        except ValueError:
+            raise TrajectoryError(f"trajectory file {p}, line {n}: non-numeric value") from None
+        if len(vals) < 3 or not all(math.isfinite(v) for v in vals):
+            raise TrajectoryError(f"trajectory file {p}, line {n}: needs 3 finite numbers")
+        data.append(vals)
+    arr = np.array(data, dtype=float).reshape(-1, 3)
+    if arr.shape[0] < MIN_TRAJECTORY_ROWS or arr[-1, 0] - arr[0, 0] < MIN_TRAJECTORY_S:
+        dur = float(arr[-1, 0] - arr[0, 0]) if arr.shape[0] else 0.0
+        raise TrajectoryError(
+            f"trajectory file {p}: too short ({arr.shape[0]} rows, {dur:.2f} s); "
+            f"needs at least {MIN_TRAJECTORY_ROWS} rows and {MIN_TRAJECTORY_S:g} s"
+        )
+    if not bool(np.all(np.diff(arr[:, 0]) > 0)):
+        raise TrajectoryError(f"trajectory file {p}: times must strictly increase")
+    return Trajectory(arr[:, 0] - arr[0, 0], arr[:, 1] / 1000.0, arr[:, 2] / 1000.0, str(p))
+
+
+def save_trajectory(path: str | Path, t: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> None:
+    """Write a trajectory CSV (``t_s,x_mm,y_mm``) readable by :func:`load_trajectory`."""
+    with Path(path).open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(TRAJECTORY_HEADER)
+        for ti, xi, yi in zip(t, x_m, y_m, strict=True):
+            w.writerow((f"{ti:.4f}", f"{xi * 1000.0:.3f}", f"{yi * 1000.0:.3f}"))
+
+
+class ReplayPlayer:
+    """A strong hand following a recorded trajectory, looped (PD, capped force)."""
+
+    def __init__(
+        self, trajectory: Trajectory, force_cap: float = 6.0, kp: float = 300.0, kd: float = 30.0
+    ) -> None:
+        self.traj = trajectory
+        self._t = trajectory.t.tolist()
+        self._x = trajectory.x.tolist()
+        self._y = trajectory.y.tolist()
+        self.force_cap, self.kp, self.kd = force_cap, kp, kd
+        self._time = 0.0
+        self._k = 0
+
+    def reset(self, rng: np.random.Generator) -> None:  # noqa: ARG002 - deterministic replay
+        self._time = 0.0
+        self._k = 0
+
+    def target(self) -> tuple[float, float, float, float]:
+        t, xs, ys = self._t, self._x, self._y
+        tt = self._time % t[-1]
+        k = self._k if t[self._k] <= tt else 0
+        while k + 2 < len(t) and t[k + 1] <= tt:
+            k += 1
+        self._k = k
+        h = t[k + 1] - t[k]
+        u = (tt - t[k]) / h
+        vx, vy = (xs[k + 1] - xs[k]) / h, (ys[k + 1] - ys[k]) / h
+        return xs[k] + u * (xs[k + 1] - xs[k]), ys[k] + u * (ys[k + 1] - ys[k]), vx, vy
+
+    def force(self, state: tuple[float, ...], dt: float) -> tuple[float, float]:
+        x, y, vx, vy = state
+        tx, ty, tvx, tvy = self.target()
+        self._time += dt
+        fx = self.kp * (tx - x) + self.kd * (tvx - vx)
+        fy = self.kp * (ty - y) + self.kd * (tvy - vy)
+        return _cap(fx, fy, self.force_cap)
+
+
+class VirtualPair:
+    """The ``Player`` of mirror-square: a healthy source and an impaired source.
+
+    Either side may be None (NaN output: a human input drives that handle).
+    """
+
+    def __init__(
+        self,
+        healthy: HealthyPlayer | ReplayPlayer | None,
+        impaired: ImpairedPlayer | None,
+    ) -> None:
+        self.healthy, self.impaired = healthy, impaired
+
+    def reset(self, rng: np.random.Generator) -> None:
+        # one child stream per side: adding a side never shifts the other's draws
+        rh, ri = rng.spawn(2)
+        if self.healthy is not None:
+            self.healthy.reset(rh)
+        if self.impaired is not None:
+            self.impaired.reset(ri)
+
+    def act(self, observation: Mapping[str, Any], dt: float) -> np.ndarray:
+        h, i, a = observation["h"], observation["i"], observation["a"]
+        hx = hy = ix = iy = NAN
+        if isinstance(self.healthy, HealthyPlayer):
+            hx, hy = self.healthy.force(h, a, dt)
+        elif self.healthy is not None:
+            hx, hy = self.healthy.force(h, dt)
+        if self.impaired is not None:
+            ix, iy = self.impaired.force(i, h, dt)
+        return np.array((hx, hy, ix, iy))
+
+
+def _float_option(options: Mapping[str, str], key: str, default: float) -> float:
+    raw = options.get(key)
+    if raw is None:
+        return default
+    try:
+        return float(raw)
+    except ValueError:
+        raise ValueError(f"--player option {key}={raw!r} is not a number") from None
+
+
+PLAYER_OPTIONS = (
+    "healthy=virtual|replay|none",
+    "impaired=virtual|none",
+    "impairment=0..1",
+    "side_time=s",
+    "healthy_cap=N",
+)
+
+
+def make_player(config: Any, options: Mapping[str, str]) -> VirtualPair:
+    """Build the virtual pair from ``--player virtual:key=value`` options.
+
+    Keys: ``healthy`` (virtual | replay | none), ``impaired`` (virtual | none),
+    ``impairment`` in [0, 1], ``side_time`` (s per side), ``healthy_cap`` (N).
+    ``replay`` reads ``config.trajectory_file`` (or the shipped recording).
+    """
+    known = {"healthy", "impaired", "impairment", "side_time", "healthy_cap", "skill"}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise ValueError(
+            f"unknown --player option(s) {', '.join(unknown)}; valid: {', '.join(PLAYER_OPTIONS)}"
+        )
+    h_kind = options.get("healthy", "virtual")
+    i_kind = options.get("impaired", "virtual")
+    if h_kind not in ("virtual", "replay", "none"):
+        raise ValueError(f"--player healthy={h_kind!r}: use virtual, replay or none")
+    if i_kind not in ("virtual", "none"):
+        raise ValueError(f"--player impaired={i_kind!r}: use virtual or none")
+    impairment = _float_option(options, "impairment", 0.7)
+    if "skill" in options:  # the generic "virtual:skill=..." spelling: skill = 1 - impairment
+        impairment = 1.0 - _float_option(options, "skill", 0.3)
+    if not 0.0 <= impairment <= 1.0:
+        raise ValueError(f"--player impairment={impairment:g} is outside [0, 1]")
+    cap = _float_option(options, "healthy_cap", 6.0)
+    healthy: HealthyPlayer | ReplayPlayer | None = None
+    if h_kind == "virtual":
+        healthy = HealthyPlayer(side_time_s=_float_option(options, "side_time", 2.0), force_cap=cap)
+    elif h_kind == "replay":
+        path = getattr(config, "trajectory_file", "") or DEFAULT_TRAJECTORY
+        healthy = ReplayPlayer(load_trajectory(path), force_cap=cap)
+    impaired = ImpairedPlayer(impairment) if i_kind == "virtual" else None
+    return VirtualPair(healthy, impaired)
