@@ -1,0 +1,235 @@
+"""Command line: bad arguments (one line, exit 2), headless JSON runs, store commands."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "levels"))
+import probe_level  # noqa: E402
+
+from game import cli  # noqa: E402
+from game.store import SessionStore  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+GAME = probe_level.NAME
+
+
+def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["play"], "the following arguments are required: GAME"),
+        (["play", "no-such-game", "--headless"], "unknown game 'no-such-game'; valid games:"),
+        ([GAME, "--headless"], "invalid choice"),
+        (["play", GAME, "--device", "telepathy"], "unknown device 'telepathy'; valid devices: "),
+        (["play", GAME, "--protocol", "warmup"], "argument --protocol: invalid choice: 'warmup'"),
+        (["play", GAME, "--seconds", "-3"], "must be a positive number of seconds"),
+        (["play", GAME, "--seconds", "nan"], "must be a positive number of seconds"),
+        (["play", GAME, "--seed", "x"], "argument --seed: expected a whole number"),
+        (["play", GAME, "--seed", "-1"], "argument --seed: must be >= 0"),
+        (["play", GAME, "--headless", "--set", "damping"], "--set expects NAME=VALUE"),
+        (
+            ["play", GAME, "--headless", "--no-record", "--set", "damping=99"],
+            r"damping = 99 is out of range \[0, 50\] N·s/m",
+        ),
+        (
+            ["play", GAME, "--headless", "--no-record", "--set", "wobble=1"],
+            "unknown parameter 'wobble'",
+        ),
+        (["play", GAME, "--render"], "--render draws off-screen and needs --headless"),
+        (["play", GAME, "--json"], "needs --headless|add --headless"),
+        (["play", GAME, "--headless", "--player", "human"], "unknown player 'human'"),
+        (["play", GAME, "--headless", "--subject", "Jane Doe"], "looks like a name"),
+        (["play", GAME, "--headless", "--config", "missing.toml"], "missing.toml: no such file"),
+        (["play", GAME, "--headless", "--script", "missing.toml"], "cannot read script"),
+        (["export", "abc", "--out", "x"], "expected a session number"),
+        (["export", "3"], "the following arguments are required: --out"),
+        (["subjects"], "required: ACTION"),
+        (["subjects", "add", "Jane Doe"], "invalid subject ID"),
+        (["frobnicate"], "invalid choice: 'frobnicate'"),
+    ],
+)
+def test_bad_arguments_one_line_exit_2(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, argv: list[str], message: str
+) -> None:
+    code, out, err = run(
+        capsys, *argv, *(["--db", str(tmp_path / "s.db")] if "play" in argv else [])
+    )
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert re.search(message, lines[0]), lines[0]
+
+
+def test_unknown_subject_and_session(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    db = str(tmp_path / "s.db")
+    code, _, err = run(capsys, "play", GAME, "--headless", "--subject", "S42", "--db", db)
+    assert code == 2 and "unknown subject 'S42'" in err and "subjects add S42" in err
+    code, _, err = run(capsys, "export", "7", "--out", str(tmp_path / "out"), "--db", db)
+    assert code == 2 and "no session 7" in err
+
+
+def test_headless_json_summary(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    db = str(tmp_path / "s.db")
+    code, out, err = run(
+        capsys,
+        "play", GAME, "--headless", "--json", "--seed", "9", "--seconds", "1",
+        "--player", "virtual:skill=0.9", "--set", "damping=3", "amplitude=0.04", "--db", db,
+    )  # fmt: skip
+    assert code == 0, err
+    lines = out.strip().splitlines()
+    assert len(lines) == 1
+    s = json.loads(lines[0])
+    for key in ("game", "session_id", "seed", "duration_s", "samples", "score", "metrics"):
+        assert key in s
+    assert {"adaptation", "wall_s", "realtime_factor"} <= set(s)
+    assert s["game"] == GAME and s["seed"] == 9 and s["duration_s"] == pytest.approx(1.0)
+    assert s["samples"] == 240 and "frame_ms" not in s
+    store = SessionStore(db)
+    try:
+        row = store.get_session(s["session_id"])
+    finally:
+        store.close()
+    assert row["config"]["params"]["damping"] == 3.0
+    assert row["config"]["params"]["amplitude"] == 0.04
+
+
+def test_headless_render_reports_frame_times(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(
+        capsys, "play", GAME, "--headless", "--render", "--json", "--no-record", "--seconds", "0.5"
+    )
+    assert code == 0
+    s = json.loads(out)
+    assert s["frame_ms"]["frames"] == 30 and s["frame_ms"]["median"] >= 0
+
+
+def test_same_seed_same_recording_through_the_cli(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    db = str(tmp_path / "s.db")
+    script = tmp_path / "s.toml"
+    script.write_text("[[action]]\nt = 0.5\npin = 'assistance'\nvalue = 0.3\n", encoding="utf-8")
+    ids = []
+    for _ in range(2):
+        code, out, _ = run(
+            capsys,
+            "play", GAME, "--headless", "--json", "--seed", "4", "--seconds", "1",
+            "--player", "virtual", "--script", str(script), "--db", db,
+        )  # fmt: skip
+        assert code == 0
+        ids.append(json.loads(out)["session_id"])
+    store = SessionStore(db)
+    try:
+        assert store.first_difference(*ids) is None
+        assert store.session_digest(ids[0]) == store.session_digest(ids[1])
+    finally:
+        store.close()
+
+
+def test_human_summary_and_store_commands(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    db = str(tmp_path / "s.db")
+    assert run(capsys, "subjects", "add", "S01", "--db", db)[1] == "subject S01 added\n"
+    assert run(capsys, "subjects", "add", "S01", "--db", db)[1] == "subject S01 already exists\n"
+    run(capsys, "subjects", "add", "S02", "--db", db)
+    assert run(capsys, "subjects", "list", "--db", db)[1].split() == ["S01", "S02"]
+    code, out, _ = run(
+        capsys, "play", GAME, "--headless", "--subject", "S01", "--seconds", "0.5", "--db", db
+    )
+    assert code == 0 and "session 1 complete" in out and "score" in out
+    run(capsys, "play", GAME, "--headless", "--subject", "S02", "--seconds", "0.5", "--db", db)
+    code, out, _ = run(capsys, "sessions", "--db", db)
+    assert code == 0 and out.splitlines()[0].split()[:3] == ["id", "subject", "game"]
+    assert len(out.splitlines()) == 3
+    code, out, _ = run(capsys, "sessions", "--subject", "S02", "--db", db, "--json")
+    rows = json.loads(out)
+    assert [r["subject_id"] for r in rows] == ["S02"]
+    code, out, _ = run(capsys, "export", "1", "--out", str(tmp_path / "csv"), "--db", db)
+    assert code == 0
+    paths = [Path(p) for p in out.split()]
+    assert paths and all(p.exists() for p in paths)
+    assert "samples.csv" in {p.name for p in paths}
+
+
+def test_no_command_opens_the_menu(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    import game.app
+
+    seen = {}
+
+    def fake_menu(args: object) -> int:
+        seen["db"] = args.db  # type: ignore[attr-defined]
+        return 0
+
+    monkeypatch.setattr(game.app, "run_menu", fake_menu)
+    assert cli.main(["--db", str(tmp_path / "s.db")]) == 0
+    assert seen["db"] == tmp_path / "s.db"
+
+
+def test_windowed_play_goes_to_the_app(monkeypatch: pytest.MonkeyPatch) -> None:
+    import game.app
+
+    seen = {}
+    monkeypatch.setattr(game.app, "run_play", lambda options: seen.setdefault("o", options) and 0)
+    assert cli.main(["play", GAME, "--seed", "3", "--player", "virtual", "--set", "damping=4"]) == 0
+    o = seen["o"]
+    assert (o.game, o.seed, o.player, o.overrides) == (GAME, 3, "virtual", {"damping": "4"})
+
+
+def _clean_env() -> dict[str, str]:
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+    }
+    env["PYTHONPATH"] = str(ROOT)
+    return env
+
+
+def test_main_py_subprocess_errors_and_blas_limit(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "main.py"), "play", "no-such-game", "--headless"],
+        capture_output=True,
+        text=True,
+        env=_clean_env(),
+        cwd=tmp_path,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "unknown game 'no-such-game'; valid games:" in proc.stderr
+    main_py = str(ROOT / "main.py")
+    probe = "\n".join(
+        [
+            "import os, runpy, sys",
+            "sys.argv = ['main.py', '--help']",
+            "try:",
+            f"    runpy.run_path({main_py!r}, run_name='__main__')",
+            "except SystemExit as e:",
+            "    code = e.code",
+            "print(os.environ['OPENBLAS_NUM_THREADS'], os.environ['OMP_NUM_THREADS'], code)",
+            "import numpy, threadpoolctl",
+            "print(max([p['num_threads'] for p in threadpoolctl.threadpool_info()] or [1]))",
+        ]
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, env=_clean_env(), timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert lines[-2] == "1 1 0"
+    assert lines[-1] == "1"
