@@ -13,7 +13,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from game.scenes import GuiScene
+from game.scenes import GuiScene, MessageArea, escape_html
 
 SUBJECT_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{1,31}$")
 NO_SUBJECT = "(no subjects yet)"
@@ -157,10 +157,9 @@ class MainMenu(GuiScene):
         """Show ``text`` under the choices (red when ``error``)."""
         self.message = text
         self.message_is_error = error
-        label = self.el.get("message")
-        if label is not None:
-            label.set_text(text or " ")
-            label.change_object_id("#error" if error else "#message")
+        area = self.el.get("message")
+        if area is not None:
+            area.show(text, error)
 
     # -- layout --------------------------------------------------------------
     def enter(self) -> None:
@@ -243,7 +242,7 @@ class MainMenu(GuiScene):
 
         spec = self.games.get(c.game) if c.game else None
         help_lines = list(spec.input_help) if spec is not None else []
-        help_html = "<br>".join(_escape(s) for s in help_lines) or (
+        help_html = "<br>".join(escape_html(s) for s in help_lines) or (
             "Pick a game to see its controls."
             if self.games
             else "Install a game package under levels/ to play."
@@ -276,13 +275,10 @@ class MainMenu(GuiScene):
             el["protocol"].disable()
         y += step
 
-        el["message"] = UILabel(
-            pygame.Rect(x0, y, col_w, row_h),
-            self.message or " ",
-            m,
-            object_id="#error" if self.message_is_error else "#message",
+        el["message"] = MessageArea(
+            pygame.Rect(x0, y, col_w, 58), m, text=self.message, error=self.message_is_error
         )
-        y += step
+        y += 66
 
         bw = (col_w - 2 * 20) // 3
         el["start"] = UIButton(pygame.Rect(x0, y, bw, 48), "Start", m, object_id="#primary")
@@ -460,7 +456,3 @@ def _raw(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     return str(value)
-
-
-def _escape(text: str) -> str:
-    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from adaptation.state import CHANNELS, ChannelSpec
-from game.scenes import GuiScene
+from game.scenes import GuiScene, MessageArea
 
 CHANNEL_TITLES = {
     "difficulty": "Difficulty",
@@ -314,12 +314,12 @@ class TherapistOverlay(_OverlayBase):
             )
             y += 70
         scroll.set_scrollable_area_dimensions((iw - 20, max(y + 10, 10)))
-        el["message"] = UILabel(
-            pygame.Rect(12, rect.height - 88, iw - 12, 28),
-            self.message or " ",
+        el["message"] = MessageArea(
+            pygame.Rect(12, rect.height - 100, iw - 12, 48),
             m,
             panel,
-            object_id="#error" if self.message_is_error else "#message",
+            text=self.message,
+            error=self.message_is_error,
         )
         el["hint"] = UILabel(
             pygame.Rect(12, rect.height - 58, iw - 12, 24),
@@ -352,10 +352,9 @@ class TherapistOverlay(_OverlayBase):
 
     def say(self, text: str, *, error: bool = False) -> None:
         self.message, self.message_is_error = text, error
-        label = self.el.get("message")
-        if label is not None:
-            label.set_text(text or " ")
-            label.change_object_id("#error" if error else "#message")
+        area = self.el.get("message")
+        if area is not None:
+            area.show(text, error)
 
     # -- events --------------------------------------------------------------------
     def on_event(self, event: Any) -> None:

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from game.hud import format_clock, format_score
-from game.scenes import GuiScene
+from game.scenes import GuiScene, MessageArea
 
 MAX_METRICS = 10
 
@@ -220,7 +220,7 @@ class ResultsScene(GuiScene):
         el["quit"] = UIButton(
             pygame.Rect(w // 2 + bw // 2 + 20, by, bw, 50), "Quit", m, object_id="#danger"
         )
-        el["message"] = UILabel(pygame.Rect(40, by - 40, w - 80, 30), " ", m, object_id="#error")
+        el["message"] = MessageArea(pygame.Rect(40, by - 62, w - 80, 56), m)
         self.render_chart(pygame.Rect(x0 + lw + 40, 96, w - (x0 + lw + 40) - 40, by - 150))
 
     def render_chart(self, rect: Any) -> None:
@@ -279,7 +279,7 @@ class ResultsScene(GuiScene):
         try:
             session = build_session(options, clock=self.app.clock)
         except (KeyError, ValueError, OSError, StoreError) as exc:
-            self.el["message"].set_text(f"Cannot start: {exc}")
+            self.el["message"].show(f"Cannot start: {exc}", error=True)
             return False
         self.stack.replace(PlayScene(options, session=session, choice=self.choice))
         return True

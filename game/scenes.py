@@ -254,3 +254,34 @@ class GuiScene(Scene):
         return bool(focus) and any(
             isinstance(el, pygame_gui.elements.UITextEntryLine) for el in focus
         )
+
+
+def escape_html(text: str) -> str:
+    """Escape text for pygame_gui's HTML-like text boxes."""
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+class MessageArea:
+    """A wrapped status line (green) or error (red) in a pygame_gui text box."""
+
+    def __init__(
+        self, rect: Any, manager: Any, container: Any = None, text: str = "", error: bool = False
+    ) -> None:
+        from pygame_gui.elements import UITextBox
+
+        self.text = text
+        self.error = error
+        self.box = UITextBox(
+            escape_html(text) or " ",
+            rect,
+            manager,
+            container=container,
+            object_id="#error" if error else "#message",
+        )
+
+    def show(self, text: str, error: bool = False) -> None:
+        if text == self.text and error == self.error:
+            return
+        self.text, self.error = text, error
+        self.box.set_text(escape_html(text) or " ")
+        self.box.change_object_id("#error" if error else "#message")

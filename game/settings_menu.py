@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from game.scenes import GuiScene
+from game.scenes import GuiScene, MessageArea
 
 ROW_H = 62
 
@@ -104,11 +104,8 @@ class SettingsMenu(GuiScene):
             y += ROW_H
         scroll.set_scrollable_area_dimensions((iw, max(y, 10)))
         by = h - 120
-        el["message"] = UILabel(
-            pygame.Rect(x0, by, cw, 30),
-            self.message or " ",
-            m,
-            object_id="#error" if self.message_is_error else "#message",
+        el["message"] = MessageArea(
+            pygame.Rect(x0, by - 16, cw, 56), m, text=self.message, error=self.message_is_error
         )
         bw = 200
         el["save"] = UIButton(pygame.Rect(x0, by + 44, bw, 50), "Save", m, object_id="#primary")
@@ -122,10 +119,9 @@ class SettingsMenu(GuiScene):
 
     def say(self, text: str, *, error: bool = False) -> None:
         self.message, self.message_is_error = text, error
-        label = self.el.get("message")
-        if label is not None:
-            label.set_text(text or " ")
-            label.change_object_id("#error" if error else "#message")
+        area = self.el.get("message")
+        if area is not None:
+            area.show(text, error)
 
     # -- events ------------------------------------------------------------------
     def on_event(self, event: Any) -> None:
