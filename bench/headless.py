@@ -1,0 +1,276 @@
+"""Real-time factor of headless virtual-player sessions, per registered level.
+
+For each real level this runs a session of ``--seconds`` (default 900 s = 15
+minutes) of session time with the level's virtual player on the manual clock,
+recorded to a temporary database, and prints its real-time factor (session
+time / wall time) and µs per tick next to two figures measured in the same run:
+
+- ``bare``: the level's own loop (player, simulated device, level step) with
+  no safety wrapper, engine or recorder: what the game itself costs;
+- ``noop``: the full session machinery around a level and device that do
+  nothing, at the same control rate: the session's own overhead.
+
+Target (issue 2): a 15-minute session at >= 60x real time. These are figures
+to read, not timed tests.
+
+    python bench/headless.py [--seconds S] [--game NAME ...] [--no-record]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Mapping  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from adaptation.engine import Performance  # noqa: E402
+from adaptation.state import AdaptState, ChannelSpecs  # noqa: E402
+from devices.base import Command, DeviceProfile, DeviceStatus, Sample  # noqa: E402
+from game.session import SessionOptions, build_session, run_session  # noqa: E402
+from levels import base as levels_base  # noqa: E402
+from levels.base import NO_INPUT, InputState, Level, LevelSpec, StepResult  # noqa: E402
+
+TARGET_RTF = 60.0
+
+
+@dataclass(frozen=True)
+class NoopConfig:
+    pass
+
+
+class NoopDevice:
+    """A 1-DOF device that only counts time: one fresh sample per advance."""
+
+    name = "noop"
+
+    def __init__(self, config: NoopConfig) -> None:
+        self.profile = DeviceProfile(n_dof=1)
+        self.t = 0.0
+        self._z = np.zeros(1)
+        self._z.setflags(write=False)
+        self._latest: Sample | None = None
+
+    def open(self) -> None:
+        self.t = 0.0
+
+    def close(self) -> None:
+        pass
+
+    @property
+    def status(self) -> DeviceStatus:
+        return DeviceStatus.OK
+
+    def drive(self, effort: np.ndarray) -> None:
+        pass
+
+    def command(self, cmd: Command) -> None:
+        pass
+
+    def advance(self, dt: float) -> None:
+        self.t += dt
+        z = self._z
+        self._latest = Sample(self.t, z, z, z)
+
+    def read(self) -> Sample | None:
+        return self._latest
+
+
+_PERF = Performance()
+_RESULT = StepResult(_PERF)
+_SAFE = Command.safe()
+_EFFORT = np.zeros(1)
+
+
+class NoopLevel(Level):
+    name = "bench-noop"
+
+    def __init__(self, config: NoopConfig) -> None:
+        pass
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def step(
+        self, sample: Sample | None, inputs: InputState, adapt: AdaptState, dt: float
+    ) -> StepResult:
+        return _RESULT
+
+    def device_command(self) -> Command:
+        return _SAFE
+
+    def human_effort(self, inputs: InputState, player: np.ndarray | None) -> np.ndarray:
+        return _EFFORT
+
+    def observation(self) -> Mapping[str, Any]:
+        return {}
+
+    def snapshot(self) -> dict[str, Any]:
+        return {}
+
+    def metrics(self) -> dict[str, Any]:
+        return {}
+
+    @property
+    def score(self) -> float:
+        return 0.0
+
+
+class NoopPlayer:
+    def __init__(self, config: NoopConfig, options: Mapping[str, str]) -> None:
+        pass
+
+    def reset(self, rng: np.random.Generator) -> None:
+        pass
+
+    def act(self, observation: Mapping[str, Any], dt: float) -> np.ndarray:
+        return _EFFORT
+
+
+class NoopView:
+    def __init__(self, config: NoopConfig) -> None:
+        pass
+
+    def draw(self, surface: Any, snapshot: Mapping[str, Any], alpha: float) -> None:
+        pass
+
+
+def noop_spec(control_hz: int) -> LevelSpec:
+    """A test-only level that does nothing, at ``control_hz``."""
+    name = f"bench-noop-{control_hz}"
+    existing = levels_base.registered(include_test_only=True).get(name)
+    if existing is not None:
+        return existing
+    return levels_base.register(
+        LevelSpec(
+            name=name,
+            title="no-op baseline",
+            config_cls=NoopConfig,
+            make_model=NoopLevel,
+            make_view=NoopView,
+            make_device=NoopDevice,
+            channel_specs=lambda c: ChannelSpecs(),
+            make_laws=lambda c, p, r: {},
+            make_player=NoopPlayer,
+            control_hz=control_hz,
+            test_only=True,
+        )
+    )
+
+
+def run_full(game: str, seconds: float, db: Path | None, seed: int) -> tuple[float, float, int]:
+    """(wall s, session s, ticks) of one recorded headless session."""
+    spec = levels_base.get(game)
+    options = SessionOptions(
+        game=game,
+        seed=seed,
+        seconds=seconds,
+        db=db,
+        record=db is not None,
+        player="virtual" if spec.make_player is not None else None,
+    )
+    session = build_session(options)
+    t0 = time.perf_counter()
+    summary = run_session(session)
+    wall = time.perf_counter() - t0
+    return wall, float(summary["duration_s"]), session.ticks
+
+
+def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
+    """The level's own loop: player -> device physics -> level step, nothing else."""
+    spec = levels_base.get(game)
+    config = spec.default_config()
+    level = spec.make_model(config)
+    level.reset(seed=seed)
+    device = spec.make_device(config)
+    device.open()
+    player = None
+    if spec.make_player is not None:
+        player = spec.make_player(config, {})
+        player.reset(np.random.default_rng(seed))
+    specs = spec.channel_specs(config)
+    adapt = specs.initial_state()
+    dt = 1.0 / spec.control_hz
+    n = round(seconds * spec.control_hz)
+    ran = 0
+    t0 = time.perf_counter()
+    for _ in range(n):
+        ran += 1
+        act = player.act(level.observation(), dt) if player is not None else None
+        device.drive(level.human_effort(NO_INPUT, act))
+        device.advance(dt)
+        result = level.step(device.read(), NO_INPUT, adapt, dt)
+        device.command(level.device_command())
+        if result.done:
+            break
+    wall = time.perf_counter() - t0
+    device.close()
+    return wall, ran * dt, ran
+
+
+def row(label: str, wall: float, sim_s: float, ticks: int) -> str:
+    rtf = sim_s / wall if wall > 0 else float("inf")
+    us = 1e6 * wall / max(ticks, 1)
+    return f"  {label:<28} {rtf:9.1f}x  {us:8.1f} µs/tick  ({sim_s:.0f} s in {wall:.2f} s)"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--seconds", type=float, default=900.0, help="session time per run, s")
+    p.add_argument("--game", action="append", help="only these games (default: all real ones)")
+    p.add_argument("--no-record", action="store_true", help="run without the session store")
+    p.add_argument("--seed", type=int, default=1)
+    args = p.parse_args(argv)
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=1)
+    except ImportError:
+        pass
+    games = args.game or sorted(levels_base.registered())
+    if not games:
+        print("no real levels are registered yet; only the no-op baseline runs")
+    rates = sorted({levels_base.get(g).control_hz for g in games} or {600, 240})
+    with tempfile.TemporaryDirectory() as tmp:
+        db = None if args.no_record else Path(tmp) / "bench.db"
+        print(f"headless sessions of {args.seconds:g} s, recorder {'off' if db is None else 'on'}")
+        print("baseline (no-op level and device, full session machinery):")
+        base_us: dict[int, float] = {}
+        for hz in rates:
+            name = noop_spec(hz).name
+            wall, sim_s, ticks = run_full(name, min(args.seconds, 120.0), db, args.seed)
+            base_us[hz] = 1e6 * wall / max(ticks, 1)
+            print(row(f"noop @ {hz} Hz", wall, sim_s, ticks))
+        for game in games:
+            spec = levels_base.get(game)
+            print(f"{game} @ {spec.control_hz} Hz:")
+            wall_b, sim_b, ticks_b = run_bare(game, args.seconds, args.seed)
+            print(row("bare level loop", wall_b, sim_b, ticks_b))
+            wall, sim_s, ticks = run_full(game, args.seconds, db, args.seed)
+            print(row("full session", wall, sim_s, ticks))
+            rtf = sim_s / wall if wall > 0 else float("inf")
+            over = 1e6 * (wall / max(ticks, 1) - wall_b / max(ticks_b, 1))
+            print(
+                f"  session overhead {over:.1f} µs/tick (no-op session: "
+                f"{base_us[spec.control_hz]:.1f} µs/tick); "
+                f"{'meets' if rtf >= TARGET_RTF else 'MISSES'} the {TARGET_RTF:.0f}x target"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
