@@ -1,0 +1,216 @@
+"""Pause and therapist overlays over a running probe session (synthetic events)."""
+
+from __future__ import annotations
+
+import pygame
+import pytest
+from test_app_gui_support import (
+    PROBE,
+    RecordingHub,
+    choose,
+    click,
+    frame,
+    frames,
+    key,
+    make_app,
+    press,
+    probe_spec,
+    type_into,
+)
+
+from game.overlays import PauseOverlay, TherapistOverlay, describe_channel, parse_values
+from game.play_scene import PlayScene
+from game.session import STALE_MESSAGE, SessionOptions
+
+
+def start_play(app, **overrides: str) -> PlayScene:
+    probe_spec()
+    app.store.add_subject("S01")
+    options = SessionOptions(
+        game=PROBE, subject="S01", db=app.db_path, seed=7, overrides=dict(overrides)
+    )
+    play = app.stack.push(PlayScene(options))
+    frame(app)
+    return play
+
+
+@pytest.fixture
+def app(tmp_path):
+    a = make_app(tmp_path)
+    yield a
+    a.close()
+
+
+@pytest.fixture
+def play(app):
+    return start_play(app, session_s="60")
+
+
+def test_esc_pauses_the_game_which_still_draws(app, play) -> None:
+    frames(app, 3)
+    press(app, pygame.K_ESCAPE)
+    pause = app.stack.top
+    assert isinstance(pause, PauseOverlay)
+    assert play.session.paused == "Paused"
+    t = play.session.t
+    frames(app, 10)
+    assert play.session.t == t  # frozen: not stepped
+    assert app.stack.visible() == [play, pause]  # but still drawn below
+    press(app, pygame.K_ESCAPE)
+    assert app.stack.top is play and play.session.paused is None
+    frames(app, 2)
+    assert play.session.t > t
+    kinds = [kind for _t, kind, _d in play.session.events]
+    assert "pause" in kinds and "resume" in kinds
+
+
+def test_resume_button(app, play) -> None:
+    pause = play.open_pause()
+    frame(app)
+    click(app, pause.el["resume"])
+    assert app.stack.top is play
+
+
+def test_therapist_overlay_lets_the_game_run(app, play) -> None:
+    press(app, pygame.K_F2)
+    assert isinstance(app.stack.top, TherapistOverlay)
+    t = play.session.t
+    frames(app, 5)
+    assert play.session.t == pytest.approx(t + 5 * 4 / 240)
+    press(app, pygame.K_F2)
+    assert app.stack.top is play
+
+
+def test_therapist_from_the_pause_overlay_keeps_the_game_frozen(app, play) -> None:
+    pause = play.open_pause()
+    frame(app)
+    click(app, pause.el["therapist"])
+    assert isinstance(app.stack.top, TherapistOverlay)
+    t = play.session.t
+    frames(app, 5)
+    assert play.session.t == t
+    assert app.stack.visible() == [play, pause, app.stack.top]
+
+
+def test_pin_a_channel_through_the_overlay(app, play) -> None:
+    therapist = play.open_therapist()
+    frame(app)
+    row = therapist.rows["assistance"]
+    type_into(app, row["entry"], "0.4")
+    click(app, row["pin"])
+    engine = play.session.engine
+    assert engine.is_pinned("assistance") and engine.state.assistance == (0.4,)
+    frames(app, 15)  # refresh the labels (every 0.2 s)
+    assert "pinned by therapist" in row["heading"].text
+    assert "guidance 0.4" in row["value"].text
+    changes = [c for c in play.session.param_changes if c.name == "assistance"]
+    assert changes[-1].new == (0.4,) and changes[-1].source == "therapist"
+    assert row["unpin"].is_enabled
+    click(app, row["unpin"])
+    assert not engine.is_pinned("assistance")
+    assert "released" in therapist.message
+
+
+def test_pin_with_an_empty_field_holds_the_current_value(app, play) -> None:
+    therapist = play.open_therapist()
+    frame(app)
+    before = play.session.engine.state.difficulty
+    click(app, therapist.rows["difficulty"]["pin"])
+    assert play.session.engine.is_pinned("difficulty")
+    frames(app, 130)  # > 1 trial: the challenge law would move an unpinned difficulty
+    assert play.session.engine.state.difficulty == before
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [("3", "outside [-1.0, 1.0]"), ("0.1, 0.2", "takes 1 value"), ("lots", "not a list")],
+)
+def test_out_of_range_pin_is_refused_and_the_old_value_stays(app, play, text, message) -> None:
+    therapist = play.open_therapist()
+    frame(app)
+    row = therapist.rows["assistance"]
+    type_into(app, row["entry"], text, enter=True)
+    assert therapist.message_is_error and message in therapist.message
+    assert "old value stays" in therapist.message
+    assert not play.session.engine.is_pinned("assistance")
+    assert play.session.engine.state.assistance == (0.0,)
+
+
+def test_negative_assistance_is_shown_as_error_augmentation(app, play) -> None:
+    therapist = play.open_therapist()
+    frame(app)
+    row = therapist.rows["assistance"]
+    type_into(app, row["entry"], "-0.3", enter=True)
+    frames(app, 15)
+    assert "error augmentation 0.3" in row["value"].text
+    spec = play.session.engine.specs.assistance
+    assert describe_channel("assistance", (0.0,), spec) == "gain: none (0)"
+
+
+def test_live_parameter_edit_validated(app, play) -> None:
+    therapist = play.open_therapist()
+    frame(app)
+    choose(app, therapist.el["param"], "damping")
+    assert therapist.param_name == "damping"
+    type_into(app, therapist.el["param_entry"], "99")
+    click(app, therapist.el["param_set"])
+    assert therapist.message_is_error and "[0, 50] N·s/m" in therapist.message
+    assert play.session.config.damping == 2.0
+    type_into(app, therapist.el["param_entry"], "3.5", enter=True)
+    assert not therapist.message_is_error
+    assert play.session.config.damping == 3.5 and play.session.level.damping == 3.5
+    frames(app, 15)
+    assert "now 3.5 N·s/m" in therapist.el["param_info"].text
+
+
+def test_typing_in_the_overlay_is_not_game_input(tmp_path) -> None:
+    hub = RecordingHub()
+    app = make_app(tmp_path, hub)
+    try:
+        play = start_play(app, session_s="60")
+        hub.keys = frozenset({"right"})
+        therapist = play.open_therapist()
+        frame(app)
+        assert play._frame_inputs().keys == {"right"}
+        click(app, therapist.rows["assistance"]["entry"])
+        assert therapist.captures_keyboard()
+        frame(app)
+        assert play._frame_inputs().keys == frozenset()
+    finally:
+        app.close()
+
+
+def test_keyboard_reaches_the_level_through_the_real_input_hub(tmp_path) -> None:
+    from devices.input_hub import InputHub
+
+    app = make_app(tmp_path, InputHub())
+    try:
+        play = start_play(app, session_s="60", amplitude="0.0", assist_gain="0")
+        frame(app, [key(pygame.K_RIGHT)])
+        frames(app, 20)
+        x_right = play.session.level.x
+        assert x_right > 0.01
+        frame(app, [key(pygame.K_RIGHT, up=True), key(pygame.K_LEFT)])
+        frames(app, 60)
+        assert play.session.level.x < x_right
+    finally:
+        app.close()
+
+
+def test_stale_device_is_shown_and_explained_by_the_pause_overlay(app) -> None:
+    play = start_play(app, session_s="60", dropout_start_s="0.2", dropout_s="2")
+    frames(app, 30)  # 0.5 s: the watchdog has fired
+    assert play.session.paused == STALE_MESSAGE
+    pause = play.open_pause()
+    frame(app)
+    assert pause.el["reason"].text == STALE_MESSAGE
+    pause.resume_game()
+    frames(app, 150)  # data is back after 2.2 s of device time
+    assert play.session.paused is None
+
+
+def test_parse_values() -> None:
+    spec = probe_spec().channel_specs(probe_spec().default_config()).difficulty
+    assert parse_values(" 0.5 ", "difficulty", spec) == (0.5,)
+    with pytest.raises(ValueError, match="takes 1 value"):
+        parse_values("", "difficulty", spec)
