@@ -827,6 +827,7 @@ class SessionStore:
         self.get_session(session_id)
         layouts = self._layouts(session_id)
         decoders: dict[int, Callable[..., Record]] = {}
+        adapt_cache: dict[bytes, AdaptState] = {}
         cur = self.conn.execute(
             f"SELECT {_SAMPLE_COLUMNS} FROM samples WHERE session_id=? ORDER BY seq",
             (session_id,),
@@ -839,7 +840,7 @@ class SessionStore:
                         f"{self.path}: session {session_id} sample {seq} uses unknown layout "
                         f"{layout}"
                     )
-                decode = decoders[layout] = _decoder(layouts[layout])
+                decode = decoders[layout] = _decoder(layouts[layout], adapt_cache)
             yield decode(seq, t, sample_t, valid, outcome, data)
 
     def read_records(self, session_id: int) -> list[Record]:
@@ -1015,8 +1016,12 @@ class SessionStore:
         return written
 
 
-def _decoder(layout: Layout) -> Callable[..., Record]:
-    """A row decoder for one layout (offsets computed once)."""
+def _decoder(layout: Layout, adapt_cache: dict[bytes, AdaptState]) -> Callable[..., Record]:
+    """A row decoder for one layout (offsets computed once).
+
+    ``adapt_cache`` is shared by the decoders of one read, so every tick with
+    the same adaptation state gets the same :class:`AdaptState` object.
+    """
     b = layout.bounds()
     size = layout.size * 8
     p0, p1 = b["position"]
@@ -1031,7 +1036,7 @@ def _decoder(layout: Layout) -> Callable[..., Record]:
     o0, o1 = b["outputs"]
     has_emg = layout.emg is not None
     extra_names, signal_names, output_names = layout.extra, layout.signals, layout.outputs
-    adapt_cache: dict[bytes, AdaptState] = {}
+    lens = b"".join(struct.pack("<I", j - i) for i, j in cuts)
 
     def decode(
         seq: int,
@@ -1057,7 +1062,7 @@ def _decoder(layout: Layout) -> Callable[..., Record]:
                 dict(zip(extra_names, arr[x0:x1].tolist(), strict=True)),
                 bool(valid),
             )
-        key = data[a0 * 8 : a1 * 8]
+        key = lens + data[a0 * 8 : a1 * 8]
         adapt = adapt_cache.get(key)
         if adapt is None:
             vals = arr[a0:a1].tolist()

@@ -1,0 +1,329 @@
+"""SessionRecorder: exact round trip, batching, failures and determinism support."""
+
+from __future__ import annotations
+
+import math
+import sqlite3
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from storetest_helpers import check_tick, tick_row
+
+from adaptation.engine import ParamChange, Performance
+from adaptation.state import AdaptState
+from devices.base import Sample
+from game.loop import ManualClock
+from game.store import RecordedEvent, SessionRecorder, SessionStore, StoreError
+from levels.base import StepResult
+
+
+@pytest.fixture
+def store(tmp_path: Path):
+    s = SessionStore(tmp_path / "s.db")
+    yield s
+    s.close()
+
+
+def new_session(store: SessionStore, seed: int = 1) -> int:
+    return store.start_session("S01", "probe", "sim", "training", seed, {"p": 1})
+
+
+def committed(store: SessionStore, sid: int) -> int:
+    """Rows another connection can see, i.e. committed rows."""
+    other = sqlite3.connect(store.path)
+    try:
+        return other.execute("SELECT count(*) FROM samples WHERE session_id=?", (sid,)).fetchone()[
+            0
+        ]
+    finally:
+        other.close()
+
+
+def bits(x: float) -> bytes:
+    return struct.pack("<d", x)
+
+
+def test_round_trip_is_exact(store: SessionStore) -> None:
+    sid = new_session(store)
+    with SessionRecorder(store, sid) as rec:
+        for i in range(1500):
+            rec.record(*tick_row(i))
+    records = store.read_records(sid)
+    assert len(records) == 1500
+    for i, r in enumerate(records):
+        check_tick(r, i)
+    samples = store.read_samples(sid)
+    assert all(s.equals(r.sample) for s, r in zip(samples, records, strict=True))
+    assert not samples[0].position.flags.writeable  # like Sample.make's arrays
+    info = store.get_session(sid)
+    assert (info["status"], info["n_samples"]) == ("complete", 1500)
+    assert info["duration_s"] == tick_row(1499)[0]
+
+
+finite_or_not = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@given(
+    n_dof=st.integers(1, 4),
+    values=st.lists(finite_or_not, min_size=40, max_size=40),
+    emg=st.one_of(st.none(), st.lists(finite_or_not, min_size=0, max_size=8)),
+    outputs=st.dictionaries(st.sampled_from(["a", "b", "score", "err x"]), finite_or_not),
+    outcome=st.one_of(st.none(), finite_or_not),
+    valid=st.booleans(),
+)
+def test_any_float_round_trips_bit_for_bit(
+    tmp_path_factory: pytest.TempPathFactory,
+    n_dof: int,
+    values: list[float],
+    emg: list[float] | None,
+    outputs: dict[str, float],
+    outcome: float | None,
+    valid: bool,
+) -> None:
+    with SessionStore(tmp_path_factory.mktemp("h") / "s.db") as store:
+        sid = new_session(store)
+        v = iter(values)
+        pos, vel, frc = ([next(v) for _ in range(n_dof)] for _ in range(3))
+        sample = Sample(
+            next(v),
+            np.array(pos),
+            np.array(vel),
+            np.array(frc),
+            None if emg is None else np.array(emg, dtype=float),
+            {"m": next(v)},
+            valid,
+        )
+        adapt = AdaptState((next(v), next(v)), (next(v),), (next(v),), (next(v), next(v)))
+        perf = Performance(error=(next(v),), signals={"s": next(v)}, trial_outcome=outcome)
+        t = next(v)
+        with SessionRecorder(store, sid) as rec:
+            rec.record(t, sample, adapt, StepResult(perf, outputs=outputs))
+            rec.record(t, None, adapt, StepResult(Performance()))
+        got, empty = store.read_records(sid)
+        s = got.sample
+        assert s is not None and empty.sample is None
+        # t and sample_t are REAL columns: SQLite keeps NaN only as NULL (read back as NaN)
+        for back, put in ((got.t, t), (s.t, sample.t)):
+            assert (math.isnan(back) and math.isnan(put)) or bits(back) == bits(put)
+        assert s.valid == valid
+        for name in ("position", "velocity", "force"):
+            assert getattr(s, name).tobytes() == getattr(sample, name).tobytes()
+        assert (s.emg is None) == (emg is None)
+        if emg is not None:
+            assert s.emg.tobytes() == sample.emg.tobytes()
+        assert [bits(x) for x in s.extra.values()] == [bits(sample.extra["m"])]
+        for channel in ("difficulty", "transparency", "assistance", "damping"):
+            assert [bits(x) for x in got.adapt.get(channel)] == [
+                bits(x) for x in adapt.get(channel)
+            ]
+        assert list(got.outputs) == list(outputs)
+        assert [bits(x) for x in got.outputs.values()] == [bits(x) for x in outputs.values()]
+        if outcome is None:
+            assert got.trial_outcome is None
+        elif math.isnan(outcome):
+            # SQLite stores a REAL NaN as NULL; the docs say so
+            assert got.trial_outcome is None
+        else:
+            assert bits(got.trial_outcome) == bits(outcome)
+        assert empty.adapt is got.adapt  # decoded once per distinct state
+        assert empty.outputs == {} and empty.error == ()
+
+
+def test_changing_channels_mid_session_get_new_layouts(store: SessionStore) -> None:
+    sid = new_session(store)
+    adapt = AdaptState()
+    s2 = Sample.make(0.0, [1, 2], [0, 0], [0, 0])
+    s3 = Sample.make(0.0, [1, 2, 3], [0, 0, 0], [0, 0, 0], emg=[5, 6], extra={"x": 1.0})
+    rows = [
+        (s2, {"a": 1.0}),
+        (s2, {"a": 2.0, "b": 3.0}),
+        (s3, {"b": 4.0, "a": 5.0}),
+        (None, {}),
+        (s2, {"a": 6.0}),
+    ]
+    with SessionRecorder(store, sid) as rec:
+        for i, (s, out) in enumerate(rows):
+            rec.record(i, s, adapt, StepResult(Performance(), outputs=out))
+    got = store.read_records(sid)
+    assert [r.outputs for r in got] == [out for _, out in rows]
+    assert [None if r.sample is None else r.sample.n_dof for r in got] == [2, 2, 3, None, 2]
+    assert got[2].sample.emg.tolist() == [5.0, 6.0] and got[2].sample.extra == {"x": 1.0}
+    n_layouts = store.conn.execute(
+        "SELECT count(*) FROM layouts WHERE session_id=?", (sid,)
+    ).fetchone()[0]
+    assert n_layouts == 4  # row 4 reuses row 0's layout
+
+
+def test_size_based_batches(store: SessionStore) -> None:
+    sid = new_session(store)
+    clock = ManualClock()  # never advances: only the size rule can commit
+    rec = SessionRecorder(store, sid, clock=clock, max_rows=10)
+    for i in range(9):
+        rec.record(*tick_row(i))
+    assert committed(store, sid) == 0 and rec.pending == 9
+    rec.record(*tick_row(9))
+    assert committed(store, sid) == 10 and rec.commits == 1 and rec.pending == 0
+    for i in range(10, 35):
+        rec.record(*tick_row(i))
+    assert committed(store, sid) == 30 and rec.rows_committed == 30
+    rec.close()
+    assert committed(store, sid) == 35
+
+
+def test_time_based_batches_at_least_ten_per_second(store: SessionStore) -> None:
+    """Real time at 600 Hz: the injected wall clock moves 1/600 s per tick."""
+    sid = new_session(store)
+    clock = ManualClock()
+    rec = SessionRecorder(store, sid, clock=clock, max_rows=10_000)
+    seen = []
+    for i in range(600):  # one wall-clock second
+        rec.record(*tick_row(i))
+        clock.advance(1 / 600)
+        seen.append(committed(store, sid)) if i % 60 == 59 else None
+    assert rec.commits >= 10
+    # a committed prefix that never lags by more than one interval (30 ticks)
+    assert all(n >= 60 * (k + 1) - 31 for k, n in enumerate(seen))
+    rec.close()
+
+
+def test_maybe_flush_commits_pending_rows_while_no_ticks_arrive(store: SessionStore) -> None:
+    sid = new_session(store)
+    clock = ManualClock()
+    rec = SessionRecorder(store, sid, clock=clock)
+    rec.record(*tick_row(0))
+    assert rec.maybe_flush() is False  # interval not over
+    clock.advance(0.2)
+    assert rec.maybe_flush() is True
+    assert committed(store, sid) == 1
+    rec.close()
+
+
+def test_events_and_param_changes(store: SessionStore) -> None:
+    sid = new_session(store)
+    with SessionRecorder(store, sid) as rec:
+        rec.event(0.0, "session_start", {"seed": 1})
+        rec.record(*tick_row(0))
+        rec.event(0.5, "coin", {"value": np.float64(2.0), "pos": np.array([1.0, 2.0])})
+        rec.event(0.6, "odd", {"obj": object()})  # kept as a repr, never crashes
+        rec.event(0.7, "pause")
+        rec.param_change(ParamChange(1.0, "assistance", (0.0, 0.0), (0.5, 0.25), "therapist"))
+        rec.param_change(ParamChange(2.0, "damping_healthy", 0.008, 0.01, "script"))
+        with pytest.raises(ValueError):
+            rec.event(0.8, "", {})
+    events = store.read_events(sid)
+    assert events[:2] == [
+        RecordedEvent(0.0, "session_start", {"seed": 1}),
+        RecordedEvent(0.5, "coin", {"value": 2.0, "pos": [1.0, 2.0]}),
+    ]
+    assert events[2].kind == "odd" and "object" in events[2].data["repr"]
+    assert events[3] == RecordedEvent(0.7, "pause", {})
+    assert store.read_param_changes(sid) == [
+        ParamChange(1.0, "assistance", (0.0, 0.0), (0.5, 0.25), "therapist"),
+        ParamChange(2.0, "damping_healthy", 0.008, 0.01, "script"),
+    ]
+
+
+def test_locked_database_is_retried_not_fatal(store: SessionStore, tmp_path: Path) -> None:
+    sid = new_session(store)
+    store.conn.execute("PRAGMA busy_timeout = 0")
+    clock = ManualClock()
+    rec = SessionRecorder(store, sid, clock=clock, max_rows=5)
+    blocker = sqlite3.connect(store.path, isolation_level=None)
+    blocker.execute("BEGIN IMMEDIATE")  # another writer holds the lock
+    for i in range(12):
+        rec.record(*tick_row(i))  # commits fail quietly; rows stay buffered
+    assert rec.failed_commits >= 1 and rec.pending == 12 and rec.commits == 0
+    with pytest.raises(StoreError, match="cannot commit"):
+        rec.flush()
+    blocker.execute("ROLLBACK")
+    blocker.close()
+    clock.advance(1.0)
+    rec.record(*tick_row(12))
+    assert rec.pending == 0 and committed(store, sid) == 13
+    rec.close()
+    for i, r in enumerate(store.read_records(sid)):
+        check_tick(r, i)
+
+
+def test_recorder_refuses_closed_or_finished_sessions(store: SessionStore) -> None:
+    sid = new_session(store)
+    rec = SessionRecorder(store, sid)
+    rec.record(*tick_row(0))
+    rec.close("aborted", score=1.0, metrics={"why": "quit"})
+    info = store.get_session(sid)
+    assert (info["status"], info["score"], info["metrics"]) == ("aborted", 1.0, {"why": "quit"})
+    with pytest.raises(StoreError, match="closed"):
+        rec.record(*tick_row(1))
+    with pytest.raises(StoreError, match="closed"):
+        rec.close()
+    with pytest.raises(StoreError, match="not running"):
+        SessionRecorder(store, sid)
+    with pytest.raises(KeyError):
+        SessionRecorder(store, 12345)
+    with pytest.raises(ValueError):
+        SessionRecorder(store, new_session(store), max_interval_s=0)
+
+
+def test_context_manager_aborts_on_exception(store: SessionStore) -> None:
+    sid = new_session(store)
+    with pytest.raises(RuntimeError), SessionRecorder(store, sid) as rec:
+        rec.record(*tick_row(0))
+        raise RuntimeError("level crashed")
+    assert store.get_session(sid)["status"] == "aborted"
+    assert len(store.read_samples(sid)) == 1
+
+
+def test_non_numeric_outputs_get_a_clear_error(store: SessionStore) -> None:
+    sid = new_session(store)
+    rec = SessionRecorder(store, sid)
+    t, s, a, _ = tick_row(0)
+    with pytest.raises(TypeError, match="'label'"):
+        rec.record(t, s, a, StepResult(Performance(), outputs={"ok": 1.0, "label": "x"}))
+
+
+def test_resumed_recorder_continues_the_sequence(store: SessionStore) -> None:
+    sid = new_session(store)
+    rec = SessionRecorder(store, sid)
+    for i in range(5):
+        rec.record(*tick_row(i))
+    rec.event(0.0, "a")
+    rec.flush()
+    rec2 = SessionRecorder(store, sid)  # e.g. after the app rebuilt its recorder
+    for i in range(5, 8):
+        rec2.record(*tick_row(i))
+    rec2.event(1.0, "b")
+    rec2.close()
+    for i, r in enumerate(store.read_records(sid)):
+        check_tick(r, i)
+    assert [e.kind for e in store.read_events(sid)] == ["a", "b"]
+
+
+def record_run(store: SessionStore, seed: int, tweak_at: int | None = None) -> int:
+    sid = new_session(store, seed)
+    with SessionRecorder(store, sid, max_rows=64) as rec:
+        for i in range(300):
+            t, s, a, r = tick_row(i)
+            if i == tweak_at:
+                s = Sample.make(s.t, s.position + 1e-12, s.velocity, s.force, extra=s.extra)
+            rec.record(t, s, a, r)
+            if i % 50 == 0:
+                rec.event(t, "trial_start", {"n": i // 50})
+    return sid
+
+
+def test_digest_and_first_difference(store: SessionStore) -> None:
+    a, b = record_run(store, 1), record_run(store, 2)
+    c = record_run(store, 3, tweak_at=123)
+    assert store.session_digest(a) == store.session_digest(b)
+    assert store.first_difference(a, b) is None
+    assert store.session_digest(a) != store.session_digest(c)
+    diff = store.first_difference(a, c)
+    assert diff is not None and "seq 123" in diff and "position" in diff
+    short = new_session(store)
+    with SessionRecorder(store, short) as rec:
+        rec.record(*tick_row(0))
+    assert "more samples" in (store.first_difference(a, short) or "")
