@@ -18,6 +18,13 @@ from game.scenes import GuiScene, MessageArea
 MAX_METRICS = 10
 
 
+def format_duration(seconds: float) -> str:
+    """``12.5 s`` below a minute, else ``m:ss``."""
+    if math.isfinite(seconds) and 0 <= seconds < 60:
+        return f"{seconds:.1f} s"
+    return format_clock(seconds)
+
+
 def _pretty(name: str) -> str:
     return name.replace("_", " ").strip().capitalize()
 
@@ -185,7 +192,7 @@ class ResultsScene(GuiScene):
         lw = min(420, w // 2 - 60)
         rows = [
             ("Score", format_score(float(s.get("score", float("nan"))))),
-            ("Duration", format_clock(float(s.get("duration_s", 0.0)))),
+            ("Duration", format_duration(float(s.get("duration_s", 0.0)))),
             ("Game", str(s.get("game", ""))),
             ("Subject", str(s.get("subject") or "–")),
             ("Session", str(s.get("session_id") if s.get("session_id") is not None else "–")),

@@ -1,0 +1,175 @@
+"""Results screen: reached when a session ends or is ended; metrics and score history."""
+
+from __future__ import annotations
+
+import pygame
+import pytest
+from test_app_gui_support import PROBE, click, frame, frames, make_app, probe_spec
+
+from game.menu import MainMenu
+from game.play_scene import PlayScene
+from game.results import (
+    ResultsScene,
+    chart_points,
+    draw_score_chart,
+    format_duration,
+    format_metric,
+    key_metrics,
+)
+from game.session import SessionOptions
+from game.store import SessionStore
+
+
+def start_play(app, seconds: str = "0.5", subject: str | None = "S01") -> PlayScene:
+    probe_spec()
+    if subject is not None and subject not in app.store.list_subjects():
+        app.store.add_subject(subject)
+    options = SessionOptions(
+        game=PROBE,
+        subject=subject,
+        db=app.db_path,
+        seed=3,
+        overrides={"session_s": seconds, "trial_s": "0.25"},
+    )
+    play = app.stack.push(PlayScene(options))
+    frame(app)
+    return play
+
+
+def run_until_results(app, limit: int = 600) -> ResultsScene:
+    for _ in range(limit):
+        frame(app)
+        if isinstance(app.stack.top, ResultsScene):
+            frame(app)
+            return app.stack.top
+    raise AssertionError("the session never ended")
+
+
+@pytest.fixture
+def app(tmp_path):
+    a = make_app(tmp_path)
+    yield a
+    a.close()
+
+
+def label_texts(results: ResultsScene) -> dict[str, str]:
+    return {a.text: b.text for a, b in results.el["rows"]}
+
+
+def test_a_finished_session_shows_its_results(app, tmp_path) -> None:
+    play = start_play(app)
+    results = run_until_results(app)
+    s = results.summary
+    assert s["status"] == "complete" and s["game"] == PROBE
+    assert results.el["title"].text == "Session complete"
+    rows = label_texts(results)
+    assert rows["Duration"] == "0.5 s" and rows["Subject"] == "S01"
+    assert rows["Score"] == results.el["rows"][0][1].text
+    assert float(rows["Score"]) == pytest.approx(s["score"], abs=0.05)
+    assert rows["Trials"] == "2"  # the level's key metrics
+    assert play not in app.stack
+    with SessionStore(tmp_path / "sessions.db") as store:
+        assert [r[0] for r in store.scores("S01", PROBE)] == [s["session_id"]]
+
+
+def test_history_chart_grows_across_sessions(app) -> None:
+    start_play(app)
+    first = run_until_results(app)
+    assert len(first.points()) == 1
+    click(app, first.el["again"])
+    assert isinstance(app.stack.top, PlayScene)
+    second = run_until_results(app)
+    pts = second.points()
+    assert [p[0] for p in pts] == [first.summary["session_id"], second.summary["session_id"]]
+    assert all(p[2] for p in pts)
+    assert second.summary["seed"] != first.summary["seed"]  # play again: a new seed
+    assert second.chart is not None and second.chart.get_size() == second.chart_rect.size
+
+
+def test_end_session_from_the_pause_overlay(app, tmp_path) -> None:
+    play = start_play(app, seconds="60")
+    frames(app, 10)
+    pause = play.open_pause()
+    frame(app)
+    click(app, pause.el["end"])
+    results = app.stack.top
+    assert isinstance(results, ResultsScene)
+    assert results.summary["status"] == "aborted"
+    assert results.el["title"].text == "Session ended early"
+    assert results.points()[-1][2] is False  # drawn hollow: not a complete session
+    with SessionStore(tmp_path / "sessions.db") as store:
+        (row,) = store.list_sessions("S01")
+        assert row["status"] == "aborted"
+        assert store.scores("S01") == []
+
+
+def test_main_menu_button_returns_with_the_same_choice(app) -> None:
+    start_play(app)
+    results = run_until_results(app)
+    click(app, results.el["menu"])
+    assert isinstance(app.stack.top, MainMenu)
+    assert len(app.stack) == 1
+
+
+def test_escape_on_results_goes_to_the_menu(app) -> None:
+    start_play(app)
+    run_until_results(app)
+    frame(
+        app,
+        [pygame.event.Event(pygame.KEYDOWN, key=pygame.K_ESCAPE, mod=0, unicode="", scancode=0)],
+    )
+    assert isinstance(app.stack.top, MainMenu)
+
+
+def test_closing_the_window_mid_session_marks_it_aborted(tmp_path) -> None:
+    app = make_app(tmp_path)
+    start_play(app, seconds="60")
+    frames(app, 5)
+    app.close()
+    with SessionStore(tmp_path / "sessions.db") as store:
+        (row,) = store.list_sessions()
+        assert row["status"] == "aborted"
+
+
+def test_metric_formatting() -> None:
+    assert format_duration(0.5) == "0.5 s" and format_duration(75) == "1:15"
+    assert format_metric(None) == "–"
+    assert format_metric(True) == "yes"
+    assert format_metric(3) == "3"
+    assert format_metric(0.123456) == "0.1235"
+    assert format_metric(float("nan")) == "–"
+    assert format_metric([1, 2.5]) == "1, 2.5"
+    assert format_metric(list(range(10))) is None
+    assert format_metric({"a": 1}) is None
+    rows = key_metrics({"mean_error_nm": 0.5, "trace": list(range(100)), "trials": 4}, limit=5)
+    assert rows == [("Mean error nm", "0.5"), ("Trials", "4")]
+    assert len(key_metrics({f"m{i}": i for i in range(30)})) == 10
+
+
+def test_chart_points_add_the_current_session_once() -> None:
+    scores = [(1, "2026-01-01", 10.0), (2, "2026-01-02", 12.0)]
+    assert chart_points(scores, (2, 12.0, True)) == [(1, 10.0, True), (2, 12.0, True)]
+    assert chart_points(scores, (5, 3.0, False))[-1] == (5, 3.0, False)
+    assert chart_points([], None) == []
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 40])
+def test_chart_draws_any_number_of_points(app, n: int) -> None:
+    surf = pygame.Surface((600, 400))
+    surf.fill((0, 0, 0))
+    pts = [(i, float(i % 7), i % 5 != 0) for i in range(n)]
+    draw_score_chart(surf, surf.get_rect(), pts, app.font(20), current_id=n - 1, title="t")
+    # the frame is drawn, and for n > 0 the highlighted current point too
+    assert surf.get_at((0, 200))[:3] != (0, 0, 0) or surf.get_at((1, 200))[:3] != (0, 0, 0)
+    highlight = (250, 200, 70)
+    found = any(
+        surf.get_at((x, y))[:3] == highlight for x in range(0, 600, 2) for y in range(0, 400, 2)
+    )
+    assert found == (n > 0)
+
+
+def test_no_subject_means_no_history(app) -> None:
+    start_play(app, subject=None)
+    results = run_until_results(app)
+    assert results.scores == []
+    assert results.summary["subject"] is None
