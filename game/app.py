@@ -360,11 +360,22 @@ def run_menu(args: Any) -> int:
 
 
 def run_play(options: SessionOptions) -> int:
-    """``python main.py play GAME`` with a window: the game, then its results screen."""
-    from game.play_scene import PlayScene
+    """``python main.py play GAME`` with a window: the game, then its results screen.
 
-    app = App(db=options.db)
-    app.stack.push(PlayScene(options))
+    The session is built before the window opens, so a bad option fails with
+    its message (the CLI prints it) and no window flashes up.
+    """
+    from game.play_scene import PlayScene
+    from game.session import build_session
+
+    clock = RealClock()
+    session = build_session(options, clock=clock)
+    try:
+        app = App(clock=clock, db=options.db)
+    except BaseException:
+        session.finish("aborted")
+        raise
+    app.stack.push(PlayScene(options, session=session))
     app.run()
     return 0
 

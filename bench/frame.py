@@ -1,0 +1,202 @@
+"""Frame times at 1280x720 under the SDL dummy driver: per level, and the app shell's overhead.
+
+Per registered level (a :class:`~game.play_scene.PlayScene` in a real
+:class:`~game.app.App`, virtual player, nothing recorded) it prints the median
+and p99 of
+
+- ``draw``: the level view plus the HUD (what the level costs to draw), and
+- ``frame``: the whole frame (events, the frame's fixed steps, draw, flip).
+
+Then the app shell's own per-frame overhead: an app whose only scene draws
+the HUD over a plain fill (loop, scene stack, input hub, HUD, flip) against a
+baseline measured in the same run, interleaved frame by frame: a bare
+``surface.fill`` plus ``display.flip``. Target (issue 2): overhead <= 1 ms
+median. Figures to read, not timed tests; this machine shows isolated
+scheduler stalls, so look at medians first.
+
+    python bench/frame.py [--frames N] [--game NAME ...] [--include-test-only]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+FRAME = 1.0 / 60.0
+
+
+def stats(ms: list[float]) -> tuple[float, float]:
+    a = np.asarray(ms)
+    return float(np.median(a)), float(np.percentile(a, 99))
+
+
+def make_app() -> Any:
+    from devices.input_hub import InputHub
+    from game.app import App
+    from game.loop import ManualClock
+
+    return App(clock=ManualClock(), input_hub=InputHub())
+
+
+def bench_level(name: str, n_frames: int) -> dict[str, float]:
+    from game.play_scene import PlayScene
+    from game.session import SessionOptions, build_session
+    from levels.base import get
+
+    spec = get(name)
+    options = SessionOptions(
+        game=name,
+        record=False,
+        seed=1,
+        player="virtual" if spec.make_player is not None else None,
+        seconds=n_frames * FRAME + 3600.0,
+    )
+    app = make_app()
+    try:
+        session = build_session(options, clock=app.clock)
+        play = app.stack.push(PlayScene(options, session=session))
+        for _ in range(30):  # warm-up: fonts, caches
+            app.step_frame([], FRAME)
+        draw_ms: list[float] = []
+        frame_ms: list[float] = []
+        perf = time.perf_counter
+        for _ in range(n_frames):
+            if app.stack.top is not play:
+                break  # the protocol ended early
+            t0 = perf()
+            app.step_frame([], FRAME)
+            frame_ms.append((perf() - t0) * 1000.0)
+            draw_ms.append(play._draw_ms)
+    finally:
+        app.close()
+    d_med, d_p99 = stats(draw_ms)
+    f_med, f_p99 = stats(frame_ms)
+    return {
+        "frames": len(frame_ms),
+        "control_hz": spec.control_hz,
+        "draw_median": d_med,
+        "draw_p99": d_p99,
+        "frame_median": f_med,
+        "frame_p99": f_p99,
+    }
+
+
+def bench_shell(n_frames: int) -> dict[str, float]:
+    """The app shell with a HUD-only scene against a bare fill + flip, interleaved."""
+    import pygame
+
+    from game.hud import Hud
+    from game.scenes import Scene
+
+    class HudOnly(Scene):
+        name = "hud-only"
+        control_hz = 60
+
+        def enter(self) -> None:
+            self.hud = Hud(self.app.font(30), self.app.font(46))
+            self.t = 0.0
+
+        def fixed_update(self, dt: float) -> None:
+            self.t += dt
+
+        def draw(self, surface: Any, alpha: float) -> None:
+            surface.fill((18, 22, 30))
+            self.hud.draw(surface, title="empty scene", score=12.0, t=self.t, duration=900.0)
+
+    app = make_app()
+    try:
+        app.stack.push(HudOnly())
+        surface = app.surface
+        perf = time.perf_counter
+        flip = pygame.display.flip
+        for _ in range(60):
+            app.step_frame([], FRAME)
+            surface.fill((18, 22, 30))
+            flip()
+        shell, base = [], []
+        for _ in range(n_frames):
+            t0 = perf()
+            surface.fill((18, 22, 30))
+            flip()
+            t1 = perf()
+            app.step_frame([], FRAME)
+            t2 = perf()
+            base.append((t1 - t0) * 1000.0)
+            shell.append((t2 - t1) * 1000.0)
+    finally:
+        app.close()
+    s_med, s_p99 = stats(shell)
+    b_med, b_p99 = stats(base)
+    over = [s - b for s, b in zip(shell, base, strict=True)]
+    o_med, o_p99 = stats(over)
+    return {
+        "shell_median": s_med,
+        "shell_p99": s_p99,
+        "base_median": b_med,
+        "base_p99": b_p99,
+        "overhead_median": o_med,
+        "overhead_p99": o_p99,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=600, help="measured frames per case")
+    parser.add_argument("--game", action="append", help="only this level (repeatable)")
+    parser.add_argument(
+        "--include-test-only", action="store_true", help="also the test-only levels"
+    )
+    args = parser.parse_args(argv)
+    if args.frames < 10:
+        parser.error("--frames must be >= 10")
+    if args.include_test_only:
+        sys.path.insert(0, str(ROOT / "tests" / "levels"))
+        import probe_level  # noqa: F401  (registers the test-only probe level)
+    from levels.base import registered
+
+    names = args.game or sorted(registered(include_test_only=args.include_test_only))
+    print(
+        f"frame times at 1280x720, SDL_VIDEODRIVER={os.environ['SDL_VIDEODRIVER']}, "
+        f"{args.frames} frames per case"
+    )
+    if not names:
+        print("no levels registered (use --include-test-only for the probe level)")
+    for name in names:
+        r = bench_level(name, args.frames)
+        print(
+            f"{name:>20} @{r['control_hz']:>4} Hz: draw (view+HUD) median {r['draw_median']:6.2f}"
+            f" ms p99 {r['draw_p99']:6.2f} ms | frame median {r['frame_median']:6.2f} ms"
+            f" p99 {r['frame_p99']:6.2f} ms ({r['frames']} frames)"
+        )
+    s = bench_shell(args.frames)
+    print(
+        f"{'app shell':>20}: frame median {s['shell_median']:6.3f} ms p99 {s['shell_p99']:6.3f} ms"
+        f" | baseline fill+flip median {s['base_median']:6.3f} ms p99 {s['base_p99']:6.3f} ms"
+    )
+    ratio = s["shell_median"] / s["base_median"] if s["base_median"] > 0 else float("inf")
+    verdict = "ok" if s["overhead_median"] <= 1.0 else "OVER the 1 ms target"
+    print(
+        f"{'shell overhead':>20}: median {s['overhead_median']:6.3f} ms, p99 "
+        f"{s['overhead_p99']:6.3f} ms, {ratio:.2f}x the baseline ({verdict})"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
