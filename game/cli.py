@@ -341,6 +341,12 @@ def _usage_errors() -> tuple[type[BaseException], ...]:
         pass
     else:
         errors.append(SubjectIdError)
+    try:
+        from devices.registry import DeviceOptionError
+    except ImportError:
+        pass
+    else:
+        errors.append(DeviceOptionError)
     return tuple(errors)
 
 
