@@ -433,8 +433,14 @@ class MainMenu(GuiScene):
             msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
             self.say(f"Cannot start: {msg}", error=True)
             return False
+        try:
+            view = session.spec.make_view(session.config)
+        except Exception as exc:  # a broken game package must not take the menu down
+            session.finish("aborted")
+            self.say(f"Cannot start {session.spec.title}: {exc}", error=True)
+            return False
         self.remember_choice()
-        self.stack.replace(PlayScene(options, session=session, choice=self.choice))
+        self.stack.replace(PlayScene(options, session=session, view=view, choice=self.choice))
         return True
 
     def open_settings(self) -> None:

@@ -24,18 +24,21 @@ class PlayScene(Scene):
     Args:
         options: the :class:`~game.session.SessionOptions` (kept for "play again").
         session: an already built session; None builds it from ``options`` on enter.
+        view: the level view; None makes it from the session's spec on enter.
         choice: the menu's selection, handed back to the menu afterwards.
     """
 
     name = "play"
     overlay = False
 
-    def __init__(self, options: Any, *, session: Any | None = None, choice: Any = None) -> None:
+    def __init__(
+        self, options: Any, *, session: Any | None = None, view: Any = None, choice: Any = None
+    ) -> None:
         super().__init__()
         self.options = options
         self.session = session
         self.choice = choice
-        self.view: Any = None
+        self.view: Any = view
         self.hud: Hud | None = None
         self.summary: dict[str, Any] | None = None
         self._inputs: Any = None
@@ -50,7 +53,12 @@ class PlayScene(Scene):
 
             self.session = build_session(self.options, clock=self.app.clock)
         self.control_hz = int(self.session.spec.control_hz)
-        self.view = self.session.spec.make_view(self.session.config)
+        if self.view is None:
+            try:
+                self.view = self.session.spec.make_view(self.session.config)
+            except BaseException:
+                self.summary = self.session.finish("aborted")
+                raise
         self.hud = Hud(self.app.font(30), self.app.font(46))
 
     def exit(self) -> None:

@@ -231,3 +231,25 @@ def test_menu_starts_with_the_remembered_choice(tmp_path) -> None:
         assert menu.choice.subject == "S09" and menu.choice.game == PROBE
     finally:
         second.close()
+
+
+def test_a_game_whose_view_fails_is_reported_not_fatal(app, tmp_path) -> None:  # noqa: F811
+    import dataclasses
+
+    def broken_view(config):
+        raise ModuleNotFoundError("No module named 'levels.broken.view'")
+
+    from levels.base import register, unregister
+
+    spec = register(dataclasses.replace(probe_spec(), name="broken-probe", make_view=broken_view))
+    try:
+        menu = app.stack.push(MainMenu(games=lambda: {spec.name: spec}))
+        frame(app)
+        add_subject(app, menu)
+        click(app, menu.el["start"])
+        assert app.stack.top is menu
+        assert menu.message_is_error and "levels.broken.view" in menu.message
+        with SessionStore(tmp_path / "sessions.db") as store:
+            assert [r["status"] for r in store.list_sessions()] == ["aborted"]
+    finally:
+        unregister(spec.name)
