@@ -37,6 +37,7 @@ import dataclasses
 import math
 import os
 import secrets
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -646,6 +647,8 @@ def run_session(session: Session, *, render: bool = False) -> dict[str, Any]:
     try:
         if render:
             os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+            if "pygame" not in sys.modules:
+                os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # off-screen only: no window
             import pygame
 
             pygame.display.init()
