@@ -17,6 +17,8 @@ from game.scenes import GuiScene, MessageArea, escape_html
 
 SUBJECT_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{1,31}$")
 NO_SUBJECT = "(no subjects yet)"
+#: who plays: the person at the device, or the game's virtual player (demos, checks)
+PLAYERS = {"human": "you (live input)", "virtual": "virtual player"}
 
 
 class MenuError(ValueError):
@@ -80,6 +82,7 @@ class MenuChoice:
     device: str = "sim"
     device_options: str = ""
     protocol: str = "training"
+    player: str = "human"
     overrides: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
@@ -273,6 +276,18 @@ class MainMenu(GuiScene):
         )
         if spec is None:
             el["protocol"].disable()
+        UILabel(pygame.Rect(fx + 220, y, 80, row_h), "Player", m)
+        players = list(PLAYERS) if spec is not None and spec.make_player else ["human"]
+        if c.player not in players:
+            c.player = "human"
+        el["player"] = UIDropDownMenu(
+            [(PLAYERS[p], p) for p in players],
+            (PLAYERS[c.player], c.player),
+            pygame.Rect(fx + 300, y, fw - 300, row_h),
+            m,
+        )
+        if len(players) == 1:
+            el["player"].disable()
         y += step
 
         el["message"] = MessageArea(
@@ -324,6 +339,8 @@ class MainMenu(GuiScene):
             self.choose_device(value)
         elif event.ui_element is el.get("protocol"):
             self.choose_protocol(value)
+        elif event.ui_element is el.get("player"):
+            self.choose_player(value)
 
     # -- actions (also the test API) ------------------------------------------
     def choose_subject(self, subject_id: str) -> None:
@@ -344,6 +361,12 @@ class MainMenu(GuiScene):
         if name not in self.device_names():
             raise MenuError(f"unknown device {name!r}")
         self.choice.device = name
+
+    def choose_player(self, name: str) -> None:
+        spec = self.games.get(self.choice.game or "")
+        if name not in PLAYERS or (name == "virtual" and (spec is None or not spec.make_player)):
+            raise MenuError(f"unknown player {name!r}")
+        self.choice.player = name
 
     def choose_protocol(self, name: str) -> None:
         spec = self.games.get(self.choice.game or "")
@@ -391,6 +414,7 @@ class MainMenu(GuiScene):
             device_options=parse_device_options(c.device_options),
             subject=c.subject,
             protocol=c.protocol,
+            player="virtual" if c.player == "virtual" else None,
             db=self.app.db_path,
             overrides=self.saved_overrides(c.game),
         )

@@ -116,12 +116,14 @@ def test_navigate_the_menu_and_start_a_game(app) -> None:  # noqa: F811
     choose(app, menu.el["game"], PROBE)
     choose(app, menu.el["device"], "sim")
     choose(app, menu.el["protocol"], "evaluation")
+    choose(app, menu.el["player"], "virtual")
     assert menu.choice.subject == "S02" and menu.choice.protocol == "evaluation"
     click(app, menu.el["start"])
     play = app.stack.top
     assert isinstance(play, PlayScene)
     s = play.session
     assert (s.options.subject, s.options.protocol, s.spec.name) == ("S02", "evaluation", PROBE)
+    assert s.options.player == "virtual" and s.player is not None
     t0 = s.t
     frames(app, 6)
     assert s.t - t0 == pytest.approx(6 * 4 / 240)  # 240 Hz level, 4 steps per 60 Hz frame
