@@ -229,6 +229,12 @@ class Session:
         self._end_t = options.seconds
         if script is not None and script.end is not None:
             self._end_t = script.end if self._end_t is None else min(self._end_t, script.end)
+        # bound once: the tick runs hundreds of times per second
+        self._clock_advance = clock.advance
+        self._dev_read = device.read
+        self._dev_command = device.command
+        self._dev_events = device.drain_events
+        self._drain_changes = engine.drain_changes
         self._wall_start = time.perf_counter()
 
     # -- state -----------------------------------------------------------
@@ -374,9 +380,9 @@ class Session:
         if self.done:
             return None
         dt = self.dt
-        self.ticks += 1
-        self.t = t = self.ticks * dt  # no drift over hours of ticks
-        self.clock.advance(t - self.clock.now())
+        self.ticks = n = self.ticks + 1
+        self.t = t = n * dt  # a product, not a sum: no drift over hours of ticks
+        self._clock_advance(dt)
         cursor = self._cursor
         if cursor is not None:
             for act in cursor.due_actions(t):
@@ -394,26 +400,28 @@ class Session:
                 act = player.act(level.observation(), dt) if player is not None else None
                 sim.drive(level.human_effort(inputs, act))
             sim.advance(dt)
-        sample = device.read()
-        for kind, data in device.drain_events():
-            self._event(kind, data)
+        sample = self._dev_read()
+        events = self._dev_events()
+        if events:
+            for kind, data in events:
+                self._event(kind, data)
         if device.stale != self._stale:
             self._stale = not self._stale
             self._event("pause" if self._stale else "resume", {"reason": STALE_MESSAGE})
             paused = self._stale or self._user_pause is not None
-        result = None
         if paused:
-            device.command(_SAFE)
+            self._dev_command(_SAFE)
+            result = None
         else:
-            result = level.step(sample, inputs, self.engine.state, dt)
-            device.command(level.device_command())
             engine = self.engine
+            result = level.step(sample, inputs, engine.state, dt)
+            self._dev_command(level.device_command())
             engine.update(result.perf, dt)
-            changes = engine.drain_changes()
+            changes = self._drain_changes()
             if changes:
                 self._log_changes(changes)
-            rec = self.recorder
             if sample is not None:
+                rec = self.recorder
                 if rec is not None:
                     rec.record(t, sample, engine.state, result)
                 self.samples += 1
