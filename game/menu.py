@@ -148,13 +148,15 @@ class MainMenu(GuiScene):
 
     @staticmethod
     def device_names() -> tuple[str, ...]:
-        try:
-            from devices.registry import DEVICE_NAMES
-        except ModuleNotFoundError as exc:  # no registry installed: only the level's own sim
-            if exc.name != "devices.registry":
-                raise
-            return ("sim",)
+        from devices.registry import DEVICE_NAMES
+
         return tuple(DEVICE_NAMES)
+
+    @staticmethod
+    def device_help(name: str) -> str:
+        from devices.registry import DEVICE_HELP
+
+        return DEVICE_HELP.get(name, "")
 
     def say(self, text: str, *, error: bool = False) -> None:
         """Show ``text`` under the choices (red when ``error``)."""
@@ -264,7 +266,13 @@ class MainMenu(GuiScene):
             placeholder_text="options: key=value, ... (replay: session=ID)",
         )
         el["device_options"].set_text(c.device_options)
-        y += step
+        el["device_help"] = UILabel(
+            pygame.Rect(fx, y + row_h, fw + 40, 28),
+            self.device_help(c.device),
+            m,
+            object_id="#hint",
+        )
+        y += step + 20
 
         label("Protocol", y)
         protocols = list(spec.protocols) if spec is not None else ["training"]
@@ -361,6 +369,9 @@ class MainMenu(GuiScene):
         if name not in self.device_names():
             raise MenuError(f"unknown device {name!r}")
         self.choice.device = name
+        label = self.el.get("device_help")
+        if label is not None:
+            label.set_text(self.device_help(name))
 
     def choose_player(self, name: str) -> None:
         spec = self.games.get(self.choice.game or "")

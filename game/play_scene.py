@@ -60,8 +60,21 @@ class PlayScene(Scene):
                 self.summary = self.session.finish("aborted")
                 raise
         self.hud = Hud(self.app.font(30), self.app.font(46))
+        self._listen_to_device_sources()
+
+    def _listen_to_device_sources(self) -> None:
+        """``--device keyboard`` and friends: the hub hears only that input source."""
+        from devices.registry import input_sources
+
+        hub = self.app.input_hub
+        if hasattr(hub, "sources"):
+            self._hub_sources = tuple(hub.sources)
+            hub.sources = input_sources(self.session.device)
 
     def exit(self) -> None:
+        hub = self.app.input_hub if self.app is not None else None
+        if hub is not None and getattr(self, "_hub_sources", None) is not None:
+            hub.sources = self._hub_sources
         # leaving without finishing (window closed, stack cleared): keep the data, mark aborted
         if self.session is not None and self.summary is None:
             self.summary = self.session.finish("aborted")

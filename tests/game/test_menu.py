@@ -255,3 +255,24 @@ def test_a_game_whose_view_fails_is_reported_not_fatal(app, tmp_path) -> None:  
             assert [r["status"] for r in store.list_sessions()] == ["aborted"]
     finally:
         unregister(spec.name)
+
+
+def test_device_choice_shows_its_help_and_reaches_the_session(app) -> None:  # noqa: F811
+    from devices.registry import DEVICE_HELP, DEVICE_NAMES
+
+    menu = probe_menu(app)
+    assert [o[1] for o in menu.el["device"].options_list] == list(DEVICE_NAMES)
+    add_subject(app, menu)
+    choose(app, menu.el["device"], "keyboard")
+    assert menu.el["device_help"].text == DEVICE_HELP["keyboard"]
+    click(app, menu.el["start"])
+    assert app.stack.top.session.options.device == "keyboard"
+
+
+def test_replay_without_a_session_option_is_refused(app) -> None:  # noqa: F811
+    menu = probe_menu(app)
+    add_subject(app, menu)
+    choose(app, menu.el["device"], "replay")
+    click(app, menu.el["start"])
+    assert app.stack.top is menu
+    assert menu.message_is_error and "session" in menu.message

@@ -214,3 +214,32 @@ def test_parse_values() -> None:
     assert parse_values(" 0.5 ", "difficulty", spec) == (0.5,)
     with pytest.raises(ValueError, match="takes 1 value"):
         parse_values("", "difficulty", spec)
+
+
+def test_keyboard_device_listens_to_the_keyboard_only(tmp_path) -> None:
+    from devices.input_hub import InputHub
+
+    hub = InputHub()
+    app = make_app(tmp_path, hub)
+    try:
+        probe_spec()
+        app.store.add_subject("S01")
+        options = SessionOptions(
+            game=PROBE,
+            subject="S01",
+            db=app.db_path,
+            device="keyboard",
+            overrides={"session_s": "60"},
+        )
+        play = app.stack.push(PlayScene(options))
+        frame(app)
+        assert hub.sources == ("keyboard",)
+        motion = pygame.event.Event(
+            pygame.MOUSEMOTION, pos=(1200, 360), rel=(0, 0), buttons=(0, 0, 0)
+        )
+        frame(app, [motion])
+        assert play._frame_inputs().pointer is None  # the mouse does not play
+        play.end("complete")
+        assert hub.sources == ("keyboard", "mouse", "gamepad")  # restored after the game
+    finally:
+        app.close()
