@@ -26,6 +26,9 @@ from typing import Any
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample
 
 FIELDS = ("position", "velocity", "force")
+# clock-offset estimate: refreshed this often, s; one attempt waits at most this long, s
+CORRECTION_EVERY_S = 5.0
+CORRECTION_TIMEOUT_S = 0.2
 
 
 def check_fields(fields: Sequence[str]) -> tuple[str, ...]:
@@ -199,7 +202,7 @@ class LSLDevice:
                         self._stop.wait(self.resolve_timeout_s)
                         continue
                     inlet = pylsl.StreamInlet(info, max_buflen=1, recover=True)
-                    inlet.open_stream(timeout=self.resolve_timeout_s)
+                    inlet.open_stream(timeout=max(self.resolve_timeout_s, 1.0))
                     self.stream_info = {
                         "name": info.name(),
                         "type": info.type(),
@@ -209,9 +212,13 @@ class LSLDevice:
                     }
                     last_correction = -math.inf
                 now = pylsl.local_clock()
-                if now - last_correction > 5.0:
-                    correction = inlet.time_correction(timeout=self.resolve_timeout_s)
+                if now - last_correction > CORRECTION_EVERY_S:
                     last_correction = now
+                    try:
+                        correction = inlet.time_correction(timeout=CORRECTION_TIMEOUT_S)
+                    except Exception:  # pylsl's own TimeoutError: the first estimate takes ~1 s
+                        # keep the last estimate; retry soon
+                        last_correction = now - CORRECTION_EVERY_S + 0.5
                 chunk, stamps = inlet.pull_chunk(timeout=0.02, max_samples=1024)
                 if chunk:
                     self._accept(chunk, stamps, correction, n)

@@ -170,3 +170,43 @@ def test_lost_stream_goes_stale_and_never_raises(outlet_factory) -> None:
         wait_for(lambda: dev.status is DeviceStatus.STALE, "device-side stale")
     finally:
         safety.close()
+
+
+def test_stream_started_after_the_game_is_picked_up(outlet_factory) -> None:
+    pylsl, make = outlet_factory
+    source = f"mt-late-{uuid.uuid4().hex}"
+    dev = LSLDevice(PROFILE, stream_type=None, source_id=source, resolve_timeout_s=0.2)
+    dev.open()
+    try:
+        wait_for(lambda: dev.counters["resolves"] >= 2, "resolve attempts without a stream")
+        assert dev.read() is None and dev.status is DeviceStatus.WAITING
+        outlet = make(source, channels=3)  # the amplifier is switched on mid-session
+        if not pylsl.resolve_bypred(f"source_id='{source}'", 1, 3.0):
+            pytest.skip("LSL stream discovery does not work on this host")
+
+        def seen() -> bool:
+            outlet.push_sample([1.0, 2.0, 3.0])
+            return dev.read() is not None
+
+        wait_for(seen, "samples from the late stream")
+        assert dev.read().emg.tolist() == [1.0, 2.0, 3.0]
+    finally:
+        dev.close()
+
+
+def test_stream_with_too_few_channels_is_reported(outlet_factory) -> None:
+    pylsl, make = outlet_factory
+    source = f"mt-narrow-{uuid.uuid4().hex}"
+    outlet = make(source, channels=1)
+    if not pylsl.resolve_bypred(f"source_id='{source}'", 1, 3.0):
+        pytest.skip("LSL stream discovery does not work on this host")
+    dev = LSLDevice(PROFILE, stream_type=None, source_id=source, fields=("force",),
+                    resolve_timeout_s=0.2)  # fmt: skip
+    dev.open()
+    try:
+        wait_for(lambda: dev.status is DeviceStatus.LOST, "the layout error")
+        assert "needs 2" in dev.error
+        outlet.push_sample([1.0])
+        assert dev.read() is None
+    finally:
+        dev.close()
