@@ -51,7 +51,7 @@ SPEC = register(
         input_help=(
             "impaired handle: mouse (virtual spring, capped force) or left stick",
             "healthy handle: W/A/S/D or arrow keys, or right stick",
-            "--player virtual:healthy=virtual|replay|none,impaired=virtual|none,impairment=0.7",
+            "--player virtual:healthy=virtual|replay|none,impaired=virtual|none,impairment=0.6",
         ),
     )
 )

@@ -35,6 +35,7 @@ from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.geometry import perimeter, pointer_to_impaired, progress, wrap_delta
 
 NAN = float("nan")
+_SETTLING = Performance(signals={})
 
 
 def start_positions(a: float) -> tuple[float, float, float, float]:
@@ -54,29 +55,36 @@ class ScaleNormalizer:
         return np.asarray(x, dtype=float) / self.scales
 
 
-def adjustment_delay(times: np.ndarray, values: np.ndarray, tail: float = 0.25) -> float:
-    """Time until a dissimilarity series enters its steady band and stays (s).
+def adjustment_delay(
+    times: np.ndarray, values: np.ndarray, tail: float = 0.25, smooth: int = 5
+) -> float:
+    """Time from the start until the dissimilarity reaches its steady band (s).
 
-    The steady value is the median of the last ``tail`` fraction of windows;
-    the band is ``median + max(2 · MAD, 0.25 · median, 0.02)`` (MAD: median
-    absolute deviation of that tail). A 3-window running median smooths single
-    outlier windows first. Returns the time of the first window from which the
-    smoothed series stays at or below the band; NaN with fewer than 4 windows.
+    The series is smoothed by a trailing mean over ``smooth`` windows. The
+    steady band lies at or below the mean ``μ`` of the last ``tail`` fraction
+    of the raw windows plus ``max(2 σ / √smooth, 0.1 μ)`` (``σ``: their
+    standard deviation, the noise left after smoothing). The delay is the end
+    time of the first window where the smoothed series is in the band and
+    stays there for at least 80 % of the remaining windows (a rare excursion,
+    e.g. a missed peak at a window edge, does not reset it). NaN with fewer
+    than ``2 · smooth`` windows.
     """
-    n = len(values)
-    if n < 4:
-        return NAN
     v = np.asarray(values, dtype=float)
-    sm = v.copy()
-    sm[1:-1] = np.median(np.stack([v[:-2], v[1:-1], v[2:]]), axis=0)
-    k = max(2, int(math.ceil(tail * n)))
-    steady = float(np.median(v[-k:]))
-    mad = float(np.median(np.abs(v[-k:] - steady)))
-    band = steady + max(2.0 * mad, 0.25 * steady, 0.02)
-    above = np.flatnonzero(sm > band)
-    first = 0 if above.size == 0 else int(above[-1]) + 1
-    first = min(first, n - 1)
-    return float(times[first])
+    n = v.size
+    if n < 2 * smooth:
+        return NAN
+    c = np.cumsum(np.concatenate(([0.0], v)))
+    idx = np.arange(1, n + 1)
+    lo = np.maximum(idx - smooth, 0)
+    sm = (c[idx] - c[lo]) / (idx - lo)
+    k = max(3, int(math.ceil(tail * n)))
+    mu = float(v[-k:].mean())
+    sd = float(v[-k:].std())
+    inside = sm <= mu + max(2.0 * sd / math.sqrt(smooth), 0.1 * mu)
+    # fraction of windows inside the band from j on, for every j
+    frac = np.cumsum(inside[::-1])[::-1] / np.arange(n, 0, -1)
+    ok = np.flatnonzero(inside & (frac >= 0.8))
+    return float(times[int(ok[0])]) if ok.size else float(times[-1])
 
 
 class MirrorSquareLevel(Level):
@@ -279,7 +287,10 @@ class MirrorSquareLevel(Level):
             if cfg.condition == "sweep":
                 events.append(Event("sweep_done", self._finish_sweep()))
             events.append(Event("trial_end", {"score": self.score}))
-        perf = Performance(signals={"speed_healthy": sh, "speed_impaired": si})
+        if self.t > cfg.window_s + 1e-9:
+            perf = Performance(signals={"speed_healthy": sh, "speed_impaired": si})
+        else:
+            perf = _SETTLING  # start transient: no adaptation decision on the first window
         return StepResult(
             perf,
             tuple(events),
@@ -401,56 +412,50 @@ class MirrorSquareLevel(Level):
         }
 
     def metrics(self) -> dict[str, Any]:
-        """Evaluation metrics of the trial (issue 5, section 5).
+        """Evaluation metrics of the trial (issue 5, section 5), the key ones first.
 
         Bilateral errors are the means over windows of ``|x^I − x^H|``: mean
         speed (mm/s), peak speed (mm/s), number of peaks. ``force_difference_n``
         is the mean of ``| |F_H| − |F_I| |`` (N); ``position_error_mm`` the mean
         mirror error ``‖mirror(p_I) − p_H‖`` (mm); SPARC per side is the mean
-        over windows; ``adjustment_delay_s`` see :func:`adjustment_delay`.
+        over the windows; ``adjustment_delay_s`` see :func:`adjustment_delay`;
+        ``damping_impaired`` is the final impaired damping (N·s/mm).
         """
         from adaptation.performance import sparc
 
         w = self.windows
         fs = 1.0 / self._dt if self._dt > 0 else 0.0
-        out: dict[str, Any] = {
-            "condition": self.cfg.condition,
-            "duration_s": self.t,
-            "windows": len(w),
-            "time_in_symmetry_s": self.time_in_symmetry,
-            "laps": self.laps,
-            "laps_healthy": self.laps_h,
-            "laps_impaired": self.laps_i,
-            "damping_healthy": self.k_healthy,
-            "damping_impaired": self.k_impaired,
-            "model_source": self.model_source,
-            "model_notice": self._notice,
-            "position_error_mm": self._sum_err / self._n if self._n else NAN,
-            "force_difference_n": self._sum_fdiff / self._n if self._n else NAN,
-        }
-        if w:
-            get = lambda key: np.array([r[key] for r in w], dtype=float)  # noqa: E731
-            L = get("L")
-            out["dissimilarity_mean"] = float(L.mean())
-            out["dissimilarity_final"] = float(np.mean(L[-max(1, len(L) // 4) :]))
-            out["adjustment_delay_s"] = adjustment_delay(get("t"), L)
-            out["mean_velocity_error"] = float(np.mean(np.abs(get("mean_i") - get("mean_h"))))
-            out["peak_velocity_error"] = float(np.mean(np.abs(get("peak_i") - get("peak_h"))))
-            out["n_peaks_error"] = float(np.mean(np.abs(get("peaks_i") - get("peaks_h"))))
-            out["speed_healthy_mean"] = float(get("mean_h").mean())
-            out["speed_impaired_mean"] = float(get("mean_i").mean())
-        else:
-            for key in (
+        out: dict[str, Any] = dict.fromkeys(
+            (
                 "dissimilarity_mean",
-                "dissimilarity_final",
                 "adjustment_delay_s",
                 "mean_velocity_error",
                 "peak_velocity_error",
                 "n_peaks_error",
-            ):
-                out[key] = NAN
+                "force_difference_n",
+                "position_error_mm",
+                "sparc_impaired",
+                "sparc_healthy",
+                "damping_impaired",
+            ),
+            NAN,
+        )
+        if w:
+
+            def get(key: str) -> np.ndarray:
+                return np.array([r[key] for r in w], dtype=float)
+
+            L = get("L")
+            out["dissimilarity_mean"] = float(L.mean())
+            out["adjustment_delay_s"] = adjustment_delay(get("t"), L)
+            out["mean_velocity_error"] = float(np.mean(np.abs(get("mean_i") - get("mean_h"))))
+            out["peak_velocity_error"] = float(np.mean(np.abs(get("peak_i") - get("peak_h"))))
+            out["n_peaks_error"] = float(np.mean(np.abs(get("peaks_i") - get("peaks_h"))))
+        if self._n:
+            out["force_difference_n"] = self._sum_fdiff / self._n
+            out["position_error_mm"] = self._sum_err / self._n
         nwin = max(1, int(round(self.cfg.window_s * fs))) if fs else 0
-        for side, speeds in (("healthy", self.speeds_h), ("impaired", self.speeds_i)):
+        for side, speeds in (("impaired", self.speeds_i), ("healthy", self.speeds_h)):
             vals = []
             arr = np.frombuffer(speeds, dtype=float) if len(speeds) else np.zeros(0)
             for k in range(0, arr.size - nwin + 1, nwin) if nwin else ():
@@ -458,6 +463,26 @@ class MirrorSquareLevel(Level):
                 if seg.max() > 1e-6:
                     vals.append(sparc(seg, fs))
             out[f"sparc_{side}"] = float(np.mean(vals)) if vals else NAN
+        out["damping_impaired"] = self.k_impaired
+        out.update(
+            {
+                "condition": self.cfg.condition,
+                "damping_healthy": self.k_healthy,
+                "time_in_symmetry_s": self.time_in_symmetry,
+                "laps": self.laps,
+                "laps_healthy": self.laps_h,
+                "laps_impaired": self.laps_i,
+                "duration_s": self.t,
+                "windows": len(w),
+                "model_source": self.model_source,
+                "model_notice": self._notice,
+            }
+        )
+        if w:
+            L = np.array([r["L"] for r in w], dtype=float)
+            out["dissimilarity_final"] = float(np.mean(L[-max(1, len(L) // 4) :]))
+            out["speed_healthy_mean"] = float(np.mean([r["mean_h"] for r in w]))
+            out["speed_impaired_mean"] = float(np.mean([r["mean_i"] for r in w]))
         if self._sweep_trained is not None:
             out["sweep"] = self._sweep_trained
         return out

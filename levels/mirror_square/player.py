@@ -89,38 +89,61 @@ class HealthyPlayer:
     """Strong, smooth hand on the healthy handle (see the module docstring).
 
     Args:
-        side_time_s: time per side of the square at full pace, s.
+        side_time_s: mean time per side of the square at full pace, s.
         force_cap: maximal hand force, N.
         kp: tracking stiffness, N/m. kd: tracking damping, N·s/m.
         tremor_n: std of the (small) physiological tremor force, N.
+        variability: relative std of each side's duration (people are not
+            metronomes), drawn per side from the injected rng, clipped to ±2σ.
     """
 
     def __init__(
         self,
-        side_time_s: float = 2.0,
+        side_time_s: float = 1.0,
         force_cap: float = 6.0,
         kp: float = 150.0,
         kd: float = 15.0,
         tremor_n: float = 0.01,
+        variability: float = 0.08,
     ) -> None:
         if not side_time_s > 0:
             raise ValueError("side_time_s must be > 0")
+        if not 0.0 <= variability < 0.5:
+            raise ValueError("variability must be in [0, 0.5)")
         self.side_time_s, self.force_cap, self.kp, self.kd = side_time_s, force_cap, kp, kd
+        self.variability = variability
         self.tremor = _Tremor(tremor_n, 8.0)
         self.phase = 0.0  # sides done, fractional
+        self._side = -1
+        self._rng: np.random.Generator | None = None
+        self._t_side = side_time_s
 
     def reset(self, rng: np.random.Generator) -> None:
         self.phase = 0.0
+        self._side = -1
+        self._rng = rng
+        self._t_side = self.side_time_s
         self.tremor.reset(rng)
+
+    def _side_time(self) -> float:
+        n = math.floor(self.phase)
+        if n != self._side:
+            self._side = n
+            z = 0.0
+            if self._rng is not None and self.variability > 0.0:
+                z = min(max(float(self._rng.standard_normal()), -2.0), 2.0)
+            self._t_side = self.side_time_s * (1.0 + self.variability * z)
+        return self._t_side
 
     def target(self, a: float) -> tuple[float, float, float, float]:
         """Target position (m) and velocity (m/s) at the current phase."""
+        t_side = self._side_time()
         n = math.floor(self.phase)
         p, dp = min_jerk(self.phase - n)
         s = (n + p) * 2.0 * a
         x, y = point_at(s, a)
         ux, uy = direction_at(s, a)
-        v = dp * 2.0 * a / self.side_time_s
+        v = dp * 2.0 * a / t_side
         return x, y, ux * v, uy * v
 
     def force(self, state: tuple[float, ...], a: float, dt: float) -> tuple[float, float]:
@@ -129,7 +152,7 @@ class HealthyPlayer:
         lag = math.hypot(tx - x, ty - y)
         # the target waits while the hand lags 15..45 mm behind
         rate = min(1.0, max(0.0, (0.045 - lag) / 0.03))
-        self.phase += rate * dt / self.side_time_s
+        self.phase += rate * dt / self._t_side
         nx, ny = self.tremor(dt)
         fx = self.kp * (tx - x) + self.kd * (tvx - vx) + nx
         fy = self.kp * (ty - y) + self.kd * (tvy - vy) + ny
@@ -146,7 +169,7 @@ class ImpairedPlayer:
     (±30 % jitter), tremor std ``0.03 i`` N, 4 Hz low-pass.
     """
 
-    def __init__(self, impairment: float = 0.7, kp: float = 150.0, kd: float = 10.0) -> None:
+    def __init__(self, impairment: float = 0.6, kp: float = 150.0, kd: float = 10.0) -> None:
         if not 0.0 <= impairment <= 1.0:
             raise ValueError(f"impairment must be in [0, 1], got {impairment}")
         self.impairment = impairment
@@ -377,15 +400,15 @@ def make_player(config: Any, options: Mapping[str, str]) -> VirtualPair:
         raise ValueError(f"--player healthy={h_kind!r}: use virtual, replay or none")
     if i_kind not in ("virtual", "none"):
         raise ValueError(f"--player impaired={i_kind!r}: use virtual or none")
-    impairment = _float_option(options, "impairment", 0.7)
+    impairment = _float_option(options, "impairment", 0.6)
     if "skill" in options:  # the generic "virtual:skill=..." spelling: skill = 1 - impairment
-        impairment = 1.0 - _float_option(options, "skill", 0.3)
+        impairment = 1.0 - _float_option(options, "skill", 0.4)
     if not 0.0 <= impairment <= 1.0:
         raise ValueError(f"--player impairment={impairment:g} is outside [0, 1]")
     cap = _float_option(options, "healthy_cap", 6.0)
     healthy: HealthyPlayer | ReplayPlayer | None = None
     if h_kind == "virtual":
-        healthy = HealthyPlayer(side_time_s=_float_option(options, "side_time", 2.0), force_cap=cap)
+        healthy = HealthyPlayer(side_time_s=_float_option(options, "side_time", 1.0), force_cap=cap)
     elif h_kind == "replay":
         path = getattr(config, "trajectory_file", "") or DEFAULT_TRAJECTORY
         healthy = ReplayPlayer(load_trajectory(path), force_cap=cap)

@@ -27,7 +27,7 @@ from levels.mirror_square.bundle import DEFAULT_MODEL, save_bundle
 from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.training import sweep_records, train_bundle
 
-IMPAIRMENTS = (0.5, 0.6, 0.7, 0.8)
+IMPAIRMENTS = (0.45, 0.55, 0.65, 0.75)
 HEALTHY_DAMPINGS = (0.006, 0.008, 0.010)
 
 

@@ -1,0 +1,175 @@
+"""Mirror-square model: features on synthetic speed profiles, laps, inputs, live damping."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from adaptation.state import AdaptState
+from devices.base import Sample
+from levels import base as levels_base
+from levels.base import NO_INPUT, InputState
+from levels.mirror_square.config import MirrorSquareConfig
+from levels.mirror_square.geometry import point_at, pointer_to_impaired, progress
+from levels.mirror_square.model import MirrorSquareLevel, adjustment_delay
+
+HZ = 240
+DT = 1.0 / HZ
+ADAPT = AdaptState(damping=(0.008, 0.005))
+
+REQUIRED = (
+    "dissimilarity_mean",
+    "adjustment_delay_s",
+    "mean_velocity_error",
+    "peak_velocity_error",
+    "n_peaks_error",
+    "force_difference_n",
+    "position_error_mm",
+    "sparc_impaired",
+    "sparc_healthy",
+    "damping_impaired",
+)
+
+
+def _level(**kw: object) -> MirrorSquareLevel:
+    level = MirrorSquareLevel(MirrorSquareConfig(**kw))  # type: ignore[arg-type]
+    level.reset(seed=0)
+    return level
+
+
+def _feed(level: MirrorSquareLevel, speed_h, speed_i, seconds: float) -> list:
+    """Drive the level with samples moving along +x at the given speed profiles (mm/s)."""
+    results = []
+    for n in range(1, round(seconds * HZ) + 1):
+        t = n * DT
+        vh, vi = speed_h(t) / 1000.0, speed_i(t) / 1000.0
+        s = Sample.make(t, (-0.1, -0.1, 0.1, -0.1), (vh, 0.0, -vi, 0.0), (1.0, 0.0, 0.5, 0.0))
+        results.append(level.step(s, NO_INPUT, ADAPT, DT))
+    return results
+
+
+def test_spec_is_registered() -> None:
+    spec = levels_base.get("mirror-square")
+    assert spec.control_hz == 240 and spec.control_hz % 60 == 0
+    assert spec.parameters()["healthy_damping"].live
+    assert spec.parameters()["condition"].choices == ("unassisted", "fixed-step", "bls", "sweep")
+
+
+def test_window_features_of_synthetic_profiles() -> None:
+    level = _level(speed_filter_hz=0.0, condition="unassisted")
+    # healthy: 100 + 50 sin(2π 3 t): 3 peaks per 1 s window, mean 100, max 150
+    # impaired: constant 80 mm/s: no interior peak
+    res = _feed(level, lambda t: 100 + 50 * math.sin(2 * math.pi * 3 * t), lambda t: 80.0, 3.0)
+    assert len(level.windows) == 3
+    w = level.windows[1]
+    assert w["mean_h"] == pytest.approx(100.0, abs=0.5)
+    assert w["peak_h"] == pytest.approx(150.0, abs=0.1)
+    assert w["peaks_h"] == 3
+    assert (w["mean_i"], w["peak_i"], w["peaks_i"]) == pytest.approx((80.0, 80.0, 0))
+    assert w["L"] > 0
+    # signals to the engine in mm/s; none during the settling first window
+    assert res[10].perf.signals == {}
+    assert res[-1].perf.signals["speed_impaired"] == pytest.approx(80.0)
+    m = level.metrics()
+    assert m["mean_velocity_error"] == pytest.approx(20.0, abs=0.5)
+    assert m["peak_velocity_error"] == pytest.approx(70.0, abs=0.2)
+    assert m["n_peaks_error"] == pytest.approx(3.0)
+    assert m["force_difference_n"] == pytest.approx(0.5)
+    assert m["damping_impaired"] == 0.005  # from the adapt state's damping channel
+
+
+def test_equal_sides_have_zero_dissimilarity() -> None:
+    level = _level(speed_filter_hz=0.0)
+    prof = lambda t: 120 + 40 * math.sin(2 * math.pi * 2 * t)  # noqa: E731
+    _feed(level, prof, prof, 2.0)
+    assert all(w["L"] == pytest.approx(0.0, abs=1e-12) for w in level.windows)
+
+
+def test_speed_filter_smooths_ripple() -> None:
+    ripple = lambda t: 100 + 10 * math.sin(2 * math.pi * 40 * t)  # noqa: E731
+    raw = _level(speed_filter_hz=0.0)
+    _feed(raw, ripple, ripple, 2.0)
+    filt = _level(speed_filter_hz=5.0)
+    _feed(filt, ripple, ripple, 2.0)
+    # a 40 Hz ripple of ±10 mm/s: 2-pole 5 Hz low-pass leaves ±10/(1+(40/5)²) ≈ ±0.15
+    assert raw.windows[1]["peak_h"] > 108.0  # sampled at 240 Hz: 100 + 10 sin 60°
+    assert filt.windows[1]["peak_h"] < 100.6
+    assert filt.windows[1]["mean_h"] == pytest.approx(100.0, abs=0.3)
+
+
+def test_metrics_have_the_required_keys_first() -> None:
+    level = _level()
+    _feed(level, lambda t: 100.0, lambda t: 90.0, 1.0)
+    m = level.metrics()
+    assert tuple(m)[: len(REQUIRED)] == REQUIRED
+
+
+def test_laps_and_symmetry_time_and_score() -> None:
+    level = _level(symmetry_tol_mm=5.0)
+    a = level.a
+    # both handles go round their mirrored paths in 2 s per lap, perfectly mirrored
+    n = 2 * HZ
+    events = []
+    for lap in range(3):
+        for k in range(1, n + 1):
+            s_arc = (lap + k / n) * 8 * a
+            x, y = point_at(s_arc, a)
+            sample = Sample.make((lap * n + k) * DT, (x, y, -x, y), (0, 0, 0, 0), (0, 0, 0, 0))
+            events += level.step(sample, NO_INPUT, ADAPT, DT).events
+    assert (level.laps_h, level.laps_i, level.laps) == (3, 3, 3)
+    assert [e.data["side"] for e in events if e.kind == "lap"].count("impaired") == 3
+    assert level.time_in_symmetry == pytest.approx(6.0, abs=DT)
+    assert level.score == pytest.approx(10 * 6.0 + 100 * 3, abs=0.1)
+
+
+def test_progress_is_clockwise_arc_length() -> None:
+    a = 0.1
+    for s in np.linspace(0.0, 8 * a, 33)[:-1]:
+        x, y = point_at(float(s), a)
+        assert progress(x, y, a) == pytest.approx(float(s), abs=1e-12)
+
+
+def test_invalid_sample_gives_invalid_perf() -> None:
+    level = _level()
+    bad = Sample.make(DT, (math.nan, 0, 0, 0), (0, 0, 0, 0), (0, 0, 0, 0))
+    assert not level.step(bad, NO_INPUT, ADAPT, DT).perf.valid
+    assert not level.step(None, NO_INPUT, ADAPT, DT).perf.valid
+
+
+def test_device_command_damping_per_dof_and_live_healthy_damping() -> None:
+    level = _level()
+    _feed(level, lambda t: 50.0, lambda t: 50.0, 0.1)
+    assert level.device_command().damping.tolist() == [0.008, 0.008, 0.005, 0.005]
+    level.set_live_parameter("healthy_damping", 0.012)
+    assert level.device_command().damping.tolist() == [0.012, 0.012, 0.005, 0.005]
+    with pytest.raises(ValueError, match="out of range"):
+        level.set_live_parameter("healthy_damping", 0.5)
+    with pytest.raises(KeyError):
+        level.set_live_parameter("side_mm", 100.0)
+    assert level.k_healthy == 0.012
+
+
+def test_human_inputs_mouse_spring_is_capped_and_keys_drive_healthy() -> None:
+    level = _level(mouse_force_cap=1.0, key_force=2.0)
+    # pointer far to the right of the impaired handle: the spring saturates at the cap
+    f = level.human_effort(InputState(pointer=(0.99, 0.5), keys=frozenset({"w"})), None)
+    assert math.hypot(f[2], f[3]) == pytest.approx(1.0)
+    assert f[2] > 0 and (f[0], f[1]) == (0.0, 2.0)
+    # a virtual player's forces win where they are finite
+    f = level.human_effort(NO_INPUT, np.array([0.1, 0.2, np.nan, np.nan]))
+    assert f.tolist() == [0.1, 0.2, 0.0, 0.0]
+    # the pointer maps onto the impaired square drawn on the right half
+    x, y = pointer_to_impaired(0.75, 0.52, level.a)
+    assert (x, y) == pytest.approx((0.0, 0.0), abs=1e-12)
+
+
+def test_adjustment_delay_of_a_decaying_series() -> None:
+    t = np.arange(1, 61, dtype=float)
+    v = 10.0 * np.exp(-t / 5.0) + 1.0
+    d = adjustment_delay(t, v)
+    # 10 e^{-t/5} falls below the 10 % band (0.1) at t = 5 ln 100 ≈ 23 s, plus the smoothing lag
+    assert 22.0 < d < 29.0
+    assert adjustment_delay(t, np.full(60, 2.0)) == 1.0  # already steady
+    assert math.isnan(adjustment_delay(t[:5], v[:5]))

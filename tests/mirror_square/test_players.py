@@ -1,0 +1,121 @@
+"""Virtual players, the trajectory replay and its file checks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from levels.mirror_square.config import MirrorSquareConfig
+from levels.mirror_square.player import (
+    DEFAULT_TRAJECTORY,
+    HealthyPlayer,
+    ImpairedPlayer,
+    ReplayPlayer,
+    TrajectoryError,
+    load_trajectory,
+    make_player,
+    save_trajectory,
+)
+from levels.mirror_square.sim import run_trial
+
+
+def test_impairment_weakens_slows_and_jerks() -> None:
+    weak, strong = ImpairedPlayer(0.9), ImpairedPlayer(0.2)
+    assert weak.force_cap < strong.force_cap < HealthyPlayer().force_cap
+    assert weak.lag_s > strong.lag_s and weak.interval_s > strong.interval_s
+    with pytest.raises(ValueError, match="impairment"):
+        ImpairedPlayer(1.5)
+
+
+def test_pair_goes_round_in_mirror_symmetry() -> None:
+    # healthy clockwise, impaired counter-clockwise: both complete laps, mirrored
+    trial = run_trial(MirrorSquareConfig(condition="unassisted", duration_s=10.0), player={})
+    m = trial.metrics
+    assert m["laps_healthy"] >= 2 and m["laps_impaired"] >= 1
+    assert m["position_error_mm"] < 150.0
+    # a weaker impaired player is slower at the same damping
+    weak = run_trial(
+        MirrorSquareConfig(condition="unassisted", duration_s=10.0), player={"impairment": "0.9"}
+    )
+    assert weak.metrics["speed_impaired_mean"] < m["speed_impaired_mean"]
+    assert weak.metrics["speed_healthy_mean"] == pytest.approx(m["speed_healthy_mean"], rel=0.05)
+
+
+def test_impaired_is_jerkier_than_healthy() -> None:
+    m = run_trial(
+        MirrorSquareConfig(condition="unassisted", duration_s=10.0, impaired_damping=0.003),
+        player={},
+    ).metrics
+    assert m["sparc_impaired"] < m["sparc_healthy"]  # more negative = less smooth
+
+
+def test_make_player_options() -> None:
+    cfg = MirrorSquareConfig()
+    pair = make_player(cfg, {"healthy": "none"})
+    pair.reset(np.random.default_rng(0))
+    obs = {"t": 0.0, "a": 0.1, "h": (-0.1, -0.1, 0.0, 0.0), "i": (0.1, -0.1, 0.0, 0.0)}
+    f = pair.act(obs, 1 / 240)
+    assert np.isnan(f[:2]).all() and np.isfinite(f[2:]).all()
+    assert isinstance(make_player(cfg, {"healthy": "replay"}).healthy, ReplayPlayer)
+    assert make_player(cfg, {"skill": "0.25"}).impaired.impairment == pytest.approx(0.75)
+    with pytest.raises(ValueError, match="unknown --player option"):
+        make_player(cfg, {"speed": "1"})
+    with pytest.raises(ValueError, match="outside"):
+        make_player(cfg, {"impairment": "2"})
+    with pytest.raises(ValueError, match="not a number"):
+        make_player(cfg, {"impairment": "x"})
+
+
+def test_shipped_trajectory_loads_and_replays() -> None:
+    traj = load_trajectory(DEFAULT_TRAJECTORY)
+    assert traj.duration >= 2.0
+    # the recording is a loop: it ends near where it starts
+    assert abs(traj.x[-1] - traj.x[0]) < 0.01 and abs(traj.y[-1] - traj.y[0]) < 0.01
+    trial = run_trial(
+        MirrorSquareConfig(condition="unassisted", duration_s=10.0), player={"healthy": "replay"}
+    )
+    assert trial.metrics["laps_healthy"] >= 2
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        ("", "empty"),
+        ("time,x,y\n0,0,0\n", "header"),
+        ("t_s,x_mm,y_mm\n0,0,0\n0.1,abc,0\n", "line 3: non-numeric"),
+        ("t_s,x_mm,y_mm\n0,0,nan\n", "finite"),
+        ("t_s,x_mm,y_mm\n" + "".join(f"{i * 0.01},0,0\n" for i in range(50)), "too short"),
+        (
+            "t_s,x_mm,y_mm\n" + "".join(f"{(i % 30) * 0.1},0,0\n" for i in range(60)),
+            "strictly increase",
+        ),
+    ],
+)
+def test_malformed_trajectory_names_the_file(tmp_path: Path, content: str, match: str) -> None:
+    path = _write(tmp_path / "bad_traj.csv", content)
+    with pytest.raises(TrajectoryError, match=match) as info:
+        load_trajectory(path)
+    assert "bad_traj.csv" in str(info.value)
+
+
+def test_missing_trajectory_names_the_file(tmp_path: Path) -> None:
+    with pytest.raises(TrajectoryError, match="nowhere.csv"):
+        load_trajectory(tmp_path / "nowhere.csv")
+    cfg = MirrorSquareConfig(trajectory_file=str(tmp_path / "nowhere.csv"))
+    with pytest.raises(TrajectoryError, match="nowhere.csv"):
+        make_player(cfg, {"healthy": "replay"})
+
+
+def test_trajectory_round_trip(tmp_path: Path) -> None:
+    t = np.arange(0, 3.0, 0.01)
+    x, y = 0.1 * np.cos(t), 0.1 * np.sin(t)
+    save_trajectory(tmp_path / "t.csv", t, x, y)
+    traj = load_trajectory(tmp_path / "t.csv")
+    assert np.allclose(traj.x, x, atol=1e-6) and np.allclose(traj.t, t, atol=1e-4)
