@@ -39,7 +39,7 @@ import os
 import secrets
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,7 +49,7 @@ import numpy as np
 from adaptation.engine import AdaptationEngine, ParamChange
 from adaptation.state import CHANNELS
 from devices.base import Command
-from game.loop import Clock, ManualClock, RealClock, validate_rates
+from game.loop import Clock, FixedStepLoop, ManualClock, RealClock, validate_rates
 from levels import base as levels_base
 from levels.base import NO_INPUT, InputState, LevelSpec, StepResult
 from levels.params import ParameterError, apply_overrides
@@ -244,6 +244,11 @@ class Session:
         if self._stale:
             return STALE_MESSAGE
         return self._user_pause
+
+    @property
+    def simulated(self) -> bool:
+        """True when the device is stepped by the session (physics or replay)."""
+        return self._sim is not None
 
     @property
     def control_hz(self) -> int:
@@ -642,12 +647,23 @@ def run_headless(options: SessionOptions, *, render: bool = False) -> dict[str, 
     return run_session(build_session(options), render=render)
 
 
-def run_session(session: Session, *, render: bool = False) -> dict[str, Any]:
-    """Tick ``session`` on its manual clock as fast as the CPU allows, then finish it.
+def run_session(
+    session: Session,
+    *,
+    render: bool = False,
+    wall_clock: Clock | None = None,
+    sleep: Callable[[float], None] = time.sleep,
+) -> dict[str, Any]:
+    """Tick ``session`` headless until it is done, then finish it; return the summary.
 
-    No sleeping. With ``render`` every frame (every ``control_hz/60`` ticks) is
-    drawn to an off-screen 1280x720 surface by the level's view and timed for
-    the summary's ``frame_ms``. An exception or Ctrl-C ends the session as
+    A simulated device (the level's physics, a replay) runs on the manual
+    clock as fast as the CPU allows, with no sleeping. Real hardware cannot be
+    hurried: then the ticks follow ``wall_clock`` (default :class:`RealClock`)
+    through the same fixed-step loop as the app, sleeping between frames.
+
+    With ``render`` every frame (every ``control_hz/60`` ticks) is drawn to an
+    off-screen 1280x720 surface by the level's view and timed for the
+    summary's ``frame_ms``. An exception or Ctrl-C ends the session as
     ``aborted`` (the data recorded so far is kept) and propagates.
     """
     surface = view = None
@@ -666,15 +682,28 @@ def run_session(session: Session, *, render: bool = False) -> dict[str, Any]:
         tick = session.tick
         per_frame = session.steps_per_frame
         perf = time.perf_counter
+        paced = not session.simulated
+        if paced:
+            clock = wall_clock or RealClock()
+            loop = FixedStepLoop(session.control_hz, FRAME_HZ)
+            frame_s = 1.0 / FRAME_HZ
+            last = clock.now()
         while not session.done:
-            for _ in range(per_frame):
+            steps = per_frame
+            if paced:
+                now = clock.now()
+                steps, _ = loop.advance(now - last)
+                last = now
+            for _ in range(steps):
                 tick(NO_INPUT)
                 if session.done:
                     break
-            if view is not None:
+            if view is not None and steps:
                 t0 = perf()
                 view.draw(surface, session.snapshot(), 1.0)
                 session.record_frame((perf() - t0) * 1000.0)
+            if paced:
+                sleep(max(0.0, frame_s - (clock.now() - last)))
         status = "complete"
     finally:
         summary = session.finish(status)

@@ -270,3 +270,69 @@ def test_evaluation_protocol_has_no_engine_changes() -> None:
     s.run(2.0)
     assert not [c for c in s.param_changes if c.source == "engine"]
     s.finish()
+
+
+class _FakeWallClock:
+    """Wall clock for the paced loop: time moves only by the loop's sleeps."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+        self.sleeps: list[float] = []
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep(self, s: float) -> None:
+        self.sleeps.append(s)
+        self.t += max(s, 1e-4)
+
+
+class _HardwareLike:
+    """A non-simulated device: a fresh sample whenever the wall clock moved."""
+
+    name = "hw"
+
+    def __init__(self, clock: _FakeWallClock) -> None:
+        from devices.base import DeviceProfile, DeviceStatus
+
+        self.clock = clock
+        self.profile = DeviceProfile(n_dof=1, max_force=10.0, damping_range=(0.0, 50.0))
+        self._status = DeviceStatus.OK
+        self._last: object = None
+        self.commands = 0
+
+    def open(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    @property
+    def status(self):
+        return self._status
+
+    def command(self, cmd) -> None:
+        self.commands += 1
+
+    def read(self):
+        from devices.base import Sample
+
+        t = self.clock.now()
+        if self._last is None or self._last.t != t:
+            self._last = Sample.make(t, [0.0], [0.0], [0.0])
+        return self._last
+
+
+def test_real_hardware_headless_follows_the_wall_clock(monkeypatch) -> None:
+    import game.session as session_mod
+
+    clock = _FakeWallClock()
+    monkeypatch.setattr(session_mod, "_make_device", lambda *a: _HardwareLike(clock))
+    s = build_session(opts(seconds=0.5), clock=clock)
+    assert not s.simulated
+    summary = session_mod.run_session(s, wall_clock=clock, sleep=clock.sleep)
+    assert summary["duration_s"] == pytest.approx(0.5)
+    assert s.ticks == 120
+    assert len(clock.sleeps) >= 29  # about one sleep per 1/60 s frame
+    assert clock.t - 100.0 == pytest.approx(0.5, abs=0.05)
+    assert summary["safety"]["stale_episodes"] == 0
