@@ -160,12 +160,8 @@ def _split_pairs(pairs: Sequence[str]) -> dict[str, str]:
 
 
 def _device_names() -> tuple[str, ...]:
-    try:
-        from devices.registry import DEVICE_NAMES
-    except ModuleNotFoundError as exc:
-        if exc.name != "devices.registry":
-            raise
-        return ("sim",)
+    from devices.registry import DEVICE_NAMES
+
     return tuple(DEVICE_NAMES)
 
 
@@ -329,24 +325,21 @@ def _cmd_subjects(args: argparse.Namespace) -> int:
 
 def _usage_errors() -> tuple[type[BaseException], ...]:
     """Errors that mean "bad argument": refused parameters, files, options."""
+    from devices.registry import DeviceOptionError
     from game.script import ScriptError
     from game.session import SessionError
     from game.settings import SettingsError
+    from game.store import SubjectIdError
     from levels.params import ParameterError
 
-    errors: list[type[BaseException]] = [ScriptError, SessionError, SettingsError, ParameterError]
-    try:
-        from game.store import SubjectIdError
-    except ImportError:
-        pass
-    else:
-        errors.append(SubjectIdError)
-    try:
-        from devices.registry import DeviceOptionError
-    except ImportError:
-        pass
-    else:
-        errors.append(DeviceOptionError)
+    errors: list[type[BaseException]] = [
+        ScriptError,
+        SessionError,
+        SettingsError,
+        ParameterError,
+        DeviceOptionError,
+        SubjectIdError,
+    ]
     return tuple(errors)
 
 

@@ -154,12 +154,8 @@ def _is_simulated(device: Any) -> bool:
 
 
 def _make_device(name: str, spec: LevelSpec, config: Any, options: Mapping[str, str]) -> Any:
-    try:
-        from devices.registry import make_device
-    except ModuleNotFoundError as exc:  # registry not installed yet: only the level's own sim
-        if exc.name != "devices.registry" or name != "sim":
-            raise
-        return spec.make_device(config)
+    from devices.registry import make_device
+
     return make_device(name, spec, config, options)
 
 

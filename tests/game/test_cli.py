@@ -34,6 +34,12 @@ def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
         (["play", "no-such-game", "--headless"], "unknown game 'no-such-game'; valid games:"),
         ([GAME, "--headless"], "invalid choice"),
         (["play", GAME, "--device", "telepathy"], "unknown device 'telepathy'; valid devices: "),
+        (
+            ["play", GAME, "--headless", "--device", "replay"],
+            "give the recorded session as session=ID",
+        ),
+        (["play", GAME, "--headless", "--device", "sim:gain=2"], r"unknown option\(s\) gain"),
+        (["play", GAME, "--headless", "--device", "replay:session"], "expected key=value"),
         (["play", GAME, "--protocol", "warmup"], "argument --protocol: invalid choice: 'warmup'"),
         (["play", GAME, "--seconds", "-3"], "must be a positive number of seconds"),
         (["play", GAME, "--seconds", "nan"], "must be a positive number of seconds"),
