@@ -1,0 +1,158 @@
+"""Tunnels and coins: torque tracking on a simulated SEA finger exoskeleton (docs/tunnels.md).
+
+Registers the level ``tunnels`` (600 Hz). Adaptation channels:
+
+- difficulty = (amplitude r0 in [0.05, 1], frequency k in rad/s, up to k0);
+- transparency = cursor visibility per joint (mcp, pip) in [0, 1];
+- assistance = feed-forward gain k_ff per joint, signed (< 0: error augmentation);
+- damping: unused.
+
+Training uses :class:`adaptation.torque_tracking.TorqueTrackingLaw` for the
+three channels; evaluation uses :class:`~adaptation.torque_tracking.TorqueEvaluationLaw`
+(χ1..χ3 redrawn at every trial end).
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import Any
+
+import numpy as np
+
+from adaptation.state import ChannelSpec, ChannelSpecs
+from levels.base import LevelSpec, register
+from levels.tunnels.config import PROTOCOLS, TunnelsConfig
+
+NAME = "tunnels"
+CONTROL_HZ = 600
+K_MIN = 0.3  # rad/s, slowest task frequency the channel allows
+
+INPUT_HELP: tuple[str, ...] = (
+    "gamepad: left stick up/down = MCP torque, right stick up/down = PIP torque",
+    "keyboard: W / S raise / lower the MCP torque, Up / Down the PIP torque "
+    "(a held key ramps the effort, releasing it holds the level)",
+    "simulated exoskeleton: the virtual player (--player virtual:skill=0.5) or the inputs above",
+    "any real two-joint device behind the Device protocol: Sample.force = joint torques in N·m",
+)
+
+# make_laws runs before make_model in the session builder with the same config
+# object: remember the protocol per config so the model plays the right one.
+_PROTOCOL_BY_CONFIG: dict[int, tuple[weakref.ref, str]] = {}
+
+
+def _remember_protocol(config: Any, protocol: str) -> None:
+    for key in [k for k, (ref, _) in _PROTOCOL_BY_CONFIG.items() if ref() is None]:
+        del _PROTOCOL_BY_CONFIG[key]
+    _PROTOCOL_BY_CONFIG[id(config)] = (weakref.ref(config), protocol)
+
+
+def protocol_for(config: Any) -> str:
+    """The protocol last passed to ``make_laws`` with this config object ("training" if none)."""
+    hit = _PROTOCOL_BY_CONFIG.get(id(config))
+    if hit is not None and hit[0]() is config:
+        return hit[1]
+    return "training"
+
+
+def channel_specs(config: TunnelsConfig) -> ChannelSpecs:
+    from levels.tunnels.learning import torque_task
+
+    k_demo = torque_task(config).torque.k_demo
+    k_hi = max(config.k0, K_MIN)
+    k_init = min(max(k_demo, K_MIN), k_hi)
+    return ChannelSpecs(
+        difficulty=ChannelSpec(
+            ("amplitude", "frequency"),
+            (0.05, K_MIN),
+            (1.0, k_hi),
+            (1.0, k_init),
+            unit="r0 (energy, 0..1), k rad/s",
+            help="task amplitude r0 (amplitude ∝ √r0) and frequency k",
+        ),
+        transparency=ChannelSpec(
+            ("mcp", "pip"), (0.0, 0.0), (1.0, 1.0), (1.0, 1.0), help="cursor visibility"
+        ),
+        assistance=ChannelSpec(
+            ("mcp", "pip"),
+            (-config.g_aug, -config.g_aug),
+            (config.g_guide, config.g_guide),
+            (0.0, 0.0),
+            help="feed-forward gain k_ff: > 0 guidance, < 0 error augmentation",
+        ),
+        damping=ChannelSpec((), (), (), ()),
+    )
+
+
+def law_params(config: TunnelsConfig):
+    from adaptation.torque_tracking import TorqueTrackingParams
+
+    return TorqueTrackingParams(
+        window_s=config.window_s,
+        kappa_r=config.kappa_r,
+        kappa_k=config.kappa_k,
+        k0=config.k0,
+        g_guide=config.g_guide,
+        g_aug=config.g_aug,
+        e0=config.e0,
+        kappa_t=config.kappa_t,
+        k_t=config.k_t,
+        direction=config.direction,
+        kappa_m=config.kappa_m,
+    )
+
+
+def make_laws(config: TunnelsConfig, protocol: str, rng: np.random.Generator) -> dict[str, Any]:
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"unknown protocol {protocol!r}; protocols: {', '.join(PROTOCOLS)}")
+    _remember_protocol(config, protocol)
+    from adaptation.torque_tracking import TorqueEvaluationLaw, TorqueTrackingLaw
+
+    params = law_params(config)
+    law = (
+        TorqueTrackingLaw(params, n_joints=2)
+        if protocol == "training"
+        else TorqueEvaluationLaw(params, rng, n_joints=2)
+    )
+    return {"difficulty": law, "assistance": law, "transparency": law}
+
+
+def make_model(config: TunnelsConfig):
+    from levels.tunnels.model import TunnelsLevel
+
+    return TunnelsLevel(config, protocol=protocol_for(config), control_hz=CONTROL_HZ)
+
+
+def make_view(config: TunnelsConfig):
+    from levels.tunnels.view import TunnelsView
+
+    return TunnelsView(config)
+
+
+def make_device(config: TunnelsConfig):
+    from levels.tunnels.device import FingerExoSim
+
+    return FingerExoSim(config)
+
+
+def make_player(config: TunnelsConfig, options):
+    from levels.tunnels.player import make_player as _make
+
+    return _make(config, options)
+
+
+SPEC = register(
+    LevelSpec(
+        name=NAME,
+        title="Tunnels and coins (finger torque tracking)",
+        config_cls=TunnelsConfig,
+        make_model=make_model,
+        make_view=make_view,
+        make_device=make_device,
+        channel_specs=channel_specs,
+        make_laws=make_laws,
+        make_player=make_player,
+        control_hz=CONTROL_HZ,
+        protocols=PROTOCOLS,
+        input_help=INPUT_HELP,
+    )
+)

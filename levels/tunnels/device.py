@@ -1,0 +1,295 @@
+"""Simulated two-joint finger in a series-elastic exoskeleton (docs/tunnels.md, "Device").
+
+Joints j = MCP, PIP (angles q in rad, flexion positive). Per joint an SEA
+with a motor pulley r_m, a joint pulley r_j and two antagonistic cable springs
+of stiffness k_j transmits the torque (D1)
+
+    τ_j = 2·k_j·r_j·(r_m·θ_m,j − r_j·q_j)                    N·m, the measured output.
+
+The finger plus exoskeleton links form a planar two-link chain (D2)
+
+    M(q)·q̈ + C(q, q̇) = τ − e − k_p·(q − q_0) − b_p·q̇ + τ_stop(q)
+    M = [[I1 + I2 + 2c·cos q2, I2 + c·cos q2], [I2 + c·cos q2, I2]]
+    C = [−c·sin q2·(2 q̇1 q̇2 + q̇2²), c·sin q2·q̇1²]
+
+with passive joint stiffness k_p about the rest posture q_0, damping b_p,
+stiff end stops τ_stop outside the range of motion, gravity neglected (the
+hand lies flat). ``e`` is the subject's effort: the muscle torque the finger
+applies to the exoskeleton (N·m, extension positive, so e > 0 loads the SEA
+positively).
+
+The embedded low-level controller runs at the physics step and sets the motor
+position targets from impedance control plus the feed-forward term (D3, D4):
+
+    τ_imp = K·(q_ref + τ_a / k̂_p − q) − B·q̇                   impedance about the
+                                                                 assisted posture
+    θ_m* = [r_j·q + τ_imp / (2 k_j r_j)] / r_m + θ_m,ff
+    θ_m,ff = (1/r_m) · τ_a / (2 k_j r_j),  τ_a = k_ff · y_d        (eq. 2.5)
+
+``Command`` fields: ``position`` = the impedance reference posture q_ref
+(rad), ``stiffness`` = K (N·m/rad), ``damping`` = B (N·m·s/rad), ``force`` =
+the assistance torque τ_a = k_ff·y_d (N·m, signed). The posture shift
+τ_a/k̂_p moves the finger to where its passive stiffness (calibrated
+estimate k̂_p) carries τ_a, so at equilibrium (D5)
+
+    y = τ = k_ff·y_d + a·e,   a = K / (K + k_p)
+
+(gain 1, passive finger: y = y_d; gain 0: only the subject's torque; gain < 0:
+the subject must supply (1 − k_ff)·y_d / a). Without a position target (the
+safe command) K = 0: the motor follows the joint (transparent) with the safe
+damping. The motors are first-order position servos (time constant τ_m) with
+a speed limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from devices.base import Command, DeviceProfile, DeviceStatus, Sample
+
+NAME = "tunnels-finger-sea"
+
+
+@dataclass(frozen=True)
+class FingerExoParams:
+    """Physical constants of the simulated finger and exoskeleton (per joint: MCP, PIP).
+
+    Attributes:
+        k_spring: SEA cable spring stiffness k_j, N/m.
+        r_joint: joint pulley radius r_j, m.
+        r_motor: motor pulley radius r_m, m.
+        inertia: link inertias I1, I2 (finger + exoskeleton link), kg·m².
+        coupling: two-link coupling c = m2·l1·lc2, kg·m².
+        k_passive: passive joint stiffness k_p, N·m/rad.
+        b_passive: passive joint damping b_p, N·m·s/rad.
+        rest: rest posture q_0, rad.
+        rom: range of motion per joint (min, max), rad.
+        k_stop: end-stop stiffness, N·m/rad; b_stop its damping, N·m·s/rad.
+        motor_tau: motor position-servo time constant τ_m, s.
+        motor_speed: motor speed limit, rad/s.
+        substeps: physics sub-steps per control step.
+    """
+
+    k_spring: tuple[float, float] = (30000.0, 30000.0)
+    r_joint: tuple[float, float] = (0.010, 0.009)
+    r_motor: tuple[float, float] = (0.010, 0.010)
+    inertia: tuple[float, float] = (4.0e-4, 2.0e-4)
+    coupling: float = 2.0e-5
+    k_passive: tuple[float, float] = (0.25, 0.15)
+    b_passive: tuple[float, float] = (0.010, 0.006)
+    rest: tuple[float, float] = (0.35, 0.45)
+    rom: tuple[tuple[float, float], tuple[float, float]] = ((-0.35, 1.57), (0.0, 1.75))
+    k_stop: float = 20.0
+    b_stop: float = 0.1
+    motor_tau: float = 0.004
+    motor_speed: float = 40.0
+    substeps: int = 1
+
+
+PROFILE = DeviceProfile(
+    n_dof=2,
+    max_force=0.6,  # N·m assistance torque
+    max_force_rate=3.0,  # N·m/s, ~10x the fastest task torque rate
+    damping_range=(0.0, 0.1),
+    damping_unit="N·m·s/rad",
+    safe_damping=0.01,
+    position_range=(-0.35, 1.75),  # rad, joint posture targets within the range of motion
+    max_stiffness=6.0,  # N·m/rad
+    stale_after_s=0.1,
+    resume_ramp_s=1.0,
+)
+
+
+def _frozen2(a: float, b: float) -> np.ndarray:
+    arr = np.array((a, b))
+    arr.flags.writeable = False
+    return arr
+
+
+class FingerExoSim:
+    """The simulated exoskeleton (a :class:`~devices.base.SimulatedDevice`), see module doc."""
+
+    name = NAME
+    profile = PROFILE
+
+    def __init__(
+        self,
+        config=None,
+        params: FingerExoParams | None = None,
+        sensor_noise: float | None = None,
+    ) -> None:
+        self.params = params or FingerExoParams()
+        noise = getattr(config, "sensor_noise", 0.0) if sensor_noise is None else sensor_noise
+        self.sensor_noise = float(noise)
+        self.k_hat = self.params.k_passive  # calibrated finger stiffness estimate k̂_p
+        self._rng = np.random.default_rng(0)
+        self._noise: list[float] = []
+        self._ni = 0
+        self._status = DeviceStatus.CLOSED
+        self._reset()
+
+    # -- lifecycle -------------------------------------------------------
+    def _reset(self) -> None:
+        p = self.params
+        self.t = 0.0
+        self.q = list(p.rest)
+        self.qd = [0.0, 0.0]
+        self.theta = [p.r_joint[j] * p.rest[j] / p.r_motor[j] for j in range(2)]
+        self.effort = [0.0, 0.0]
+        self.tau = [0.0, 0.0]
+        self._q_ref: list[float] | None = None
+        self._K = [0.0, 0.0]
+        self._B = [float(PROFILE.safe_damping or 0.0)] * 2
+        self._tau_a = [0.0, 0.0]
+        self._latest: Sample | None = None
+        self.steps = 0
+
+    def reseed(self, rng: np.random.Generator) -> None:
+        """Use ``rng`` for the sensor noise (the session spawns it from its seed)."""
+        self._rng = rng
+        self._noise = []
+        self._ni = 0
+
+    def open(self) -> None:
+        self._reset()
+        self._status = DeviceStatus.OK
+
+    def close(self) -> None:
+        self._status = DeviceStatus.CLOSED
+
+    @property
+    def status(self) -> DeviceStatus:
+        return self._status
+
+    def set_state(self, q, qd=(0.0, 0.0)) -> None:
+        """Place the joints at ``q`` (rad) with motors at zero spring deflection."""
+        p = self.params
+        self.q = [float(v) for v in q]
+        self.qd = [float(v) for v in qd]
+        self.theta = [p.r_joint[j] * self.q[j] / p.r_motor[j] for j in range(2)]
+
+    # -- protocol --------------------------------------------------------
+    def drive(self, effort: np.ndarray) -> None:
+        """Subject effort e per joint, N·m (non-finite entries count as 0)."""
+        a, b = effort.tolist() if hasattr(effort, "tolist") else effort
+        self.effort = [a if math.isfinite(a) else 0.0, b if math.isfinite(b) else 0.0]
+
+    def command(self, cmd: Command) -> None:
+        """Hold the latest command: posture, impedance gains, assistance torque."""
+        self._q_ref = None if cmd.position is None else cmd.position.tolist()
+        self._K = [0.0, 0.0] if cmd.stiffness is None else cmd.stiffness.tolist()
+        if self._q_ref is None:
+            self._K = [0.0, 0.0]
+        self._B = (
+            [float(PROFILE.safe_damping or 0.0)] * 2
+            if cmd.damping is None
+            else cmd.damping.tolist()
+        )
+        self._tau_a = [0.0, 0.0] if cmd.force is None else cmd.force.tolist()
+
+    def read(self) -> Sample | None:
+        return self._latest
+
+    def _next_noise(self) -> float:
+        if self._ni >= len(self._noise):
+            self._noise = self._rng.standard_normal(4096).tolist()
+            self._ni = 0
+        v = self._noise[self._ni]
+        self._ni += 1
+        return v
+
+    def advance(self, dt: float) -> None:
+        """Integrate (D1)–(D4) by ``dt`` s (semi-implicit Euler, ``substeps`` per call)."""
+        p = self.params
+        n = p.substeps
+        h = dt / n
+        alpha = 1.0 - math.exp(-h / p.motor_tau)
+        vmax = p.motor_speed * h
+        kj0, kj1 = p.k_spring
+        rj0, rj1 = p.r_joint
+        rm0, rm1 = p.r_motor
+        kp0, kp1 = p.k_passive
+        bp0, bp1 = p.b_passive
+        q00, q01 = p.rest
+        (lo0, hi0), (lo1, hi1) = p.rom
+        I1, I2 = p.inertia
+        c = p.coupling
+        ks, bs = p.k_stop, p.b_stop
+        K0, K1 = self._K
+        B0, B1 = self._B
+        ta0, ta1 = self._tau_a
+        ref = self._q_ref
+        kh0, kh1 = self.k_hat
+        e0, e1 = self.effort
+        q0, q1 = self.q
+        v0, v1 = self.qd
+        m0, m1 = self.theta
+        for _ in range(n):
+            # (D3, D4) embedded impedance + feed-forward controller
+            if ref is None:
+                ti0 = -B0 * v0
+                ti1 = -B1 * v1
+            else:
+                # assisted posture, kept inside the range of motion
+                p0 = min(hi0, max(lo0, ref[0] + ta0 / kh0))
+                p1 = min(hi1, max(lo1, ref[1] + ta1 / kh1))
+                ti0 = K0 * (p0 - q0) - B0 * v0
+                ti1 = K1 * (p1 - q1) - B1 * v1
+            tgt0 = (rj0 * q0 + (ti0 + ta0) / (2.0 * kj0 * rj0)) / rm0
+            tgt1 = (rj1 * q1 + (ti1 + ta1) / (2.0 * kj1 * rj1)) / rm1
+            d0 = alpha * (tgt0 - m0)
+            d1 = alpha * (tgt1 - m1)
+            m0 += vmax if d0 > vmax else (-vmax if d0 < -vmax else d0)
+            m1 += vmax if d1 > vmax else (-vmax if d1 < -vmax else d1)
+            # (D1) SEA torques
+            t0 = 2.0 * kj0 * rj0 * (rm0 * m0 - rj0 * q0)
+            t1 = 2.0 * kj1 * rj1 * (rm1 * m1 - rj1 * q1)
+            # (D2) finger + links
+            u0 = t0 - e0 - kp0 * (q0 - q00) - bp0 * v0
+            u1 = t1 - e1 - kp1 * (q1 - q01) - bp1 * v1
+            if q0 < lo0:
+                u0 += ks * (lo0 - q0) - bs * v0
+            elif q0 > hi0:
+                u0 -= ks * (q0 - hi0) + bs * v0
+            if q1 < lo1:
+                u1 += ks * (lo1 - q1) - bs * v1
+            elif q1 > hi1:
+                u1 -= ks * (q1 - hi1) + bs * v1
+            cq = math.cos(q1)
+            sq = c * math.sin(q1)
+            u0 += sq * (2.0 * v0 * v1 + v1 * v1)
+            u1 -= sq * v0 * v0
+            a11 = I1 + I2 + 2.0 * c * cq
+            a12 = I2 + c * cq
+            det = a11 * I2 - a12 * a12
+            acc0 = (I2 * u0 - a12 * u1) / det
+            acc1 = (a11 * u1 - a12 * u0) / det
+            v0 += h * acc0
+            v1 += h * acc1
+            q0 += h * v0
+            q1 += h * v1
+        self.q = [q0, q1]
+        self.qd = [v0, v1]
+        self.theta = [m0, m1]
+        self.t += dt
+        self.steps += 1
+        t0 = 2.0 * kj0 * rj0 * (rm0 * m0 - rj0 * q0)
+        t1 = 2.0 * kj1 * rj1 * (rm1 * m1 - rj1 * q1)
+        if self.sensor_noise > 0.0:
+            sn = self.sensor_noise
+            t0 += sn * self._next_noise()
+            t1 += sn * self._next_noise()
+        self.tau = [t0, t1]
+        ok = math.isfinite(q0 + q1 + v0 + v1 + t0 + t1)
+        self._latest = Sample(
+            self.t,
+            _frozen2(q0, q1),
+            _frozen2(v0, v1),
+            _frozen2(t0, t1),
+            None,
+            {"motor_mcp": m0, "motor_pip": m1},
+            ok,
+        )

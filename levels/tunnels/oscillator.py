@@ -1,0 +1,230 @@
+"""Rhythmic task model: a limit-cycle oscillator driving a learned periodic output.
+
+Equations (numbered as in docs/tunnels.md, section "Task model"):
+
+(O1) ẋ1 = −(μ/r0)(r − r0)·x1 − k²·x2
+(O2) ẋ2 = [−(μ/r0)(r − r0)·x2 + x1] / (1 + κ·‖y − y_d‖²)
+(O3) r  = x1²/2 + k²·x2²/2                  energy, converges to r0
+(O4) φ  = atan2(x1, k·x2)                   the phase as written turns at −k (clockwise);
+     ϕ  = atan2(k·x2, x1) = π/2 − φ         the phase we use turns at +k, ϕ ∈ [0, 2π)
+(O5) ψ_i(ϕ) = exp(−d(ϕ, c_i)² / σ²),  d = periodic distance in (−π, π]
+     Ψ_i = ψ_i / Σ_j ψ_j                    normalised kernels, c_i = 2π i / N
+(O6) dy_d/dt = (ϕ̇ / k_demo) · [ √r0 · Ψ(ϕ)·w + β (y_m − y_d) ]
+
+Without output feedback ϕ̇ = k exactly, so (O6) is the issue's
+ẏ_d = f(ϕ) + β(y_m − y_d) with f = Ψ·w·√r0, both terms scaled by k/k_demo.
+Scaling the β term too makes (O6) a pure function of the phase: its periodic
+solution is y_d(ϕ) = y_m + √r0 · z(ϕ), with z the demonstrated cycle, at
+*every* frequency. Hence the amplitude law (A1):
+
+    A(r0) = √r0 · A_demo        (peak-to-peak about y_m, any k)
+
+and the period law 2π/k. While the tracking error is large, (O2) slows the
+phase and with it the whole trajectory.
+
+Per-tick code uses Python floats only: Ψ(ϕ)·w is tabulated on a fine phase
+grid (linear interpolation; the table is a cache of the learned weights).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+TABLE_BINS = 2048
+
+
+def periodic_distance(phi: np.ndarray | float, c: np.ndarray | float) -> np.ndarray:
+    """Signed distance ``phi − c`` wrapped into (−π, π], rad."""
+    d = np.asarray(phi, dtype=float) - np.asarray(c, dtype=float)
+    return (d + math.pi) % TWO_PI - math.pi
+
+
+@dataclass(frozen=True)
+class Kernels:
+    """N Gaussian phase kernels (O5): centres ``2π i/N``, common width σ (rad)."""
+
+    n: int
+    width: float = 1.0  # σ in units of the spacing 2π/N
+
+    @property
+    def centres(self) -> np.ndarray:
+        return np.arange(self.n) * (TWO_PI / self.n)
+
+    @property
+    def sigma(self) -> float:
+        return self.width * TWO_PI / self.n
+
+    def __call__(self, phi: np.ndarray | float) -> np.ndarray:
+        """Normalised activations Ψ, shape ``(..., N)``, each row summing to 1."""
+        d = periodic_distance(np.asarray(phi, dtype=float)[..., None], self.centres)
+        psi = np.exp(-(d * d) / (self.sigma**2))
+        return psi / psi.sum(axis=-1, keepdims=True)
+
+
+@dataclass
+class TaskModel:
+    """A learned periodic task for ``n_joints`` outputs (O5, O6).
+
+    Attributes:
+        kernels: the phase kernels.
+        w: forcing weights, shape (N, n_joints), output unit/s at k_demo.
+        v: steady-state shape weights z(ϕ) = Ψ(ϕ)·v, output unit, about y_m.
+        y_m: centre of the oscillation per joint (output unit).
+        k_demo: frequency of the demonstration, rad/s.
+        beta: output attractor gain β, 1/s.
+        unit: output unit ("rad" or "N·m").
+        labels: joint names.
+    """
+
+    kernels: Kernels
+    w: np.ndarray
+    v: np.ndarray
+    y_m: np.ndarray
+    k_demo: float
+    beta: float
+    unit: str = ""
+    labels: tuple[str, ...] = ("mcp", "pip")
+    _tables: tuple[list[list[float]], list[list[float]]] | None = field(
+        default=None, repr=False, compare=False
+    )
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.w.shape[1])
+
+    def forcing(self, phi: np.ndarray | float) -> np.ndarray:
+        """Ψ(ϕ)·w at r0 = 1 and k = k_demo, shape (..., n_joints)."""
+        return self.kernels(phi) @ self.w
+
+    def shape(self, phi: np.ndarray | float) -> np.ndarray:
+        """Steady-state cycle z(ϕ) = Ψ(ϕ)·v about y_m, shape (..., n_joints)."""
+        return self.kernels(phi) @ self.v
+
+    def amplitude(self, r0: float = 1.0) -> np.ndarray:
+        """Peak-to-peak amplitude per joint at energy r0 (A1): √r0 · A_demo."""
+        z = self.shape(np.linspace(0.0, TWO_PI, 720, endpoint=False))
+        return math.sqrt(r0) * (z.max(axis=0) - z.min(axis=0))
+
+    def tables(self) -> tuple[list[list[float]], list[list[float]]]:
+        """(forcing, shape) tabulated per joint on TABLE_BINS + 1 phase points."""
+        if self._tables is None:
+            grid = np.linspace(0.0, TWO_PI, TABLE_BINS + 1)
+            f = self.forcing(grid)
+            z = self.shape(grid)
+            self._tables = (
+                [f[:, j].tolist() for j in range(self.n_joints)],
+                [z[:, j].tolist() for j in range(self.n_joints)],
+            )
+        return self._tables
+
+
+class TaskGenerator:
+    """Integrates (O1)–(O6) with a fixed step; the per-tick state is plain floats.
+
+    ``step(r0, k, err_sq, dt)`` advances by ``dt`` s with the live amplitude
+    ``r0`` (energy, (0, 1]), frequency ``k`` (rad/s, > 0) and the squared
+    tracking error ``err_sq = ‖y − y_d‖²`` (output unit²) that slows the phase.
+    Changing ``k`` rescales x2 so that the energy r and the phase ϕ stay
+    continuous; y_d is an integrated state, so it never jumps.
+    """
+
+    def __init__(self, model: TaskModel, mu: float = 2.0, kappa: float = 0.0) -> None:
+        self.model = model
+        self.mu = float(mu)
+        self.kappa = float(kappa)
+        ftab, ztab = model.tables()
+        self._f = ftab
+        self._z = ztab
+        self._ym = [float(v) for v in model.y_m]
+        self._inv_kd = 1.0 / model.k_demo
+        self._beta = float(model.beta)
+        self._scale = TABLE_BINS / TWO_PI
+        self.reset()
+
+    def reset(self, r0: float = 1.0, k: float | None = None, phase: float = 0.0, y=None) -> None:
+        """Start on the limit cycle at phase ``phase`` (rad); y_d on its cycle unless given."""
+        k = self.model.k_demo if k is None else float(k)
+        self.k = k
+        self.r0 = float(r0)
+        amp = math.sqrt(2.0 * self.r0)
+        # ϕ = atan2(k x2, x1): x1 = √(2r)·cos ϕ, k·x2 = √(2r)·sin ϕ  -> r = r0
+        self.x1 = amp * math.cos(phase)
+        self.x2 = amp * math.sin(phase) / k
+        self.phase = phase % TWO_PI
+        self.phase_rate = k
+        if y is None:
+            sr = math.sqrt(self.r0)
+            self.y = [
+                self._ym[j] + sr * self._lookup(self._z[j], self.phase)
+                for j in range(len(self._ym))
+            ]
+        else:
+            self.y = [float(v) for v in y]
+
+    @property
+    def energy(self) -> float:
+        """r of (O3)."""
+        return 0.5 * (self.x1 * self.x1 + self.k * self.k * self.x2 * self.x2)
+
+    @property
+    def written_phase(self) -> float:
+        """φ = atan2(x1, k·x2) of (O4) as written in the source; it decreases at rate k."""
+        return math.atan2(self.x1, self.k * self.x2)
+
+    def _lookup(self, tab: list[float], phi: float) -> float:
+        u = phi * self._scale
+        i = int(u)
+        if i >= TABLE_BINS:
+            i = TABLE_BINS - 1
+        a = tab[i]
+        return a + (u - i) * (tab[i + 1] - a)
+
+    def preview(self, horizon: float) -> list[float]:
+        """y_d about ``horizon`` s ahead on the current cycle (no feedback slowing)."""
+        phi = (self.phase + self.k * horizon) % TWO_PI
+        sr = math.sqrt(self.r0)
+        return [self._ym[j] + sr * self._lookup(self._z[j], phi) for j in range(len(self._ym))]
+
+    def step(self, r0: float, k: float, err_sq: float, dt: float) -> list[float]:
+        """Advance (O1)–(O6) by ``dt`` s and return y_d per joint."""
+        if k != self.k:
+            self.x2 *= self.k / k  # keep r and ϕ continuous (O3, O4)
+            self.k = k
+        x1 = self.x1
+        x2 = self.x2
+        kk = k * k
+        a = self.mu / r0 * (0.5 * (x1 * x1 + kk * x2 * x2) - r0)
+        # semi-implicit (symplectic) Euler keeps the cycle's energy bounded
+        x1 = x1 + dt * (-a * x1 - kk * x2)
+        x2 = x2 + dt * (-a * x2 + x1) / (1.0 + self.kappa * err_sq)
+        self.x1 = x1
+        self.x2 = x2
+        phi = math.atan2(k * x2, x1)
+        if phi < 0.0:
+            phi += TWO_PI
+        dphi = phi - self.phase
+        if dphi < -math.pi:
+            dphi += TWO_PI
+        elif dphi > math.pi:
+            dphi -= TWO_PI
+        if dphi < 0.0:
+            dphi = 0.0  # a large perturbation never runs the trajectory backwards
+        mid = self.phase + 0.5 * dphi
+        if mid >= TWO_PI:
+            mid -= TWO_PI
+        self.phase = phi
+        self.phase_rate = dphi / dt
+        h = dphi * self._inv_kd
+        sr = math.sqrt(r0)
+        self.r0 = r0
+        beta = self._beta
+        y = self.y
+        for j in range(len(y)):
+            # (O6) in the phase domain, implicit in the β term
+            f = sr * self._lookup(self._f[j], mid)
+            y[j] = (y[j] + h * (f + beta * self._ym[j])) / (1.0 + h * beta)
+        return y
