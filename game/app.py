@@ -143,6 +143,7 @@ class App:
         self._fonts: dict[int, Any] = {}
         self._store: Any | None = None
         self._last: float | None = None
+        self._stack_changed = False
         self._timer: Callable[[], float] = time.perf_counter
 
     # -- resources ---------------------------------------------------------
@@ -256,6 +257,10 @@ class App:
     ) -> FrameInfo:
         """Run one frame: events, fixed steps, frame update, draw, flip.
 
+        In a frame in which, or right after which, the scene stack changed, the
+        fixed steps get at most one frame's time (a new or resumed game starts
+        from where it is instead of catching up the time the change took).
+
         Args:
             events: this frame's pygame events; None reads ``pygame.event.get()``.
             elapsed: seconds since the last frame; None reads the clock.
@@ -270,14 +275,19 @@ class App:
         self._last = now
         elapsed = max(0.0, float(elapsed))
 
+        version = self.stack.version
         scene_events = self._filter_events(list(events))
         self.stack.handle(scene_events)
+        # A scene change (a game starting, a pause ending) may have taken long (opening a
+        # device, building a session): do not fast-forward the new scene by that time.
+        changed = self._stack_changed or self.stack.version != version
+        step_time = min(elapsed, 1.0 / self.frame_hz) if changed else elapsed
 
         steps, alpha = 0, 1.0
         rate = self.stack.control_hz()
         if rate is not None:
             loop = self._loop_for(rate)
-            steps, alpha = loop.advance(elapsed)
+            steps, alpha = loop.advance(step_time)
             stepped = self.stack.stepped()
             for i in range(steps):
                 for scene in stepped:
@@ -298,6 +308,7 @@ class App:
             self.pg.display.flip()
         if not self.stack:
             self.running = False
+        self._stack_changed = self.stack.version != version
         work_ms = (self._timer() - t0) * 1000.0
         self.stats.add(work_ms)
         return FrameInfo(steps, alpha, work_ms)
@@ -345,6 +356,8 @@ def _describe_input_event(kind: str, data: dict[str, Any]) -> str:
         return f"Gamepad disconnected {name}".strip()
     if kind == "gamepad_added":
         return f"Gamepad connected {name}".strip()
+    if "error" in data:
+        return f"{kind.replace('_', ' ')}: {data['error']}"
     return f"{kind.replace('_', ' ')} {name}".strip()
 
 

@@ -79,6 +79,8 @@ class SceneStack:
     def __init__(self, app: App | None = None) -> None:
         self.app = app
         self._scenes: list[Scene] = []
+        #: bumped on every push/pop/replace (the app uses it to spot a slow scene change)
+        self.version = 0
 
     def __len__(self) -> int:
         return len(self._scenes)
@@ -106,6 +108,7 @@ class SceneStack:
         scene.app = self.app
         scene.stack = self
         self._scenes.append(scene)
+        self.version += 1
         scene.enter()
         return scene
 
@@ -113,6 +116,7 @@ class SceneStack:
         if not self._scenes:
             raise IndexError("pop from an empty scene stack")
         scene = self._scenes.pop()
+        self.version += 1
         scene.exit()
         below = self.top
         if below is not None:
@@ -134,11 +138,13 @@ class SceneStack:
         scene.app = self.app
         scene.stack = self
         self._scenes.append(scene)
+        self.version += 1
         scene.enter()
         return scene
 
     def clear(self) -> None:
         while self._scenes:
+            self.version += 1
             self._scenes.pop().exit()
 
     def reset(self, scene: Scene) -> Scene:

@@ -73,9 +73,26 @@ def test_fixed_steps_follow_the_top_scenes_rate(app) -> None:
 
 def test_steps_per_frame_are_capped(app) -> None:
     scene = app.stack.push(Counter(600))
+    frame(app)
+    scene.steps = 0
     info = frame(app, elapsed=10.0)  # a 10 s stall
     assert info.steps == app.loop.max_steps == 10 * app.max_frames_behind
     assert scene.steps == info.steps and app.loop.dropped_steps > 0
+
+
+def test_a_slow_scene_change_is_not_caught_up(app) -> None:
+    class SlowStart(Counter):
+        def handle(self, events) -> None:
+            self.stack.push(game)  # e.g. building a session that took 0.5 s
+
+    game = Counter(240)
+    app.stack.push(SlowStart(None))
+    frame(app)
+    assert game.steps == 4  # at most one frame's worth in the frame of the change
+    frame(app, elapsed=0.5)  # this frame's elapsed time includes the slow change
+    assert game.steps == 8
+    frame(app, elapsed=0.5)  # a later stall is a real stall: capped catch-up
+    assert game.steps == 8 + app.loop.max_steps
 
 
 def test_rates_are_validated(app) -> None:
