@@ -500,6 +500,7 @@ class SessionStore:
     ) -> None:
         self.path = Path(path)
         self._now = now
+        self.busy_timeout_ms = max(0, int(busy_timeout_s * 1000))
         self._conn: sqlite3.Connection | None = None
         self._check_file()
         if not self.path.parent.exists():
@@ -514,7 +515,16 @@ class SessionStore:
             conn.close()
             raise
         self._conn = conn
-        self.recovered: list[int] = self.recover()
+        #: sessions this open marked aborted (see :meth:`recover`)
+        self.recovered: list[int] = []
+        try:
+            self.recovered = self.recover()
+        except sqlite3.OperationalError as exc:
+            # another process holds the write lock for long: recover on a later open
+            log.warning("%s: crash recovery postponed: %s", self.path, exc)
+        except BaseException:
+            self.close()
+            raise
 
     # -- opening -----------------------------------------------------------
     def _check_file(self) -> None:
@@ -1149,8 +1159,10 @@ class SessionRecorder:
     still commits every ``max_rows`` rows and a real-time run at least
     ``1 / max_interval_s`` times per second while rows arrive. A failed
     commit triggered from :meth:`record` (database locked, disk full) is
-    logged and retried with the next batch; :meth:`flush` and :meth:`close`
-    raise.
+    logged and retried after ``retry_after_s``; such automatic commits wait at
+    most ``busy_timeout_s`` for another process's lock, so a busy database
+    never stalls the game loop for long. :meth:`flush` and :meth:`close` wait
+    the store's full timeout and raise.
 
     Args:
         store: the open store.
@@ -1158,7 +1170,10 @@ class SessionRecorder:
         clock: wall-clock seconds (a callable or an object with ``now()``).
         max_interval_s: longest time between commits while rows arrive, s (> 0).
         max_rows: most rows (samples + events + changes) per batch (>= 1).
-        max_pending: rows kept across failed commits before giving up.
+        max_pending: rows kept across failed commits; beyond that :meth:`record`
+            raises :class:`StoreError` rather than grow without bound.
+        busy_timeout_s: lock wait of an automatic commit, s.
+        retry_after_s: pause after a failed automatic commit before the next try, s.
     """
 
     def __init__(
@@ -1169,7 +1184,9 @@ class SessionRecorder:
         clock: Callable[[], float] | Any = time.monotonic,
         max_interval_s: float = 0.05,
         max_rows: int = 2000,
-        max_pending: int = 2_000_000,
+        max_pending: int = 200_000,
+        busy_timeout_s: float = 0.25,
+        retry_after_s: float = 0.5,
     ) -> None:
         if not max_interval_s > 0:
             raise ValueError("max_interval_s must be > 0")
@@ -1184,6 +1201,9 @@ class SessionRecorder:
         self.max_interval_s = float(max_interval_s)
         self.max_rows = int(max_rows)
         self.max_pending = int(max_pending)
+        self._busy_ms = max(0, int(busy_timeout_s * 1000))
+        self.retry_after_s = float(retry_after_s)
+        self._retry_at = -math.inf
         conn = store.conn
 
         def next_seq(table: str) -> int:
@@ -1391,7 +1411,15 @@ class SessionRecorder:
         if not self._pending and not self._layout_rows:
             self._last_commit = self._clock()
             return False
+        if not raise_errors and self._clock() < self._retry_at:
+            if self._pending > self.max_pending:
+                raise StoreError(
+                    f"{self.store.path}: cannot commit session {self.session_id} "
+                    f"({self._pending} rows pending): {self.last_error}"
+                )
+            return False  # backing off after a failed commit
         conn = self.store.conn
+        short = not raise_errors and self._busy_ms != self.store.busy_timeout_ms
         samples, events, changes, layouts = (
             self._samples,
             self._events,
@@ -1399,6 +1427,8 @@ class SessionRecorder:
             self._layout_rows,
         )
         try:
+            if short:
+                conn.execute(f"PRAGMA busy_timeout = {self._busy_ms:d}")
             conn.execute("BEGIN IMMEDIATE")
             try:
                 if layouts:
@@ -1412,7 +1442,7 @@ class SessionRecorder:
                 conn.execute(
                     "UPDATE sessions SET n_samples = n_samples + ?, last_commit_at = ? "
                     "WHERE id = ?",
-                    (len(samples), _utc_now(), self.session_id),
+                    (len(samples), self.store._now(), self.session_id),
                 )
                 conn.execute("COMMIT")
             except BaseException:
@@ -1423,6 +1453,7 @@ class SessionRecorder:
             self.failed_commits += 1
             self.last_error = exc
             self._last_commit = self._clock()
+            self._retry_at = self._last_commit + self.retry_after_s
             if raise_errors or self._pending > self.max_pending:
                 raise StoreError(
                     f"{self.store.path}: cannot commit session {self.session_id} "
@@ -1432,7 +1463,11 @@ class SessionRecorder:
                 "%s: commit failed (%s); retrying with the next batch", self.store.path, exc
             )
             return False
+        finally:
+            if short:
+                conn.execute(f"PRAGMA busy_timeout = {self.store.busy_timeout_ms:d}")
         self._samples, self._events, self._changes, self._layout_rows = [], [], [], []
+        self._retry_at = -math.inf
         self.rows_committed += len(samples)
         self.commits += 1
         self._pending = 0

@@ -227,26 +227,46 @@ def test_events_and_param_changes(store: SessionStore) -> None:
     ]
 
 
-def test_locked_database_is_retried_not_fatal(store: SessionStore, tmp_path: Path) -> None:
+def test_locked_database_is_retried_not_fatal(tmp_path: Path) -> None:
+    store = SessionStore(tmp_path / "s.db", busy_timeout_s=0)
     sid = new_session(store)
-    store.conn.execute("PRAGMA busy_timeout = 0")
     clock = ManualClock()
-    rec = SessionRecorder(store, sid, clock=clock, max_rows=5)
+    rec = SessionRecorder(store, sid, clock=clock, max_rows=5, busy_timeout_s=0)
     blocker = sqlite3.connect(store.path, isolation_level=None)
     blocker.execute("BEGIN IMMEDIATE")  # another writer holds the lock
     for i in range(12):
         rec.record(*tick_row(i))  # commits fail quietly; rows stay buffered
-    assert rec.failed_commits >= 1 and rec.pending == 12 and rec.commits == 0
+    # one failed try at row 5, then it backs off instead of retrying every tick
+    assert (rec.failed_commits, rec.pending, rec.commits) == (1, 12, 0)
+    clock.advance(rec.retry_after_s)
+    rec.record(*tick_row(12))
+    assert rec.failed_commits == 2
     with pytest.raises(StoreError, match="cannot commit"):
         rec.flush()
     blocker.execute("ROLLBACK")
     blocker.close()
-    clock.advance(1.0)
-    rec.record(*tick_row(12))
-    assert rec.pending == 0 and committed(store, sid) == 13
+    rec.record(*tick_row(13))  # still backing off
+    assert rec.pending == 14
+    clock.advance(rec.retry_after_s)
+    rec.record(*tick_row(14))
+    assert rec.pending == 0 and committed(store, sid) == 15
     rec.close()
     for i, r in enumerate(store.read_records(sid)):
         check_tick(r, i)
+    store.close()
+
+
+def test_automatic_commits_use_the_short_lock_wait(store: SessionStore) -> None:
+    sid = new_session(store)
+    rec = SessionRecorder(store, sid, clock=ManualClock(), max_rows=2, busy_timeout_s=0.125)
+    seen = []
+    store.conn.set_trace_callback(seen.append)
+    rec.record(*tick_row(0))
+    rec.record(*tick_row(1))
+    store.conn.set_trace_callback(None)
+    assert seen[0] == "PRAGMA busy_timeout = 125" and seen[-1] == "PRAGMA busy_timeout = 5000"
+    assert rec.commits == 1
+    rec.close()
 
 
 def test_recorder_refuses_closed_or_finished_sessions(store: SessionStore) -> None:
@@ -327,3 +347,24 @@ def test_digest_and_first_difference(store: SessionStore) -> None:
     with SessionRecorder(store, short) as rec:
         rec.record(*tick_row(0))
     assert "more samples" in (store.first_difference(a, short) or "")
+
+
+def test_pending_rows_are_bounded_while_commits_fail(tmp_path: Path) -> None:
+    store = SessionStore(tmp_path / "s.db", busy_timeout_s=0)
+    sid = new_session(store)
+    rec = SessionRecorder(
+        store, sid, clock=ManualClock(), max_rows=4, max_pending=10, busy_timeout_s=0
+    )
+    blocker = sqlite3.connect(store.path, isolation_level=None)
+    blocker.execute("BEGIN IMMEDIATE")
+    try:
+        with pytest.raises(StoreError, match="11 rows pending"):
+            for i in range(20):
+                rec.record(*tick_row(i))
+        assert rec.rows_recorded == 11  # nothing was dropped silently
+    finally:
+        blocker.execute("ROLLBACK")
+        blocker.close()
+    rec.close()
+    assert len(store.read_samples(sid)) == 11
+    store.close()

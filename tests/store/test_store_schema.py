@@ -166,3 +166,22 @@ def test_default_db_path(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Non
     monkeypatch.delenv("MOTORTRAIN_DB")
     path = default_db_path()
     assert path.name == "sessions.db" and path.parent.name == "motortrain"
+
+
+def test_recovery_waits_for_a_busy_writer(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    raw = sqlite3.connect(db, isolation_level=None)
+    with SessionStore(db) as store:
+        sid = store.start_session("S01", "probe", "sim", "training", 1, {})
+    raw.execute("UPDATE sessions SET writer = NULL")  # its writer is unknown: gone
+    raw.execute("BEGIN IMMEDIATE")  # another process is mid-commit
+    try:
+        with SessionStore(db, busy_timeout_s=0.05) as store:
+            assert store.recovered == []
+            assert store.get_session(sid)["status"] == "running"
+    finally:
+        raw.execute("ROLLBACK")
+        raw.close()
+    with SessionStore(db) as store:
+        assert store.recovered == [sid]
+        assert store.get_session(sid)["status"] == "aborted"
