@@ -456,28 +456,37 @@ class Session:
         wall = time.perf_counter() - self._wall_start
         self.done = True
         self.status = status
-        try:
-            self.device.command(_SAFE)
-        finally:
-            self.device.close()
-        metrics = jsonable(self.level.metrics())
         score = self.score
         duration = self.t
-        if self.store is not None and self._player_key and self.player is not None:
+        metrics: dict[str, Any] = {}
+        ok = False
+        try:
+            try:
+                self.device.command(_SAFE)
+            finally:
+                self.device.close()
+            metrics = jsonable(self.level.metrics())
             saver = getattr(self.player, "persistent_state", None)
-            if callable(saver) and self.options.subject is not None:
+            if self.store is not None and callable(saver) and self.options.subject is not None:
+                assert self._player_key is not None
                 self.store.set_subject_state(
                     self.options.subject, self._player_key, jsonable(saver())
                 )
-        if self.recorder is not None:
-            self.recorder.close(status, score, duration, metrics)
-        if self.store is not None:
-            self.store.close()
+            ok = True
+        finally:
+            # whatever failed above, the recording is closed (aborted if we are unwinding)
+            try:
+                if self.recorder is not None:
+                    self.status = status if ok else "aborted"
+                    self.recorder.close(self.status, score, duration, metrics)
+            finally:
+                if self.store is not None:
+                    self.store.close()
         summary: dict[str, Any] = {
             "game": self.spec.name,
             "session_id": self.session_id,
             "seed": self.seed,
-            "status": status,
+            "status": self.status,
             "protocol": self.options.protocol,
             "device": self.options.device,
             "subject": self.options.subject,
