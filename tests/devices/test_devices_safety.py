@@ -223,9 +223,22 @@ def within_limits(sent: Command, profile: DeviceProfile) -> None:
         assert ((sent.stiffness >= 0) & (sent.stiffness <= profile.max_stiffness)).all()
 
 
-@given(steps)
-def test_any_command_sequence_stays_within_limits(seq: list) -> None:
-    safety, dev, clock = make()
+FAST = DeviceProfile(
+    n_dof=2, max_force=5.0, max_force_rate=1e9, damping_range=(0.1, 2.0), safe_damping=0.5,
+    position_range=(-1.0, 1.0), max_stiffness=50.0, stale_after_s=0.05, resume_ramp_s=0.0,
+)  # fmt: skip
+
+
+@given(steps, st.sampled_from(["default", "fast"]))
+def test_any_command_sequence_stays_within_limits(seq: list, which: str) -> None:
+    # "fast": no useful rate limit and no ramp, so the clamps alone must hold
+    if which == "fast":
+        dev = PointMassDevice(FAST)
+        clock = ManualClock()
+        safety = SafetyLimits(dev, clock)
+        safety.open()
+    else:
+        safety, dev, clock = make()
     p = safety.profile
     prev_force = np.zeros(2)
     prev_t = clock.now()
