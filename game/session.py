@@ -584,7 +584,10 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
         player_key = None
         if player_opts is not None:
             assert spec.make_player is not None
-            player = spec.make_player(config, player_opts[1])
+            try:
+                player = spec.make_player(config, player_opts[1])
+            except (TypeError, ValueError) as exc:
+                raise SessionError(f"--player {options.player}: {exc}") from None
             player.reset(np.random.Generator(np.random.PCG64(ss_player)))
             player_key = PLAYER_STATE_KEY.format(game=spec.name)
             restore = getattr(player, "restore_state", None)

@@ -226,6 +226,8 @@ def test_bad_options_are_refused(tmp_path: Path) -> None:
         build_session(opts(protocol="warmup"))
     with pytest.raises(SessionError, match="--seconds"):
         build_session(opts(seconds=-1.0))
+    with pytest.raises(SessionError, match="--player virtual:wobble=1: unknown virtual player"):
+        build_session(opts(db, player="virtual:wobble=1"))
     with pytest.raises(KeyError, match="valid games"):
         build_session(SessionOptions(game="nope", record=False))
     with pytest.raises(ParameterError, match="trial_s"):
