@@ -26,6 +26,40 @@ def show_value(value: Any) -> str:
     return str(value)
 
 
+class ChoiceField:
+    """A drop-down for parameters with fixed choices (and booleans), used like a text entry."""
+
+    def __init__(self, options: list[str], value: str, rect: Any, manager: Any, container: Any):
+        self.options = options
+        self.rect = rect
+        self.manager = manager
+        self.container = container
+        self.dropdown: Any = None
+        self._make(value)
+
+    def _make(self, value: str) -> None:
+        from pygame_gui.elements import UIDropDownMenu
+
+        if self.dropdown is not None:
+            self.dropdown.kill()
+        self.dropdown = UIDropDownMenu(
+            self.options,
+            value if value in self.options else self.options[0],
+            self.rect,
+            self.manager,
+            self.container,
+            expansion_height_limit=200,
+        )
+
+    def get_text(self) -> str:
+        opt = self.dropdown.selected_option
+        return opt[1] if isinstance(opt, tuple) else opt
+
+    def set_text(self, text: str) -> None:
+        if text != self.get_text() and text in self.options:
+            self._make(text)  # pygame_gui has no "select": rebuild in place
+
+
 class SettingsMenu(GuiScene):
     """Parameters of one game (a ``LevelSpec``), saved per user."""
 
@@ -91,8 +125,13 @@ class SettingsMenu(GuiScene):
         for name, row in self.rows.items():
             title = name + ("  (live)" if row.live else "")
             UILabel(pygame.Rect(8, y, 330, 30), title, m, scroll)
-            entry = UITextEntryLine(pygame.Rect(344, y, 180, 32), m, scroll)
-            entry.set_text(show_value(self.values[name]))
+            rect = pygame.Rect(344, y, 180, 32)
+            options = list(row.choices) or (["true", "false"] if row.type is bool else [])
+            if options:
+                entry: Any = ChoiceField(options, show_value(self.values[name]), rect, m, scroll)
+            else:
+                entry = UITextEntryLine(rect, m, scroll)
+                entry.set_text(show_value(self.values[name]))
             self.entries[name] = entry
             default = f"default {show_value(row.default)}"
             UILabel(
@@ -139,6 +178,10 @@ class SettingsMenu(GuiScene):
             for name, entry in self.entries.items():
                 if event.ui_element is entry:
                     self.check(name, event.text)
+        elif event.type == pygame_gui.UI_DROP_DOWN_MENU_CHANGED:
+            for name, entry in self.entries.items():
+                if isinstance(entry, ChoiceField) and event.ui_element is entry.dropdown:
+                    self.check(name, entry.get_text())
         elif event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
             self.back()
 

@@ -276,3 +276,34 @@ def test_replay_without_a_session_option_is_refused(app) -> None:  # noqa: F811
     click(app, menu.el["start"])
     assert app.stack.top is menu
     assert menu.message_is_error and "session" in menu.message
+
+
+def test_choice_parameters_use_a_drop_down(app) -> None:  # noqa: F811
+    import dataclasses
+
+    from game.settings_menu import ChoiceField
+    from levels.base import LevelSpec
+    from levels.params import param
+
+    @dataclasses.dataclass(frozen=True)
+    class Cfg:
+        mode: str = param("a", choices=("a", "b"), help="mode")
+        sound: bool = param(True, help="sound on")
+
+    spec = dataclasses.replace(probe_spec(), name="choice-probe", config_cls=Cfg)
+    assert isinstance(spec, LevelSpec)
+    settings = app.stack.push(SettingsMenu(spec))
+    frame(app)
+    mode, sound = settings.entries["mode"], settings.entries["sound"]
+    assert isinstance(mode, ChoiceField) and isinstance(sound, ChoiceField)
+    assert (mode.get_text(), sound.get_text()) == ("a", "true")
+    choose(app, mode.dropdown, "b")
+    assert "mode = b" in settings.message
+    settings.set_field("sound", "false")
+    click(app, settings.el["save"])
+    assert app.settings.games["choice-probe"] == {"mode": "b", "sound": False}
+    click(app, settings.el["defaults"])
+    assert (settings.entries["mode"].get_text(), settings.entries["sound"].get_text()) == (
+        "a",
+        "true",
+    )
