@@ -65,14 +65,14 @@ def _as_xy(X: object, y: object | None, n_in: int | None) -> tuple[np.ndarray, n
 def _sparse_autoencoder(z: np.ndarray, x: np.ndarray, lam: float, iters: int) -> np.ndarray:
     """ADMM for ``min_W ½‖z W − x‖² + lam ‖W‖₁`` (Chen & Liu's sparse step), W: (p, d)."""
     p = z.shape[1]
-    gram = z.T @ z
-    chol = scipy.linalg.cho_factor(gram + np.eye(p), lower=True)
+    # ZᵀZ + ρI (ρ = 1) is small (p × p) and well conditioned: invert it once
+    inv = np.linalg.inv(z.T @ z + np.eye(p))
     ztx = z.T @ x
     w = np.zeros((p, x.shape[1]))
     u = np.zeros_like(w)
     zz = np.zeros_like(w)
     for _ in range(iters):
-        w = scipy.linalg.cho_solve(chol, ztx + zz - u)
+        w = inv @ (ztx + zz - u)
         v = w + u
         zz = np.sign(v) * np.maximum(np.abs(v) - lam, 0.0)
         u += w - zz
@@ -155,7 +155,8 @@ class BroadLearningSystem:
         if not self._fitted:
             raise RuntimeError("the BLS model is not fitted yet: call fit(X, y) first")
 
-    def _build_maps(self, x: np.ndarray) -> None:
+    def _build_maps(self, x: np.ndarray) -> np.ndarray:
+        """Draw and refine the maps on ``x``; return the node matrix A of ``x``."""
         rng = np.random.default_rng(self.seed)
         n, d = x.shape
         mean = x.mean(axis=0)
@@ -198,6 +199,7 @@ class BroadLearningSystem:
         self._x_mean, self._x_std = mean, std
         self._wz, self._bz = wz, bz
         self._wh, self._bh = wh_full[:nz] * s, wh_full[nz] * s
+        return np.hstack([zmap, np.tanh(t * s), np.ones((n, 1))])
 
     def transform(self, X: object) -> np.ndarray:
         """The node matrix ``A = [Z, H, 1]`` for raw inputs X (eq. 5.1–5.3)."""
@@ -230,18 +232,20 @@ class BroadLearningSystem:
         """
         x, yy = _as_xy(X, y, None)
         self._y_1d = np.ndim(y) == 1
-        self._build_maps(x)
+        a = self._build_maps(x)
         self._fitted = True
-        return self.refit_output(x, yy if not self._y_1d else yy[:, 0])
+        return self._solve_from(a, yy)
 
     def refit_output(self, X: object, y: object) -> BroadLearningSystem:
         """Solve the output weights from scratch on (X, y), keeping the frozen maps."""
         self._need_fit()
         x, yy = _as_xy(X, y, self._wz.shape[0])
-        a = self._nodes(x)
+        return self._solve_from(self._nodes(x), yy)
+
+    def _solve_from(self, a: np.ndarray, yy: np.ndarray) -> BroadLearningSystem:
         self._gram = a.T @ a
         self._cross = a.T @ yy
-        self.n_samples = x.shape[0]
+        self.n_samples = a.shape[0]
         self._solve()
         return self
 
