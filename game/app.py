@@ -367,6 +367,8 @@ def run_menu(args: Any) -> int:
     from game.menu import MainMenu
 
     app = App(db=getattr(args, "db", None), fullscreen=bool(getattr(args, "fullscreen", False)))
+    if not app.fullscreen and app.settings.get("fullscreen") is True:
+        app.toggle_fullscreen()
     app.stack.push(MainMenu())
     app.run()
     return 0

@@ -7,8 +7,9 @@ the top scene receives input, and the fixed-step loop steps the top scene
 the live therapist overlay does). Drawing starts at the highest opaque scene
 and goes up, so a game keeps drawing under an overlay.
 
-Nothing here imports pygame: scenes get a pygame surface and events from the
-app, but the stack itself is plain Python and testable without a display.
+The stack itself is plain Python and testable without a display. pygame and
+pygame_gui are imported only inside :class:`GuiScene` methods (the base of
+the menus, overlays and results), never at import time.
 """
 
 from __future__ import annotations

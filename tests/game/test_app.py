@@ -220,3 +220,16 @@ def test_nothing_opens_a_display_or_font_at_import() -> None:
         env={"SDL_VIDEODRIVER": "dummy", "PYGAME_HIDE_SUPPORT_PROMPT": "1", "PATH": ""},
     )
     assert json.loads(out.stdout.strip().splitlines()[-1]) == [False, False, True]
+
+
+def test_run_play_refuses_bad_options_before_opening_a_window(tmp_path) -> None:
+    from test_app_gui_support import PROBE, probe_spec
+
+    from game.app import run_play
+    from game.session import SessionError, SessionOptions
+
+    probe_spec()
+    options = SessionOptions(game=PROBE, protocol="nonsense", db=tmp_path / "s.db")
+    with pytest.raises(SessionError, match="no protocol"):
+        run_play(options)
+    assert not pygame.display.get_init()
