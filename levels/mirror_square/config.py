@@ -73,7 +73,7 @@ class MirrorSquareConfig:
         help="low-pass (2 cascaded 1-pole) of the handle speeds before features; 0: off",
     )
     symmetry_tol_mm: float = param(
-        40.0, min=1.0, max=200.0, unit="mm", help="mirror error counted as 'in symmetry'"
+        60.0, min=1.0, max=200.0, unit="mm", help="mirror error counted as 'in symmetry'"
     )
     sweep_start: float = param(K_MIN, min=K_MIN, max=K_MAX, unit="N·s/mm", help="sweep start")
     sweep_stop: float = param(K_MAX, min=K_MIN, max=K_MAX, unit="N·s/mm", help="sweep end")

@@ -36,6 +36,7 @@ from levels.mirror_square.geometry import perimeter, pointer_to_impaired, progre
 
 NAN = float("nan")
 _SETTLING = Performance(signals={})
+DAMPING_BAND = 0.001  # N·s/mm: the impaired damping counts as settled within ± this
 
 
 def start_positions(a: float) -> tuple[float, float, float, float]:
@@ -82,6 +83,19 @@ def adjustment_delay(
     sd = float(v[-k:].std())
     inside = sm <= mu + max(2.0 * sd / math.sqrt(smooth), 0.1 * mu)
     # fraction of windows inside the band from j on, for every j
+    frac = np.cumsum(inside[::-1])[::-1] / np.arange(n, 0, -1)
+    ok = np.flatnonzero(inside & (frac >= 0.8))
+    return float(times[int(ok[0])]) if ok.size else float(times[-1])
+
+
+def settling_time(times: np.ndarray, values: np.ndarray, band: float, tail: float = 0.25) -> float:
+    """Time until ``values`` stay within ``±band`` of their tail mean (80 % rule as above), s."""
+    v = np.asarray(values, dtype=float)
+    n = v.size
+    if n < 4:
+        return NAN
+    k = max(2, int(math.ceil(tail * n)))
+    inside = np.abs(v - v[-k:].mean()) <= band
     frac = np.cumsum(inside[::-1])[::-1] / np.arange(n, 0, -1)
     ok = np.flatnonzero(inside & (frac >= 0.8))
     return float(times[int(ok[0])]) if ok.size else float(times[-1])
@@ -345,27 +359,40 @@ class MirrorSquareLevel(Level):
         )
 
     def _finish_sweep(self) -> dict[str, Any]:
-        from levels.mirror_square.training import sweep_records, train_bundle
+        """Train (or update) the model from this sweep and the earlier ones saved with it."""
+        from levels.mirror_square.training import (
+            load_sweeps,
+            save_sweep,
+            sweep_dir,
+            sweep_records,
+            train_bundle,
+        )
 
         records = sweep_records(self.windows, self.cfg)
+        self.sweep_records = records
         info: dict[str, Any] = {"windows": len(records["k_impaired"])}
+        sweeps = [records]
+        out = self.cfg.model_out
+        if out:
+            previous, skipped = load_sweeps(sweep_dir(out))
+            sweeps = previous + sweeps
+            if skipped:
+                info["skipped_sweeps"] = skipped
         try:
-            bundle, meta = train_bundle([records], seed=int(self.rng.integers(2**31)))
+            bundle, meta = train_bundle(sweeps, seed=int(self.rng.integers(2**31)))
         except (ValueError, ImportError) as exc:
             info["error"] = f"training failed: {exc}"
             self._sweep_trained = info
             return info
         info.update(meta)
-        if self.cfg.model_out:
+        if out:
             from levels.mirror_square.bundle import save_bundle
 
             try:
-                info["model_path"] = str(
-                    save_bundle(self.cfg.model_out, bundle.model, bundle.normalizer, meta)
-                )
+                save_sweep(sweep_dir(out), records)
+                info["model_path"] = str(save_bundle(out, bundle.model, bundle.normalizer, meta))
             except OSError as exc:
-                info["error"] = f"cannot save the model to {self.cfg.model_out}: {exc}"
-        self.sweep_records = records
+                info["error"] = f"cannot save the model to {out}: {exc}"
         self._sweep_trained = info
         return info
 
@@ -481,6 +508,9 @@ class MirrorSquareLevel(Level):
         if w:
             L = np.array([r["L"] for r in w], dtype=float)
             out["dissimilarity_final"] = float(np.mean(L[-max(1, len(L) // 4) :]))
+            t_w = np.array([r["t"] for r in w], dtype=float)
+            k_w = np.array([r["k_impaired"] for r in w], dtype=float)
+            out["damping_settle_s"] = settling_time(t_w, k_w, DAMPING_BAND)
             out["speed_healthy_mean"] = float(np.mean([r["mean_h"] for r in w]))
             out["speed_impaired_mean"] = float(np.mean([r["mean_i"] for r in w]))
         if self._sweep_trained is not None:

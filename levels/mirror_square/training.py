@@ -17,6 +17,7 @@ kinematic features at a known ``k_impaired``. Per sweep:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -94,3 +95,35 @@ def train_bundle(
         "bls": dict(BLS_SHAPE, seed=seed),
     }
     return ModelBundle(model, normalizer, path=None, meta=meta, source="trained"), meta  # type: ignore[arg-type]
+
+
+def sweep_dir(model_path: str | Path) -> Path:
+    """Folder of the sweep records saved next to a model: ``<stem>_sweeps/``."""
+    p = Path(model_path)
+    return p.parent / f"{p.with_suffix('').name}_sweeps"
+
+
+def save_sweep(folder: Path, record: dict[str, np.ndarray]) -> Path:
+    """Save one sweep's records as ``sweep-NNN.npz`` in ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    n = len(list(folder.glob("sweep-*.npz")))
+    path = folder / f"sweep-{n + 1:03d}.npz"
+    np.savez(path, fh=record["fh"], fi=record["fi"], k_impaired=record["k_impaired"])
+    return path
+
+
+def load_sweeps(folder: Path) -> tuple[list[dict[str, np.ndarray]], list[str]]:
+    """Earlier sweeps saved in ``folder``; unreadable files are skipped and named."""
+    out, skipped = [], []
+    if not folder.is_dir():
+        return out, skipped
+    for path in sorted(folder.glob("sweep-*.npz")):
+        try:
+            with np.load(path) as z:
+                rec = {k: np.asarray(z[k], dtype=float) for k in ("fh", "fi", "k_impaired")}
+            if rec["fh"].shape != rec["fi"].shape or rec["fh"].shape[0] != rec["k_impaired"].size:
+                raise ValueError("inconsistent shapes")
+            out.append(rec)
+        except (OSError, ValueError, KeyError) as exc:
+            skipped.append(f"{path.name}: {exc}")
+    return out, skipped

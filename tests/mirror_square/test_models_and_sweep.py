@@ -1,0 +1,140 @@
+"""BLS model bundles: default model, corrupted/missing subject models, the pre-train sweep."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from levels.mirror_square.bundle import DEFAULT_MODEL, load_bundle, resolve_model, sidecar
+from levels.mirror_square.config import MirrorSquareConfig
+from levels.mirror_square.laws import make_laws
+from levels.mirror_square.model import MirrorSquareLevel
+from levels.mirror_square.sim import run_trial
+from levels.mirror_square.subject import (
+    SUBJECT_MODEL_KEY,
+    config_for_subject,
+    subject_model_path,
+)
+from levels.mirror_square.training import best_damping, sweep_records
+
+
+def test_default_model_ships_and_loads() -> None:
+    bundle = load_bundle(DEFAULT_MODEL, "default")
+    assert bundle.model.fitted and bundle.model.n_inputs == 3
+    assert bundle.meta["samples"] > 100
+    # the learned step points the right way: an impaired side slower than the healthy
+    # one (X^H − X^I > 0 in speed) asks for less damping
+    xh = bundle.normalizer.transform(np.array([[200.0, 370.0, 1.0]]))
+    xi = bundle.normalizer.transform(np.array([[120.0, 150.0, 2.0]]))
+    assert float(bundle.model.predict(xh - xi)[0]) < 0
+
+
+@pytest.mark.parametrize(
+    "damage",
+    ["missing", "garbage_npz", "garbage_json", "no_json", "truncated_npz"],
+)
+def test_bad_subject_model_falls_back_to_default(tmp_path: Path, damage: str) -> None:
+    path = tmp_path / "subject_bls.npz"
+    if damage != "missing":
+        path.write_bytes(DEFAULT_MODEL.read_bytes())
+        sidecar(path).write_bytes(sidecar(DEFAULT_MODEL).read_bytes())
+    if damage == "garbage_npz":
+        path.write_bytes(b"not a model at all")
+    elif damage == "garbage_json":
+        sidecar(path).write_text("{ nope", encoding="utf-8")
+    elif damage == "no_json":
+        sidecar(path).unlink()
+    elif damage == "truncated_npz":
+        path.write_bytes(DEFAULT_MODEL.read_bytes()[:500])
+    bundle, message = resolve_model(str(path))
+    assert bundle is not None and bundle.source == "default"
+    assert message is not None and "subject_bls" in message and "default model" in message
+    cfg = MirrorSquareConfig(condition="bls", model_path=str(path), duration_s=3.0)
+    laws = make_laws(cfg, "training", np.random.default_rng(0))
+    assert laws["damping"].method == "bls"  # still adapting, with the default model
+    trial = run_trial(cfg, player={}, seed=0)
+    kinds = [k for _, k, _ in trial.events]
+    assert "model_fallback" in kinds
+    assert trial.metrics["model_source"] == "default"
+    assert "subject_bls" in trial.metrics["model_notice"]
+
+
+def test_no_usable_model_at_all_uses_fixed_step(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    import levels.mirror_square.bundle as bundle_mod
+
+    monkeypatch.setattr(bundle_mod, "DEFAULT_MODEL", tmp_path / "gone.npz")
+    bundle, message = resolve_model("")
+    assert bundle is None and "fixed-step" in message
+    law = make_laws(MirrorSquareConfig(condition="bls"), "training", np.random.default_rng(0))
+    assert law["damping"].method == "fixed-step"
+    level = MirrorSquareLevel(MirrorSquareConfig(condition="bls"))
+    level.reset(0)
+    assert level.metrics()["model_source"] == "none"
+
+
+def test_short_sweep_trains_and_saves_a_model_that_the_game_uses(tmp_path: Path) -> None:
+    out = tmp_path / "subj" / "bls.npz"
+    cfg = MirrorSquareConfig(
+        condition="sweep", sweep_step=0.002, sweep_hold_s=3.0, model_out=str(out)
+    )
+    trial = run_trial(cfg, player={}, seed=5)
+    assert trial.level.duration == pytest.approx(8 * 3.0)
+    assert trial.ticks == round(24.0 * 240)
+    done = [d for _, k, d in trial.events if k == "sweep_done"]
+    assert done and done[0]["model_path"] == str(out)
+    assert out.exists() and sidecar(out).exists()
+    ks = sorted({w["k_impaired"] for w in trial.level.windows})
+    assert ks[0] == pytest.approx(0.001) and ks[-1] == pytest.approx(0.015)
+    assert trial.metrics["sweep"]["samples"] == 8 * 2  # 3 windows per hold, the first dropped
+    bundle, message = resolve_model(str(out))
+    assert message is None and bundle.source == "subject"
+    # a second sweep updates the model: trained on both sweeps saved with it
+    again = run_trial(cfg, player={"impairment": "0.7"}, seed=6)
+    assert again.metrics["sweep"]["sweeps"] == 2
+    assert again.metrics["sweep"]["samples"] == 2 * 8 * 2
+    use = run_trial(
+        replace(cfg, condition="bls", duration_s=5.0, model_out=""),
+        player={},
+        seed=5,
+        overrides={"model_path": str(out)},
+    )
+    assert use.metrics["model_source"] == "subject"
+
+
+def test_sweep_records_drop_transients_and_best_damping() -> None:
+    windows = []
+    for k in (0.002, 0.004, 0.006):
+        for _ in range(3):
+            windows.append(
+                {"k_impaired": k, "mean_h": 1, "peak_h": 2, "peaks_h": 1}
+                | {"mean_i": k * 100, "peak_i": 2, "peaks_i": 1}
+            )
+    rec = sweep_records(windows)
+    assert (
+        rec["fh"].shape == (6, 3)
+        and list(rec["k_impaired"]) == [0.002] * 2 + [0.004] * 2 + [0.006] * 2
+    )
+    # mean_i = 100 k matches mean_h = 1 at k = 0.01 -> closest level is 0.006
+    k_star, levels, per = best_damping(rec["fh"], rec["fi"], rec["k_impaired"])
+    assert k_star == 0.006 and list(levels) == [0.002, 0.004, 0.006]
+
+
+def test_subject_model_lives_under_the_store_and_is_found_via_subject_state(
+    tmp_path: Path,
+) -> None:
+    from game.store import SessionStore
+
+    store = SessionStore(tmp_path / "sessions.db")
+    store.add_subject("S01")
+    path = subject_model_path(store, "S01")
+    assert tmp_path in path.parents and "S01" in str(path)
+    cfg, msg = config_for_subject(MirrorSquareConfig(), store, "S01")
+    assert cfg.model_path == "" and "no model of their own" in msg
+    # a registered model that has gone missing: clear message, default used
+    store.set_subject_state("S01", SUBJECT_MODEL_KEY, str(tmp_path / "lost.npz"))
+    cfg, msg = config_for_subject(MirrorSquareConfig(), store, "S01")
+    assert cfg.model_path == "" and "lost.npz" in msg and "default" in msg
+    store.close()

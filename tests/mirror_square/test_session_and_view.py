@@ -1,0 +1,100 @@
+"""Mirror-square through the platform's session runner, and its view off-screen."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from game.session import SessionOptions, build_session, run_headless
+from levels.mirror_square.config import MirrorSquareConfig
+from levels.mirror_square.model import MirrorSquareLevel
+from levels.mirror_square.view import MirrorSquareView, comparison_rows, draw_comparison
+
+REQUIRED = (
+    "dissimilarity_mean",
+    "adjustment_delay_s",
+    "mean_velocity_error",
+    "peak_velocity_error",
+    "n_peaks_error",
+    "force_difference_n",
+    "position_error_mm",
+    "sparc_impaired",
+    "sparc_healthy",
+    "damping_impaired",
+)
+
+
+def test_headless_session_summary_has_the_metrics() -> None:
+    summary = run_headless(
+        SessionOptions(
+            game="mirror-square",
+            seed=3,
+            seconds=12.0,
+            record=False,
+            player="virtual:impairment=0.6",
+            overrides={"condition": "fixed-step"},
+        )
+    )
+    m = summary["metrics"]
+    for key in REQUIRED:
+        assert key in m and m[key] is not None, key
+    assert m["condition"] == "fixed-step"
+    assert summary["adaptation"]["damping"][1] == pytest.approx(m["damping_impaired"])
+    assert m["damping_impaired"] < MirrorSquareConfig().impaired_damping
+
+
+def test_therapist_changes_the_healthy_damping_live() -> None:
+    session = build_session(
+        SessionOptions(game="mirror-square", seed=1, record=False, player="virtual")
+    )
+    session.run(1.0)
+    session.set_parameter("healthy_damping", "0.012")
+    session.run(0.5)
+    inner = session.device.inner
+    assert inner.damping[:2] == (0.012, 0.012)
+    assert session.snapshot()["k_healthy"] == 0.012
+    from levels.params import ParameterError
+
+    with pytest.raises(ParameterError, match="healthy_damping"):
+        session.set_parameter("healthy_damping", "0.5")
+    assert inner.damping[:2] == (0.012, 0.012)
+    session.finish()
+
+
+def test_view_draws_a_snapshot_off_screen() -> None:
+    import pygame
+
+    pygame.display.init()
+    pygame.font.init()
+    surface = pygame.Surface((1280, 720))
+    level = MirrorSquareLevel(MirrorSquareConfig())
+    level.reset(0)
+    view = MirrorSquareView(MirrorSquareConfig())
+    snap = level.snapshot()
+    snap["trace_healthy"] = [(-0.1, -0.1 + 0.01 * k) for k in range(20)]
+    snap["notice"] = "subject model missing; using the default model"
+    view.draw(surface, snap, 0.5)
+    view.draw(surface, snap, 1.0)
+    # something other than the background got drawn in both halves
+    left = pygame.transform.average_color(surface, pygame.Rect(0, 0, 640, 720))
+    right = pygame.transform.average_color(surface, pygame.Rect(640, 0, 640, 720))
+    assert left != (18, 20, 28, 255) and right != (18, 20, 28, 255)
+    small = pygame.Surface((640, 360))
+    view.draw(small, snap, 0.0)
+
+
+def test_conditions_side_by_side() -> None:
+    sessions = [
+        {"metrics": {"condition": "unassisted", "dissimilarity_mean": 8.0}},
+        {"metrics": {"condition": "bls", "dissimilarity_mean": 3.0, "damping_impaired": 0.004}},
+        {"metrics": {"condition": "fixed-step", "dissimilarity_mean": math.nan}},
+    ]
+    rows = comparison_rows(sessions)
+    assert rows[0] == ("metric", ["unassisted", "fixed-step", "bls"])
+    assert rows[1] == ("dissimilarity", ["8.00", "–", "3.00"])
+    assert comparison_rows(sessions[:1]) == []
+    import pygame
+
+    pygame.font.init()
+    draw_comparison(pygame.Surface((600, 300)), (0, 0, 600, 300), rows)
