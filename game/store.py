@@ -45,7 +45,7 @@ APP_NAME = "motortrain"
 DB_ENV = "MOTORTRAIN_DB"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 SUBJECT_ID_PATTERN = re.compile(r"[A-Za-z0-9_-]{1,32}")
-STATUSES = ("running", "complete", "aborted")
+STATUSES = ("running", "complete", "aborted")  # sessions.status values
 _F64 = np.dtype("<f8")
 
 
@@ -250,22 +250,9 @@ def pack_floats(values: Iterable[float]) -> bytes:
     return _packer(len(vals))(*vals)
 
 
-def unpack_floats(blob: bytes | None) -> tuple[float, ...]:
-    """Inverse of :func:`pack_floats`; ``None`` gives ``()``."""
-    if not blob:
-        return ()
-    return struct.unpack(f"<{len(blob) // 8}d", blob)
-
-
 def _array_blob(values: Any) -> bytes:
     """Slow path of the per-tick packing: anything array-like to a float64 blob."""
     return np.ascontiguousarray(values, dtype=_F64).reshape(-1).tobytes()
-
-
-def _array(blob: bytes | None) -> np.ndarray | None:
-    if blob is None:
-        return None
-    return np.frombuffer(blob, dtype=_F64)  # read-only, like Sample.make's arrays
 
 
 def _nan_if_none(value: float | None) -> float:
@@ -330,11 +317,10 @@ def writer_alive(writer_json: str | None) -> bool:
         host, pid, start = writer["host"], int(writer["pid"]), writer.get("start")
     except (ValueError, TypeError, KeyError):
         return False
-    if host != socket.gethostname():
+    if host != socket.gethostname() or pid <= 0:
         return False
-    if pid == os.getpid():
-        return True
-    if not _pid_alive(pid):
+    # a restarted app may get its old PID back (containers): the start time tells them apart
+    if pid != os.getpid() and not _pid_alive(pid):
         return False
     now = _proc_start_token(pid)
     if now == "zombie":

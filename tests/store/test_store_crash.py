@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import selectors
 import signal
@@ -14,7 +15,8 @@ from pathlib import Path
 import pytest
 from storetest_helpers import check_tick
 
-from game.store import SessionStore
+from game import store as store_mod
+from game.store import SessionStore, writer_alive
 
 WRITER = Path(__file__).with_name("crash_writer.py")
 ROOT = Path(__file__).resolve().parents[2]
@@ -171,3 +173,17 @@ def test_unreaped_writer_counts_as_gone(tmp_path: Path) -> None:
             assert store.recovered == [sid]
     finally:
         w.kill()
+
+
+def test_writer_liveness_rules() -> None:
+    me = store_mod._writer_identity()
+    assert writer_alive(json.dumps(me))
+    assert not writer_alive(json.dumps({**me, "host": me["host"] + "-elsewhere"}))
+    assert not writer_alive(json.dumps({**me, "pid": 0}))
+    assert not writer_alive("not json") and not writer_alive(None) and not writer_alive("{}")
+    if me["start"] is not None:
+        # the same PID after a restart (e.g. PID 1 in a container) is another process
+        assert not writer_alive(json.dumps({**me, "start": str(int(me["start"]) + 1)}))
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    assert not writer_alive(json.dumps({"host": me["host"], "pid": child.pid, "start": None}))
