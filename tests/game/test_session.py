@@ -338,3 +338,17 @@ def test_real_hardware_headless_follows_the_wall_clock(monkeypatch) -> None:
     assert len(clock.sleeps) >= 29  # about one sleep per 1/60 s frame
     assert clock.t - 100.0 == pytest.approx(0.5, abs=0.05)
     assert summary["safety"]["stale_episodes"] == 0
+
+
+def test_snapshot_carries_adaptation_and_pause_state() -> None:
+    s = build_session(opts(seconds=1.0, player="virtual", device="keyboard"))
+    s.run(0.25)
+    s.pin("difficulty", (0.8,))
+    snap = s.snapshot()
+    assert {"x", "target", "adapt", "drivers", "t", "paused", "score"} <= set(snap)
+    assert snap["adapt"]["difficulty"] == [0.8] and snap["drivers"]["difficulty"] == "pinned"
+    assert snap["drivers"]["assistance"] == "none" and snap["paused"] is None
+    assert snap["t"] == pytest.approx(0.25)
+    s.pause("Break")
+    assert s.snapshot()["paused"] == "Break"
+    s.finish()
