@@ -109,6 +109,27 @@ def _frozen(values: list[float]) -> np.ndarray:
     return arr
 
 
+def _normalise(cmd: object) -> Command | None:
+    """``cmd`` with every field as a 1-D float array, or None when that is impossible."""
+    out = {}
+    for name in ("force", "position", "damping", "stiffness"):
+        value = getattr(cmd, name, None)
+        if value is None:
+            out[name] = None
+            continue
+        try:
+            arr = np.array(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        if arr.ndim != 1:
+            return None
+        arr.flags.writeable = False
+        out[name] = arr
+    if not isinstance(cmd, Command) and all(v is None for v in out.values()):
+        return None  # not a command at all (e.g. None from a level bug)
+    return Command(**out)
+
+
 class SafetyLimits:
     """Wrap a device so that every command stays within its profile (itself a Device).
 
@@ -336,28 +357,30 @@ class SafetyLimits:
             self._update_ramp(now)
         n = self._n
         changed = False
-        force = position = damping = stiffness = None
         try:
-            if cmd.force is not None:
-                force = cmd.force.tolist()
-            if cmd.position is not None:
-                position = cmd.position.tolist()
-            if cmd.damping is not None:
-                damping = cmd.damping.tolist()
-            if cmd.stiffness is not None:
-                stiffness = cmd.stiffness.tolist()
-        except AttributeError:
-            return self._bad_command(now, "bad_shape_commands", "fields must be arrays")
-        isfinite = math.isfinite
-        for vals in (force, position, damping, stiffness):
-            if vals is not None:
-                if len(vals) != n:
-                    return self._bad_command(
-                        now, "bad_shape_commands", f"expected {n} values, got {len(vals)}"
-                    )
-                # one sum on the fast path; huge finite values may overflow it, so recheck
-                if not isfinite(sum(vals)) and not all(map(isfinite, vals)):
-                    return self._bad_command(now, "nonfinite_commands", "NaN or inf in command")
+            force = None if cmd.force is None else cmd.force.tolist()
+            position = None if cmd.position is None else cmd.position.tolist()
+            damping = None if cmd.damping is None else cmd.damping.tolist()
+            stiffness = None if cmd.stiffness is None else cmd.stiffness.tolist()
+            isfinite = math.isfinite
+            for vals in (force, position, damping, stiffness):
+                if vals is not None:
+                    if len(vals) != n:
+                        return self._bad_command(
+                            now, "bad_shape_commands", f"expected {n} values, got {len(vals)}"
+                        )
+                    # one sum on the fast path; huge finite values may overflow it, so recheck
+                    if not isfinite(sum(vals)) and not all(map(isfinite, vals)):
+                        return self._bad_command(now, "nonfinite_commands", "NaN or inf in command")
+        except (AttributeError, TypeError, ValueError):
+            # lists, tuples or odd arrays: normalise once, or refuse
+            normalised = _normalise(cmd)
+            if normalised is None:
+                return self._bad_command(
+                    now, "bad_shape_commands", "fields must be 1-D sequences of numbers"
+                )
+            self.counters["commands"] -= 1
+            return self.command(normalised)
         self._bad_cmd_run = False
 
         clamping = self._clamping

@@ -414,3 +414,21 @@ def test_close_sends_safe_command_once() -> None:
 def test_inner_is_reachable_for_simulation() -> None:
     safety, dev, clock = make()
     assert safety.inner is dev
+
+
+def test_sequences_are_accepted_and_odd_shapes_refused() -> None:
+    safety, dev, clock = running()
+    sent = safety.command(Command(force=[0.001, -0.001]))  # a list, not an array
+    assert isinstance(sent.force, np.ndarray) and sent.force.tolist() == [0.001, -0.001]
+    assert dev.commands[-1] is sent
+    for odd in (
+        Command(force=np.zeros((2, 1))),
+        Command(force=np.float64(1.0)),
+        Command(damping=["a", "b"]),
+        None,
+        "stop",
+    ):
+        sent = safety.command(odd)  # type: ignore[arg-type]
+        assert sent.force is None and sent.damping.tolist() == [0.5, 0.5]
+    assert safety.counters["bad_shape_commands"] == 5
+    assert safety.counters["commands"] == 6
