@@ -10,7 +10,7 @@ and p99 of
 Then the app shell's own per-frame overhead: an app whose only scene draws
 the HUD over a plain fill (loop, scene stack, input hub, HUD, flip) against a
 baseline measured in the same run, interleaved frame by frame: a bare
-``surface.fill`` plus ``display.flip``. Target (issue 2): overhead <= 1 ms
+``pygame.event.get`` + ``surface.fill`` + ``display.flip``. Target (issue 2): overhead <= 1 ms
 median. Figures to read, not timed tests; this machine shows isolated
 scheduler stalls, so look at medians first.
 
@@ -130,12 +130,14 @@ def bench_shell(n_frames: int) -> dict[str, float]:
             surface.fill((18, 22, 30))
             flip()
         shell, base = [], []
+        get_events = pygame.event.get
         for _ in range(n_frames):
             t0 = perf()
+            get_events()
             surface.fill((18, 22, 30))
             flip()
             t1 = perf()
-            app.step_frame([], FRAME)
+            app.step_frame(None, FRAME)  # reads the event queue itself, like the real loop
             t2 = perf()
             base.append((t1 - t0) * 1000.0)
             shell.append((t2 - t1) * 1000.0)
@@ -178,7 +180,11 @@ def main(argv: list[str] | None = None) -> int:
     if not names:
         print("no levels registered (use --include-test-only for the probe level)")
     for name in names:
-        r = bench_level(name, args.frames)
+        try:
+            r = bench_level(name, args.frames)
+        except Exception as exc:  # one broken level must not hide the others' figures
+            print(f"{name:>20}: cannot run: {type(exc).__name__}: {exc}")
+            continue
         print(
             f"{name:>20} @{r['control_hz']:>4} Hz: draw (view+HUD) median {r['draw_median']:6.2f}"
             f" ms p99 {r['draw_p99']:6.2f} ms | frame median {r['frame_median']:6.2f} ms"
@@ -187,7 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     s = bench_shell(args.frames)
     print(
         f"{'app shell':>20}: frame median {s['shell_median']:6.3f} ms p99 {s['shell_p99']:6.3f} ms"
-        f" | baseline fill+flip median {s['base_median']:6.3f} ms p99 {s['base_p99']:6.3f} ms"
+        f" | baseline events+fill+flip median {s['base_median']:6.3f} ms"
+        f" p99 {s['base_p99']:6.3f} ms"
     )
     ratio = s["shell_median"] / s["base_median"] if s["base_median"] > 0 else float("inf")
     verdict = "ok" if s["overhead_median"] <= 1.0 else "OVER the 1 ms target"
