@@ -51,6 +51,28 @@ def trigger_value(raw: float, dead_zone: float) -> float:
     return min(1.0, (v - dead_zone) / (1.0 - dead_zone))
 
 
+def restrict_inputs(inputs: InputState, sources: Iterable[str]) -> InputState:
+    """``inputs`` with everything from sources outside ``sources`` removed.
+
+    For a session whose device may only be played by some sources (see
+    ``devices.registry.input_sources``) while the hub listens to all of them
+    (menus, overlays). Mouse buttons are the ``mouseN`` ones; every other
+    button and every axis belongs to the gamepad.
+    """
+    src = set(sources)
+    if src.issuperset(SOURCES):
+        return inputs
+    mouse = "mouse" in src
+    pad = "gamepad" in src
+    buttons = frozenset(b for b in inputs.buttons if (mouse if b.startswith("mouse") else pad))
+    return InputState(
+        axes=dict(inputs.axes) if pad else {},
+        keys=inputs.keys if "keyboard" in src else frozenset(),
+        pointer=inputs.pointer if mouse else None,
+        buttons=buttons,
+    )
+
+
 @dataclass(frozen=True)
 class GamepadMapping:
     """Joystick axis/button indices → names. The default is SDL2's Linux Xbox layout.

@@ -182,3 +182,20 @@ def test_state_is_cached_until_something_changes(hub: InputHub) -> None:
     assert hub.state((10, 10)) is a
     hub.handle(ev(pygame.KEYDOWN, key=pygame.K_s, mod=0, unicode="s", scancode=0))
     assert hub.state((10, 10)) is not a
+
+
+def test_restrict_inputs_to_the_device_sources() -> None:
+    from devices.input_hub import restrict_inputs
+    from levels.base import InputState
+
+    full = InputState(
+        axes={"lx": 0.5}, keys=frozenset({"w"}), pointer=(0.1, 0.2),
+        buttons=frozenset({"mouse1", "a"}),
+    )  # fmt: skip
+    assert restrict_inputs(full, ("keyboard", "mouse", "gamepad")) is full
+    kb = restrict_inputs(full, ("keyboard",))
+    assert kb.keys == {"w"} and kb.axes == {} and kb.pointer is None and kb.buttons == frozenset()
+    mouse = restrict_inputs(full, ("mouse",))
+    assert mouse.pointer == (0.1, 0.2) and mouse.buttons == {"mouse1"} and not mouse.keys
+    pad = restrict_inputs(full, ("gamepad",))
+    assert pad.axes == {"lx": 0.5} and pad.buttons == {"a"} and pad.pointer is None
