@@ -155,8 +155,8 @@ class TorqueTrackingLaw:
     """Windowed torque-tracking challenge law (eq. 2.1–2.4, 2.6); a :class:`Law`.
 
     Each tick consumes ``perf.error`` (one ``y − y_d`` per joint, N·m); ticks
-    with ``perf.valid`` False or a non-finite error are skipped (they still
-    count towards the window's duration). At the end of each window of
+    with ``perf.valid`` False, an empty error or a non-finite error are skipped
+    (they still count towards the window's duration). At the end of each window of
     ``params.window_s`` seconds it returns ``difficulty = (r0, k)``,
     ``assistance = (k_ff per joint)`` and ``transparency = (t per joint)``,
     otherwise ``{}``. A window without valid ticks returns ``{}``.
@@ -189,9 +189,11 @@ class TorqueTrackingLaw:
             self._n_window = window_ticks(self.params.window_s, dt)
             self._dt = dt
         err = perf.error
-        if len(err) != self.n_joints:
+        # an invalid tick or one without an error (no sample) is skipped; a wrong joint
+        # count is a wiring mistake and raises
+        if perf.valid and err and len(err) != self.n_joints:
             raise ValueError(f"perf.error has {len(err)} joints, the law expects {self.n_joints}")
-        if perf.valid:
+        if perf.valid and err:
             sq = [e * e for e in err]
             if all(math.isfinite(v) for v in sq):
                 sums = self._sums

@@ -144,6 +144,9 @@ def test_law_wrong_joint_count():
     law = TorqueTrackingLaw(P, n_joints=2)
     with pytest.raises(ValueError, match="joints"):
         law.update(AdaptState(), Performance(error=(0.1,)), 0.01)
+    # an empty error (no sample this tick) or an invalid tick is skipped, not an error
+    assert law.update(AdaptState(), Performance(), 0.01) == {}
+    assert law.update(AdaptState(), Performance(error=(1.0,), valid=False), 0.01) == {}
 
 
 def test_law_drives_engine_and_logs():
