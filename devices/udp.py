@@ -348,6 +348,9 @@ class UDPDevice:
             if exc.errno != errno.EBADF or not self._stop.is_set():
                 self.error = repr(exc)
                 self._status = DeviceStatus.LOST
+        except Exception as exc:  # a bug must not pass silently: the watchdog sees LOST
+            self.error = repr(exc)
+            self._status = DeviceStatus.LOST
 
     def _send(self, sock: socket.socket, seq: int, cmd: Command, n: int) -> int:
         peer = self._peer
