@@ -128,6 +128,7 @@ class FingerExoSim:
         self._rng = np.random.default_rng(0)
         self._noise: list[float] = []
         self._ni = 0
+        self._const: tuple | None = None
         self._status = DeviceStatus.CLOSED
         self._reset()
 
@@ -201,23 +202,40 @@ class FingerExoSim:
         self._ni += 1
         return v
 
-    def advance(self, dt: float) -> None:
-        """Integrate (D1)–(D4) by ``dt`` s (semi-implicit Euler, ``substeps`` per call)."""
+    def _constants(self, dt: float) -> tuple:
         p = self.params
         n = p.substeps
         h = dt / n
-        alpha = 1.0 - math.exp(-h / p.motor_tau)
-        vmax = p.motor_speed * h
-        kj0, kj1 = p.k_spring
-        rj0, rj1 = p.r_joint
-        rm0, rm1 = p.r_motor
-        kp0, kp1 = p.k_passive
-        bp0, bp1 = p.b_passive
-        q00, q01 = p.rest
         (lo0, hi0), (lo1, hi1) = p.rom
-        I1, I2 = p.inertia
-        c = p.coupling
-        ks, bs = p.k_stop, p.b_stop
+        c = (
+            n,
+            h,
+            1.0 - math.exp(-h / p.motor_tau),
+            p.motor_speed * h,
+            *p.k_spring,
+            *p.r_joint,
+            *p.r_motor,
+            *p.k_passive,
+            *p.b_passive,
+            *p.rest,
+            lo0,
+            hi0,
+            lo1,
+            hi1,
+            *p.inertia,
+            p.coupling,
+            p.k_stop,
+            p.b_stop,
+        )
+        self._const = (dt, c)
+        return c
+
+    def advance(self, dt: float) -> None:
+        """Integrate (D1)–(D4) by ``dt`` s (semi-implicit Euler, ``substeps`` per call)."""
+        cached = self._const
+        c = cached[1] if cached is not None and cached[0] == dt else self._constants(dt)
+        (n, h, alpha, vmax, kj0, kj1, rj0, rj1, rm0, rm1, kp0, kp1, bp0, bp1, q00, q01,
+         lo0, hi0, lo1, hi1, I1, I2, cc, ks, bs) = c  # fmt: skip
         K0, K1 = self._K
         B0, B1 = self._B
         ta0, ta1 = self._tau_a
@@ -227,6 +245,8 @@ class FingerExoSim:
         q0, q1 = self.q
         v0, v1 = self.qd
         m0, m1 = self.theta
+        s0 = 2.0 * kj0 * rj0
+        s1 = 2.0 * kj1 * rj1
         for _ in range(n):
             # (D3, D4) embedded impedance + feed-forward controller
             if ref is None:
@@ -234,22 +254,19 @@ class FingerExoSim:
                 ti1 = -B1 * v1
             else:
                 # assisted posture, kept inside the range of motion
-                p0 = min(hi0, max(lo0, ref[0] + ta0 / kh0))
-                p1 = min(hi1, max(lo1, ref[1] + ta1 / kh1))
+                p0 = ref[0] + ta0 / kh0
+                p1 = ref[1] + ta1 / kh1
+                p0 = hi0 if p0 > hi0 else (lo0 if p0 < lo0 else p0)
+                p1 = hi1 if p1 > hi1 else (lo1 if p1 < lo1 else p1)
                 ti0 = K0 * (p0 - q0) - B0 * v0
                 ti1 = K1 * (p1 - q1) - B1 * v1
-            tgt0 = (rj0 * q0 + (ti0 + ta0) / (2.0 * kj0 * rj0)) / rm0
-            tgt1 = (rj1 * q1 + (ti1 + ta1) / (2.0 * kj1 * rj1)) / rm1
-            d0 = alpha * (tgt0 - m0)
-            d1 = alpha * (tgt1 - m1)
+            d0 = alpha * ((rj0 * q0 + (ti0 + ta0) / s0) / rm0 - m0)
+            d1 = alpha * ((rj1 * q1 + (ti1 + ta1) / s1) / rm1 - m1)
             m0 += vmax if d0 > vmax else (-vmax if d0 < -vmax else d0)
             m1 += vmax if d1 > vmax else (-vmax if d1 < -vmax else d1)
-            # (D1) SEA torques
-            t0 = 2.0 * kj0 * rj0 * (rm0 * m0 - rj0 * q0)
-            t1 = 2.0 * kj1 * rj1 * (rm1 * m1 - rj1 * q1)
-            # (D2) finger + links
-            u0 = t0 - e0 - kp0 * (q0 - q00) - bp0 * v0
-            u1 = t1 - e1 - kp1 * (q1 - q01) - bp1 * v1
+            # (D1) SEA torques, (D2) finger + links
+            u0 = s0 * (rm0 * m0 - rj0 * q0) - e0 - kp0 * (q0 - q00) - bp0 * v0
+            u1 = s1 * (rm1 * m1 - rj1 * q1) - e1 - kp1 * (q1 - q01) - bp1 * v1
             if q0 < lo0:
                 u0 += ks * (lo0 - q0) - bs * v0
             elif q0 > hi0:
@@ -259,16 +276,14 @@ class FingerExoSim:
             elif q1 > hi1:
                 u1 -= ks * (q1 - hi1) + bs * v1
             cq = math.cos(q1)
-            sq = c * math.sin(q1)
+            sq = cc * math.sin(q1)
             u0 += sq * (2.0 * v0 * v1 + v1 * v1)
             u1 -= sq * v0 * v0
-            a11 = I1 + I2 + 2.0 * c * cq
-            a12 = I2 + c * cq
+            a11 = I1 + I2 + 2.0 * cc * cq
+            a12 = I2 + cc * cq
             det = a11 * I2 - a12 * a12
-            acc0 = (I2 * u0 - a12 * u1) / det
-            acc1 = (a11 * u1 - a12 * u0) / det
-            v0 += h * acc0
-            v1 += h * acc1
+            v0 += h * (I2 * u0 - a12 * u1) / det
+            v1 += h * (a11 * u1 - a12 * u0) / det
             q0 += h * v0
             q1 += h * v1
         self.q = [q0, q1]
@@ -276,20 +291,22 @@ class FingerExoSim:
         self.theta = [m0, m1]
         self.t += dt
         self.steps += 1
-        t0 = 2.0 * kj0 * rj0 * (rm0 * m0 - rj0 * q0)
-        t1 = 2.0 * kj1 * rj1 * (rm1 * m1 - rj1 * q1)
+        t0 = s0 * (rm0 * m0 - rj0 * q0)
+        t1 = s1 * (rm1 * m1 - rj1 * q1)
         if self.sensor_noise > 0.0:
+            i = self._ni
+            if i + 2 > len(self._noise):
+                self._noise = self._rng.standard_normal(4096).tolist()
+                i = 0
             sn = self.sensor_noise
-            t0 += sn * self._next_noise()
-            t1 += sn * self._next_noise()
+            t0 += sn * self._noise[i]
+            t1 += sn * self._noise[i + 1]
+            self._ni = i + 2
         self.tau = [t0, t1]
         ok = math.isfinite(q0 + q1 + v0 + v1 + t0 + t1)
+        # one read-only buffer, three views: cheaper than three small arrays
+        buf = np.array((q0, q1, v0, v1, t0, t1))
+        buf.flags.writeable = False
         self._latest = Sample(
-            self.t,
-            _frozen2(q0, q1),
-            _frozen2(v0, v1),
-            _frozen2(t0, t1),
-            None,
-            {"motor_mcp": m0, "motor_pip": m1},
-            ok,
+            self.t, buf[0:2], buf[2:4], buf[4:6], None, {"motor_mcp": m0, "motor_pip": m1}, ok
         )

@@ -48,7 +48,6 @@ _EMPTY: Mapping[str, float] = MappingProxyType({})
 HISTORY_HZ = 60.0
 HISTORY_S = 3.0
 PREVIEW_S = 6.0
-PLAYER_PREVIEW_S = 0.25
 GAIN_SLEW = 2.0  # 1/s, fastest change of the applied assistance gain
 
 
@@ -130,7 +129,6 @@ class TunnelsLevel(Level):
             "t": 0.0,
             "yd": self.yd,
             "y": self.y,
-            "ahead": self.gen.preview(PLAYER_PREVIEW_S),
             "visibility": (1.0, 1.0),
             "in_run": False,
             "preview": self.gen.preview,
@@ -312,7 +310,6 @@ class TunnelsLevel(Level):
         obs["t"] = self.t
         obs["visibility"] = adapt.transparency
         obs["in_run"] = self.state == "run"
-        obs["ahead"] = self.gen.preview(PLAYER_PREVIEW_S)
         perf = Performance(
             error=(e0, e1) if valid else (0.0, 0.0),
             signals=_EMPTY,
@@ -331,8 +328,13 @@ class TunnelsLevel(Level):
         A full stick deflection is ``max_effort``; a held key ramps the effort at
         ``key_rate`` N·m/s and releasing it holds the level reached.
         """
+        if player is not None:
+            out = player.tolist()
+            if math.isfinite(out[0] + out[1]):
+                return player  # the virtual player plays both joints
+        else:
+            out = [math.nan, math.nan]
         cfg = self.cfg
-        out = [math.nan, math.nan] if player is None else player.tolist()
         keys = inputs.keys
         for j, (axis, up, down) in enumerate((("ly", "w", "s"), ("ry", "up", "down"))):
             if math.isfinite(out[j]):
@@ -347,8 +349,8 @@ class TunnelsLevel(Level):
         return np.array(out)
 
     def observation(self) -> Mapping[str, Any]:
-        """For the virtual player: t, yd, y (N·m), ahead (y_d 0.25 s ahead), visibility,
-        in_run, and ``preview(horizon_s)``. Reused between ticks: read, do not keep."""
+        """For the virtual player: t (s), yd and y (N·m per joint), visibility, in_run and
+        ``preview(horizon_s)`` (y_d on the current cycle). Reused between ticks: read only."""
         return self._obs
 
     # -- views and metrics ------------------------------------------------
@@ -415,10 +417,22 @@ class TunnelsLevel(Level):
         diff = a.difficulty if a is not None else self.initial_difficulty()
         gain = a.assistance if a is not None else (0.0, 0.0)
         vis = a.transparency if a is not None else (1.0, 1.0)
-        surv = [r["survival_s"] for r in self.runs]
+        runs = list(self.runs)
+        if self.state == "run" and self.run_t > 0.0:  # the session stopped mid-run
+            runs.append(
+                {
+                    "run": self.run_index,
+                    "survival_s": self.run_t,
+                    "coins": self.run_coins,
+                    "score": self.run_t + self.run_coins,
+                    "reason": "stopped",
+                    "adapt": self.run_start_adapt,
+                }
+            )
+        surv = [r["survival_s"] for r in runs]
         return {
             "protocol": self.protocol,
-            "runs": len(self.runs),
+            "runs": len(runs),
             "coins": self.coins_total,
             "survival_s": float(np.mean(surv)) if surv else 0.0,
             "survival_total_s": float(sum(surv)),
@@ -433,7 +447,7 @@ class TunnelsLevel(Level):
             "run_log": [
                 {k: v for k, v in r.items() if k != "adapt"}
                 | ({"adapt": r["adapt"]} if self.protocol == "evaluation" else {})
-                for r in self.runs
+                for r in runs
             ],
             "task": {
                 "source": self.bundle.source,

@@ -184,13 +184,21 @@ class TaskGenerator:
         return a + (u - i) * (tab[i + 1] - a)
 
     def preview(self, horizon: float) -> list[float]:
-        """y_d about ``horizon`` s ahead on the current cycle (no feedback slowing)."""
-        phi = (self.phase + self.k * horizon) % TWO_PI
+        """y_d about ``horizon`` s ahead (or behind, < 0) on the current cycle, no slowing."""
+        u = ((self.phase + self.k * horizon) % TWO_PI) * self._scale
+        i = int(u)
+        if i >= TABLE_BINS:
+            i = TABLE_BINS - 1
+        fr = u - i
         sr = math.sqrt(self.r0)
-        return [self._ym[j] + sr * self._lookup(self._z[j], phi) for j in range(len(self._ym))]
+        out = []
+        for ym, tab in zip(self._ym, self._z, strict=True):
+            a = tab[i]
+            out.append(ym + sr * (a + fr * (tab[i + 1] - a)))
+        return out
 
     def step(self, r0: float, k: float, err_sq: float, dt: float) -> list[float]:
-        """Advance (O1)–(O6) by ``dt`` s and return y_d per joint."""
+        """Advance (O1)–(O6) by ``dt`` s and return y_d per joint (the generator's list)."""
         if k != self.k:
             self.x2 *= self.k / k  # keep r and ϕ continuous (O3, O4)
             self.k = k
@@ -206,14 +214,15 @@ class TaskGenerator:
         phi = math.atan2(k * x2, x1)
         if phi < 0.0:
             phi += TWO_PI
-        dphi = phi - self.phase
+        old = self.phase
+        dphi = phi - old
         if dphi < -math.pi:
             dphi += TWO_PI
         elif dphi > math.pi:
             dphi -= TWO_PI
         if dphi < 0.0:
             dphi = 0.0  # a large perturbation never runs the trajectory backwards
-        mid = self.phase + 0.5 * dphi
+        mid = old + 0.5 * dphi
         if mid >= TWO_PI:
             mid -= TWO_PI
         self.phase = phi
@@ -221,10 +230,20 @@ class TaskGenerator:
         h = dphi * self._inv_kd
         sr = math.sqrt(r0)
         self.r0 = r0
-        beta = self._beta
+        hb = h * self._beta
+        inv = 1.0 / (1.0 + hb)
+        u = mid * self._scale
+        i = int(u)
+        if i >= TABLE_BINS:
+            i = TABLE_BINS - 1
+        fr = u - i
         y = self.y
+        ym = self._ym
+        ftab = self._f
         for j in range(len(y)):
             # (O6) in the phase domain, implicit in the β term
-            f = sr * self._lookup(self._f[j], mid)
-            y[j] = (y[j] + h * (f + beta * self._ym[j])) / (1.0 + h * beta)
+            tab = ftab[j]
+            a0 = tab[i]
+            f = sr * (a0 + fr * (tab[i + 1] - a0))
+            y[j] = (y[j] + h * f + hb * ym[j]) * inv
         return y

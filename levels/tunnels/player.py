@@ -115,6 +115,7 @@ class TorqueTrackerPlayer:
         self._derive()
         self._buf: list[tuple[float, float, float, float]] | None = None
         self._bi = 0
+        self._dt = 0.0
         self.m = [0.6 + 0.4 * self.skill] * 2
         self.integ = [0.0, 0.0]
         self.noise = [0.0, 0.0]
@@ -122,59 +123,75 @@ class TorqueTrackerPlayer:
         self._nz: list[float] = []
         self._ni = 0
 
-    def _gauss(self) -> float:
-        if self._ni >= len(self._nz):
-            self._nz = self._rng.standard_normal(4096).tolist()
-            self._ni = 0
-        v = self._nz[self._ni]
-        self._ni += 1
-        return v
-
     def act(self, observation: Mapping[str, Any], dt: float) -> np.ndarray:
         """Effort per joint, N·m, for this tick (P1–P5)."""
         yd = observation["yd"]
         y = observation["y"]
         vis = observation["visibility"]
-        if self._buf is None:
-            n = max(1, round(self.delay_s / dt))
-            self._buf = [(yd[0], yd[1], y[0], y[1])] * n
+        vis0 = vis[0]
+        vis1 = vis[1] if len(vis) > 1 else vis0
         buf = self._buf
-        g = self._gauss
+        if buf is None or self._dt != dt:
+            self._setup(dt, yd, y)
+            buf = self._buf
+        nz = self._nz
+        ni = self._ni
+        if ni + 4 > len(nz):
+            nz = self._nz = self._rng.standard_normal(4096).tolist()
+            ni = 0
+        self._ni = ni + 4
         # (P1) perception with noise when the cursor is faint, then the delay line
-        p0 = y[0] + 0.01 * (1.0 - vis[0]) * g()
-        p1 = y[1] + 0.01 * (1.0 - (vis[1] if len(vis) > 1 else vis[0])) * g()
-        old = buf[self._bi]
-        buf[self._bi] = (yd[0], yd[1], p0, p1)
-        self._bi = (self._bi + 1) % len(buf)
-        # the tunnel is seen τ_r late; anticipation looks s·(τ_r + τ_a) ahead of that
-        h = self.anticipation * (self.delay_s + self.tau_a) - self.delay_s
-        target = observation["preview"](h)
-        out = [0.0, 0.0]
-        tau_n = 0.08
-        an = dt / tau_n
-        sn = math.sqrt(2.0 * an)
-        aa = dt / self.tau_a
+        bi = self._bi
+        old = buf[bi]
+        buf[bi] = (
+            yd[0],
+            yd[1],
+            y[0] + 0.01 * (1.0 - vis0) * nz[ni],
+            y[1] + 0.01 * (1.0 - vis1) * nz[ni + 1],
+        )
+        bi += 1
+        self._bi = 0 if bi == len(buf) else bi
+        # (P2) the tunnel is seen τ_r late; anticipation looks ahead of that
+        target = observation["preview"](self._horizon)
         lim = self.strength
-        for j in range(2):
-            v = 0.25 + 0.75 * (vis[j] if j < len(vis) else vis[0])
-            err = v * (old[j] - old[2 + j])
-            # (P2) internal model update (LMS), (P3) PI feedback
-            self.m[j] = min(2.5, max(-0.5, self.m[j] + self.eta * err * old[j] * dt))
-            integ = self.integ[j] + self.ki * err * dt
-            integ = min(lim, max(-lim, integ))
-            self.integ[j] = integ
-            cmd = self.m[j] * target[j] + self.kp * err + integ
+        an, sn, aa, eta_dt, ki_dt, kp = self._k
+        m = self.m
+        integ = self.integ
+        noise = self.noise
+        u = self.u
+        out = [0.0, 0.0]
+        for j, v, g in ((0, 0.25 + 0.75 * vis0, nz[ni + 2]), (1, 0.25 + 0.75 * vis1, nz[ni + 3])):
+            ydj = old[j]
+            err = v * (ydj - old[2 + j])
+            # (P2) internal model (LMS), (P3) PI feedback
+            mj = m[j] + eta_dt * err * ydj
+            mj = 2.5 if mj > 2.5 else (-0.5 if mj < -0.5 else mj)
+            m[j] = mj
+            ij = integ[j] + ki_dt * err
+            ij = lim if ij > lim else (-lim if ij < -lim else ij)
+            integ[j] = ij
             # (P4) signal-dependent AR(1) motor noise, (P5) activation low-pass
-            sigma = self.sigma0 + self.sigma_sd * abs(self.u[j])
-            nz = self.noise[j]
-            nz += -an * nz + sn * sigma * g()
-            self.noise[j] = nz
-            u = self.u[j] + aa * (cmd + nz - self.u[j])
-            u = min(lim, max(-lim, u))
-            self.u[j] = u
-            out[j] = u
+            uj = u[j]
+            sigma = self.sigma0 + self.sigma_sd * (uj if uj > 0.0 else -uj)
+            n = noise[j]
+            n += -an * n + sn * sigma * g
+            noise[j] = n
+            uj += aa * (mj * target[j] + kp * err + ij + n - uj)
+            uj = lim if uj > lim else (-lim if uj < -lim else uj)
+            u[j] = uj
+            out[j] = uj
         self.practice_min += dt / 60.0
         return np.array(out)
+
+    def _setup(self, dt: float, yd, y) -> None:
+        n = max(1, round(self.delay_s / dt))
+        self._buf = [(yd[0], yd[1], y[0], y[1])] * n
+        self._bi = 0
+        self._dt = dt
+        tau_n = 0.08  # s, motor-noise correlation time (corner ≈ 2 Hz)
+        an = dt / tau_n
+        self._k = (an, math.sqrt(2.0 * an), dt / self.tau_a, self.eta * dt, self.ki * dt, self.kp)
+        self._horizon = self.anticipation * (self.delay_s + self.tau_a) - self.delay_s
 
 
 def _check(value: Any, name: str, lo: float, hi: float) -> float:
