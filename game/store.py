@@ -955,34 +955,40 @@ class SessionStore:
             if k == "error":
                 header.append("trial_outcome")
 
-        def cells(values: Sequence[float], n: int) -> list[str]:
-            return [repr(v) for v in values] + [""] * (n - len(values))
+        column = {name: i for i, name in enumerate(header)}
+        i_outcome = column["trial_outcome"]
 
-        def named(d: Mapping[str, float], cols: Iterable[str]) -> list[str]:
-            return [repr(d[n]) if n in d else "" for n in cols]
+        def placement(lay: Layout) -> list[tuple[int, int]]:
+            """(CSV column, index into the row's values) for every value of a layout."""
+            pairs = []
+            for k, (start, _) in lay.bounds().items():
+                if k in _NAMED:
+                    cols = [prefix[k] + n for n in getattr(lay, k)]
+                else:
+                    col = f"adapt_{k}" if k in CHANNELS else k
+                    cols = [f"{col}_{i}" for i in range(lay.width(k))]
+                pairs += [(column[c], start + j) for j, c in enumerate(cols)]
+            return pairs
 
-        n_sample_cols = sum(width[k] for k in ("position", "velocity", "force", "emg")) + len(
-            names["extra"]
-        )
+        places = {i: placement(lay) for i, lay in self._layouts(session_id).items()}
+        n_cols = len(header)
 
         def sample_rows() -> Iterator[list[str]]:
-            for r in self.iter_records(session_id):
-                s = r.sample
-                row = [repr(r.t)]
-                if s is None:
-                    row += ["", ""] + [""] * n_sample_cols
-                else:
-                    row += [repr(s.t), "1" if s.valid else "0"]
-                    for k in ("position", "velocity", "force"):
-                        row += cells(getattr(s, k).tolist(), width[k])
-                    row += cells([] if s.emg is None else s.emg.tolist(), width["emg"])
-                    row += named(s.extra, names["extra"])
-                for channel in CHANNELS:
-                    row += cells(r.adapt.get(channel), width[channel])
-                row += cells(r.error, width["error"])
-                row.append("" if r.trial_outcome is None else repr(r.trial_outcome))
-                row += named(r.signals, names["signals"])
-                row += named(r.outputs, names["outputs"])
+            cur = self.conn.execute(
+                f"SELECT {_SAMPLE_COLUMNS} FROM samples WHERE session_id=? ORDER BY seq",
+                (session_id,),
+            )
+            for _seq, t, sample_t, valid, outcome, layout, data in cur:
+                row = [""] * n_cols
+                row[0] = repr(_nan_if_none(t))
+                if valid is not None:
+                    row[1] = repr(_nan_if_none(sample_t))
+                    row[2] = "1" if valid else "0"
+                if outcome is not None:
+                    row[i_outcome] = repr(outcome)
+                text = list(map(repr, np.frombuffer(data, dtype=_F64).tolist()))
+                for c, v in places[layout]:
+                    row[c] = text[v]
                 yield row
 
         written = [
