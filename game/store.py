@@ -489,8 +489,10 @@ class SessionStore:
         self.busy_timeout_ms = max(0, int(busy_timeout_s * 1000))
         self._conn: sqlite3.Connection | None = None
         self._check_file()
-        if not self.path.parent.exists():
+        try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"{self.path}: cannot create its directory: {exc}") from exc
         try:
             conn = sqlite3.connect(str(self.path), timeout=busy_timeout_s, isolation_level=None)
         except sqlite3.Error as exc:
@@ -1212,6 +1214,7 @@ class SessionRecorder:
             v: k for k, v in store._layouts(self.session_id).items()
         }
         self._layout_rows: list[tuple[Any, ...]] = []
+        self._key_ids: dict[tuple[Any, ...], int] = {}
         # the session id is a trusted int: binding one parameter fewer per row is cheaper
         self._insert_sample = (
             f"INSERT INTO samples (session_id, {_SAMPLE_COLUMNS}) "
@@ -1238,6 +1241,9 @@ class SessionRecorder:
     # -- hot path -------------------------------------------------------------
     def _layout_for(self, key: tuple[Any, ...]) -> int:
         """Layout id for a key of byte lengths and names (see :meth:`record`)."""
+        layout = self._key_ids.get(key)
+        if layout is not None:  # a level switching between output sets stays cheap
+            return layout
         lp, lv, lf, le, ek, (ld, lt, la, lm), lerr, sk, ok = key
         lay = Layout(
             lp // 8, lv // 8, lf // 8, None if le is None else le // 8, ek,
@@ -1248,6 +1254,7 @@ class SessionRecorder:
             layout = max(self._layouts.values(), default=-1) + 1
             self._layouts[lay] = layout
             self._layout_rows.append((self.session_id, layout, lay.to_json()))
+        self._key_ids[key] = layout
         return layout
 
     def record(
