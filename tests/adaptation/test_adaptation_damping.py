@@ -327,3 +327,14 @@ def test_speeds_to_windows():
     w = speeds_to_windows([0, 1, 2, 1, 0, 0, 2, 4, 2, 0, 7], 100.0, 0.05)
     assert len(w) == 2
     assert w[1] == (pytest.approx(1.6), 4.0, 1)
+
+
+@given(st.floats(0.0, 0.02), st.floats(-0.02, 0.02), st.integers(1, 50))
+def test_log_interpolation_monotonic_between_ends(k_i, dk, num):
+    out = log_interpolation(k_i, dk, num)
+    assert out.shape == (num,)
+    assert out[-1] == pytest.approx(k_i + dk, abs=1e-15)
+    lo, hi = min(k_i, k_i + dk), max(k_i, k_i + dk)
+    assert np.all(out >= lo - 1e-15) and np.all(out <= hi + 1e-15)
+    d = np.diff(np.concatenate([[k_i], out]))
+    assert np.all(d * np.sign(dk) >= -1e-15)

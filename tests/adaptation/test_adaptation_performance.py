@@ -178,3 +178,26 @@ def test_normalized_metric_in_unit_interval(x, best, worst):
     except ValueError:
         return
     assert 0.0 <= v <= 1.0
+
+
+def _sparc_full_fft(v: np.ndarray, fs: float, padlevel=4, fc=10.0, amp_th=0.05) -> float:
+    # eq. 1.3 written out with the full two-sided spectrum, as in the paper's listing
+    nfft = int(2 ** (np.ceil(np.log2(len(v))) + padlevel))
+    f = np.arange(0, fs, fs / nfft)
+    mag = np.abs(np.fft.fft(v, nfft))
+    mag = mag / mag.max()
+    sel = f <= fc
+    f, mag = f[sel], mag[sel]
+    idx = np.nonzero(mag >= amp_th)[0]
+    f, mag = f[idx[0] : idx[-1] + 1], mag[idx[0] : idx[-1] + 1]
+    return -float(np.sum(np.sqrt((np.diff(f) / (f[-1] - f[0])) ** 2 + np.diff(mag) ** 2)))
+
+
+def test_sparc_matches_two_sided_listing():
+    rng = np.random.default_rng(2)
+    for n in (37, 100, 240):
+        v = np.abs(np.cumsum(rng.normal(size=n))) + 0.1
+        assert sparc(v, 100.0) == pytest.approx(_sparc_full_fft(v, 100.0), rel=1e-12)
+        assert sparc(v, 240.0, padlevel=2, fc=5.0, amp_th=0.1) == pytest.approx(
+            _sparc_full_fft(v, 240.0, 2, 5.0, 0.1), rel=1e-12
+        )
