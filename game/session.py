@@ -561,14 +561,18 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
         from game.store import SessionStore, default_db_path
 
         store = SessionStore(Path(options.db) if options.db is not None else default_db_path())
+    safety = None
+    session_id = None
     try:
-        if options.subject is not None and store is not None:
-            known = {_subject_id(s) for s in store.list_subjects()}
-            if options.subject not in known:
-                raise SessionError(
-                    f"unknown subject {options.subject!r}; add it with "
-                    f"'python main.py subjects add {options.subject}'"
-                )
+        if (
+            options.subject is not None
+            and store is not None
+            and not store.has_subject(options.subject)
+        ):
+            raise SessionError(
+                f"unknown subject {options.subject!r}; add it with "
+                f"'python main.py subjects add {options.subject}'"
+            )
         session_clock = ManualClock()
         device = _make_device(options.device, spec, config, options.device_options)
         simulated = _is_simulated(device)
@@ -597,8 +601,8 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
                     keep = {k: v for k, v in saved.items() if k not in player_opts[1]}
                     if keep:
                         restore(keep)
+        safety.open()  # before the session row: a device that cannot open records nothing
         recorder = None
-        session_id = None
         if options.record:
             assert store is not None
             stored_config = {
@@ -617,7 +621,6 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
             from game.store import SessionRecorder
 
             recorder = SessionRecorder(store, session_id)
-        safety.open()
         session = Session(
             options=options,
             spec=spec,
@@ -633,21 +636,26 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
             clock=session_clock,
             player_key=player_key,
         )
+        session.level.reset(seed=_int_seed(ss_level))
+        session._event("session_start", {"seed": seed, "protocol": options.protocol})
     except BaseException:
-        if store is not None:
-            store.close()
+        _undo_build(store, session_id, safety)
         raise
-    session.level.reset(seed=_int_seed(ss_level))
-    session._event("session_start", {"seed": seed, "protocol": options.protocol})
     return session
 
 
-def _subject_id(row: Any) -> str:
-    if isinstance(row, str):
-        return row
-    if isinstance(row, Mapping):
-        return str(row.get("subject_id", row.get("id")))
-    return str(row)
+def _undo_build(store: Any | None, session_id: int | None, safety: Any | None) -> None:
+    """Release what a failed :func:`build_session` had opened (best effort, then re-raise)."""
+    try:
+        if safety is not None:
+            safety.close()
+        if store is not None and session_id is not None:
+            store.end_session(session_id, "aborted")
+    except Exception:  # the original error matters more
+        pass
+    finally:
+        if store is not None:
+            store.close()
 
 
 def run_headless(options: SessionOptions, *, render: bool = False) -> dict[str, Any]:

@@ -352,3 +352,21 @@ def test_snapshot_carries_adaptation_and_pause_state() -> None:
     s.pause("Break")
     assert s.snapshot()["paused"] == "Break"
     s.finish()
+
+
+def test_a_device_that_cannot_open_records_nothing(tmp_path: Path, monkeypatch) -> None:
+    import game.session as session_mod
+
+    class Broken(probe_level.ProbeDevice):
+        def open(self) -> None:
+            raise OSError("port 50500 is in use")
+
+    monkeypatch.setattr(session_mod, "_make_device", lambda name, spec, cfg, o: Broken(cfg))
+    db = tmp_path / "s.db"
+    with pytest.raises(OSError, match="in use"):
+        build_session(opts(db))
+    store = SessionStore(db)
+    try:
+        assert store.list_sessions() == []
+    finally:
+        store.close()
