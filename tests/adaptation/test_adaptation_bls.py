@@ -174,3 +174,18 @@ def test_predict_bad_input_raises_or_finite(model, rows):
     except ValueError:
         return
     assert np.isfinite(out).all() or not np.isfinite(x).all()
+
+
+def test_sparse_autoencoder_step():
+    # eq. 5.2: with lam = 0 ADMM converges to the least-squares fit of X from Z;
+    # a large lam drives the code to zero (sparsity)
+    from adaptation.bls import _sparse_autoencoder
+
+    rng = np.random.default_rng(0)
+    z = rng.uniform(-1, 1, (200, 6))
+    x = rng.normal(size=(200, 4))
+    w_ls = np.linalg.lstsq(z, x, rcond=None)[0]
+    np.testing.assert_allclose(_sparse_autoencoder(z, x, 0.0, 500), w_ls, atol=1e-6)
+    w_mid = _sparse_autoencoder(z, x, 5.0, 200)
+    assert np.count_nonzero(w_mid) < w_ls.size
+    assert not np.any(_sparse_autoencoder(z, x, 1e6, 50))
