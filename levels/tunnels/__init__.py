@@ -66,8 +66,7 @@ def channel_specs(config: TunnelsConfig) -> ChannelSpecs:
             (0.05, K_MIN),
             (1.0, k_hi),
             (1.0, k_init),
-            unit="r0 (energy, 0..1), k rad/s",
-            help="task amplitude r0 (amplitude ∝ √r0) and frequency k",
+            help="task amplitude r0 (energy 0..1, amplitude ∝ √r0) and frequency k (rad/s)",
         ),
         transparency=ChannelSpec(
             ("mcp", "pip"), (0.0, 0.0), (1.0, 1.0), (1.0, 1.0), help="cursor visibility"
