@@ -189,7 +189,7 @@ class MainMenu(GuiScene):
         fx = x0 + lab_w + gap
         fw = col_w - lab_w - gap
         row_h, step = 38, 50
-        y = max(20, (h - 660) // 2)
+        y = max(12, (h - 700) // 2)
         el: dict[str, Any] = {}
         self.el = el
         c = self.choice
@@ -252,8 +252,8 @@ class MainMenu(GuiScene):
             if self.games
             else "Install a game package under levels/ to play."
         )
-        el["help"] = UITextBox(help_html, pygame.Rect(fx, y, fw, 84), m, object_id="#hint")
-        y += 94
+        el["help"] = UITextBox(help_html, pygame.Rect(fx, y, fw, 128), m, object_id="#hint")
+        y += 138
 
         label("Device", y)
         devices = self.device_names()
