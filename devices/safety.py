@@ -287,7 +287,9 @@ class SafetyLimits:
                 self.counters["invalid_samples"] += 1
                 if not self._invalid_run:
                     self._invalid_run = True
-                    self._events.append(("invalid_sample", {"t": s.t, "now": now}))
+                    self._events.append(
+                        ("invalid_sample", {"t": s.t if math.isfinite(s.t) else None, "now": now})
+                    )
             elif s.t > self._last_t:
                 self._invalid_run = False
                 self._last_t = s.t

@@ -432,3 +432,26 @@ def test_sequences_are_accepted_and_odd_shapes_refused() -> None:
         assert sent.force is None and sent.damping.tolist() == [0.5, 0.5]
     assert safety.counters["bad_shape_commands"] == 5
     assert safety.counters["commands"] == 6
+
+
+def test_events_are_strict_json_even_for_nan_input() -> None:
+    import json
+
+    class NaNTime(PointMassDevice):
+        def read(self) -> Sample | None:
+            z = [0.0, 0.0]
+            return Sample.make(math.nan if self.t > 0.02 else self.t, z, z, z)
+
+    dev = NaNTime()
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock)
+    safety.open()
+    for k in range(60):
+        clock.advance(DT)
+        dev.advance(DT)
+        safety.read()
+        safety.command(Command(force=arr(math.nan if k % 2 else 1e9, 0.0)))
+    events = safety.drain_events()
+    kinds = {k for k, _ in events}
+    assert {"invalid_sample", "invalid_command", "clamp", "device_stale"} <= kinds
+    json.dumps(events, allow_nan=False)  # the recorder stores them as JSON
