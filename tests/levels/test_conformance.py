@@ -88,6 +88,7 @@ def test_spec_tables_and_rates(name: str) -> None:
     for row in spec.parameters().values():
         row.check(row.default)  # every default lies within its own range
         assert row.help, f"{name}.{row.name} needs a help text"
+    assert spec.title and spec.input_help, "document the input mapping (LevelSpec.input_help)"
     initial = spec.channel_specs(config).initial_state()
     assert set(initial.as_dict()) == {"difficulty", "transparency", "assistance", "damping"}
 
@@ -134,6 +135,28 @@ def test_step_contract_and_missing_data(name: str) -> None:
         assert isinstance(result, StepResult)
         assert isinstance(level.device_command(), Command)
     session.finish()
+
+
+PLAY_INPUT = InputState(
+    axes={"lx": 0.6, "ly": 0.6, "rx": 0.6, "ry": 0.6},
+    keys=frozenset({"w", "d", "up", "right"}),
+    pointer=(0.8, 0.2),
+    buttons=frozenset({"mouse1"}),
+)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_human_input_reaches_the_effort(name: str) -> None:
+    spec = SPECS[name]
+    config = spec.default_config()
+    idle, played = spec.make_model(config), spec.make_model(config)
+    idle.reset(seed=3)
+    played.reset(seed=3)
+    for _ in range(spec.control_hz // 4):  # held inputs may ramp the effort up
+        e_idle = np.asarray(idle.human_effort(NO_INPUT, None), dtype=float)
+        e_played = np.asarray(played.human_effort(PLAY_INPUT, None), dtype=float)
+    assert np.isfinite(e_played).all() and np.isfinite(e_idle).all()
+    assert not np.array_equal(e_idle, e_played), "sticks, keys and pointer change nothing"
 
 
 def _invalid_sample(n: int, t: float) -> Sample:
