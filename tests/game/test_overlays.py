@@ -243,3 +243,44 @@ def test_keyboard_device_listens_to_the_keyboard_only(tmp_path) -> None:
         assert hub.sources == ("keyboard", "mouse", "gamepad")  # restored after the game
     finally:
         app.close()
+
+
+def test_two_joint_channels_are_labelled_per_joint() -> None:
+    from adaptation.state import ChannelSpec
+
+    spec = ChannelSpec(("mcp", "pip"), (-2.0, -2.0), (2.0, 2.0), (0.0, 0.0), unit="N·m/rad")
+    text = describe_channel("assistance", (0.5, -1.25), spec)
+    assert text == "mcp: guidance 0.5 N·m/rad, pip: error augmentation 1.25 N·m/rad"
+    assert parse_values("0.5; -1", "assistance", spec) == (0.5, -1.0)
+    damping = ChannelSpec(
+        ("healthy", "impaired"), (0.001,) * 2, (0.015,) * 2, (0.008,) * 2, unit="N·s/mm"
+    )
+    assert describe_channel("damping", (0.008, 0.01), damping) == (
+        "healthy 0.008 N·s/mm, impaired 0.01 N·s/mm"
+    )
+
+
+def test_overlay_survives_a_resize_and_still_pins(app, play) -> None:
+    therapist = play.open_therapist()
+    frame(app)
+    frame(app, [pygame.event.Event(pygame.VIDEORESIZE, w=900, h=600, size=(900, 600))])
+    assert therapist.el["panel"].rect.right <= 900
+    row = therapist.rows["assistance"]
+    type_into(app, row["entry"], "0.2")
+    click(app, row["pin"])
+    assert play.session.engine.state.assistance == (0.2,)
+
+
+def test_gamepad_plugged_and_lost_mid_session_never_crashes(tmp_path) -> None:
+    from devices.input_hub import InputHub
+
+    app = make_app(tmp_path, InputHub())
+    try:
+        play = start_play(app, session_s="60")
+        t = play.session.t
+        frame(app, [pygame.event.Event(pygame.JOYDEVICEADDED, device_index=7)])  # no such pad
+        frame(app, [pygame.event.Event(pygame.JOYDEVICEREMOVED, instance_id=42)])
+        frames(app, 3)
+        assert app.stack.top is play and play.session.t > t
+    finally:
+        app.close()

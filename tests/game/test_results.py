@@ -173,3 +173,11 @@ def test_no_subject_means_no_history(app) -> None:
     results = run_until_results(app)
     assert results.scores == []
     assert results.summary["subject"] is None
+
+
+def test_session_ending_under_the_therapist_overlay_reaches_results(app) -> None:
+    play = start_play(app)
+    play.open_therapist()
+    results = run_until_results(app)
+    assert results.summary["status"] == "complete"
+    assert len(app.stack) == 1  # the overlay went with the game
