@@ -18,7 +18,8 @@ Every command to a device passes :class:`SafetyLimits`. It
   ``s(t) = min(1, (t − t_resume) / resume_ramp_s)``, 0 → 1.
 
 The safe command has no force, no target and no stiffness; it keeps
-``profile.safe_damping`` on every DOF when the profile sets one.
+``profile.safe_damping`` on every DOF when the profile sets one. A command
+with no field set (``Command.safe()``) is sent as the safe command at once.
 
 Events (``drain_events()``): ``device_stale``, ``device_ok``, ``clamp``
 (``field``, ``requested``, ``sent``; emitted when a field starts being clamped,
@@ -384,6 +385,9 @@ class SafetyLimits:
             self.counters["commands"] -= 1
             return self.command(normalised)
         self._bad_cmd_run = False
+        if force is None and position is None and damping is None and stiffness is None:
+            # an explicit safe command (pause, end of trial) is honoured at once
+            return self._send_safe(now)
 
         clamping = self._clamping
         if force is not None:

@@ -140,11 +140,19 @@ def test_force_rate_limit() -> None:
     tick(safety, dev, clock, 0.01)
     sent = safety.command(Command(force=arr(5.0, -5.0)))
     assert sent.force.tolist() == pytest.approx([step + 1.0, -step - 1.0])
-    # "no force" is also reached at the limited rate
+    # "no force" in a command (here damping only) is also reached at the limited rate
     tick(safety, dev, clock, 0.01)
-    sent = safety.command(Command())
+    sent = safety.command(Command(damping=arr(0.3, 0.3)))
     assert sent.force.tolist() == pytest.approx([step, -step])
+    assert sent.damping.tolist() == [0.3, 0.3]
     assert any(k == "clamp" and d["field"] == "force_rate" for k, d in safety.drain_events())
+    # the explicit safe command drops the force at once and keeps the safe damping
+    tick(safety, dev, clock, 0.01)
+    sent = safety.command(Command.safe())
+    assert sent.force is None and sent.damping.tolist() == [0.5, 0.5]
+    tick(safety, dev, clock, 0.01)
+    sent = safety.command(Command(force=arr(5.0, -5.0)))
+    assert sent.force.tolist() == pytest.approx([1.0, -1.0])  # rising again from 0 N
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
