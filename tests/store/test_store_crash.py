@@ -27,10 +27,10 @@ pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SI
 class Writer:
     """The crash writer subprocess and its stdout reports."""
 
-    def __init__(self, db: Path, max_rows: int) -> None:
+    def __init__(self, db: Path, max_rows: int, *mode: str) -> None:
         env = dict(os.environ, PYTHONPATH=str(ROOT))
         self.proc = subprocess.Popen(
-            [sys.executable, str(WRITER), str(db), str(max_rows)],
+            [sys.executable, str(WRITER), str(db), str(max_rows), *mode],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             cwd=ROOT,
@@ -67,6 +67,14 @@ class Writer:
             word, rows, commits = self._line().split()
             assert word == "committed"
             self.rows, self.commits = int(rows), int(commits)
+
+    def wait_for(self, word: str) -> None:
+        while True:
+            line = self._line().split()
+            if line[0] == word:
+                return
+            assert line[0] == "committed"
+            self.rows, self.commits = int(line[1]), int(line[2])
 
     def kill(self) -> None:
         self.proc.send_signal(signal.SIGKILL)
@@ -136,6 +144,20 @@ def test_kill_9_mid_session_keeps_committed_batches(tmp_path: Path, max_rows: in
     assert w.proc.returncode == -signal.SIGKILL
     n = verify_after_kill(db, sid, w.rows)
     assert n >= w.commits  # every reported batch held at least one row
+
+
+def test_kill_9_inside_a_transaction_loses_only_that_batch(tmp_path: Path) -> None:
+    db = tmp_path / "sessions.db"
+    w = Writer(db, 50, "stall")
+    sid = w.wait_ready()
+    w.wait_for("mid")  # the writer now sits inside a big, half-written INSERT
+    wal = db.with_name(db.name + "-wal")
+    # the uncommitted half batch has spilled into the WAL (3 committed batches are ~30 kB)
+    assert wal.stat().st_size > 200_000
+    w.kill()
+    assert w.commits == 3
+    n = verify_after_kill(db, sid, w.rows)
+    assert n == w.rows  # exactly the committed batches, nothing of the torn one
 
 
 def test_live_writer_is_not_aborted_by_another_process(tmp_path: Path) -> None:
