@@ -230,3 +230,35 @@ def test_replay_device_reproduces_outputs(name: str, tmp_path: Path) -> None:
         for key in x.outputs:
             assert np.array_equal(x.outputs[key], y.outputs[key], equal_nan=True), key
     assert replayed["score"] == recorded["score"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_pinned_extremes_step_cleanly_and_are_recorded(name: str, tmp_path: Path) -> None:
+    db = tmp_path / "sessions.db"
+    session = build_session(_options(name, db, seconds=1.5))
+    specs = session.engine.specs
+    used = [
+        c for c in ("difficulty", "transparency", "assistance", "damping") if specs.get(c).labels
+    ]
+    session.run(0.25)
+    for bound in ("lower", "upper"):
+        for channel in used:
+            session.pin(channel, getattr(specs.get(channel), bound))
+        for _ in range(spec_ticks(session, 0.5)):
+            result = session.tick()
+            if result is not None:
+                assert all(math.isfinite(float(v)) for v in result.outputs.values())
+    summary = run_session(session)
+    assert summary["status"] == "complete"
+    store = SessionStore(db)
+    try:
+        pinned = {c.name for c in store.read_param_changes(summary["session_id"])}
+        pinned_sources = {c.source for c in store.read_param_changes(summary["session_id"])}
+    finally:
+        store.close()
+    assert "therapist" in pinned_sources
+    assert pinned & set(used)
+
+
+def spec_ticks(session, seconds: float) -> int:
+    return round(seconds * session.control_hz)
