@@ -90,7 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     play = sub.add_parser("play", help="play one session", description="Play one session.")
-    play.add_argument("game", metavar="GAME", help="game name (see 'play --help' for the list)")
+    play.add_argument(
+        "game", metavar="GAME", help="game name; an unknown name lists the valid ones"
+    )
     play.add_argument(
         "--device",
         default="sim",
@@ -99,9 +101,16 @@ def build_parser() -> argparse.ArgumentParser:
         "backend options as NAME:key=value,... (e.g. replay:session=3)",
     )
     play.add_argument("--subject", metavar="ID", help="pseudonymous subject ID (must exist)")
-    play.add_argument("--protocol", choices=("training", "evaluation"), default="training")
+    play.add_argument(
+        "--protocol",
+        choices=("training", "evaluation"),
+        default="training",
+        help="training: the adaptation laws run (default); evaluation: the game's test protocol",
+    )
     play.add_argument("--seed", type=_seed, metavar="N", help="session seed (default: random)")
-    play.add_argument("--db", type=Path, metavar="PATH", default=argparse.SUPPRESS)
+    play.add_argument(
+        "--db", type=Path, metavar="PATH", default=argparse.SUPPRESS, help="session database"
+    )
     play.add_argument("--config", type=Path, metavar="FILE.toml", help="level parameter file")
     play.add_argument("--headless", action="store_true", help="no window; run as fast as possible")
     play.add_argument(
