@@ -915,8 +915,8 @@ class SessionStore:
         sentinel = object()
         for a, b in _zip_longest(ra, rb, sentinel):
             if a is sentinel or b is sentinel:
-                longer = session_b if a is sentinel else session_a
-                return f"session {longer} has more samples (from seq {getattr(b, 'seq', None)})"
+                longer, first = (session_b, b) if a is sentinel else (session_a, a)
+                return f"session {longer} has more samples (from seq {first.seq})"
             why = _record_difference(a, b)  # type: ignore[arg-type]
             if why:
                 return f"sample seq {a.seq} (t={a.t!r} s): {why}"  # type: ignore[union-attr]

@@ -346,7 +346,8 @@ def test_digest_and_first_difference(store: SessionStore) -> None:
     short = new_session(store)
     with SessionRecorder(store, short) as rec:
         rec.record(*tick_row(0))
-    assert "more samples" in (store.first_difference(a, short) or "")
+    assert store.first_difference(a, short) == f"session {a} has more samples (from seq 1)"
+    assert store.first_difference(short, a) == f"session {a} has more samples (from seq 1)"
 
 
 def test_pending_rows_are_bounded_while_commits_fail(tmp_path: Path) -> None:
