@@ -369,3 +369,19 @@ def test_pending_rows_are_bounded_while_commits_fail(tmp_path: Path) -> None:
     rec.close()
     assert len(store.read_samples(sid)) == 11
     store.close()
+
+
+def test_first_difference_covers_events_and_changes(store: SessionStore) -> None:
+    def run(coin: float, source: str) -> int:
+        sid = new_session(store)
+        with SessionRecorder(store, sid) as rec:
+            rec.record(*tick_row(0))
+            rec.event(0.0, "coin", {"value": coin})
+            rec.param_change(ParamChange(0.0, "difficulty", (0.5,), (0.6,), source))
+        return sid
+
+    a, b, c = run(1.0, "engine"), run(2.0, "engine"), run(1.0, "script")
+    assert store.first_difference(a, run(1.0, "engine")) is None
+    assert (store.first_difference(a, b) or "").startswith("event 0:")
+    assert (store.first_difference(a, c) or "").startswith("param change 0:")
+    assert len({store.session_digest(s) for s in (a, b, c)}) == 3
