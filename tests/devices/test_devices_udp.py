@@ -316,3 +316,24 @@ def test_fixed_robot_address_gets_commands_before_any_sample() -> None:
     finally:
         dev.close()
         robot_sock.close()
+
+
+def test_loopback_robot_follows_commands_and_trips_its_own_watchdog() -> None:
+    from devices.udp_robot import LoopbackRobot
+
+    dev = UDPDevice(PROFILE, rate_hz=200.0)
+    dev.open()
+    robot = LoopbackRobot(dev.local_address, n_dof=2, rate_hz=200.0, watchdog_s=0.05)
+    try:
+        robot.start()
+        wait_for(lambda: dev.read() is not None, "robot samples")
+        dev.command(Command(force=np.array([1.0, -1.0]), damping=np.array([0.1, 0.1])))
+        wait_for(lambda: robot.x[0] > 0.001 and robot.x[1] < -0.001, "the robot moving")
+        assert dev.read().position[0] > 0.0
+        assert robot.damping == [0.1, 0.1]
+        dev.close()  # the game goes away: the robot's watchdog stops the force
+        wait_for(lambda: robot.counters["watchdog_trips"] >= 1, "robot watchdog")
+        assert robot.force == [0.0, 0.0] and robot.damping == [1.0, 1.0]
+    finally:
+        robot.stop()
+        dev.close()

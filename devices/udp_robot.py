@@ -1,0 +1,188 @@
+"""A loopback stand-in for a UDP robot, to try ``--device udp`` without hardware.
+
+It speaks the protocol of docs/protocols.md from the robot's side: one unit
+point mass per DOF, m·a = f_cmd + f_human − c·v (explicit Euler at the
+sample rate), where ``f_cmd`` and ``c`` come from the game's command packets
+and ``f_human`` is an optional sinusoidal push. Like a real robot it runs
+its own watchdog: without a command for ``watchdog_s`` it drops the force
+and keeps only its safe damping.
+
+Run (with the game listening on its default port)::
+
+    python -m devices.udp_robot --game 127.0.0.1:50500 --dof 4 --rate 240
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import select
+import socket
+import threading
+import time
+
+from devices.udp import PacketError, decode_command, encode_sample
+
+
+class LoopbackRobot:
+    """A simulated robot on a UDP socket (bound to 127.0.0.1 by default in ``start()``).
+
+    Args:
+        game: (host, port) of the game's UDP device.
+        n_dof: degrees of freedom.
+        rate_hz: sample rate, Hz.
+        safe_damping: damping used without a valid command, N·s/m.
+        watchdog_s: command timeout of the robot's own watchdog, s.
+        push: amplitude of a sinusoidal "human" push per DOF, N (0.5 Hz).
+        host: local address to bind.
+    """
+
+    def __init__(
+        self,
+        game: tuple[str, int],
+        n_dof: int = 2,
+        rate_hz: float = 500.0,
+        safe_damping: float = 1.0,
+        watchdog_s: float = 0.2,
+        push: float = 0.0,
+        host: str = "127.0.0.1",
+    ) -> None:
+        if not (1 <= n_dof <= 32 and rate_hz > 0 and watchdog_s > 0):
+            raise ValueError("need 1 <= n_dof <= 32, rate_hz > 0 and watchdog_s > 0")
+        self.game = game
+        self.n_dof = n_dof
+        self.rate_hz = float(rate_hz)
+        self.safe_damping = float(safe_damping)
+        self.watchdog_s = float(watchdog_s)
+        self.push = float(push)
+        self.host = host
+        self.x = [0.0] * n_dof
+        self.v = [0.0] * n_dof
+        self.force = [0.0] * n_dof
+        self.damping = [self.safe_damping] * n_dof
+        self.counters = {"sent": 0, "commands": 0, "bad_commands": 0, "watchdog_trips": 0}
+        self._sock: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    @property
+    def address(self) -> tuple[str, int] | None:
+        return self._sock.getsockname()[:2] if self._sock is not None else None
+
+    def start(self) -> None:
+        if self._thread is not None:
+            return
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind((self.host, 0))
+        sock.setblocking(False)
+        self._sock = sock
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="udp-robot", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    def _apply(self, data: bytes) -> bool:
+        try:
+            _seq, _t, cmd = decode_command(data)
+        except PacketError:
+            self.counters["bad_commands"] += 1
+            return False
+        n = self.n_dof
+        if cmd.force is not None and cmd.force.size == n:
+            self.force = cmd.force.tolist()
+        else:
+            self.force = [0.0] * n
+        if cmd.damping is not None and cmd.damping.size == n:
+            self.damping = cmd.damping.tolist()
+        elif cmd.is_safe():
+            self.damping = [self.safe_damping] * n
+        self.counters["commands"] += 1
+        return True
+
+    def _run(self) -> None:
+        sock = self._sock
+        assert sock is not None
+        dt = 1.0 / self.rate_hz
+        t0 = time.monotonic()
+        next_tick = t0
+        last_cmd = t0
+        tripped = False
+        seq = 0
+        while not self._stop.is_set():
+            ready, _, _ = select.select([sock], [], [], max(0.0, next_tick - time.monotonic()))
+            if ready:
+                for _ in range(64):
+                    try:
+                        data = sock.recv(4096)
+                    except (BlockingIOError, InterruptedError):
+                        break
+                    except ConnectionRefusedError:
+                        continue  # the game is not listening (yet)
+                    if self._apply(data):
+                        last_cmd = time.monotonic()
+                        tripped = False
+            now = time.monotonic()
+            if now < next_tick:
+                continue
+            next_tick += dt
+            if next_tick < now:
+                next_tick = now + dt
+            if now - last_cmd > self.watchdog_s and not tripped:
+                # the robot's own watchdog: no commands, no force
+                tripped = True
+                self.counters["watchdog_trips"] += 1
+                self.force = [0.0] * self.n_dof
+                self.damping = [self.safe_damping] * self.n_dof
+            t = now - t0
+            human = self.push * math.sin(2.0 * math.pi * 0.5 * t)
+            for i in range(self.n_dof):
+                a = self.force[i] + human - self.damping[i] * self.v[i]
+                self.v[i] += a * dt
+                self.x[i] += self.v[i] * dt
+            seq += 1
+            try:
+                sock.sendto(encode_sample(seq, t, self.x, self.v, self.force), self.game)
+                self.counters["sent"] += 1
+            except OSError:
+                pass  # the game is gone; keep simulating until stopped
+
+
+def _address(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description="Loopback UDP robot for --device udp.")
+    p.add_argument("--game", type=_address, default=("127.0.0.1", 50500), help="HOST:PORT")
+    p.add_argument("--dof", type=int, default=2)
+    p.add_argument("--rate", type=float, default=500.0, help="sample rate, Hz")
+    p.add_argument("--push", type=float, default=0.5, help="sinusoidal push amplitude, N")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    args = p.parse_args(argv)
+    robot = LoopbackRobot(args.game, args.dof, args.rate, push=args.push)
+    robot.start()
+    print(f"robot on {robot.address}, sending to {args.game}; Ctrl+C stops")
+    try:
+        end = None if args.seconds is None else time.monotonic() + args.seconds
+        while end is None or time.monotonic() < end:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        robot.stop()
+        print(robot.counters)
+
+
+if __name__ == "__main__":
+    main()
