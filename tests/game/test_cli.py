@@ -239,3 +239,26 @@ def test_main_py_subprocess_errors_and_blas_limit(tmp_path: Path) -> None:
     lines = proc.stdout.strip().splitlines()
     assert lines[-2] == "1 1 0"
     assert lines[-1] == "1"
+
+
+def test_main_py_headless_json_end_to_end(tmp_path: Path) -> None:
+    import importlib
+
+    from levels import base as levels_base
+
+    for init in sorted(Path(levels_base.__file__).parent.glob("*/__init__.py")):
+        importlib.import_module(f"levels.{init.parent.name}")  # see tests/levels conformance
+    games = sorted(levels_base.registered())
+    if not games:
+        pytest.skip("no real game registered")
+    game = games[0]
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "main.py"), "play", game, "--headless", "--player", "virtual",
+         "--seconds", "0.5", "--seed", "3", "--render", "--json", "--db", str(tmp_path / "s.db")],
+        capture_output=True, text=True, env=_clean_env(), cwd=tmp_path, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["game"] == game and summary["seed"] == 3 and summary["session_id"] == 1
+    assert summary["frame_ms"]["frames"] == 30
+    assert (tmp_path / "s.db").exists()
