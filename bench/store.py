@@ -99,6 +99,23 @@ def main() -> None:
         store.close()
         return dt
 
+    def realtime_flushes() -> list[float]:
+        """Commit latency at real-time rates: 30-row batches (600 Hz, 0.05 s), WAL checkpoints
+        included; this is the stall a frame sees when its tick triggers a commit."""
+        store, sid = session()
+        rec = SessionRecorder(store, sid, max_rows=30, max_interval_s=1e9)
+        lat = []
+        for k in range(0, len(ticks), 30):
+            for tick in ticks[k : k + 29]:
+                rec.record(*tick)
+            t0 = time.perf_counter()
+            for tick in ticks[k + 29 : k + 30]:
+                rec.record(*tick)  # the 30th row commits
+            lat.append(time.perf_counter() - t0)
+        rec.close()
+        store.close()
+        return sorted(lat)
+
     full_s = best_of(recorder_full)  # first: the rows kept by record_only slow the GC
     rec_s = best_of(record_only)
     base_s = best_of(bare_executemany)
@@ -109,6 +126,12 @@ def main() -> None:
     print(f"bare executemany baseline:  {base_s * us:6.2f} us/row  {n / base_s:10.0f} rows/s")
     print(f"ratio recorder / baseline:  {full_s / base_s:6.2f}")
     print(f"share of a 25 us tick (600 Hz at 60x real time): {full_s * us / 25:.0%}")
+    lat = realtime_flushes()
+    med, p99, worst = (lat[int(q * (len(lat) - 1))] * 1e3 for q in (0.5, 0.99, 1.0))
+    print(
+        f"real-time commit (30 rows): median {med:.3f} ms, p99 {p99:.3f} ms, max {worst:.3f} ms "
+        f"over {len(lat)} commits; frame budget 16.7 ms"
+    )
 
 
 if __name__ == "__main__":
