@@ -30,6 +30,7 @@ from levels.params import ParameterError
 ACTION_KINDS: tuple[str, ...] = ("pin", "unpin", "set", "pause", "resume")
 _INPUT_KEYS = {"t", "until", "keys", "axes", "pointer", "buttons"}
 _AXIS_RANGES = {"lt": (0.0, 1.0), "rt": (0.0, 1.0)}
+_EPS = 1e-9  # s: tolerance when comparing script times with session time
 
 
 class ScriptError(ValueError):
@@ -144,10 +145,10 @@ class ScriptCursor:
         """Actions with time ``<= t`` not returned before, in order."""
         acts = self._actions
         i = self._i_act
-        if i >= len(acts) or acts[i].t > t + 1e-9:
+        if i >= len(acts) or acts[i].t > t + _EPS:
             return []
         out = []
-        while i < len(acts) and acts[i].t <= t + 1e-9:
+        while i < len(acts) and acts[i].t <= t + _EPS:
             out.append(acts[i])
             i += 1
         self._i_act = i
@@ -157,10 +158,11 @@ class ScriptCursor:
         """The input at time ``t``: the active segment merged over ``live``."""
         segs = self._inputs
         i = self._i_in
-        while i < len(segs) and segs[i].end <= t:
+        tt = t + _EPS  # session time is n * dt: 1.0 s may come out as 0.999...
+        while i < len(segs) and segs[i].end <= tt:
             i += 1
         self._i_in = i
-        if i >= len(segs) or segs[i].start > t:
+        if i >= len(segs) or segs[i].start > tt:
             return live
         seg = segs[i].state
         if live is NO_INPUT:
