@@ -3,7 +3,8 @@
 Prints per-call cost of ``SessionRecorder.record`` (buffering only), the cost
 per row of the whole recorder (buffering + batched commits, headless
 settings), and the same rows inserted by a bare ``executemany`` of
-pre-packed tuples into the same table, with ratios. Targets: ``record`` about
+pre-packed tuples into the same table, with ratios; then the latency of one
+commit at real-time rates (the stall a frame sees). Targets: ``record`` about
 3 µs or less; the recorder within a small factor of the bare insert.
 
 Run: ``python bench/store.py [ROWS]``.
