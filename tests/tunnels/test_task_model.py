@@ -78,7 +78,7 @@ def test_reproduces_a_stationary_demonstration_within_3_percent(tmp_path):
     path = tmp_path / "demo.csv"
     path.write_text(
         "t_s,mcp_rad,pip_rad\n"
-        + "".join(f"{a:.3f},{b:.6f},{c:.6f}\n" for a, b, c in zip(t, mcp, pip))
+        + "".join(f"{a:.3f},{b:.6f},{c:.6f}\n" for a, b, c in zip(t, mcp, pip, strict=True))
     )
     model, stats = angle_task(load_demonstration(path))
     assert model.k_demo == pytest.approx(TWO_PI * f, rel=2e-3)
