@@ -328,10 +328,26 @@ class TherapistOverlay(_OverlayBase):
             panel,
             object_id="#hint",
         )
+        el["perf"] = UILabel(
+            pygame.Rect(12, rect.height - 32, iw - 12, 24), " ", m, panel, object_id="#hint"
+        )
         self.refresh()
+
+    def performance_text(self) -> str:
+        """Frame times (ms) and dropped fixed steps of the app, for the researcher."""
+        stats = self.app.stats
+        loop = self.app.loop
+        dropped = loop.dropped_steps if loop is not None else 0
+        return (
+            f"t {self.session.t:.1f} s · frames median {stats.median:.1f} ms, "
+            f"p99 {stats.p99:.1f} ms · dropped steps {dropped}"
+        )
 
     def refresh(self) -> None:
         """Re-read the live state into the labels (only changed texts are re-rendered)."""
+        perf = self.el.get("perf")
+        if perf is not None:
+            _set_text(perf, self.performance_text())
         state = self.session.engine.state
         engine = self.session.engine
         for channel, row in self.rows.items():

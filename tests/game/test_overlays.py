@@ -77,6 +77,7 @@ def test_therapist_overlay_lets_the_game_run(app, play) -> None:
     t = play.session.t
     frames(app, 5)
     assert play.session.t == pytest.approx(t + 5 * 4 / 240)
+    assert "dropped steps 0" in app.stack.top.el["perf"].text
     press(app, pygame.K_F2)
     assert app.stack.top is play
 
