@@ -92,6 +92,7 @@ class MirrorHandlesDevice:
         self._decay = [1.0] * N_DOF
         self._gain = [0.0] * N_DOF
         self._coef_dt = -1.0
+        self._state = [0.0] * (2 * N_DOF)
         self._last_cmd: Command | None = None
 
     # -- Device protocol -------------------------------------------------
@@ -126,6 +127,7 @@ class MirrorHandlesDevice:
         self._space = space
         self._bodies = bodies
         self._t = 0.0
+        self._sync()
         self._status = DeviceStatus.OK
 
     def close(self) -> None:
@@ -140,9 +142,13 @@ class MirrorHandlesDevice:
     def read(self) -> Sample | None:
         if self._space is None:
             return None
-        (hx, hy), (ix, iy) = self._bodies[0].position, self._bodies[1].position
-        (hvx, hvy), (ivx, ivy) = self._bodies[0].velocity, self._bodies[1].velocity
-        return Sample.make(self._t, (hx, hy, ix, iy), (hvx, hvy, ivx, ivy), tuple(self._force))
+        st = self._state
+        f = self._force
+        # one array for all channels, read-only views per field: cheaper than Sample.make
+        arr = np.array((*st, *f))
+        arr.flags.writeable = False
+        valid = math.isfinite(sum(st) + sum(f))
+        return Sample(self._t, arr[0:4], arr[4:8], arr[8:12], None, {}, valid)
 
     def command(self, cmd: Command) -> None:
         """Apply the requested damping per DOF; a command without damping means safe damping."""
@@ -174,13 +180,18 @@ class MirrorHandlesDevice:
             self._refresh_coefficients()
         # exact velocity update set before the step (pymunk then moves the bodies
         # with it); cheaper than a per-body Python velocity callback
-        decay, gain, force, w = self._decay, self._gain, self._force, self.workspace
+        decay, gain, force, w, st = (
+            self._decay,
+            self._gain,
+            self._force,
+            self.workspace,
+            self._state,
+        )
         for h, body in enumerate(self._bodies):
             i = 2 * h
-            vx, vy = body.velocity
+            px, py, vx, vy = st[i], st[i + 1], st[4 + i], st[5 + i]  # as synced after the last step
             vx = vx * decay[i] + force[i] * gain[i]
             vy = vy * decay[i + 1] + force[i + 1] * gain[i + 1]
-            px, py = body.position
             # end stops: no velocity further out once a handle touches its workspace edge
             if (px >= w and vx > 0.0) or (px <= -w and vx < 0.0):
                 vx = 0.0
@@ -189,6 +200,13 @@ class MirrorHandlesDevice:
             body.velocity = (vx, vy)
         self._space.step(dt)
         self._t += dt
+        self._sync()
+
+    def _sync(self) -> None:
+        """Cache positions then velocities of both bodies: ``[px.., vx..]`` per DOF."""
+        (hx, hy), (ix, iy) = self._bodies[0].position, self._bodies[1].position
+        (hvx, hvy), (ivx, ivy) = self._bodies[0].velocity, self._bodies[1].velocity
+        self._state = [hx, hy, ix, iy, hvx, hvy, ivx, ivy]
 
     # -- helpers -----------------------------------------------------------
     @property

@@ -1,0 +1,196 @@
+"""Mirror-square benchmarks (targets, not timed tests). Run::
+
+    python -m levels.mirror_square.bench [--seconds S] [--seeds N]
+
+Prints, each beside a baseline measured in the same run (an empty Python
+loop of the same tick count, so figures compare across machines):
+
+- µs (process CPU time) per tick of model + device + players (the level's own share), and of
+  the whole lean loop (plus safety wrapper and adaptation engine);
+- the real-time factor of a full ``game.session`` headless run (recording
+  to a temporary store); target ≥ 60×;
+- the cost of one damping decision (features, normalization, BLS step,
+  interpolation) per 1 s window; target ≤ 1 ms;
+- view frame time percentiles at 1280×720; target p99 ≤ 8 ms;
+- adjustment delay and damping settling time of BLS vs fixed-step on the
+  same virtual pairs (several seeds).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from levels.base import NO_INPUT  # noqa: E402
+from levels.mirror_square.config import MirrorSquareConfig  # noqa: E402
+from levels.mirror_square.sim import build_trial, run_trial  # noqa: E402
+
+HZ = 240
+
+
+#: CPU time of this process: on a shared 2-core machine less disturbed than wall time
+CLOCK = time.process_time
+
+
+def baseline_us(n: int) -> float:
+    n *= 20  # the empty loop is short: run it longer for a stable figure
+    t0 = CLOCK()
+    acc = 0.0
+    for k in range(n):
+        acc += k * 1e-9
+    return (CLOCK() - t0) / n * 1e6
+
+
+def level_tick_us(seconds: float, condition: str = "bls") -> float:
+    """Model + device + players only (no safety wrapper, no engine)."""
+    cfg = MirrorSquareConfig(condition=condition, duration_s=seconds + 5)
+    trial, player, _ = build_trial(cfg, player={}, seed=1)
+    level, sim, state = trial.level, trial.device.inner, trial.engine.state
+    dt = 1.0 / HZ
+    n = round(seconds * HZ)
+    obs, act, effort, step, dcmd = (
+        level.observation,
+        player.act,
+        level.human_effort,
+        level.step,
+        level.device_command,
+    )
+    drive, advance, read, command = sim.drive, sim.advance, sim.read, sim.command
+    t0 = CLOCK()
+    for _ in range(n):
+        drive(effort(NO_INPUT, act(obs(), dt)))
+        advance(dt)
+        step(read(), NO_INPUT, state, dt)
+        command(dcmd())
+    return (CLOCK() - t0) / n * 1e6
+
+
+def lean_tick_us(seconds: float, condition: str = "bls") -> float:
+    cfg = MirrorSquareConfig(condition=condition, duration_s=seconds)
+    t0 = CLOCK()
+    trial = run_trial(cfg, player={}, seed=1)
+    return (CLOCK() - t0) / trial.ticks * 1e6
+
+
+def session_realtime(seconds: float, condition: str = "bls") -> tuple[float, float]:
+    from game.session import SessionOptions, run_headless
+
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = run_headless(
+            SessionOptions(
+                game="mirror-square",
+                seed=1,
+                seconds=seconds,
+                db=Path(tmp) / "bench.db",
+                player="virtual",
+                overrides={"condition": condition},
+            )
+        )
+    return float(summary["realtime_factor"]), summary["wall_s"] / summary["samples"] * 1e6
+
+
+def decision_ms(repeat: int = 200) -> float:
+    from adaptation.damping import DampingLaw
+    from levels.mirror_square.bundle import resolve_model
+    from levels.mirror_square.laws import damping_params
+
+    bundle, _ = resolve_model("")
+    law = DampingLaw(damping_params(MirrorSquareConfig(), "bls"), bundle.model, bundle.normalizer)
+    rng = np.random.default_rng(0)
+    sh = (150 + 50 * rng.standard_normal(HZ)).tolist()
+    si = (120 + 60 * rng.standard_normal(HZ)).tolist()
+    law.decide(sh, si, 0.008, HZ)
+    runs = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        law.decide(sh, si, 0.008, HZ)
+        runs.append(time.perf_counter() - t0)
+    return statistics.median(runs) * 1e3
+
+
+def frame_ms(frames: int = 600) -> tuple[float, float]:
+    import pygame
+
+    from levels.mirror_square.view import MirrorSquareView
+
+    pygame.display.init()
+    pygame.font.init()
+    surface = pygame.Surface((1280, 720))
+    cfg = MirrorSquareConfig(condition="bls", duration_s=frames / 60 + 2)
+    trial, player, _ = build_trial(cfg, player={}, seed=1)
+    level, sim, state = trial.level, trial.device.inner, trial.engine.state
+    view = MirrorSquareView(cfg)
+    dt = 1.0 / HZ
+    times = []
+    for _ in range(frames):
+        for _ in range(HZ // 60):
+            sim.drive(level.human_effort(NO_INPUT, player.act(level.observation(), dt)))
+            sim.advance(dt)
+            level.step(sim.read(), NO_INPUT, state, dt)
+        t0 = time.perf_counter()
+        view.draw(surface, level.snapshot(), 1.0)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return float(np.median(times)), float(np.percentile(times, 99))
+
+
+def delays(seconds: float, seeds: int) -> None:
+    for imp in ("0.55", "0.65", "0.75"):
+        rows = {}
+        for cond in ("unassisted", "fixed-step", "bls"):
+            d, s, L = [], [], []
+            for seed in range(seeds):
+                m = run_trial(
+                    MirrorSquareConfig(condition=cond, duration_s=seconds),
+                    player={"impairment": imp},
+                    seed=100 + seed,
+                ).metrics
+                d.append(m["adjustment_delay_s"])
+                s.append(m["damping_settle_s"])
+                L.append(m["dissimilarity_mean"])
+            rows[cond] = (np.median(d), np.median(s), np.mean(L))
+        for cond, (d, s, L) in rows.items():
+            print(
+                f"  impairment {imp} {cond:11s} dissimilarity {L:6.2f}  "
+                f"adjustment delay {d:5.1f} s  damping settles {s:5.1f} s (medians, {seeds} seeds)"
+            )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="mirror-square benchmarks")
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated s per measurement")
+    ap.add_argument("--seeds", type=int, default=5)
+    args = ap.parse_args(argv)
+    n = round(args.seconds * HZ)
+    base = baseline_us(n)
+    lvl = level_tick_us(args.seconds)
+    lean = lean_tick_us(args.seconds)
+    print(f"baseline empty loop: {base:.2f} µs/iteration")
+    print(f"model+device+players: {lvl:.1f} µs/tick ({lvl / base:.0f}x baseline)")
+    print(f"lean loop (+safety, engine): {lean:.1f} µs/tick ({lean / base:.0f}x baseline)")
+    rt, us = session_realtime(args.seconds)
+    print(
+        f"game.session headless with recording: {rt:.0f}x real time, {us:.1f} µs/tick "
+        "(target >= 60x)"
+    )
+    print(f"one damping decision (BLS): {decision_ms():.3f} ms (target <= 1 ms)")
+    med, p99 = frame_ms()
+    print(f"view frame 1280x720: median {med:.2f} ms, p99 {p99:.2f} ms (target p99 <= 8 ms)")
+    print("BLS vs fixed-step on the same virtual pairs:")
+    delays(args.seconds, args.seeds)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
