@@ -289,6 +289,8 @@ class MessageArea:
     def show(self, text: str, error: bool = False) -> None:
         if text == self.text and error == self.error:
             return
+        colour_changed = error != self.error
         self.text, self.error = text, error
+        if colour_changed:  # the theme colour is taken when the text is laid out
+            self.box.change_object_id("#error" if error else "#message")
         self.box.set_text(escape_html(text) or " ")
-        self.box.change_object_id("#error" if error else "#message")

@@ -285,3 +285,26 @@ def test_gamepad_plugged_and_lost_mid_session_never_crashes(tmp_path) -> None:
         assert app.stack.top is play and play.session.t > t
     finally:
         app.close()
+
+
+def _text_colours(surface, rect) -> set[tuple[int, int, int]]:
+    out = set()
+    for x in range(rect.left, rect.right, 2):
+        for y in range(rect.top, rect.bottom, 2):
+            c = tuple(surface.get_at((x, y)))[:3]
+            if sum(c) > 400:  # bright text pixels only
+                out.add(c)
+    return out
+
+
+def test_message_colour_follows_success_after_a_refusal(app, play) -> None:
+    therapist = play.open_therapist()
+    frame(app)
+    therapist.set_parameter("damping", "99")
+    frame(app)
+    box = therapist.el["message"].box.rect
+    assert any(r > g + 60 for r, g, _b in _text_colours(app.surface, box))  # red
+    therapist.set_parameter("damping", "3")
+    frame(app)
+    colours = _text_colours(app.surface, box)
+    assert colours and all(g > r for r, g, _b in colours)  # green, no red left
