@@ -9,7 +9,8 @@ Names and options (``--device NAME:key=value,...``):
 - ``udp``: a real robot over UDP (docs/protocols.md). Options ``host``
   (local bind address, default 127.0.0.1), ``port`` (default 50500, 0 = any
   free port), ``robot=HOST:PORT`` (command destination; default: the sender
-  of the samples), ``rate`` (command rate in Hz; default the level's control rate).
+  of the samples), ``rate`` (command rate in Hz; default the level's control rate),
+  ``queue`` (samples handed out in order per tick; default 1 = latest only).
 - ``lsl``: a Lab Streaming Layer inlet. Options ``type`` (default EMG),
   ``name``, ``source_id``, ``fields`` (channel blocks joined by ``+``, e.g.
   ``force+position``; default: every channel is EMG), ``timeout`` (s per resolve).
@@ -37,7 +38,7 @@ DEVICE_HELP: dict[str, str] = {
     "keyboard": "the simulated device played with the keyboard only",
     "mouse": "the simulated device played with the mouse only",
     "gamepad": "the simulated device played with a gamepad only",
-    "udp": "a robot over UDP (host, port, robot=HOST:PORT, rate)",
+    "udp": "a robot over UDP (host, port, robot=HOST:PORT, rate, queue)",
     "lsl": "a Lab Streaming Layer stream (type, name, source_id, fields, timeout)",
     "replay": "a recorded session played back (session=ID, db=PATH)",
 }
@@ -47,7 +48,7 @@ _OPTIONS: dict[str, tuple[str, ...]] = {
     "keyboard": (),
     "mouse": (),
     "gamepad": (),
-    "udp": ("host", "port", "robot", "rate"),
+    "udp": ("host", "port", "robot", "rate", "queue"),
     "lsl": ("type", "name", "source_id", "fields", "timeout"),
     "replay": ("session", "db"),
 }
@@ -170,6 +171,7 @@ def make_device(name: str, spec: Any, config: Any, options: Mapping[str, str]) -
             port=_number(name, "port", options.get("port", str(DEFAULT_UDP_PORT)), int, 0, 65535),
             robot=_address(name, robot) if robot else None,
             rate_hz=_number(name, "rate", options.get("rate", str(spec.control_hz)), float, 1, 1e4),
+            queue=_number(name, "queue", options.get("queue", "1"), int, 1, 1024),
         )
     if name == "lsl":
         from devices.lsl import LSLDevice

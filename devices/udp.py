@@ -13,6 +13,7 @@ host is given.
 
 from __future__ import annotations
 
+import collections
 import errno
 import math
 import select
@@ -180,6 +181,11 @@ class UDPDevice:
             of the latest accepted sample.
         rate_hz: command rate, Hz.
         name: device name.
+        queue: samples kept for the game thread, oldest first. 1 (default)
+            keeps only the latest. The game runs its ticks in bursts, one
+            burst per rendered frame, so with ``queue`` = ticks per frame each
+            tick gets the next sample in order (latency at most ``queue``
+            samples; older ones are dropped).
     """
 
     def __init__(
@@ -190,9 +196,12 @@ class UDPDevice:
         robot: tuple[str, int] | None = None,
         rate_hz: float = 500.0,
         name: str = "udp",
+        queue: int = 1,
     ) -> None:
         if not rate_hz > 0:
             raise ValueError("rate_hz must be > 0")
+        if not 1 <= int(queue) <= 1024:
+            raise ValueError("queue must be in [1, 1024]")
         if not 0 <= int(port) <= 65535:
             raise ValueError(f"port {port} out of range")
         self.profile = profile
@@ -215,6 +224,9 @@ class UDPDevice:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._latest: Sample | None = None
+        self.queue = int(queue)
+        # filled by the device thread, emptied by read(); deque ops are atomic
+        self._queue: collections.deque[Sample] = collections.deque(maxlen=self.queue)
         self._cmd: Command = Command.safe()
         self._status = DeviceStatus.CLOSED
         self._peer: tuple[str, int] | None = None
@@ -243,6 +255,7 @@ class UDPDevice:
         self._sock = sock
         self._stop.clear()
         self._latest = None
+        self._queue.clear()
         self._cmd = Command.safe()
         self._peer = self.robot
         self._status = DeviceStatus.WAITING
@@ -250,6 +263,12 @@ class UDPDevice:
         self._thread.start()
 
     def read(self) -> Sample | None:
+        """The next queued sample (the latest one with ``queue=1``), or the last one read."""
+        if self._queue:
+            try:  # noqa: SIM105 (per tick: cheaper than contextlib.suppress)
+                self._latest = self._queue.popleft()
+            except IndexError:  # emptied between the check and the pop
+                pass
         return self._latest
 
     def command(self, cmd: Command) -> None:
@@ -307,28 +326,30 @@ class UDPDevice:
                             if older_run < RESYNC_AFTER:
                                 self.counters["out_of_order"] += 1
                                 continue
-                            # the peer restarted: follow its new numbering and clock
+                            # the peer restarted: follow its new numbering, and shift its
+                            # clock so that sample time keeps increasing
                             self.counters["resyncs"] += 1
+                            if pkt.t + t_offset <= last_t:
+                                t_offset = last_t - pkt.t + period
                         older_run = 0
                         last_seq = pkt.seq
                         t = pkt.t + t_offset
-                        if t <= last_t:  # keep t increasing across a peer restart
-                            t_offset += last_t - t + period
-                            t = pkt.t + t_offset
-                        last_t = t
+                        last_t = max(last_t, t)
                         finite = bool(np.isfinite(pkt.position).all()) and (
                             bool(np.isfinite(pkt.velocity).all())
                             and bool(np.isfinite(pkt.force).all())
                             and (pkt.emg is None or bool(np.isfinite(pkt.emg).all()))
                         )
-                        self._latest = Sample(
-                            t,
-                            pkt.position,
-                            pkt.velocity,
-                            pkt.force,
-                            pkt.emg,
-                            {"seq": float(pkt.seq)},
-                            pkt.valid and finite,
+                        self._queue.append(
+                            Sample(
+                                t,
+                                pkt.position,
+                                pkt.velocity,
+                                pkt.force,
+                                pkt.emg,
+                                {"seq": float(pkt.seq)},
+                                pkt.valid and finite,
+                            )
                         )
                         self.counters["accepted"] += 1
                         last_rx = time.monotonic()

@@ -74,7 +74,7 @@ def test_input_devices_are_the_sim_played_by_one_source(name: str) -> None:
 def test_options_are_checked() -> None:
     with pytest.raises(DeviceOptionError, match="valid options: none"):
         make_device("sim", SPEC, None, {"port": "1"})
-    with pytest.raises(DeviceOptionError, match="valid options: host, port, robot, rate"):
+    with pytest.raises(DeviceOptionError, match="valid options: host, port, robot, rate, queue"):
         make_device("udp", SPEC, None, {"prot": "1"})
     with pytest.raises(DeviceOptionError, match=r"port=70000 outside \[0, 65535\]"):
         make_device("udp", SPEC, None, {"port": "70000"})
@@ -87,8 +87,8 @@ def test_options_are_checked() -> None:
 
 
 def test_udp_from_options_binds_nothing_until_open() -> None:
-    dev = make_device("udp", SPEC, None, {"port": "0", "robot": "127.0.0.1:9999"})
-    assert isinstance(dev, UDPDevice)
+    dev = make_device("udp", SPEC, None, {"port": "0", "robot": "127.0.0.1:9999", "queue": "10"})
+    assert isinstance(dev, UDPDevice) and dev.queue == 10
     assert dev.robot == ("127.0.0.1", 9999) and dev.rate_hz == 600.0
     assert dev.host == "127.0.0.1" and dev.local_address is None
     assert dev.profile == PointMassDevice().profile  # limits from the level's device

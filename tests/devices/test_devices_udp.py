@@ -337,3 +337,28 @@ def test_loopback_robot_follows_commands_and_trips_its_own_watchdog() -> None:
     finally:
         robot.stop()
         dev.close()
+
+
+def test_queue_hands_samples_out_in_order_and_drops_the_oldest() -> None:
+    dev = UDPDevice(PROFILE, rate_hz=100.0, queue=4)
+    dev.open()
+    robot = FakeRobot(dev.local_address)
+    try:
+        for seq in range(1, 7):
+            robot.sample(seq, seq * 0.01)
+        wait_for(lambda: dev.counters["accepted"] == 6, "six samples")
+        got = [dev.read().extra["seq"] for _ in range(6)]
+        assert got == [3.0, 4.0, 5.0, 6.0, 6.0, 6.0]  # a burst of ticks, then repeats
+    finally:
+        dev.close()
+        robot.close()
+    with pytest.raises(ValueError, match="queue"):
+        UDPDevice(PROFILE, queue=0)
+
+
+def test_repeated_timestamps_do_not_drift(rig) -> None:
+    dev, robot = rig
+    for seq in range(1, 6):
+        robot.sample(seq, 1.0)  # a robot clock with a coarse tick
+    wait_for(lambda: dev.counters["accepted"] == 5, "samples")
+    assert dev.read().t == 1.0  # not advanced: the watchdog sees no fresh data
