@@ -232,11 +232,28 @@ def _human_summary(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _saved_values(game: str) -> dict[str, Any]:
+    """The game's values from the per-user settings file; a broken file only warns."""
+    from game.settings import SettingsError, UserSettings
+    from levels import base as levels_base
+
+    settings = UserSettings.load()
+    if settings.error is not None:
+        print(f"{PROG}: warning: {settings.error}", file=sys.stderr)
+        return {}
+    try:
+        return settings.game_values(levels_base.get(game))
+    except SettingsError as exc:
+        print(f"{PROG}: warning: saved settings not used: {_one_line(exc)}", file=sys.stderr)
+        return {}
+
+
 def _cmd_play(args: argparse.Namespace) -> int:
     options = _play_options(args)
     if not args.headless:
         from game.app import run_play
 
+        options.saved_values = _saved_values(args.game)
         return int(run_play(options) or 0)
     from game.session import build_session, run_session
 

@@ -82,6 +82,9 @@ class SessionOptions:
         script: scripted playthrough (TOML, docs/scripts.md).
         record: write the session to the store.
         device_options: backend options (e.g. replay ``session=ID``).
+        saved_values: parameter values saved by the settings menu; applied under
+            the config file and ``--set`` (windowed runs only; headless runs
+            depend on their arguments alone).
     """
 
     game: str
@@ -97,6 +100,7 @@ class SessionOptions:
     script: Path | None = None
     record: bool = True
     device_options: dict[str, str] = field(default_factory=dict)
+    saved_values: dict[str, Any] = field(default_factory=dict)
 
 
 def parse_player(text: str | None) -> tuple[str, dict[str, str]] | None:
@@ -516,8 +520,8 @@ _SAFE = Command.safe()
 
 
 def load_config(spec: LevelSpec, options: SessionOptions) -> Any:
-    """The level config: defaults, then the TOML file, then ``--set`` (all validated first)."""
-    values: dict[str, Any] = {}
+    """The level config: defaults, saved settings, the TOML file, ``--set`` (validated first)."""
+    values: dict[str, Any] = dict(options.saved_values)
     if options.config_file is not None:
         from game.settings import read_config_file
 
@@ -608,6 +612,7 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
             stored_config = {
                 "params": jsonable(dataclasses.asdict(config)),
                 "overrides": dict(options.overrides),
+                "saved_values": jsonable(dict(options.saved_values)),
                 "config_file": str(options.config_file) if options.config_file else None,
                 "player": options.player,
                 "script": str(options.script) if options.script else None,

@@ -17,7 +17,7 @@ Level config file (``--config FILE.toml``)::
     window_s = 2.0
 
 Per-user settings file (written by the settings menu, at
-:func:`user_settings_path`)::
+:func:`user_settings_path`; ``$MOTORTRAIN_SETTINGS`` overrides the place)::
 
     [app]
     subject = "S07"
@@ -44,6 +44,7 @@ from levels.params import ParameterError, apply_overrides
 
 APP_NAME = "motortrain"
 SETTINGS_FILE = "settings.toml"
+SETTINGS_ENV = "MOTORTRAIN_SETTINGS"
 #: keys of the ``[app]`` table and their types
 APP_KEYS: dict[str, type] = {
     "subject": str,
@@ -117,7 +118,10 @@ def read_config_file(path: str | Path, spec: Any) -> dict[str, Any]:
 
 
 def user_settings_path() -> Path:
-    """The per-user settings file (platformdirs user config directory)."""
+    """``$MOTORTRAIN_SETTINGS`` if set, else ``settings.toml`` in the per-user config directory."""
+    env = os.environ.get(SETTINGS_ENV)
+    if env:
+        return Path(env).expanduser()
     import platformdirs
 
     return Path(platformdirs.user_config_dir(APP_NAME, appauthor=False)) / SETTINGS_FILE

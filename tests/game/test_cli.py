@@ -185,14 +185,35 @@ def test_no_command_opens_the_menu(monkeypatch: pytest.MonkeyPatch, tmp_path: Pa
     assert seen["db"] == tmp_path / "s.db"
 
 
-def test_windowed_play_goes_to_the_app(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_windowed_play_goes_to_the_app(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     import game.app
+    from game.settings import UserSettings
+    from levels import base as levels_base
 
-    seen = {}
-    monkeypatch.setattr(game.app, "run_play", lambda options: seen.setdefault("o", options) and 0)
+    settings_file = tmp_path / "settings.toml"
+    monkeypatch.setenv("MOTORTRAIN_SETTINGS", str(settings_file))
+    saved = UserSettings.load()
+    saved.set_game_values(levels_base.get(GAME), {"damping": "7", "amplitude": "0.1"})
+    saved.save()
+    calls: list = []
+    monkeypatch.setattr(game.app, "run_play", lambda options: calls.append(options) or 0)
     assert cli.main(["play", GAME, "--seed", "3", "--player", "virtual", "--set", "damping=4"]) == 0
-    o = seen["o"]
+    o = calls[-1]
     assert (o.game, o.seed, o.player, o.overrides) == (GAME, 3, "virtual", {"damping": "4"})
+    assert o.saved_values == {"damping": 7.0, "amplitude": 0.1}
+    from game.session import load_config
+
+    config = load_config(levels_base.get(GAME), o)
+    assert (config.damping, config.amplitude) == (4.0, 0.1)  # --set wins over saved settings
+    # a broken settings file warns on one line and is left alone
+    settings_file.write_bytes(b"[app\n")
+    assert cli.main(["play", GAME]) == 0
+    assert len(calls) == 2 and calls[-1].saved_values == {}
+    err = capsys.readouterr().err
+    assert "warning" in err and str(settings_file) in err
+    assert settings_file.read_bytes() == b"[app\n"
 
 
 def _clean_env() -> dict[str, str]:
