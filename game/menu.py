@@ -315,10 +315,15 @@ class MainMenu(GuiScene):
 
     # -- events --------------------------------------------------------------
     def on_event(self, event: Any) -> None:
+        import pygame
         import pygame_gui
 
         el = self.el
-        if event.type == pygame_gui.UI_BUTTON_PRESSED:
+        if event.type == pygame.KEYDOWN and event.key in (pygame.K_RETURN, pygame.K_KP_ENTER):
+            start = el.get("start")
+            if start is not None and start.is_enabled and not self.text_focused():
+                self.start()
+        elif event.type == pygame_gui.UI_BUTTON_PRESSED:
             if event.ui_element is el.get("add_subject"):
                 self.add_subject(el["new_subject"].get_text())
             elif event.ui_element is el.get("start"):

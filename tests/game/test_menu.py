@@ -307,3 +307,13 @@ def test_choice_parameters_use_a_drop_down(app) -> None:  # noqa: F811
         "a",
         "true",
     )
+
+
+def test_enter_starts_from_the_menu(app) -> None:  # noqa: F811
+    from test_app_gui_support import press
+
+    menu = probe_menu(app)
+    add_subject(app, menu)
+    frame(app, [pygame.event.Event(pygame.MOUSEBUTTONDOWN, pos=(5, 5), button=1)])  # unfocus
+    press(app, pygame.K_RETURN)
+    assert isinstance(app.stack.top, PlayScene)
