@@ -41,10 +41,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def limit_blas_threads() -> None:
-    """One BLAS thread in the app process (numpy and scipy each carry an OpenBLAS)."""
+    """One BLAS thread in the app process (numpy and scipy each carry an OpenBLAS).
+
+    main.py sets ``OPENBLAS_NUM_THREADS`` & co. before numpy loads; this also
+    caps the pools of libraries already loaded (e.g. when embedded elsewhere).
+    """
+    import numpy  # noqa: F401  (load its OpenBLAS so that threadpoolctl sees it)
+
     try:
         from threadpoolctl import threadpool_limits
-    except ImportError:  # the environment variables set in main.py still apply
+    except ImportError:  # the environment variables still apply
         return
     threadpool_limits(limits=1)
 
