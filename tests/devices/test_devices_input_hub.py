@@ -199,3 +199,49 @@ def test_restrict_inputs_to_the_device_sources() -> None:
     assert mouse.pointer == (0.1, 0.2) and mouse.buttons == {"mouse1"} and not mouse.keys
     pad = restrict_inputs(full, ("gamepad",))
     assert pad.axes == {"lx": 0.5} and pad.buttons == {"a"} and pad.pointer is None
+
+
+def _event_strategy():
+    from hypothesis import strategies as st
+
+    val = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5))
+    iid = st.integers(99, 102)
+    return st.one_of(
+        st.builds(lambda k: ev(pygame.KEYDOWN, key=k, mod=0, unicode="", scancode=0),
+                  st.sampled_from([pygame.K_w, pygame.K_UP, pygame.K_a])),
+        st.builds(lambda k: ev(pygame.KEYUP, key=k, mod=0, unicode="", scancode=0),
+                  st.sampled_from([pygame.K_w, pygame.K_UP, pygame.K_a])),
+        st.builds(lambda x, y: ev(pygame.MOUSEMOTION, pos=(x, y), rel=(0, 0), buttons=(0, 0, 0)),
+                  st.integers(-50, 2000), st.integers(-50, 2000)),
+        st.builds(lambda b: ev(pygame.MOUSEBUTTONDOWN, button=b, pos=(1, 1)), st.integers(1, 7)),
+        st.builds(lambda i: ev(pygame.JOYDEVICEADDED, device_index=i), st.integers(0, 2)),
+        st.builds(lambda i: ev(pygame.JOYDEVICEREMOVED, instance_id=i), iid),
+        st.builds(lambda i, a, v: ev(pygame.JOYAXISMOTION, instance_id=i, axis=a, value=v),
+                  iid, st.integers(0, 7), val),
+        st.builds(lambda i, b: ev(pygame.JOYBUTTONDOWN, instance_id=i, button=b),
+                  iid, st.integers(0, 20)),
+        st.builds(lambda i, x, y: ev(pygame.JOYHATMOTION, instance_id=i, hat=0, value=(x, y)),
+                  iid, st.integers(-1, 1), st.integers(-1, 1)),
+        st.just(ev(pygame.WINDOWLEAVE)),
+        st.just(ev(pygame.WINDOWFOCUSLOST)),
+    )  # fmt: skip
+
+
+def test_any_event_sequence_gives_a_state_in_range() -> None:
+    from hypothesis import given
+    from hypothesis import strategies as st
+
+    @given(st.lists(_event_strategy(), max_size=40))
+    def run(events: list) -> None:
+        hub = InputHub(open_joystick=FakeJoystick)
+        for e in events:
+            hub.handle(e)
+            s = hub.state((1280, 720))
+            for name, v in s.axes.items():
+                assert math.isfinite(v)
+                lo = 0.0 if name in ("lt", "rt") else -1.0
+                assert lo <= v <= 1.0, (name, v)
+            if s.pointer is not None:
+                assert all(0.0 <= c <= 1.0 for c in s.pointer)
+
+    run()
