@@ -674,6 +674,7 @@ def run_session(
     render: bool = False,
     wall_clock: Clock | None = None,
     sleep: Callable[[float], None] = time.sleep,
+    on_frame: Callable[[Any, int], None] | None = None,
 ) -> dict[str, Any]:
     """Tick ``session`` headless until it is done, then finish it; return the summary.
 
@@ -684,7 +685,10 @@ def run_session(
 
     With ``render`` every frame (every ``control_hz/60`` ticks) is drawn to an
     off-screen 1280x720 surface by the level's view and timed for the
-    summary's ``frame_ms``. An exception or Ctrl-C ends the session as
+    summary's ``frame_ms``. ``on_frame(surface, index)`` then sees every drawn
+    frame (e.g. to write a video with ``cv2.VideoWriter`` from
+    ``pygame.surfarray.array3d``); its time is not counted in ``frame_ms``.
+    An exception or Ctrl-C ends the session as
     ``aborted`` (the data recorded so far is kept) and propagates.
     """
     surface = view = None
@@ -723,6 +727,8 @@ def run_session(
                 t0 = perf()
                 view.draw(surface, session.snapshot(), 1.0)
                 session.record_frame((perf() - t0) * 1000.0)
+                if on_frame is not None:
+                    on_frame(surface, len(session.frame_ms) - 1)
             if paced:
                 sleep(max(0.0, frame_s - (clock.now() - last)))
         status = "complete"

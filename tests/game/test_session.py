@@ -370,3 +370,22 @@ def test_a_device_that_cannot_open_records_nothing(tmp_path: Path, monkeypatch) 
         assert store.list_sessions() == []
     finally:
         store.close()
+
+
+def test_rendered_frames_can_be_exported(tmp_path: Path) -> None:
+    import pygame
+
+    from game.session import run_session
+
+    frames: list[int] = []
+
+    def save(surface, index: int) -> None:
+        assert surface.get_size() == (1280, 720)
+        frames.append(index)
+        if index == 10:
+            pygame.image.save(surface, str(tmp_path / "frame10.png"))
+
+    s = build_session(opts(seconds=0.25, player="virtual"))
+    summary = run_session(s, render=True, on_frame=save)
+    assert frames == list(range(15)) and summary["frame_ms"]["frames"] == 15
+    assert (tmp_path / "frame10.png").stat().st_size > 0
