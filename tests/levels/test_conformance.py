@@ -262,3 +262,21 @@ def test_pinned_extremes_step_cleanly_and_are_recorded(name: str, tmp_path: Path
 
 def spec_ticks(session, seconds: float) -> int:
     return round(seconds * session.control_hz)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_live_parameters_are_accepted_while_running(name: str) -> None:
+    """Every parameter the table marks ``live`` can be changed by the therapist mid-session."""
+    spec = SPECS[name]
+    live = [row for row in spec.parameters().values() if row.live]
+    session = build_session(_options(name, None, seconds=1.0))
+    session.run(0.25)
+    refused = []
+    for row in live:
+        try:
+            session.set_parameter(row.name, row.default)
+        except Exception as exc:  # noqa: BLE001 - collect every refusal for one message
+            refused.append(f"{row.name}: {exc}")
+    session.run(0.25)
+    session.finish()
+    assert not refused, "live parameters refused by the level: " + "; ".join(refused)
