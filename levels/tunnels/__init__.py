@@ -14,6 +14,7 @@ three channels; evaluation uses :class:`~adaptation.torque_tracking.TorqueEvalua
 
 from __future__ import annotations
 
+import dataclasses
 import weakref
 from typing import Any
 
@@ -100,6 +101,26 @@ def law_params(config: TunnelsConfig):
     )
 
 
+def eval_params(config: TunnelsConfig):
+    """Law parameters for evaluation: χ ∈ [0, 1] spans the game's error range.
+
+    TorqueEvaluationLaw feeds χ1, χ2 where the training law feeds a mean
+    squared error in (N·m)², and χ3 where it feeds a windowed sum of squares.
+    Scaling the rates by ``eval_error_scale`` (and e0 by its inverse) makes
+    χ = 1 present the task as training would after a windowed ē of that
+    size; χ3 uses its own rate ``eval_kappa_t``.
+    """
+    s = config.eval_error_scale
+    return dataclasses.replace(
+        law_params(config),
+        kappa_r=config.kappa_r * s,
+        kappa_k=config.kappa_k * s,
+        e0=config.e0 / s,
+        kappa_m=config.kappa_m * s,
+        kappa_t=config.eval_kappa_t,
+    )
+
+
 def make_laws(config: TunnelsConfig, protocol: str, rng: np.random.Generator) -> dict[str, Any]:
     if protocol not in PROTOCOLS:
         raise ValueError(f"unknown protocol {protocol!r}; protocols: {', '.join(PROTOCOLS)}")
@@ -110,7 +131,7 @@ def make_laws(config: TunnelsConfig, protocol: str, rng: np.random.Generator) ->
     law = (
         TorqueTrackingLaw(params, n_joints=2)
         if protocol == "training"
-        else TorqueEvaluationLaw(params, rng, n_joints=2)
+        else TorqueEvaluationLaw(eval_params(config), rng, n_joints=2)
     )
     return {"difficulty": law, "assistance": law, "transparency": law}
 

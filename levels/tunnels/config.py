@@ -129,6 +129,16 @@ class TunnelsConfig:
         choices=DIRECTIONS,
         help="k_ff law: guide at small error and augment at large (source), or the reverse",
     )
+    eval_error_scale: float = param(
+        0.008,
+        min=1e-5,
+        max=10.0,
+        unit="(N·m)²",
+        help="evaluation: χ1, χ2 = 1 stand for this mean squared error (χ·scale in eq. 2.2–2.4)",
+    )
+    eval_kappa_t: float = param(
+        3.0, min=0.0, max=100.0, help="evaluation: visibility t = k_t (1 − exp(−κ χ3))"
+    )
     # -- inputs ----------------------------------------------------------
     max_effort: float = param(
         0.3, min=0.01, max=2.0, unit="N·m", help="effort of a full gamepad stick deflection"

@@ -1,0 +1,107 @@
+"""Adaptation wiring: law (1) in training, χ randomization in evaluation, pins, traces."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from adaptation.engine import AdaptationEngine
+from adaptation.torque_tracking import TorqueEvaluationLaw, TorqueTrackingLaw
+from devices.base import Sample
+from levels.base import NO_INPUT
+from levels.tunnels import SPEC, make_laws
+from levels.tunnels.model import TunnelsLevel
+
+DT = 1.0 / 600.0
+
+
+def test_laws_per_protocol(config):
+    laws = make_laws(config, "training", np.random.default_rng(0))
+    assert set(laws) == {"difficulty", "assistance", "transparency"}
+    law = laws["difficulty"]
+    assert isinstance(law, TorqueTrackingLaw)
+    assert laws["assistance"] is law and laws["transparency"] is law
+    assert law.params.window_s == config.window_s and law.params.kappa_r == config.kappa_r
+    ev = make_laws(config, "evaluation", np.random.default_rng(0))
+    assert isinstance(ev["difficulty"], TorqueEvaluationLaw)
+    with pytest.raises(ValueError, match="protocols"):
+        make_laws(config, "warmup", np.random.default_rng(0))
+
+
+def _run(level, engine, seconds, sigma, rng):
+    """Feed samples y = y_d + N(0, σ²) per joint; return the per-window channel trace."""
+    trace = []
+    for i in range(int(round(seconds / DT))):
+        yd = level.yd
+        noise = rng.normal(0.0, sigma, 2) if sigma > 0 else (0.0, 0.0)
+        s = Sample.make(level.t, (0.3, 0.4), (0, 0), (yd[0] + noise[0], yd[1] + noise[1]))
+        r = level.step(s, NO_INPUT, engine.state, DT)
+        engine.update(r.perf, DT)
+        if (i + 1) % int(round(level.cfg.window_s / DT)) == 0:
+            st = engine.state
+            trace.append((st.difficulty[0], st.difficulty[1], *st.transparency))
+    return np.array(trace)
+
+
+@pytest.fixture
+def rig(config):
+    cfg = dataclasses.replace(config, width0=0.5, width_min=0.5, grace_s=0.0)  # no wall ends
+    level = TunnelsLevel(cfg)
+    level.reset(0)
+    engine = AdaptationEngine(SPEC.channel_specs(cfg), make_laws(cfg, "training", None))
+    return level, engine
+
+
+def test_amplitude_falls_when_rms_error_rises(rig):
+    level, engine = rig
+    rng = np.random.default_rng(3)
+    means = []
+    for sigma in (0.005, 0.02, 0.04, 0.07):
+        tr = _run(level, engine, 6.0, sigma, rng)
+        means.append(tr[1:].mean(axis=0))  # skip the window that straddles the change
+    means = np.array(means)
+    assert np.all(np.diff(means[:, 0]) < 0)  # amplitude r0
+    assert np.all(np.diff(means[:, 1]) < 0)  # frequency k
+
+
+def test_visibility_falls_as_the_error_falls(rig):
+    level, engine = rig
+    rng = np.random.default_rng(4)
+    means = []
+    for sigma in (0.06, 0.02, 0.008, 0.003):
+        tr = _run(level, engine, 6.0, sigma, rng)
+        means.append(tr[1:, 2:].mean(axis=0))
+    means = np.array(means)
+    assert np.all(np.diff(means, axis=0) < 0)
+    assert means[-1].max() < 0.2 and means[0].min() > 0.8
+
+
+def test_evaluation_draws_chi_per_trial_regardless_of_performance(config):
+    cfg = dataclasses.replace(config, eval_trials=4, trial_max_s=1.0, rest_s=0.2, grace_s=0.0)
+    cfg = dataclasses.replace(cfg, width0=0.5, width_min=0.5)
+
+    def trace(sigma):
+        level = TunnelsLevel(cfg, protocol="evaluation")
+        level.reset(0)
+        laws = make_laws(cfg, "evaluation", np.random.default_rng(11))
+        engine = AdaptationEngine(SPEC.channel_specs(cfg), laws)
+        _run(level, engine, 4 * 1.2 + 0.1, sigma, np.random.default_rng(1))
+        return [r["adapt"] for r in level.runs]
+
+    a, b = trace(0.001), trace(0.08)
+    assert len(a) == 4
+    assert a == b  # the error does not change what evaluation presents
+    gains = [tuple(x["assistance"]) for x in a]
+    assert len(set(gains)) == 4  # a new draw every trial
+
+
+def test_therapist_pin_overrides_the_law(rig):
+    level, engine = rig
+    engine.pin("assistance", (0.5, -0.25))
+    _run(level, engine, 6.0, 0.05, np.random.default_rng(5))
+    assert engine.state.assistance == (0.5, -0.25)
+    assert level.gain == pytest.approx([0.5, -0.25])
+    with pytest.raises(ValueError, match="outside"):
+        engine.pin("assistance", (2.0, 0.0))
