@@ -173,6 +173,7 @@ class SafetyLimits:
         self._last_fresh_now: float | None = None
         self._last_t = -_INF
         self._latest: Sample | None = None
+        self._raw: object = None  # the backend's last sample object (identity check)
         self._stale = False
         self._ever_fresh = False
         self._resume_at: float | None = None  # start of the current resume ramp
@@ -279,24 +280,36 @@ class SafetyLimits:
         now = self._clock.now()
         if self._started is None:
             self._started = now
-        if s is not None and s is not self._latest:
+        if s is not None and s is not self._raw:
+            self._raw = s
             self._latest = s
-            ok = s.valid and math.isfinite(
-                s.t + sum(s.position.tolist()) + sum(s.velocity.tolist()) + sum(s.force.tolist())
-            )
-            if not ok or s.position.size != self._n:
+            try:
+                ok = s.position.size == self._n and math.isfinite(
+                    s.t
+                    + sum(s.position.tolist())
+                    + sum(s.velocity.tolist())
+                    + sum(s.force.tolist())
+                )
+            except (AttributeError, TypeError, ValueError):
+                ok = False
+            valid = getattr(s, "valid", False) is True
+            if not ok or not valid:
+                if not isinstance(s, Sample):
+                    self._latest = None  # not a sample at all
+                elif valid:  # flagged valid but is not: the level must not use it
+                    self._latest = replace(s, valid=False)
                 self.counters["invalid_samples"] += 1
                 if not self._invalid_run:
                     self._invalid_run = True
-                    self._events.append(
-                        ("invalid_sample", {"t": s.t if math.isfinite(s.t) else None, "now": now})
-                    )
+                    t = getattr(s, "t", None)
+                    t = float(t) if isinstance(t, (int, float)) and math.isfinite(t) else None
+                    self._events.append(("invalid_sample", {"t": t, "now": now}))
             elif s.t > self._last_t:
                 self._invalid_run = False
                 self._last_t = s.t
                 self._last_fresh_now = now
                 self.counters["fresh_samples"] += 1
-                if self._stale:
+                if self._stale and self._dev.status is not DeviceStatus.LOST:
                     self._stale = False
                     self._resume_at = now
                     self._events.append(("device_ok", {"t": s.t, "ramp_s": self._ramp_s}))

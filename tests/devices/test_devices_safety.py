@@ -463,3 +463,47 @@ def test_events_are_strict_json_even_for_nan_input() -> None:
     kinds = {k for k, _ in events}
     assert {"invalid_sample", "invalid_command", "clamp", "device_stale"} <= kinds
     json.dumps(events, allow_nan=False)  # the recorder stores them as JSON
+
+
+def test_wrong_samples_reach_the_level_flagged_invalid() -> None:
+    class Liar(PointMassDevice):
+        mode = "nan"
+
+        def read(self) -> object:
+            z = np.zeros(2)
+            if self.mode == "nan":
+                return Sample(self.t, np.array([math.nan, 0.0]), z, z)  # valid=True, yet NaN
+            if self.mode == "dof":
+                return Sample.make(self.t, [0.0] * 3, [0.0] * 3, [0.0] * 3)
+            return object()  # not a sample at all
+
+    for mode in ("nan", "dof", "junk"):
+        dev = Liar()
+        dev.mode = mode
+        clock = ManualClock()
+        safety = SafetyLimits(dev, clock)
+        safety.open()
+        tick(safety, dev, clock)
+        got = safety.read()
+        assert got is None or not got.valid, mode
+        # a new (bad) object on every read: each one is counted
+        assert safety.counters["invalid_samples"] == 2 and safety.status is DeviceStatus.WAITING
+
+
+def test_fresh_samples_from_a_lost_backend_do_not_end_the_stale_spell() -> None:
+    class Lost(PointMassDevice):
+        lost = False
+
+        @property
+        def status(self) -> DeviceStatus:
+            return DeviceStatus.LOST if self.lost else self._status
+
+    dev = Lost()
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock)
+    safety.open()
+    tick(safety, dev, clock)
+    dev.lost = True  # the backend reports the device gone, yet samples keep coming
+    for _ in range(5):
+        tick(safety, dev, clock)
+    assert safety.stale and safety.counters["stale_episodes"] == 1
