@@ -1,4 +1,4 @@
-"""Main menu (pygame_gui): subject, game, device, protocol; start, settings, quit.
+"""Main menu (pygame_gui): subject, game, device, protocol; start, settings, history, quit.
 
 Subjects are pseudonymous IDs (see :func:`validate_subject_id`); the menu
 never asks for a name. Only real games (``levels.base.registered()``) are
@@ -303,15 +303,23 @@ class MainMenu(GuiScene):
         )
         y += 66
 
-        bw = (col_w - 2 * 20) // 3
-        el["start"] = UIButton(pygame.Rect(x0, y, bw, 48), "Start", m, object_id="#primary")
-        el["settings"] = UIButton(pygame.Rect(x0 + bw + 20, y, bw, 48), "Settings", m)
-        el["quit"] = UIButton(
-            pygame.Rect(x0 + 2 * (bw + 20), y, bw, 48), "Quit", m, object_id="#danger"
-        )
+        gap_b = 16
+        bw = (col_w - 3 * gap_b) // 4
+        names = [
+            ("start", "Start", "#primary"),
+            ("settings", "Settings", None),
+            ("history", "History", None),
+            ("quit", "Quit", "#danger"),
+        ]
+        for i, (key, text, oid) in enumerate(names):
+            el[key] = UIButton(
+                pygame.Rect(x0 + i * (bw + gap_b), y, bw, 48), text, m, object_id=oid
+            )
         if spec is None:
             el["start"].disable()
             el["settings"].disable()
+        if not self.subjects:
+            el["history"].disable()
 
     # -- events --------------------------------------------------------------
     def on_event(self, event: Any) -> None:
@@ -330,6 +338,8 @@ class MainMenu(GuiScene):
                 self.start()
             elif event.ui_element is el.get("settings"):
                 self.open_settings()
+            elif event.ui_element is el.get("history"):
+                self.open_history()
             elif event.ui_element is el.get("quit"):
                 self.app.running = False
         elif event.type == pygame_gui.UI_TEXT_ENTRY_FINISHED:
@@ -482,6 +492,14 @@ class MainMenu(GuiScene):
         self.remember_choice()
         self.stack.replace(PlayScene(options, session=session, view=view, choice=self.choice))
         return True
+
+    def open_history(self) -> None:
+        from game.results import HistoryScene
+
+        if self.choice.subject is None:
+            self.say("Choose a subject to see their history.", error=True)
+            return
+        self.stack.push(HistoryScene(self.choice.subject, self.choice.game))
 
     def open_settings(self) -> None:
         from game.settings_menu import SettingsMenu

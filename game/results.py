@@ -1,4 +1,5 @@
-"""Results screen after a session: score, duration, key metrics, score history chart.
+"""Results screen after a session (score, duration, key metrics, score history chart),
+and the history screen of one subject (sessions, score chart per game, CSV export).
 
 The chart shows this subject's scores in this game across sessions
 (``SessionStore.scores``: complete sessions only; a session that ended early
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from game.hud import format_clock, format_score
@@ -290,3 +292,178 @@ class ResultsScene(GuiScene):
             return False
         self.stack.replace(PlayScene(options, session=session, choice=self.choice))
         return True
+
+
+def session_line(row: Mapping[str, Any]) -> str:
+    """One line of the history list: id, start, game, status, score, duration."""
+    started = str(row.get("started_at") or "")[:16].replace("T", " ")
+    score = row.get("score")
+    score_text = format_score(float(score)) if score is not None else "–"
+    duration = row.get("duration_s")
+    dur = format_duration(float(duration)) if duration is not None else "–"
+    return (
+        f"#{row['id']}  {started}  {row.get('game', '')}  {row.get('status', '')}"
+        f"  score {score_text}  {dur}"
+    )
+
+
+class HistoryScene(GuiScene):
+    """A subject's sessions: list, score chart per game, CSV export of one session.
+
+    Args:
+        subject: the pseudonymous subject ID.
+        game: the game whose chart is shown first; None: the last one played.
+    """
+
+    name = "history"
+    ALL = "(all games)"
+
+    def __init__(self, subject: str, game: str | None = None) -> None:
+        super().__init__()
+        self.subject = subject
+        self.game = game
+        self.sessions: list[dict[str, Any]] = []
+        self.selected: int | None = None
+        self.chart: Any = None
+        self.chart_rect: Any = None
+        self.el: dict[str, Any] = {}
+        self.message = ""
+        self.message_is_error = False
+
+    def enter(self) -> None:
+        try:
+            self.sessions = list(self.app.store.list_sessions(self.subject))
+        except Exception as exc:  # show the screen with the reason instead of failing
+            self.sessions = []
+            self.message, self.message_is_error = f"History unavailable: {exc}", True
+        games = self.games()
+        if self.game not in games:
+            self.game = self.sessions[-1]["game"] if self.sessions else None
+        super().enter()
+
+    def games(self) -> list[str]:
+        return sorted({str(r["game"]) for r in self.sessions})
+
+    def shown(self) -> list[dict[str, Any]]:
+        """Sessions in the list, newest first, of the chosen game (or all)."""
+        rows = [r for r in self.sessions if self.game is None or r["game"] == self.game]
+        return list(reversed(rows))
+
+    def export_dir(self, session_id: int) -> Path:
+        """Default export folder: ``exports/session-ID`` beside the session database."""
+        db = self.app.db_path
+        if db is None:
+            from game.store import default_db_path
+
+            db = default_db_path()
+        return Path(db).parent / "exports" / f"session-{session_id}"
+
+    def build(self) -> None:
+        import pygame
+        from pygame_gui.elements import UIButton, UIDropDownMenu, UILabel, UISelectionList
+
+        m = self.manager
+        w, h = self.app.size
+        el: dict[str, Any] = {}
+        self.el = el
+        el["title"] = UILabel(
+            pygame.Rect(0, 16, w, 50), f"History · {self.subject}", m, object_id="#title"
+        )
+        x0, y0 = 40, 84
+        lw = min(560, w // 2 - 40)
+        options = [(self.ALL, self.ALL)] + [(g, g) for g in self.games()]
+        start = self.game if self.game is not None else self.ALL
+        el["game"] = UIDropDownMenu(options, (start, start), pygame.Rect(x0, y0, lw, 36), m)
+        rows = self.shown()
+        items = [(session_line(r), str(r["id"])) for r in rows] or [("No sessions yet.", "")]
+        el["list"] = UISelectionList(pygame.Rect(x0, y0 + 46, lw, h - y0 - 46 - 160), items, m)
+        by = h - 76
+        el["message"] = MessageArea(
+            pygame.Rect(x0, by - 70, w - 2 * x0, 56),
+            m,
+            text=self.message,
+            error=self.message_is_error,
+        )
+        el["export"] = UIButton(
+            pygame.Rect(x0, by, 260, 50),
+            "Export selected as CSV",
+            m,
+            object_id="#primary",
+            tool_tip_text="samples, events, parameter changes and the summary",
+        )
+        el["back"] = UIButton(pygame.Rect(w - x0 - 200, by, 200, 50), "Back (Esc)", m)
+        rect = pygame.Rect(x0 + lw + 30, y0, w - (x0 + lw + 30) - x0, by - y0 - 80)
+        self.render_chart(rect)
+
+    def render_chart(self, rect: Any) -> None:
+        import pygame
+
+        self.chart_rect = rect
+        surf = pygame.Surface(rect.size, pygame.SRCALPHA)
+        if self.game is None:
+            title, points = "Choose a game to see its scores", []
+        else:
+            scores = [
+                (int(r["id"]), str(r.get("started_at") or ""), float(r["score"]))
+                for r in self.sessions
+                if r["game"] == self.game
+                and r.get("status") == "complete"
+                and r.get("score") is not None
+            ]
+            title, points = f"Scores of {self.subject} in {self.game}", chart_points(scores, None)
+        draw_score_chart(surf, surf.get_rect(), points, self.app.font(24), title=title)
+        self.chart = surf
+
+    def draw_content(self, surface: Any, alpha: float) -> None:
+        if self.chart is not None:
+            surface.blit(self.chart, self.chart_rect)
+
+    def say(self, text: str, *, error: bool = False) -> None:
+        self.message, self.message_is_error = text, error
+        area = self.el.get("message")
+        if area is not None:
+            area.show(text, error)
+
+    def on_event(self, event: Any) -> None:
+        import pygame
+        import pygame_gui
+
+        if event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
+            self.stack.pop()
+        elif event.type == pygame_gui.UI_BUTTON_PRESSED:
+            if event.ui_element is self.el.get("back"):
+                self.stack.pop()
+            elif event.ui_element is self.el.get("export"):
+                self.export()
+        elif event.type == pygame_gui.UI_DROP_DOWN_MENU_CHANGED and event.ui_element is self.el.get(
+            "game"
+        ):
+            self.choose_game(event.text)
+        elif (
+            event.type == pygame_gui.UI_SELECTION_LIST_NEW_SELECTION
+            and event.ui_element is self.el.get("list")
+        ):
+            self.select(self.el["list"].get_single_selection(include_object_id=True))
+
+    def choose_game(self, game: str) -> None:
+        self.game = None if game == self.ALL else game
+        self.selected = None
+        self.rebuild()
+
+    def select(self, selection: Any) -> None:
+        oid = selection[1] if isinstance(selection, tuple) else None
+        self.selected = int(oid) if oid else None
+
+    def export(self) -> list[Path]:
+        """Write the selected session as CSV; the message says where."""
+        if self.selected is None:
+            self.say("Select a session in the list first.", error=True)
+            return []
+        out = self.export_dir(self.selected)
+        try:
+            paths = self.app.store.export_csv(self.selected, out)
+        except Exception as exc:  # a full disk or a locked file: say so, keep the screen
+            self.say(f"Export failed: {exc}", error=True)
+            return []
+        self.say(f"Session {self.selected}: {len(paths)} files written to {out}")
+        return list(paths)

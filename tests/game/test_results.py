@@ -181,3 +181,61 @@ def test_session_ending_under_the_therapist_overlay_reaches_results(app) -> None
     results = run_until_results(app)
     assert results.summary["status"] == "complete"
     assert len(app.stack) == 1  # the overlay went with the game
+
+
+# -- history screen -----------------------------------------------------------------
+def test_history_lists_sessions_charts_and_exports(app, tmp_path) -> None:
+    from game.results import HistoryScene
+
+    start_play(app)
+    first = run_until_results(app)
+    click(app, first.el["again"])
+    second = run_until_results(app)
+    click(app, second.el["menu"])
+    menu = app.stack.top
+    assert menu.choice.subject == "S01"
+    click(app, menu.el["history"])
+    history = app.stack.top
+    assert isinstance(history, HistoryScene)
+    lst = history.el["list"]
+    lines = [item["text"] for item in lst.item_list]
+    assert len(lines) == 2 and lines[0].startswith(f"#{second.summary['session_id']} ")
+    assert "complete" in lines[0] and PROBE in lines[0]
+    click(app, history.el["export"])  # nothing selected yet
+    assert history.message_is_error and "Select a session" in history.message
+    click(app, lst.item_list[1]["button_element"])
+    frame(app)  # the list turns the button press into its own selection event
+    assert history.selected == first.summary["session_id"]
+    click(app, history.el["export"])
+    assert not history.message_is_error, history.message
+    out = tmp_path / "exports" / f"session-{first.summary['session_id']}"
+    assert (out / "samples.csv").exists() and (out / "session.json").exists()
+    assert history.chart is not None
+    frame(
+        app,
+        [pygame.event.Event(pygame.KEYDOWN, key=pygame.K_ESCAPE, mod=0, unicode="", scancode=0)],
+    )
+    assert app.stack.top is menu
+
+
+def test_history_game_filter(app) -> None:
+    from game.results import HistoryScene, session_line
+
+    start_play(app)
+    run_until_results(app)
+    history = app.stack.push(HistoryScene("S01"))
+    frame(app)
+    assert history.game == PROBE
+    from test_app_gui_support import choose
+
+    choose(app, history.el["game"], HistoryScene.ALL)
+    assert history.game is None and len(history.shown()) == 1
+    row = {
+        "id": 4,
+        "started_at": "2026-12-12T04:40:00Z",
+        "game": "g",
+        "status": "aborted",
+        "score": None,
+        "duration_s": 75.0,
+    }
+    assert session_line(row) == "#4  2026-12-12 04:40  g  aborted  score –  1:15"
