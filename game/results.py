@@ -76,6 +76,29 @@ def chart_points(
     return pts
 
 
+def nice_step(span: float, ticks: int = 4) -> float:
+    """A round grid step (1, 2, 2.5 or 5 × 10^k) so that ``ticks`` steps cover ``span``."""
+    raw = span / ticks
+    mag = 10.0 ** math.floor(math.log10(raw))
+    for m in (1.0, 2.0, 2.5, 5.0, 10.0):
+        if raw <= m * mag + 1e-12:
+            return m * mag
+    return 10.0 * mag
+
+
+def nice_range(lo: float, hi: float, ticks: int = 4) -> tuple[float, float]:
+    """Axis limits on round numbers that include 0 and [lo, hi], ``ticks`` steps apart."""
+    lo, hi = min(lo, 0.0), max(hi, 0.0)
+    if hi - lo < 1e-9:
+        hi = lo + 1.0
+    step = nice_step(hi - lo, ticks)
+    lo_n = math.floor(lo / step + 1e-9) * step
+    while lo_n + ticks * step < hi - 1e-9:
+        step = nice_step(step * ticks * 1.0001, ticks)
+        lo_n = math.floor(lo / step + 1e-9) * step
+    return lo_n, lo_n + ticks * step
+
+
 def draw_score_chart(
     surface: Any,
     rect: Any,
@@ -99,11 +122,7 @@ def draw_score_chart(
         surface.blit(msg, msg.get_rect(center=plot.center))
         return
     ys = [p[1] for p in points]
-    lo, hi = min(ys + [0.0]), max(ys)
-    if hi - lo < 1e-9:
-        hi = lo + 1.0
-    pad = 0.05 * (hi - lo)
-    lo, hi = lo - (pad if lo < 0 else 0.0), hi + pad
+    lo, hi = nice_range(min(ys), max(ys))
     n = len(points)
 
     def xy(i: int, v: float) -> tuple[int, int]:

@@ -239,3 +239,22 @@ def test_history_game_filter(app) -> None:
         "duration_s": 75.0,
     }
     assert session_line(row) == "#4  2026-12-12 04:40  g  aborted  score –  1:15"
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi", "expected"),
+    [
+        (118, 188, (0, 200)),
+        (0, 0, (0, 1)),
+        (3.8, 3.8, (0, 4)),
+        (-5, 12, (-5, 15)),
+        (0, 0.37, (0, 0.4)),
+        (0, 1000, (0, 1000)),
+    ],
+)
+def test_nice_axis_range(lo, hi, expected) -> None:
+    from game.results import nice_range
+
+    got = nice_range(lo, hi)
+    assert got == pytest.approx(expected)
+    assert got[0] <= min(lo, 0) and got[1] >= hi
