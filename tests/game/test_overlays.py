@@ -21,6 +21,7 @@ from test_app_gui_support import (
 from game.overlays import PauseOverlay, TherapistOverlay, describe_channel, parse_values
 from game.play_scene import PlayScene
 from game.session import STALE_MESSAGE, SessionOptions
+from levels.base import registered
 
 
 def start_play(app, **overrides: str) -> PlayScene:
@@ -308,3 +309,35 @@ def test_message_colour_follows_success_after_a_refusal(app, play) -> None:
     frame(app)
     colours = _text_colours(app.surface, box)
     assert colours and all(g > r for r, g, _b in colours)  # green, no red left
+
+
+@pytest.mark.parametrize("game", sorted(registered()))
+def test_every_real_game_plays_in_the_app_with_overlays(tmp_path, game) -> None:
+    """Menu -> game -> therapist overlay (pin each channel at its value) -> pause -> results."""
+    from game.menu import MainMenu
+    from game.results import ResultsScene
+
+    app = make_app(tmp_path)
+    try:
+        menu = app.stack.push(MainMenu())
+        frame(app)
+        menu.add_subject("S01")
+        menu.choose_game(game)
+        if "virtual" in [o[1] for o in menu.el["player"].options_list]:
+            choose(app, menu.el["player"], "virtual")
+        assert menu.start(), menu.message
+        play = app.stack.top
+        frames(app, 20)
+        therapist = play.open_therapist()
+        frames(app, 5)
+        for channel in therapist.rows:
+            assert therapist.pin(channel, ""), therapist.message
+        frames(app, 5)
+        therapist.close()
+        pause = play.open_pause()
+        frame(app)
+        pause.end_session()
+        frame(app)
+        assert isinstance(app.stack.top, ResultsScene)
+    finally:
+        app.close()
