@@ -27,6 +27,7 @@ coins.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Mapping
@@ -139,6 +140,16 @@ class TunnelsLevel(Level):
             stiffness=self._stiffness,
             damping=self._damping,
         )
+
+    LIVE = ("width0", "width_min", "narrowing")
+
+    def set_live_parameter(self, name: str, value: Any) -> None:
+        """Tunnel geometry changes live; it applies from the next tick."""
+        if name not in self.LIVE:
+            raise KeyError(f"{self.name}: parameter {name!r} cannot be changed live")
+        new = dataclasses.replace(self.cfg, **{name: value})
+        new.validate()
+        self.cfg = new
 
     # -- helpers ----------------------------------------------------------
     def half_width(self, d: float) -> float:

@@ -1,0 +1,67 @@
+"""The view draws headless (dummy video and audio drivers), fades cursors, plays coins."""
+
+from __future__ import annotations
+
+import pytest
+
+from game.session import SessionOptions, build_session
+
+
+@pytest.fixture(scope="module")
+def pg():
+    import pygame
+
+    pygame.display.init()
+    pygame.font.init()
+    yield pygame
+
+
+@pytest.fixture
+def session():
+    s = build_session(
+        SessionOptions(game="tunnels", player="virtual:skill=0.7", seed=2, record=False)
+    )
+    s.run(6.0)
+    yield s
+    s.finish()
+
+
+def test_draws_at_1280x720_and_small_windows(pg, session):
+    view = session.spec.make_view(session.config)
+    for size in ((1280, 720), (640, 360)):
+        surf = pg.Surface(size)
+        view.draw(surf, session.snapshot(), 1.0)
+        assert surf.get_at((size[0] // 2, size[1] // 2)) is not None
+
+
+def test_cursor_alpha_follows_visibility(pg, session):
+    view = session.spec.make_view(session.config)
+    snap = session.snapshot()
+    w, h = 1280, 720
+    top, bottom = 60, h - 40
+    panel_h = (bottom - top) // 2
+    lo, hi = snap["torque_range"]
+    cx = int(w * 0.30)
+
+    def cursor_pixel(vis):
+        s = dict(snap)
+        s["adapt"] = {**snap["adapt"], "transparency": [vis, vis]}
+        surf = pg.Surface((w, h))
+        view.draw(surf, s, 1.0)
+        rect_bottom = top + 4 + panel_h - 8
+        f = (snap["y"][0] - lo) / (hi - lo)
+        y = int(rect_bottom - f * (panel_h - 8))
+        return surf.get_at((cx + 4, y))
+
+    full, faint, hidden = cursor_pixel(1.0), cursor_pixel(0.3), cursor_pixel(0.0)
+    assert full.r > faint.r > hidden.r
+
+
+def test_coin_event_plays_a_sound_or_stays_silent(pg, session):
+    view = session.spec.make_view(session.config)
+    surf = pg.Surface((320, 180))
+    snap = session.snapshot()
+    view.draw(surf, snap, 1.0)
+    view.draw(surf, {**snap, "coin": snap["coin"] + 1}, 1.0)
+    # with the dummy audio driver the mixer may open (sound played) or refuse (silent)
+    assert view.sounds_played == 1 or view._sound_failed
