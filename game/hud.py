@@ -10,7 +10,8 @@ import math
 from typing import Any
 
 HUD_FG = (240, 240, 245)
-HUD_BG = (20, 22, 30, 170)
+HUD_DIM = (150, 155, 172)
+HUD_BG = (28, 30, 40)
 WARN_BG = (150, 40, 30, 220)
 
 
@@ -46,10 +47,12 @@ class TextCache:
 
 
 class Hud:
-    """Top bar with game title, score and time; a centred banner when paused.
+    """A top bar with the game title, score, key hint and time; a banner when paused.
 
-    ``draw`` takes plain values so it runs with an empty scene as well (the
-    frame benchmark measures exactly that).
+    The bar sits above the level view, which gets the rest of the window
+    (:meth:`view_rect`), so the HUD never covers what a level draws. ``draw``
+    takes plain values so it runs with an empty scene as well (the frame
+    benchmark measures exactly that).
     """
 
     def __init__(self, font: Any, big_font: Any) -> None:
@@ -57,17 +60,15 @@ class Hud:
 
         self.pg = pygame
         self.text = TextCache(font)
+        self.dim = TextCache(font, HUD_DIM)
         self.big = TextCache(big_font)
-        self._bar: Any | None = None
+        self.bar_height = font.get_height() + 12
         self._banner_bg: dict[tuple[int, int], Any] = {}
 
-    def _bar_surface(self, width: int, height: int) -> Any:
-        bar = self._bar
-        if bar is None or bar.get_size() != (width, height):
-            bar = self.pg.Surface((width, height), self.pg.SRCALPHA)
-            bar.fill(HUD_BG)
-            self._bar = bar
-        return bar
+    def view_rect(self, size: tuple[int, int]) -> Any:
+        """The part of a window of ``size`` pixels left for the level view."""
+        w, h = size
+        return self.pg.Rect(0, self.bar_height, w, max(1, h - self.bar_height))
 
     def draw(
         self,
@@ -87,13 +88,17 @@ class Hud:
         if duration is not None and math.isfinite(duration):
             clock = f"{clock} / {format_clock(duration)}"
         time_img = self.text.get("time", clock)
-        hint_img = self.text.get("hint", hint)
-        h = max(left.get_height(), score_img.get_height()) + 12
-        surface.blit(self._bar_surface(w, h), (0, 0))
-        surface.blit(left, (12, 6))
-        surface.blit(score_img, (w // 2 - score_img.get_width() // 2, 6))
-        surface.blit(time_img, (w - time_img.get_width() - 12, 6))
-        surface.blit(hint_img, (12, surface.get_height() - hint_img.get_height() - 8))
+        hint_img = self.dim.get("hint", hint)
+        h = self.bar_height
+        surface.fill(HUD_BG, (0, 0, w, h))
+        y = (h - left.get_height()) // 2
+        surface.blit(left, (12, y))
+        surface.blit(score_img, (w // 2 - score_img.get_width() // 2, y))
+        x_time = w - time_img.get_width() - 12
+        surface.blit(time_img, (x_time, y))
+        x_hint = x_time - hint_img.get_width() - 28
+        if x_hint > w // 2 + score_img.get_width() // 2 + 20:  # only when it fits
+            surface.blit(hint_img, (x_hint, y))
         if paused:
             self.draw_banner(surface, paused)
 

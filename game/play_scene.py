@@ -140,11 +140,20 @@ class PlayScene(Scene):
         self.stack.replace(ResultsScene(self.summary, options=self.options, choice=self.choice))
 
     # -- drawing ---------------------------------------------------------------
+    def _view_surface(self, surface: Any) -> Any:
+        """The window below the HUD bar, as a subsurface (cached per window surface)."""
+        rect = self.hud.view_rect(surface.get_size())
+        key = (id(surface), tuple(rect))
+        cached = getattr(self, "_view_cache", None)
+        if cached is None or cached[0] != key:
+            cached = self._view_cache = (key, surface.subsurface(rect))
+        return cached[1]
+
     def draw(self, surface: Any, alpha: float) -> None:
         t0 = time.perf_counter()
         session = self.session
         snap = session.snapshot()
-        self.view.draw(surface, snap, alpha)
+        self.view.draw(self._view_surface(surface), snap, alpha)
         paused = session.paused
         top = self.stack.top
         if top is not self and getattr(top, "hides_banner", False):

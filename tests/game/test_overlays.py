@@ -341,3 +341,16 @@ def test_every_real_game_plays_in_the_app_with_overlays(tmp_path, game) -> None:
         assert isinstance(app.stack.top, ResultsScene)
     finally:
         app.close()
+
+
+def test_hud_bar_sits_above_the_level_view(app, play) -> None:
+    from game.hud import HUD_BG
+
+    frame(app)
+    bar = play.hud.bar_height
+    assert play._view_surface(app.surface).get_size() == (1280, 720 - bar)
+    assert tuple(app.surface.get_at((640, 2)))[:3] == HUD_BG
+    assert tuple(app.surface.get_at((3, bar + 3)))[:3] == (18, 22, 30)  # the probe view's fill
+    frame(app, [pygame.event.Event(pygame.VIDEORESIZE, w=1000, h=600, size=(1000, 600))])
+    frame(app)
+    assert play._view_surface(app.surface).get_size() == (1000, 600 - bar)
