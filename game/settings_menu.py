@@ -124,9 +124,11 @@ class SettingsMenu(GuiScene):
             y = 40
         for name, row in self.rows.items():
             title = name + ("  (live)" if row.live else "")
-            UILabel(pygame.Rect(8, y, 330, 30), title, m, scroll)
-            rect = pygame.Rect(344, y, 180, 32)
+            UILabel(pygame.Rect(8, y, 300, 30), title, m, scroll)
             options = list(row.choices) or (["true", "false"] if row.type is bool else [])
+            # a drop-down is as wide as its longest choice needs; a number field is narrow
+            fw = max(180, min(300, 12 + 10 * max((len(o) for o in options), default=0)))
+            rect = pygame.Rect(314, y, fw, 32)
             if options:
                 entry: Any = ChoiceField(options, show_value(self.values[name]), rect, m, scroll)
             else:
@@ -134,9 +136,8 @@ class SettingsMenu(GuiScene):
                 entry.set_text(show_value(self.values[name]))
             self.entries[name] = entry
             default = f"default {show_value(row.default)}"
-            UILabel(
-                pygame.Rect(536, y, iw - 536, 30), f"{row.describe_range()} · {default}", m, scroll
-            )
+            info = default if options else f"{row.describe_range()} · {default}"
+            UILabel(pygame.Rect(314 + fw + 12, y, iw - 326 - fw, 30), info, m, scroll)
             UILabel(
                 pygame.Rect(24, y + 30, iw - 24, 26), row.help or " ", m, scroll, object_id="#hint"
             )
