@@ -22,6 +22,9 @@ from game.settings_menu import SettingsMenu
 from game.store import SessionStore
 from levels.base import registered
 
+# a label too small for its text is a layout bug: the text is cut off on screen
+pytestmark = pytest.mark.filterwarnings("error:Label Rect is too small")
+
 
 def probe_menu(app):  # noqa: F811
     spec = probe_spec()

@@ -23,6 +23,9 @@ from game.play_scene import PlayScene
 from game.session import STALE_MESSAGE, SessionOptions
 from levels.base import registered
 
+# a label too small for its text is a layout bug: the text is cut off on screen
+pytestmark = pytest.mark.filterwarnings("error:Label Rect is too small")
+
 
 def start_play(app, **overrides: str) -> PlayScene:
     probe_spec()

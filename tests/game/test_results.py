@@ -19,6 +19,9 @@ from game.results import (
 from game.session import SessionOptions
 from game.store import SessionStore
 
+# a label too small for its text is a layout bug: the text is cut off on screen
+pytestmark = pytest.mark.filterwarnings("error:Label Rect is too small")
+
 
 def start_play(app, seconds: str = "0.5", subject: str | None = "S01") -> PlayScene:
     probe_spec()
