@@ -101,6 +101,25 @@ def settling_time(times: np.ndarray, values: np.ndarray, band: float, tail: floa
     return float(times[int(ok[0])]) if ok.size else float(times[-1])
 
 
+def stroke_sparc(speeds: Any, starts: list[int], fs: float, min_s: float = 0.3) -> float:
+    """Mean SPARC (eq. 1.3) over the strokes of one hand; NaN without a full stroke.
+
+    A stroke is one side of the square, from one corner passage to the next
+    (``starts``: sample indices); strokes shorter than ``min_s`` are skipped.
+    """
+    from adaptation.performance import sparc
+
+    if fs <= 0 or len(starts) < 2:
+        return NAN
+    arr = np.frombuffer(speeds, dtype=float) if len(speeds) else np.zeros(0)
+    vals = []
+    for a, b in zip(starts[:-1], starts[1:], strict=True):
+        seg = arr[a:b]
+        if seg.size >= min_s * fs and seg.max() > 1e-6:
+            vals.append(sparc(seg, fs))
+    return float(np.mean(vals)) if vals else NAN
+
+
 class MirrorSquareLevel(Level):
     """The mirror-square game model (no pygame)."""
 
@@ -165,6 +184,10 @@ class MirrorSquareLevel(Level):
         self._sum_fdiff = 0.0
         self.speeds_h = array("d")
         self.speeds_i = array("d")
+        # sample index where each stroke (one side of the square) starts, per hand
+        self.strokes_h: list[int] = [0]
+        self.strokes_i: list[int] = [0]
+        self._stroke_h = self._stroke_i = 0
         self.trace_h: list[tuple[float, float]] = []
         self._trace_every = 4
         # windows
@@ -321,8 +344,17 @@ class MirrorSquareLevel(Level):
         s = progress(-ix, iy, a)
         self._cum_i += wrap_delta(s - self._s_i, per)
         self._s_i = s
-        lh = int(max(self._cum_h, 0.0) // per)
-        li = int(max(self._cum_i, 0.0) // per)
+        side = 0.25 * per
+        sh = int(max(self._cum_h, 0.0) // side)
+        si = int(max(self._cum_i, 0.0) // side)
+        if sh > self._stroke_h:  # a corner passed: a new stroke (one side of the square)
+            self._stroke_h = sh
+            self.strokes_h.append(len(self.speeds_h))
+        if si > self._stroke_i:
+            self._stroke_i = si
+            self.strokes_i.append(len(self.speeds_i))
+        lh = sh // 4
+        li = si // 4
         if lh > self.laps_h:
             self.laps_h = lh
             events.append(Event("lap", {"side": "healthy", "laps": lh}))
@@ -445,11 +477,10 @@ class MirrorSquareLevel(Level):
         speed (mm/s), peak speed (mm/s), number of peaks. ``force_difference_n``
         is the mean of ``| |F_H| − |F_I| |`` (N); ``position_error_mm`` the mean
         mirror error ``‖mirror(p_I) − p_H‖`` (mm); SPARC per side is the mean
-        over the windows; ``adjustment_delay_s`` see :func:`adjustment_delay`;
+        over its strokes (see :func:`stroke_sparc`); ``adjustment_delay_s``: see
+        :func:`adjustment_delay`;
         ``damping_impaired`` is the final impaired damping (N·s/mm).
         """
-        from adaptation.performance import sparc
-
         w = self.windows
         fs = 1.0 / self._dt if self._dt > 0 else 0.0
         out: dict[str, Any] = dict.fromkeys(
@@ -481,15 +512,11 @@ class MirrorSquareLevel(Level):
         if self._n:
             out["force_difference_n"] = self._sum_fdiff / self._n
             out["position_error_mm"] = self._sum_err / self._n
-        nwin = max(1, int(round(self.cfg.window_s * fs))) if fs else 0
-        for side, speeds in (("impaired", self.speeds_i), ("healthy", self.speeds_h)):
-            vals = []
-            arr = np.frombuffer(speeds, dtype=float) if len(speeds) else np.zeros(0)
-            for k in range(0, arr.size - nwin + 1, nwin) if nwin else ():
-                seg = arr[k : k + nwin]
-                if seg.max() > 1e-6:
-                    vals.append(sparc(seg, fs))
-            out[f"sparc_{side}"] = float(np.mean(vals)) if vals else NAN
+        for side, speeds, starts in (
+            ("impaired", self.speeds_i, self.strokes_i),
+            ("healthy", self.speeds_h, self.strokes_h),
+        ):
+            out[f"sparc_{side}"] = stroke_sparc(speeds, starts, fs)
         out["damping_impaired"] = self.k_impaired
         out.update(
             {

@@ -164,9 +164,11 @@ class ImpairedPlayer:
 
     Args:
         impairment: 0 (as strong as the healthy hand) .. 1 (barely moves).
-    Derived (documented for reports): force cap ``0.3 + 5.7 (1 - i)^2`` N,
+    Derived (documented for reports): force cap ``0.4 + 7.6 (1 - i)^2`` N,
     reaction lag ``0.05 + 0.15 i`` s, aim updated every ``0.05 + 0.25 i`` s
-    (±30 % jitter), tremor std ``0.03 i`` N, 4 Hz low-pass.
+    (±30 % jitter). Each update starts a submovement whose force follows the
+    envelope ``(1 − d) + d sin²(π τ)`` over the interval (τ in [0, 1], pulse
+    depth ``d = 0.6 i``: stop-and-go). Tremor std ``0.03 i`` N, 4 Hz low-pass.
     """
 
     def __init__(self, impairment: float = 0.6, kp: float = 150.0, kd: float = 10.0) -> None:
@@ -174,9 +176,10 @@ class ImpairedPlayer:
             raise ValueError(f"impairment must be in [0, 1], got {impairment}")
         self.impairment = impairment
         i = impairment
-        self.force_cap = 0.3 + 5.7 * (1.0 - i) ** 2
+        self.force_cap = 0.4 + 7.6 * (1.0 - i) ** 2
         self.lag_s = 0.05 + 0.15 * i
         self.interval_s = 0.05 + 0.25 * i
+        self.depth = 0.6 * i
         self.kp, self.kd = kp, kd
         self.tremor = _Tremor(0.03 * i, 4.0)
         self._rng: np.random.Generator | None = None
@@ -184,6 +187,7 @@ class ImpairedPlayer:
         self._head = 0
         self._aim = (0.0, 0.0)
         self._next = 0.0
+        self._start = 0.0
         self._t = 0.0
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -193,6 +197,7 @@ class ImpairedPlayer:
         self._head = 0
         self._t = 0.0
         self._next = 0.0
+        self._start = 0.0
         self._aim = (NAN, NAN)
 
     def force(
@@ -210,12 +215,18 @@ class ImpairedPlayer:
         if self._t >= self._next or self._aim[0] != self._aim[0]:
             self._aim = delayed
             jitter = 1.0 + 0.3 * (2.0 * float(self._rng.random()) - 1.0) if self._rng else 1.0
+            self._start = self._t
             self._next = self._t + self.interval_s * jitter
         ax, ay = self._aim
         nx, ny = self.tremor(dt)
-        fx = self.kp * (ax - x) - self.kd * vx + nx
-        fy = self.kp * (ay - y) - self.kd * vy + ny
-        return _cap(fx, fy, self.force_cap)
+        fx = self.kp * (ax - x) - self.kd * vx
+        fy = self.kp * (ay - y) - self.kd * vy
+        fx, fy = _cap(fx, fy, self.force_cap)
+        # submovement force pulse: the hand pushes, eases off, pushes again
+        tau = (self._t - self._start) / max(self._next - self._start, 1e-9)
+        sn = math.sin(math.pi * tau)
+        g = 1.0 - self.depth + self.depth * sn * sn
+        return fx * g + nx, fy * g + ny
 
 
 class TrajectoryError(ValueError):

@@ -111,9 +111,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--db", type=Path, default=None)
     ap.add_argument("--player", default=None, help='e.g. "virtual:impairment=0.6"')
     ap.add_argument("--seed", type=int, default=None)
+    ap.add_argument(
+        "--set", action="append", default=[], metavar="NAME=VALUE", help="level parameter"
+    )
     args = ap.parse_args(argv)
+    sets = {}
+    for item in args.set:
+        name, eq, value = item.partition("=")
+        if not eq:
+            ap.error(f"--set expects NAME=VALUE, got {item!r}")
+        sets[name.strip()] = value.strip()
     if args.action == "sweep":
-        summary = run_pretrain_sweep(args.db, args.subject, player=args.player, seed=args.seed)
+        summary = run_pretrain_sweep(
+            args.db, args.subject, player=args.player, seed=args.seed, overrides=sets
+        )
         print(json.dumps((summary.get("metrics") or {}).get("sweep"), indent=1))
         return 0
     from game.store import SessionStore, default_db_path

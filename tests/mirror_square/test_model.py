@@ -173,3 +173,22 @@ def test_adjustment_delay_of_a_decaying_series() -> None:
     assert 22.0 < d < 29.0
     assert adjustment_delay(t, np.full(60, 2.0)) == 1.0  # already steady
     assert math.isnan(adjustment_delay(t[:5], v[:5]))
+
+
+def test_stroke_sparc_smooth_vs_jerky() -> None:
+    from array import array
+
+    from adaptation.performance import sparc
+    from levels.mirror_square.geometry import min_jerk
+    from levels.mirror_square.model import stroke_sparc
+
+    tau = np.linspace(0.0, 1.0, HZ)
+    bell = np.array([min_jerk(float(u))[1] for u in tau]) * 200.0
+    # a jerky stroke: the same distance in three submovements
+    sub = np.concatenate([np.array([min_jerk(float(u))[1] for u in tau[::3]])] * 3)[:HZ] * 200
+    speeds = array("d", np.concatenate([bell, bell, sub]).tolist())
+    smooth = stroke_sparc(speeds, [0, HZ, 2 * HZ], HZ)
+    assert smooth == pytest.approx(sparc(bell, HZ))
+    both = stroke_sparc(speeds, [0, HZ, 2 * HZ, 3 * HZ], HZ)
+    assert both < smooth  # the jerky stroke pulls the mean down
+    assert math.isnan(stroke_sparc(speeds, [0], HZ))
