@@ -1,12 +1,13 @@
 """Start-up time: process start to the first drawn main-menu frame (target <= 1.5 s).
 
-Each run starts a fresh Python subprocess that builds the real app (display,
-fonts, session database, settings, the level registry) with the main menu on
-top, draws and flips one frame, then prints a marker. The time is measured
+Each run starts a fresh Python subprocess that runs ``main.py`` (the CLI, the
+BLAS limit, the display, fonts, session database, settings, the level
+registry, the main menu) until the first frame is drawn and flipped, prints a
+marker and quits. The time is measured
 by this (parent) process from just before the child is spawned to the marker.
 Printed next to a baseline measured in the same run: a bare interpreter that
-imports nothing and prints the marker. Temporary database and settings files
-are used, so the user's own files are not touched.
+imports nothing and prints the marker. A temporary database and settings
+directory are used, so the user's own files are not touched.
 
     python bench/startup.py [--runs N]
 """
@@ -26,18 +27,23 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 1.5
 MARK = "FIRST-FRAME"
 
+# The real entry point (main.py's environment set-up, the CLI, the BLAS limit,
+# run_menu); App.step_frame is wrapped to report the first frame and then quit.
 CHILD = f"""
-import os, sys
-for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(var, "1")
+import os, runpy, sys
 sys.path.insert(0, {str(ROOT)!r})
-from game.app import App
-from game.menu import MainMenu
-app = App(db=sys.argv[1], settings_path=sys.argv[2])
-app.stack.push(MainMenu())
-app.step_frame([], 0.0)
-print({MARK!r}, flush=True)
-app.close()
+import game.app
+_step = game.app.App.step_frame
+def step_frame(self, *args, **kwargs):
+    info = _step(self, *args, **kwargs)
+    if not getattr(self, "_bench_reported", False):
+        self._bench_reported = True
+        print({MARK!r}, flush=True)
+        self.running = False
+    return info
+game.app.App.step_frame = step_frame
+sys.argv = ["main.py", "--db", sys.argv[1]]
+runpy.run_path({str(ROOT / "main.py")!r}, run_name="__main__")
 """
 
 BARE = f"print({MARK!r}, flush=True)"
@@ -79,9 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     env["PYGAME_HIDE_SUPPORT_PROMPT"] = "1"
     with tempfile.TemporaryDirectory() as tmp:
         db = str(Path(tmp) / "sessions.db")
-        settings = str(Path(tmp) / "settings.toml")
-        time_child(CHILD, [db, settings], env)  # warm the OS file cache, create the db
-        menu = [time_child(CHILD, [db, settings], env) for _ in range(args.runs)]
+        env["XDG_CONFIG_HOME"] = str(Path(tmp) / "config")  # the settings file goes here
+        time_child(CHILD, [db], env)  # warm the OS file cache, create the db
+        menu = [time_child(CHILD, [db], env) for _ in range(args.runs)]
         bare = [time_child(BARE, [], env) for _ in range(args.runs)]
     med, best = statistics.median(menu), min(menu)
     base = statistics.median(bare)
