@@ -233,3 +233,26 @@ def test_run_play_refuses_bad_options_before_opening_a_window(tmp_path) -> None:
     with pytest.raises(SessionError, match="no protocol"):
         run_play(options)
     assert not pygame.display.get_init()
+
+
+def test_run_menu_opens_the_menu_and_quits_on_window_close(tmp_path, monkeypatch) -> None:
+    import argparse
+
+    import game.app as app_module
+    from game.menu import MainMenu
+
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    seen = []
+    real_step = app_module.App.step_frame
+
+    def step_frame(self, events=None, elapsed=None, **kw):
+        if not seen:
+            seen.append(type(self.stack.top))
+            pygame.event.post(pygame.event.Event(pygame.QUIT))
+        return real_step(self, events, elapsed, **kw)
+
+    monkeypatch.setattr(app_module.App, "step_frame", step_frame)
+    args = argparse.Namespace(db=tmp_path / "s.db", fullscreen=False)
+    assert app_module.run_menu(args) == 0
+    assert seen == [MainMenu]
+    assert not pygame.display.get_init()
