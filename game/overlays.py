@@ -334,13 +334,18 @@ class TherapistOverlay(_OverlayBase):
         self.refresh()
 
     def performance_text(self) -> str:
-        """Frame times (ms) and dropped fixed steps of the app, for the researcher."""
+        """Device state, safety counts, frame times (ms) and dropped fixed steps."""
         stats = self.app.stats
         loop = self.app.loop
         dropped = loop.dropped_steps if loop is not None else 0
+        device = self.session.device
+        counters = getattr(device, "counters", {}) or {}
+        clamps = sum(v for k, v in counters.items() if k.startswith("clamped_"))
+        state = "STALE" if getattr(device, "stale", False) else "ok"
+        ramp = float(getattr(device, "assistance_scale", 1.0))
         return (
-            f"t {self.session.t:.1f} s · frames median {stats.median:.1f} ms, "
-            f"p99 {stats.p99:.1f} ms · dropped steps {dropped}"
+            f"device {state}, assist {ramp:.0%}, clamps {clamps} · frames "
+            f"{stats.median:.1f}/{stats.p99:.1f} ms (median/p99) · dropped steps {dropped}"
         )
 
     def refresh(self) -> None:

@@ -81,7 +81,8 @@ def test_therapist_overlay_lets_the_game_run(app, play) -> None:
     t = play.session.t
     frames(app, 5)
     assert play.session.t == pytest.approx(t + 5 * 4 / 240)
-    assert "dropped steps 0" in app.stack.top.el["perf"].text
+    perf = app.stack.top.el["perf"].text
+    assert "dropped steps 0" in perf and "device ok, assist 100%" in perf
     press(app, pygame.K_F2)
     assert app.stack.top is play
 
@@ -357,3 +358,13 @@ def test_hud_bar_sits_above_the_level_view(app, play) -> None:
     frame(app, [pygame.event.Event(pygame.VIDEORESIZE, w=1000, h=600, size=(1000, 600))])
     frame(app)
     assert play._view_surface(app.surface).get_size() == (1000, 600 - bar)
+
+
+def test_therapist_overlay_shows_a_stale_device_and_the_ramp(app) -> None:
+    play = start_play(app, session_s="60", dropout_start_s="0.2", dropout_s="0.5")
+    therapist = play.open_therapist()
+    frames(app, 30)  # 0.5 s
+    assert "device STALE" in therapist.el["perf"].text
+    frames(app, 20)  # data back at 0.7 s; labels refresh every 0.2 s; the 0.5 s ramp runs
+    text = therapist.el["perf"].text
+    assert "device ok" in text and "assist 100%" not in text
