@@ -208,127 +208,112 @@ class TunnelsLevel(Level):
             events.append(Event("trial_end", {**data, "outcome": outcome}))
         return outcome
 
-    def _sample_torques(self, sample: Sample | None) -> bool:
-        """Read y from ``sample``; False for an invalid sample (see module docstring)."""
-        if sample is None or not sample.valid:
-            return False
-        f = sample.force
-        if f.shape[0] != 2:
-            return False
-        y0, y1 = f.tolist()
-        lim = self.cfg.torque_valid_max
-        if not (abs(y0) <= lim and abs(y1) <= lim):  # also False for NaN
-            return False
-        self.y[0] = y0
-        self.y[1] = y1
-        return True
-
     # -- the tick ---------------------------------------------------------
     def step(
         self, sample: Sample | None, inputs: InputState, adapt: AdaptState, dt: float
     ) -> StepResult:
         cfg = self.cfg
         self.dt = dt
-        self.t += dt
+        t = self.t = self.t + dt
         self.adapt = adapt
         events: list[Event] = []
-        valid = self._sample_torques(sample)
-        self.valid = valid
-        if not valid:
-            self.invalid_samples += 1
         yd = self.yd
+        y = self.y
+        # -- the sample: invalid when missing, flagged, non-finite or out of range
+        valid = False
+        if sample is not None and sample.valid:
+            f = sample.force.tolist()
+            if len(f) == 2:
+                lim = cfg.torque_valid_max
+                y0, y1 = f
+                if abs(y0) <= lim and abs(y1) <= lim:  # also False for NaN
+                    y[0] = y0
+                    y[1] = y1
+                    valid = True
+        self.valid = valid
         running = self.state == "run"
         if valid:
-            e0 = self.y[0] - yd[0]
-            e1 = self.y[1] - yd[1]
+            # error against the y_d the subject saw this tick (before the generator steps)
+            e0 = y[0] - yd[0]
+            e1 = y[1] - yd[1]
+            sq = self.sum_sq
+            sq[0] += e0 * e0
+            sq[1] += e1 * e1
+            self.n_err += 1
         else:
             e0 = e1 = 0.0
+            self.invalid_samples += 1
         diff = adapt.difficulty
-        yd_new = self.gen.step(diff[0], diff[1], e0 * e0 + e1 * e1 if running else 0.0, dt)
-        yd[0] = yd_new[0]
-        yd[1] = yd_new[1]
-        if valid:
-            # error against the y_d the subject saw this tick (before the generator stepped)
-            self.sum_sq[0] += e0 * e0
-            self.sum_sq[1] += e1 * e1
-            self.n_err += 1
+        new = self.gen.step(diff[0], diff[1], e0 * e0 + e1 * e1 if running else 0.0, dt)
+        yd[0] = new[0]
+        yd[1] = new[1]
         outcome = None
-        done = False
         self.state_t += dt
-        if self.state == "run":
+        if running:
             if valid:
-                self.run_t += dt
-                w = self.half_width(self.run_t)
-                self.width = w
-                if self.run_t > cfg.grace_s and (abs(e0) > w or abs(e1) > w):
+                rt = self.run_t = self.run_t + dt
+                w = self.width = self.half_width(rt)
+                if rt > cfg.grace_s and (abs(e0) > w or abs(e1) > w):
                     outcome = self._end_run("wall", events)
                 else:
                     nc = self._next_coin
-                    rad = cfg.coin_radius * w
-                    for j, e in ((0, e0), (1, e1)):
-                        if self.run_t >= nc[j]:
-                            nc[j] += cfg.coin_spacing_s
-                            if abs(e) <= rad:
-                                self.run_coins += 1
-                                self.coins_total += 1
-                                self.coin_seq += 1
-                                events.append(
-                                    Event(
-                                        "coin",
-                                        {"joint": JOINTS[j], "run": self.run_index, "t": self.t},
-                                    )
-                                )
+                    if rt >= nc[0] or rt >= nc[1]:
+                        self._coins(rt, w * cfg.coin_radius, e0, e1, events)
             if (
-                self.state == "run"
-                and self.protocol == "evaluation"
+                self.protocol == "evaluation"
+                and self.state == "run"
                 and self.run_t >= cfg.trial_max_s - 1e-9
             ):
                 outcome = self._end_run("time", events)
         elif self.state == "rest" and not self.finished and self.state_t >= cfg.rest_s - 1e-9:
             self._start_run(events)
-        if self.protocol == "training":
-            if self.t >= cfg.training_s - 1e-9 and not self.finished:
-                if self.state == "run":
-                    outcome = self._end_run("time", events)
+        if not self.finished:
+            if self.protocol == "training":
+                if t >= cfg.training_s - 1e-9:
+                    if self.state == "run":
+                        outcome = self._end_run("time", events)
+                    self.finished = True
+            elif len(self.runs) >= cfg.eval_trials:
                 self.finished = True
-        elif len(self.runs) >= cfg.eval_trials and not self.finished:
-            self.finished = True
-        if self.finished:
-            done = True
-            if self.state != "done":
-                self.state = "done"
-                events.append(Event("protocol_end", {"runs": len(self.runs), "best": self.best}))
+        done = self.finished
+        if done and self.state != "done":
+            self.state = "done"
+            events.append(Event("protocol_end", {"runs": len(self.runs), "best": self.best}))
         # device command: assistance torque τ_a = k_ff · y_d per joint (device.py D3, D4);
         # the gain follows its channel at a bounded rate, as the law changes it in steps
         g = adapt.assistance
         gs = self.gain
         lim = GAIN_SLEW * dt
-        for j in (0, 1):
-            d = g[j] - gs[j]
-            gs[j] += lim if d > lim else (-lim if d < -lim else d)
-        force = np.array((gs[0] * yd[0], gs[1] * yd[1]))
+        d = g[0] - gs[0]
+        g0 = gs[0] = gs[0] + (lim if d > lim else (-lim if d < -lim else d))
+        d = g[1] - gs[1]
+        g1 = gs[1] = gs[1] + (lim if d > lim else (-lim if d < -lim else d))
+        force = np.array((g0 * yd[0], g1 * yd[1]))
         force.flags.writeable = False
-        self._cmd = Command(
-            force=force,
-            position=self._rest_posture,
-            stiffness=self._stiffness,
-            damping=self._damping,
-        )
+        self._cmd = Command(force, self._rest_posture, self._damping, self._stiffness)
         self._tick += 1
         if self._tick % self._hist_every == 0:
-            self._hist.append((yd[0], yd[1], self.y[0], self.y[1], self.width, valid))
+            self._hist.append((yd[0], yd[1], y[0], y[1], self.width, valid))
         obs = self._obs
-        obs["t"] = self.t
+        obs["t"] = t
         obs["visibility"] = adapt.transparency
         obs["in_run"] = self.state == "run"
-        perf = Performance(
-            error=(e0, e1) if valid else (0.0, 0.0),
-            signals=_EMPTY,
-            trial_outcome=outcome,
-            valid=valid,
-        )
+        perf = Performance((e0, e1), _EMPTY, outcome, valid)
         outputs = {"yd_mcp": yd[0], "yd_pip": yd[1], "width": self.width, "phase": self.gen.phase}
-        return StepResult(perf, tuple(events), outputs, done)
+        return StepResult(perf, tuple(events) if events else (), outputs, done)
+
+    def _coins(self, rt: float, radius: float, e0: float, e1: float, events: list[Event]):
+        nc = self._next_coin
+        for j, e in ((0, e0), (1, e1)):
+            if rt >= nc[j]:
+                nc[j] += self.cfg.coin_spacing_s
+                if abs(e) <= radius:
+                    self.run_coins += 1
+                    self.coins_total += 1
+                    self.coin_seq += 1
+                    events.append(
+                        Event("coin", {"joint": JOINTS[j], "run": self.run_index, "t": self.t})
+                    )
 
     def device_command(self) -> Command:
         return self._cmd
