@@ -146,7 +146,7 @@ def frame_ms(frames: int = 600) -> tuple[float, float]:
 
 
 def delays(seconds: float, seeds: int) -> None:
-    for imp in ("0.55", "0.65", "0.75"):
+    for imp in ("0.5", "0.6", "0.7"):
         rows = {}
         for cond in ("unassisted", "fixed-step", "bls"):
             d, s, L = [], [], []

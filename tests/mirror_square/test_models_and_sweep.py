@@ -138,3 +138,30 @@ def test_subject_model_lives_under_the_store_and_is_found_via_subject_state(
     cfg, msg = config_for_subject(MirrorSquareConfig(), store, "S01")
     assert cfg.model_path == "" and "lost.npz" in msg and "default" in msg
     store.close()
+
+
+def test_recorded_pretrain_sweep_registers_the_subject_model(tmp_path: Path) -> None:
+    from game.store import SessionStore
+    from levels.mirror_square.subject import run_pretrain_sweep
+
+    db = tmp_path / "sessions.db"
+    store = SessionStore(db)
+    store.add_subject("S02")
+    store.close()
+    summary = run_pretrain_sweep(
+        db,
+        "S02",
+        player="virtual:impairment=0.6",
+        seed=9,
+        overrides={"sweep_step": "0.002", "sweep_hold_s": "3"},
+    )
+    assert summary["status"] == "complete" and summary["duration_s"] == pytest.approx(24.0)
+    store = SessionStore(db)
+    registered = store.get_subject_state("S02", SUBJECT_MODEL_KEY)
+    assert registered == str(subject_model_path(store, "S02"))
+    cfg, msg = config_for_subject(MirrorSquareConfig(condition="bls"), store, "S02")
+    assert msg is None and cfg.model_path == registered
+    sessions = store.list_sessions("S02")
+    assert len(sessions) == 1
+    store.close()
+    assert load_bundle(registered).meta["samples"] == 16
