@@ -411,7 +411,7 @@ class TherapistOverlay(_OverlayBase):
 
     def update(self, frame_dt: float) -> None:
         self._since_refresh += frame_dt
-        if self._since_refresh >= self.refresh_s:
+        if self._since_refresh >= self.refresh_s - 1e-9:
             self._since_refresh = 0.0
             self.refresh()
         super().update(frame_dt)

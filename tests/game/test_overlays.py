@@ -365,6 +365,6 @@ def test_therapist_overlay_shows_a_stale_device_and_the_ramp(app) -> None:
     therapist = play.open_therapist()
     frames(app, 30)  # 0.5 s
     assert "device STALE" in therapist.el["perf"].text
-    frames(app, 20)  # data back at 0.7 s; labels refresh every 0.2 s; the 0.5 s ramp runs
+    frames(app, 26)  # data back at 0.75 s; labels refresh every 0.2 s; the 0.5 s ramp runs
     text = therapist.el["perf"].text
     assert "device ok" in text and "assist 100%" not in text
