@@ -320,3 +320,17 @@ def test_enter_starts_from_the_menu(app) -> None:  # noqa: F811
     frame(app, [pygame.event.Event(pygame.MOUSEBUTTONDOWN, pos=(5, 5), button=1)])  # unfocus
     press(app, pygame.K_RETURN)
     assert isinstance(app.stack.top, PlayScene)
+
+
+def test_a_damaged_database_is_reported_and_left_alone(tmp_path) -> None:
+    junk = b"this is not a database" * 100
+    (tmp_path / "sessions.db").write_bytes(junk)
+    app = make_app(tmp_path)  # noqa: F811
+    try:
+        menu = probe_menu(app)
+        assert menu.message_is_error and "Cannot read the session database" in menu.message
+        add_subject(app, menu)
+        assert menu.message_is_error and "Cannot add subject" in menu.message
+        assert (tmp_path / "sessions.db").read_bytes() == junk
+    finally:
+        app.close()
