@@ -4,7 +4,7 @@ Left: the healthy handle H and its square; right: the impaired handle I and
 its square, mirrored about the centre line. The healthy hand's recent trace
 is drawn on its own side and, mirrored, on the impaired side as the guide
 the impaired hand should follow, with a ghost ring at the mirrored healthy
-position. A vertical speed bar stands beside each square (0..300 mm/s), a
+position. A vertical speed bar stands beside each square (0..400 mm/s), a
 symmetry meter at the bottom shows the mirror error against the tolerance,
 and a text line gives the score, laps, time in symmetry and both dampings.
 
@@ -31,7 +31,10 @@ GUIDE = (80, 160, 255)
 TEXT = (235, 235, 240)
 DIM = (150, 150, 165)
 WARN = (255, 120, 90)
-SPEED_MAX = 300.0  # mm/s at the top of a speed bar
+SPEED_MAX = 400.0  # mm/s at the top of a speed bar (healthy peaks reach ~375)
+TRACE_OLD = (44, 62, 96)
+TOL_RING = (40, 58, 86)
+RECENT = 90  # trace points drawn bold: the last 1.5 s (the level keeps one per 4 ticks)
 
 
 class _Text:
@@ -109,14 +112,18 @@ class MirrorSquareView:
         # healthy trace on both sides: the guide for the impaired hand
         trace: Sequence[Sequence[float]] = snapshot.get("trace_healthy") or ()
         if len(trace) >= 2:
-            pts_h = [to_px(cxh, p[0], p[1]) for p in trace]
-            pts_i = [to_px(cxi, -p[0], p[1]) for p in trace]
-            pygame.draw.lines(surface, (50, 90, 150), False, pts_h, 2)
-            pygame.draw.lines(surface, (50, 90, 150), False, pts_i, 2)
+            recent = trace[-RECENT:]
+            for side_cx, sx in ((cxh, 1.0), (cxi, -1.0)):
+                pts = [to_px(side_cx, sx * p[0], p[1]) for p in trace]
+                pygame.draw.lines(surface, TRACE_OLD, False, pts, 1)
+                if len(recent) >= 2:
+                    pts = [to_px(side_cx, sx * p[0], p[1]) for p in recent]
+                    pygame.draw.lines(surface, GUIDE, False, pts, 3)
         sym = bool(snapshot.get("in_symmetry", False))
-        tol_px = max(2, int(float(snapshot.get("symmetry_tol_mm", 40.0)) / 1000.0 * scale))
+        tol_px = max(2, int(float(snapshot.get("symmetry_tol_mm", 60.0)) / 1000.0 * scale))
         ghost = to_px(cxi, -hx, hy)
-        pygame.draw.circle(surface, GUIDE, ghost, tol_px, 1)
+        pygame.draw.circle(surface, TOL_RING, ghost, tol_px, 1)
+        pygame.draw.circle(surface, GUIDE, ghost, 9, 2)
         # handles
         pygame.draw.circle(surface, HEALTHY, to_px(cxh, hx, hy), 11)
         pygame.draw.circle(surface, GOOD if sym else IMPAIRED, to_px(cxi, ix, iy), 11)
@@ -138,7 +145,9 @@ class MirrorSquareView:
             fill = int(frac * (bar_h - 2))
             pygame.draw.rect(surface, colour, (x0 + 1, top + bar_h - 1 - fill, bar_w - 2, fill))
             img = self.text.render(f"{label} {float(speed):3.0f} mm/s", 20, DIM)
-            surface.blit(img, (x0 + bar_w // 2 - img.get_width() // 2, top + bar_h + 6))
+            lx = x0 + bar_w // 2 - img.get_width() // 2
+            lx = min(max(lx, 4), w - img.get_width() - 4)
+            surface.blit(img, (lx, top + bar_h + 6))
         # symmetry meter
         err = float(snapshot.get("mirror_error_mm", 0.0))
         tol = float(snapshot.get("symmetry_tol_mm", 40.0))
