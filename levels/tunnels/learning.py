@@ -333,9 +333,11 @@ def torque_task(config) -> TaskBundle:
     """The full pipeline for a config (cached on the fields it depends on)."""
     path = Path(config.demo_path) if config.demo_path else DEFAULT_DEMO
     demo = load_demonstration(path)
+    st = os.stat(path)
     key = (
         demo.source,
-        id(demo),
+        st.st_mtime_ns,
+        st.st_size,
         config.n_kernels,
         config.kernel_width,
         config.beta,

@@ -75,6 +75,7 @@ class TunnelsLevel(Level):
         self.task = self.bundle.torque
         self.device_params = device_params or FingerExoParams()
         self.control_hz = control_hz
+        self._range: tuple[float, tuple[float, float]] | None = None
         self._rest_posture = _frozen(self.device_params.rest)
         self._stiffness = _frozen([config.hold_stiffness] * 2)
         self._damping = _frozen([config.hold_damping] * 2)
@@ -401,11 +402,16 @@ class TunnelsLevel(Level):
 
     def torque_range(self) -> tuple[float, float]:
         """A fixed display range (N·m) covering the task at full amplitude plus the widest walls."""
+        key = self.cfg.width0
+        if self._range is not None and self._range[0] == key:
+            return self._range[1]
         z = self.task.tables()[1]
         lo = min(min(self.task.y_m[j] + min(z[j]) for j in range(2)), 0.0)
         hi = max(self.task.y_m[j] + max(z[j]) for j in range(2))
         pad = self.cfg.width0 * 1.5
-        return float(lo - pad), float(hi + pad)
+        rng = (float(lo - pad), float(hi + pad))
+        self._range = (key, rng)
+        return rng
 
     def metrics(self) -> dict[str, Any]:
         n = max(self.n_err, 1)
