@@ -159,6 +159,7 @@ class MirrorSquareLevel(Level):
         self.k_healthy = cfg.healthy_damping
         self.k_impaired = cfg.impaired_damping
         self._cmd: Command | None = None
+        self._seen_kh = NAN  # healthy value of the damping channel seen last tick
         self._cmd_k = (NAN, NAN)
         x0 = start_positions(self.a)
         self._h = (x0[0], x0[1], 0.0, 0.0)
@@ -278,6 +279,12 @@ class MirrorSquareLevel(Level):
         damp = adapt.damping
         if len(damp) == 2:
             self.k_impaired = damp[1]
+            if damp[0] != self._seen_kh:
+                # the channel's healthy value moved: a therapist pin or script, not a law
+                if self._seen_kh == self._seen_kh:
+                    self.k_healthy = damp[0]
+                    events.append(Event("challenge", {"healthy_damping": damp[0]}))
+                self._seen_kh = damp[0]
         if sample is None or not sample.valid:
             return StepResult(Performance(valid=False), tuple(events))
         hx, hy, ix, iy = sample.position.tolist()

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from devices.base import Command, DeviceStatus
 from devices.safety import SafetyLimits
@@ -104,3 +106,18 @@ def test_safety_wrapper_clamps_damping_and_logs_the_clamp() -> None:
     kinds = [k for k, _ in safety.drain_events()]
     assert "clamp" in kinds
     assert safety.counters["clamped_damping"] >= 1
+
+
+@given(
+    f=st.floats(-5.0, 5.0),
+    k=st.floats(0.001, 0.015),
+    m=st.floats(0.1, 2.0),
+)
+def test_terminal_velocity_property(f: float, k: float, m: float) -> None:
+    dev = MirrorHandlesDevice(mass_kg=m, damping=k, workspace_m=1e6)
+    dev.open()
+    tau = m / (k * 1000.0)
+    _run(dev, (f, 0.0, 0.0, -f), seconds=40 * tau)
+    v = dev.read().velocity * 1000.0
+    assert v[0] == pytest.approx(f / k, rel=1e-6, abs=1e-9)
+    assert v[3] == pytest.approx(-f / k, rel=1e-6, abs=1e-9)

@@ -192,3 +192,9 @@ def test_stroke_sparc_smooth_vs_jerky() -> None:
     both = stroke_sparc(speeds, [0, HZ, 2 * HZ, 3 * HZ], HZ)
     assert both < smooth  # the jerky stroke pulls the mean down
     assert math.isnan(stroke_sparc(speeds, [0], HZ))
+
+
+def test_gamepad_sticks_drive_both_handles() -> None:
+    level = _level(stick_force=3.0)
+    f = level.human_effort(InputState(axes={"lx": 0.5, "ly": -1.0, "rx": 1.0, "ry": 0.25}), None)
+    assert f.tolist() == pytest.approx([3.0, 0.75, 1.5, -3.0])

@@ -99,3 +99,18 @@ def test_conditions_side_by_side() -> None:
 
     pygame.font.init()
     draw_comparison(pygame.Surface((600, 300)), (0, 0, 600, 300), rows)
+
+
+def test_pinning_the_damping_channel_sets_both_handles() -> None:
+    session = build_session(
+        SessionOptions(game="mirror-square", seed=2, record=False, player="virtual")
+    )
+    session.run(2.0)
+    session.pin("damping", (0.011, 0.004))
+    session.run(1.0)
+    inner = session.device.inner
+    assert inner.damping == (0.011, 0.011, 0.004, 0.004)
+    session.unpin("damping")
+    session.run(2.0)
+    assert inner.damping[:2] == (0.011, 0.011)  # the challenge stays; the law adapts I
+    session.finish()
