@@ -188,9 +188,9 @@ class TunnelsView:
         run_text = f"run {snap.get('run', 0)}  survived {snap.get('survival_s', 0.0):5.1f} s"
         surface.blit(small.render(run_text, True, DIM), (10, h - 30))
         state = snap.get("state")
-        msg = None
+        msg = None  # a pause message is the app shell's banner
         if snap.get("paused"):
-            msg = str(snap["paused"])
+            pass
         elif state == "rest":
             msg = (
                 f"get ready: run {int(snap.get('run', 0)) + 1} in {snap.get('countdown', 0):.1f} s"
