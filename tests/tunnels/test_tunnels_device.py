@@ -180,3 +180,23 @@ def test_through_the_safety_wrapper_commands_are_clamped():
         )
     assert np.all(np.abs(sent.force) <= PROFILE.max_force_rate * 5 * DT + 1e-12)
     assert np.all(sent.stiffness <= PROFILE.max_stiffness)
+
+
+def test_feed_forward_motor_offset_is_eq_2_5():
+    """(D4): with no impedance the motor leads the joint by θ_m,ff = τ_a / (2 k_j r_j r_m)."""
+    from dataclasses import replace
+
+    from adaptation.torque_tracking import feedforward_motor_position
+
+    params = replace(P, inertia=(1e3, 1e3), coupling=0.0, motor_tau=1e-9, motor_speed=1e6)
+    dev = FingerExoSim(params=params, sensor_noise=0.0)
+    dev.open()
+    tau_a = np.array([0.12, -0.07])
+    dev.command(Command(force=tau_a, position=REST, stiffness=np.zeros(2), damping=np.zeros(2)))
+    dev.drive(np.zeros(2))
+    dev.advance(DT)
+    for j in range(2):
+        lead = dev.theta[j] - P.r_joint[j] * dev.q[j] / P.r_motor[j]
+        want = feedforward_motor_position(1.0, tau_a[j], P.k_spring[j], P.r_joint[j], P.r_motor[j])
+        assert lead == pytest.approx(want, rel=1e-6)
+        assert dev.read().force[j] == pytest.approx(tau_a[j], rel=1e-6)
