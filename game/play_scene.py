@@ -44,6 +44,8 @@ class PlayScene(Scene):
         self._inputs: Any = None
         self._inputs_frame = -1
         self._draw_ms = 0.0
+        self._hub_sources: tuple[str, ...] | None = None
+        self._view_cache: tuple[Any, Any] | None = None
 
     # -- lifecycle -------------------------------------------------------------
     def enter(self) -> None:
@@ -73,7 +75,7 @@ class PlayScene(Scene):
 
     def exit(self) -> None:
         hub = self.app.input_hub if self.app is not None else None
-        if hub is not None and getattr(self, "_hub_sources", None) is not None:
+        if hub is not None and self._hub_sources is not None:
             hub.sources = self._hub_sources
         # leaving without finishing (window closed, stack cleared): keep the data, mark aborted
         if self.session is not None and self.summary is None:
@@ -92,8 +94,10 @@ class PlayScene(Scene):
                 continue
             if ev.key == pygame.K_ESCAPE:
                 self.open_pause()
-            elif ev.key == pygame.K_F2:
+                return  # the overlay is on top now; later events are not the game's
+            if ev.key == pygame.K_F2:
                 self.open_therapist()
+                return
 
     def open_pause(self) -> Any:
         from game.overlays import PauseOverlay
@@ -144,7 +148,7 @@ class PlayScene(Scene):
         """The window below the HUD bar, as a subsurface (cached per window surface)."""
         rect = self.hud.view_rect(surface.get_size())
         key = (id(surface), tuple(rect))
-        cached = getattr(self, "_view_cache", None)
+        cached = self._view_cache
         if cached is None or cached[0] != key:
             cached = self._view_cache = (key, surface.subsurface(rect))
         return cached[1]
