@@ -256,3 +256,42 @@ def test_run_menu_opens_the_menu_and_quits_on_window_close(tmp_path, monkeypatch
     assert app_module.run_menu(args) == 0
     assert seen == [MainMenu]
     assert not pygame.display.get_init()
+
+
+def test_the_app_runs_the_same_session_as_a_headless_run(tmp_path) -> None:
+    """Same seed, virtual player, no input: the windowed loop records what headless does."""
+    from test_app_gui_support import PROBE, probe_spec
+
+    from devices.input_hub import InputHub
+    from game.play_scene import PlayScene
+    from game.session import SessionOptions, build_session
+    from game.store import SessionStore
+    from levels.base import NO_INPUT
+
+    probe_spec()
+    db = tmp_path / "s.db"
+    common = {
+        "game": PROBE,
+        "seed": 11,
+        "db": db,
+        "player": "virtual",
+        "overrides": {"session_s": "60"},
+    }
+    app = make_app(tmp_path, InputHub())
+    try:
+        play = app.stack.push(PlayScene(SessionOptions(**common)))
+        for _ in range(30):
+            frame(app)
+        app_ticks = play.session.ticks
+        play.end("complete")
+        app_id = play.summary["session_id"]
+    finally:
+        app.close()
+    headless = build_session(SessionOptions(**common))
+    for _ in range(app_ticks):
+        headless.tick(NO_INPUT)
+    headless_id = headless.finish("complete")["session_id"]
+    with SessionStore(db) as store:
+        a, b = store.read_samples(app_id), store.read_samples(headless_id)
+    assert len(a) == len(b) == app_ticks
+    assert all(x.equals(y) for x, y in zip(a, b, strict=True))
