@@ -45,7 +45,7 @@ class MirrorSquareConfig:
     mass_kg: float = param(0.5, min=0.05, max=5.0, unit="kg", help="moving mass M per handle")
     side_mm: float = param(200.0, min=50.0, max=400.0, unit="mm", help="side of the square")
     duration_s: float = param(
-        120.0, min=5.0, max=3600.0, unit="s", help="trial length (the sweep sets its own)"
+        900.0, min=5.0, max=7200.0, unit="s", help="session length: 15 min (the sweep sets its own)"
     )
     window_s: float = param(
         1.0, min=0.25, max=5.0, unit="s", help="feature window and adaptation period"
