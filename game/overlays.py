@@ -120,6 +120,7 @@ class PauseOverlay(_OverlayBase):
         super().__init__(play)
         self.ending = False
         self.el: dict[str, Any] = {}
+        self._shown_reason: tuple[str, str] = ("", "")
 
     def enter(self) -> None:
         self.session.pause("Paused")
@@ -143,15 +144,9 @@ class PauseOverlay(_OverlayBase):
         el["title"] = UILabel(
             pygame.Rect(0, 16, pw - 6, 50), "Paused", m, panel, object_id="#title"
         )
-        reason = self.session.paused
-        stale = reason not in (None, "Paused")
-        el["reason"] = UILabel(
-            pygame.Rect(20, 66, pw - 46, 30),
-            reason if stale else "The device holds its safe state.",
-            m,
-            panel,
-            object_id="#error" if stale else "#hint",
-        )
+        text, oid = self._reason()
+        el["reason"] = UILabel(pygame.Rect(20, 66, pw - 46, 30), text, m, panel, object_id=oid)
+        self._shown_reason = (text, oid)
         bx, bw, y = 40, pw - 86, 110
         el["resume"] = UIButton(
             pygame.Rect(bx, y, bw, 50), "Resume (Esc)", m, panel, object_id="#primary"
@@ -179,11 +174,20 @@ class PauseOverlay(_OverlayBase):
             elif event.ui_element is self.el.get("end"):
                 self.end_session()
 
-    def update(self, frame_dt: float) -> None:
+    def _reason(self) -> tuple[str, str]:
+        """The line under the title: a device problem (red) or the safe-state note."""
         reason = self.session.paused
+        if reason not in (None, "Paused"):
+            return str(reason), "#error"
+        return "The device holds its safe state.", "#hint"
+
+    def update(self, frame_dt: float) -> None:
         label = self.el.get("reason")
-        if label is not None and reason not in (None, "Paused") and label.text != reason:
-            label.set_text(reason)
+        want = self._reason()
+        if label is not None and want != self._shown_reason:
+            self._shown_reason = want
+            label.change_object_id(want[1])
+            label.set_text(want[0])
         super().update(frame_dt)
 
     def resume_game(self) -> None:

@@ -210,6 +210,7 @@ def test_stale_device_is_shown_and_explained_by_the_pause_overlay(app) -> None:
     pause = play.open_pause()
     frame(app)
     assert pause.el["reason"].text == STALE_MESSAGE
+    assert "#error" in pause.el["reason"].object_ids
     pause.resume_game()
     frames(app, 150)  # data is back after 2.2 s of device time
     assert play.session.paused is None
@@ -368,3 +369,17 @@ def test_therapist_overlay_shows_a_stale_device_and_the_ramp(app) -> None:
     frames(app, 26)  # data back at 0.75 s; labels refresh every 0.2 s; the 0.5 s ramp runs
     text = therapist.el["perf"].text
     assert "device ok" in text and "assist 100%" not in text
+
+
+def test_pause_overlay_follows_the_device_state(app) -> None:
+    play = start_play(app, session_s="60", dropout_start_s="0.3", dropout_s="5")
+    pause = play.open_pause()
+    frame(app)
+    assert pause.el["reason"].text == "The device holds its safe state."
+    pause.resume_game()
+    therapist = play.open_therapist()  # the game runs on under it until the device drops out
+    frames(app, 30)
+    therapist.close()
+    pause = play.open_pause()
+    frame(app)
+    assert pause.el["reason"].text == STALE_MESSAGE
