@@ -194,14 +194,6 @@ class FingerExoSim:
     def read(self) -> Sample | None:
         return self._latest
 
-    def _next_noise(self) -> float:
-        if self._ni >= len(self._noise):
-            self._noise = self._rng.standard_normal(4096).tolist()
-            self._ni = 0
-        v = self._noise[self._ni]
-        self._ni += 1
-        return v
-
     def _constants(self, dt: float) -> tuple:
         p = self.params
         n = p.substeps
