@@ -200,3 +200,27 @@ def test_feed_forward_motor_offset_is_eq_2_5():
         want = feedforward_motor_position(1.0, tau_a[j], P.k_spring[j], P.r_joint[j], P.r_motor[j])
         assert lead == pytest.approx(want, rel=1e-6)
         assert dev.read().force[j] == pytest.approx(tau_a[j], rel=1e-6)
+
+
+def test_gain_one_follows_the_learned_task_through_the_level(config):
+    """The level's own commands at k_ff = 1 reproduce the pipeline: y ≈ y_d on a passive finger."""
+    from adaptation.state import AdaptState
+    from levels.base import NO_INPUT
+    from levels.tunnels.model import TunnelsLevel
+
+    level = TunnelsLevel(config)
+    level.reset(0)
+    dev = FingerExoSim(sensor_noise=0.0)
+    dev.open()
+    state = AdaptState((1.0, level.task.k_demo), (1.0, 1.0), (1.0, 1.0), ())
+    err, ref = [], []
+    for i in range(int(8.0 / DT)):
+        dev.drive(np.zeros(2))
+        dev.advance(DT)
+        r = level.step(dev.read(), NO_INPUT, state, DT)
+        dev.command(level.device_command())
+        if i * DT > 2.0:
+            err.append(r.perf.error)
+            ref.append(list(level.yd))
+    err, ref = np.array(err), np.array(ref)
+    assert np.all(rms(err) / (ref.max(axis=0) - ref.min(axis=0)) < 0.05)
