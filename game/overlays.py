@@ -115,6 +115,7 @@ class PauseOverlay(_OverlayBase):
     name = "pause"
     passes_update = False
     hides_banner = True
+    keep_ui = True
 
     def __init__(self, play: Any) -> None:
         super().__init__(play)
@@ -123,6 +124,7 @@ class PauseOverlay(_OverlayBase):
         self._shown_reason: tuple[str, str] = ("", "")
 
     def enter(self) -> None:
+        self.ending = False
         self.session.pause("Paused")
         super().enter()
 
@@ -195,7 +197,7 @@ class PauseOverlay(_OverlayBase):
             self.stack.pop()
 
     def open_therapist(self) -> Any:
-        return self.stack.push(TherapistOverlay(self.play))
+        return self.play.open_therapist()
 
     def end_session(self) -> None:
         self.ending = True
@@ -207,6 +209,7 @@ class TherapistOverlay(_OverlayBase):
 
     name = "therapist"
     passes_update = True  # the game keeps running under it
+    keep_ui = True
     dim = None
     refresh_s = 0.2
 
@@ -218,6 +221,13 @@ class TherapistOverlay(_OverlayBase):
         self.message_is_error = False
         self._since_refresh = 0.0
         self.param_name: str | None = None
+
+    def reenter(self) -> None:
+        self._since_refresh = 0.0
+        self.say("")
+        for row in self.rows.values():
+            row["entry"].set_text("")
+        self.refresh()
 
     def captures_keyboard(self) -> bool:
         return self.manager is not None and self.text_focused()

@@ -45,6 +45,7 @@ class PlayScene(Scene):
         self._inputs_frame = -1
         self._draw_ms = 0.0
         self._hub_sources: tuple[str, ...] | None = None
+        self._overlays: tuple[Any, Any] | None = None
         self._view_cache: tuple[Any, Any] | None = None
 
     # -- lifecycle -------------------------------------------------------------
@@ -63,6 +64,9 @@ class PlayScene(Scene):
                 raise
         self.hud = Hud(self.app.font(30), self.app.font(46))
         self._listen_to_device_sources()
+        # build the therapist overlay now (starting a game is a slow moment anyway), so
+        # that F2 does not stall the running game while its widgets are made
+        self.overlays()[1].prepare(self.app)
 
     def _listen_to_device_sources(self) -> None:
         """``--device keyboard`` and friends: the hub hears only that input source."""
@@ -99,15 +103,21 @@ class PlayScene(Scene):
                 self.open_therapist()
                 return
 
-    def open_pause(self) -> Any:
-        from game.overlays import PauseOverlay
+    def overlays(self) -> tuple[Any, Any]:
+        """The pause and therapist overlays of this game, made once and kept."""
+        if self._overlays is None:
+            from game.overlays import PauseOverlay, TherapistOverlay
 
-        return self.stack.push(PauseOverlay(self))
+            self._overlays = (PauseOverlay(self), TherapistOverlay(self))
+        return self._overlays
+
+    def open_pause(self) -> Any:
+        pause = self.overlays()[0]
+        return pause if pause in self.stack else self.stack.push(pause)
 
     def open_therapist(self) -> Any:
-        from game.overlays import TherapistOverlay
-
-        return self.stack.push(TherapistOverlay(self))
+        therapist = self.overlays()[1]
+        return therapist if therapist in self.stack else self.stack.push(therapist)
 
     def _frame_inputs(self) -> Any:
         app = self.app

@@ -204,22 +204,53 @@ class GuiScene(Scene):
     """
 
     background: tuple[int, int, int] | None = (24, 26, 34)
+    #: keep the built UI when popped, so that pushing the scene again is instant
+    keep_ui: bool = False
 
     def __init__(self) -> None:
         super().__init__()
         self.manager: Any = None
+        self._ui_size: tuple[int, int] | None = None
 
-    def enter(self) -> None:
+    def prepare(self, app: App) -> None:
+        """Build the UI before the first push (pygame_gui elements take tens of ms)."""
+        self.app = app
+        self._ensure_ui()
+
+    def _ensure_ui(self) -> bool:
+        """Create or resize the UI for the window; True when it was (re)built."""
         import pygame_gui
 
         assert self.app is not None, "push the scene onto an app's stack"
-        theme = str(THEME_PATH) if THEME_PATH.exists() else None
-        self.manager = pygame_gui.UIManager(self.app.size, theme)
+        size = self.app.size
+        if self.manager is not None and self._ui_size == size:
+            return False
+        if self.manager is None:
+            theme = str(THEME_PATH) if THEME_PATH.exists() else None
+            self.manager = pygame_gui.UIManager(size, theme)
+        else:
+            self.manager.set_window_resolution(size)
+            self.manager.clear_and_reset()
+        self._ui_size = size
         self.build()
+        return True
+
+    def enter(self) -> None:
+        if not self._ensure_ui():
+            self.reenter()
+
+    def reenter(self) -> None:
+        """Pushed again with its kept UI (``keep_ui``): bring the widgets up to date."""
 
     def exit(self) -> None:
-        if self.manager is not None:
+        if self.manager is None:
+            return
+        if self.keep_ui:
+            self.manager.set_focus_set(None)  # no text field keeps the keyboard
+        else:
             self.manager.clear_and_reset()
+            self.manager = None
+            self._ui_size = None
 
     def build(self) -> None:
         """Create the scene's UI elements for the current window size."""
@@ -231,10 +262,13 @@ class GuiScene(Scene):
     def resize(self, size: tuple[int, int]) -> None:
         if self.manager is not None:
             self.manager.set_window_resolution(size)
+            self._ui_size = size
             self.rebuild()
 
     def handle(self, events: Sequence[Any]) -> None:
         for ev in events:
+            if self.manager is None or self.stack is None or self.stack.top is not self:
+                return  # an event before this one closed or covered the scene
             if not self.manager.process_events(ev):
                 self.on_event(ev)
 

@@ -383,3 +383,31 @@ def test_pause_overlay_follows_the_device_state(app) -> None:
     pause = play.open_pause()
     frame(app)
     assert pause.el["reason"].text == STALE_MESSAGE
+
+
+def test_overlays_are_built_once_and_reused(app, play) -> None:
+    therapist = play.open_therapist()
+    frame(app)
+    pin_button = therapist.rows["assistance"]["pin"]
+    type_into(app, therapist.rows["assistance"]["entry"], "9", enter=True)
+    assert therapist.message_is_error
+    assert therapist.captures_keyboard()
+    press(app, pygame.K_F2)
+    assert app.stack.top is play
+    assert not therapist.captures_keyboard()  # closing drops the keyboard focus
+    again = play.open_therapist()
+    frame(app)
+    assert again is therapist and again.rows["assistance"]["pin"] is pin_button
+    assert again.message == "" and again.rows["assistance"]["entry"].get_text() == ""
+    again.close()
+    pause = play.open_pause()
+    frame(app)
+    click(app, pause.el["therapist"])
+    assert app.stack.top is therapist
+    # a resize while the overlay was closed is caught up when it opens again
+    therapist.close()
+    pause.resume_game()
+    frame(app, [pygame.event.Event(pygame.VIDEORESIZE, w=900, h=600, size=(900, 600))])
+    play.open_therapist()
+    frame(app)
+    assert therapist.el["panel"].rect.right <= 900
