@@ -320,6 +320,12 @@ class MainMenu(GuiScene):
             el["settings"].disable()
         if not self.subjects:
             el["history"].disable()
+        el["last"] = UILabel(
+            pygame.Rect(x0 - 100, y + 60, col_w + 200, 28),
+            self.last_session_text(),
+            m,
+            object_id="#centre_hint",
+        )
 
     # -- events --------------------------------------------------------------
     def on_event(self, event: Any) -> None:
@@ -370,6 +376,24 @@ class MainMenu(GuiScene):
         if subject_id not in self.subjects:
             raise MenuError(f"unknown subject {subject_id!r}")
         self.choice.subject = subject_id
+        label = self.el.get("last")
+        if label is not None:
+            label.set_text(self.last_session_text())
+
+    def last_session_text(self) -> str:
+        """``Last session of S01: #4 ...`` for the chosen subject (a blank when none)."""
+        from game.results import session_line
+
+        sid = self.choice.subject
+        if sid is None:
+            return " "
+        try:
+            rows = self.app.store.list_sessions(sid)
+        except Exception:  # the menu already says when the database cannot be read
+            return " "
+        if not rows:
+            return f"{sid} has no sessions yet."
+        return f"Last session of {sid}: {session_line(rows[-1])}"
 
     def choose_game(self, name: str) -> None:
         if name not in self.games:

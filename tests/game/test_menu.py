@@ -334,3 +334,17 @@ def test_a_damaged_database_is_reported_and_left_alone(tmp_path) -> None:
         assert (tmp_path / "sessions.db").read_bytes() == junk
     finally:
         app.close()
+
+
+def test_menu_shows_the_subjects_last_session(app) -> None:  # noqa: F811
+    menu = probe_menu(app)
+    add_subject(app, menu, "S01")
+    assert menu.el["last"].text == "S01 has no sessions yet."
+    click(app, menu.el["start"])
+    play = app.stack.top
+    play.end("aborted")
+    frame(app)
+    click(app, app.stack.top.el["menu"])
+    menu = app.stack.top
+    assert menu.el["last"].text.startswith("Last session of S01: #1 ")
+    assert "aborted" in menu.el["last"].text
