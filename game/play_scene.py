@@ -62,11 +62,20 @@ class PlayScene(Scene):
             except BaseException:
                 self.summary = self.session.finish("aborted")
                 raise
-        self.hud = Hud(self.app.font(30), self.app.font(46))
+        self.hud = self._make_hud(self.app.size)
         self._listen_to_device_sources()
         # build the therapist overlay now (starting a game is a slow moment anyway), so
         # that F2 does not stall the running game while its widgets are made
         self.overlays()[1].prepare(self.app)
+
+    def _make_hud(self, size: tuple[int, int]) -> Hud:
+        """HUD text scaled with the window height (30 px at 720 px, never below 22 px)."""
+        px = max(22, round(size[1] * 30 / 720))
+        return Hud(self.app.font(px), self.app.font(round(px * 1.5)))
+
+    def resize(self, size: tuple[int, int]) -> None:
+        self.hud = self._make_hud(size)
+        self._view_cache = None
 
     def _listen_to_device_sources(self) -> None:
         """``--device keyboard`` and friends: the hub hears only that input source."""

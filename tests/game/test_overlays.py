@@ -358,7 +358,9 @@ def test_hud_bar_sits_above_the_level_view(app, play) -> None:
     assert tuple(app.surface.get_at((3, bar + 3)))[:3] == (18, 22, 30)  # the probe view's fill
     frame(app, [pygame.event.Event(pygame.VIDEORESIZE, w=1000, h=600, size=(1000, 600))])
     frame(app)
-    assert play._view_surface(app.surface).get_size() == (1000, 600 - bar)
+    small = play.hud.bar_height
+    assert small < bar  # the HUD text follows the window height
+    assert play._view_surface(app.surface).get_size() == (1000, 600 - small)
 
 
 def test_therapist_overlay_shows_a_stale_device_and_the_ramp(app) -> None:
