@@ -82,7 +82,7 @@ def bench_level(name: str, n_frames: int) -> dict[str, float]:
             t0 = perf()
             app.step_frame([], FRAME)
             frame_ms.append((perf() - t0) * 1000.0)
-            draw_ms.append(play._draw_ms)
+            draw_ms.append(play.draw_ms)
     finally:
         app.close()
     d_med, d_p99 = stats(draw_ms)

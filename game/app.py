@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from game.loop import Clock, FixedStepLoop, RealClock, validate_rates
-from game.scenes import Scene, SceneStack
+from game.scenes import SceneStack
 
 if TYPE_CHECKING:
     from game.session import SessionOptions
@@ -393,10 +393,3 @@ def run_play(options: SessionOptions) -> int:
     app.stack.push(PlayScene(options, session=session))
     app.run()
     return 0
-
-
-def make_app_for_scene(scene_factory: Callable[[], Scene], **kwargs: Any) -> App:
-    """An app with ``scene_factory()`` pushed (tests and benchmarks)."""
-    app = App(**kwargs)
-    app.stack.push(scene_factory())
-    return app

@@ -43,7 +43,8 @@ class PlayScene(Scene):
         self.summary: dict[str, Any] | None = None
         self._inputs: Any = None
         self._inputs_frame = -1
-        self._draw_ms = 0.0
+        #: time of the last draw (level view + HUD), ms
+        self.draw_ms = 0.0
         self._hub_sources: tuple[str, ...] | None = None
         self._overlays: tuple[Any, Any] | None = None
         self._view_cache: tuple[Any, Any] | None = None
@@ -189,5 +190,5 @@ class PlayScene(Scene):
             duration=self.options.seconds,
             paused=paused,
         )
-        self._draw_ms = (time.perf_counter() - t0) * 1000.0
-        session.record_frame(self._draw_ms)
+        self.draw_ms = (time.perf_counter() - t0) * 1000.0
+        session.record_frame(self.draw_ms)
