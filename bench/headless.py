@@ -5,8 +5,9 @@ minutes) of session time with the level's virtual player on the manual clock,
 recorded to a temporary database, and prints its real-time factor (session
 time / wall time) and µs per tick next to two figures measured in the same run:
 
-- ``bare``: the level's own loop (player, simulated device, level step) with
-  no safety wrapper, engine or recorder: what the game itself costs;
+- ``bare``: the game's own loop (player, simulated device, level step and the
+  adaptation engine with the game's laws) with no safety wrapper, recorder or
+  session bookkeeping: what the game itself costs;
 - ``noop``: the full session machinery around a level and device that do
   nothing, at the same control rate: the session's own overhead.
 
@@ -38,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from adaptation.engine import Performance  # noqa: E402
+from adaptation.engine import AdaptationEngine, Performance  # noqa: E402
 from adaptation.state import AdaptState, ChannelSpecs  # noqa: E402
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample  # noqa: E402
 from game.session import SessionOptions, build_session, run_session  # noqa: E402
@@ -191,7 +192,10 @@ def run_full(game: str, seconds: float, db: Path | None, seed: int) -> tuple[flo
 
 
 def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
-    """The level's own loop: player -> device physics -> level step, nothing else."""
+    """The game's own loop: player -> device physics -> level step -> adaptation laws.
+
+    No safety wrapper, no recorder, no session bookkeeping.
+    """
     spec = levels_base.get(game)
     config = spec.default_config()
     level = spec.make_model(config)
@@ -202,8 +206,9 @@ def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
     if spec.make_player is not None:
         player = spec.make_player(config, {})
         player.reset(np.random.default_rng(seed))
-    specs = spec.channel_specs(config)
-    adapt = specs.initial_state()
+    engine = AdaptationEngine(
+        spec.channel_specs(config), spec.make_laws(config, "training", np.random.default_rng(seed))
+    )
     dt = 1.0 / spec.control_hz
     n = round(seconds * spec.control_hz)
     ran = 0
@@ -213,8 +218,9 @@ def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
         act = player.act(level.observation(), dt) if player is not None else None
         device.drive(level.human_effort(NO_INPUT, act))
         device.advance(dt)
-        result = level.step(device.read(), NO_INPUT, adapt, dt)
+        result = level.step(device.read(), NO_INPUT, engine.state, dt)
         device.command(level.device_command())
+        engine.update(result.perf, dt)
         if result.done:
             break
     wall = time.perf_counter() - t0
@@ -259,13 +265,13 @@ def main(argv: list[str] | None = None) -> int:
             spec = levels_base.get(game)
             print(f"{game} @ {spec.control_hz} Hz:")
             wall_b, sim_b, ticks_b = run_bare(game, args.seconds, args.seed)
-            print(row("bare level loop", wall_b, sim_b, ticks_b))
+            print(row("bare game loop (+ laws)", wall_b, sim_b, ticks_b))
             wall, sim_s, ticks = run_full(game, args.seconds, db, args.seed)
             print(row("full session", wall, sim_s, ticks))
             rtf = sim_s / wall if wall > 0 else float("inf")
             over = 1e6 * (wall / max(ticks, 1) - wall_b / max(ticks_b, 1))
             print(
-                f"  session overhead {over:.1f} µs/tick (no-op session: "
+                f"  safety + recorder + session: {over:.1f} µs/tick (no-op session: "
                 f"{base_us[spec.control_hz]:.1f} µs/tick); "
                 f"{'meets' if rtf >= TARGET_RTF else 'MISSES'} the {TARGET_RTF:.0f}x target"
             )
