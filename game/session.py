@@ -22,7 +22,14 @@ Session time keeps running while paused (so scripted resumes fire); the level,
 the engine and the recorder only advance while the session is not paused.
 
 Randomness: one seed per session, stored with it; every generator is spawned
-from ``np.random.SeedSequence(seed)`` (level, player, laws, device).
+from ``np.random.SeedSequence(seed)`` (level, player, laws, device). A
+simulated device with ``reseed(rng)`` gets its own generator (sensor noise).
+
+Stale device: when the watchdog marks the device stale the level stops
+stepping, the device gets the safe command, ``device_stale`` and ``pause``
+events are recorded and :attr:`Session.paused` holds a message for the
+screen; when fresh data is back the session resumes by itself while
+SafetyLimits ramps assistance up from zero.
 
 Virtual players may keep state across sessions of a subject (e.g. a learned
 skill): a player that has ``persistent_state() -> dict`` and
