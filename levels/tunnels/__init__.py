@@ -1,6 +1,6 @@
 """Tunnels and coins: torque tracking on a simulated SEA finger exoskeleton (docs/tunnels.md).
 
-Registers the level ``tunnels`` (600 Hz). Adaptation channels:
+Registers the level ``tunnels`` (300 Hz control, 600 Hz physics). Adaptation channels:
 
 - difficulty = (amplitude r0 in [0.05, 1], frequency k in rad/s, up to k0);
 - transparency = cursor visibility per joint (mcp, pip) in [0, 1];
@@ -25,7 +25,7 @@ from levels.base import LevelSpec, register
 from levels.tunnels.config import PROTOCOLS, TunnelsConfig
 
 NAME = "tunnels"
-CONTROL_HZ = 600
+CONTROL_HZ = 300  # game rules, adaptation, recording; the device integrates at 600 Hz inside
 K_MIN = 0.3  # rad/s, slowest task frequency the channel allows
 
 INPUT_HELP: tuple[str, ...] = (

@@ -86,7 +86,7 @@ class FingerExoParams:
     b_stop: float = 0.1
     motor_tau: float = 0.004
     motor_speed: float = 40.0
-    substeps: int = 1
+    substeps: int = 2
 
 
 PROFILE = DeviceProfile(

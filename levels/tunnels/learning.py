@@ -367,7 +367,7 @@ def _torque_task_cached(key: tuple, demo: Demonstration, config) -> TaskBundle:
         stiffness=config.pipeline_stiffness,
         damping=config.pipeline_damping,
         periods=config.pipeline_periods,
-        control_hz=600,
+        control_hz=300,  # the game's control rate (the device sub-steps to 600 Hz)
     )
     torque = learn_task(
         t,

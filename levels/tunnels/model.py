@@ -68,7 +68,7 @@ class TunnelsLevel(Level):
         config: TunnelsConfig,
         protocol: str = "training",
         device_params: FingerExoParams | None = None,
-        control_hz: int = 600,
+        control_hz: int = 300,
     ) -> None:
         self.cfg = config
         self.bundle = torque_task(config)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
 
 from game.session import SessionOptions, build_session, run_headless
@@ -22,7 +20,8 @@ def _strip(summary: dict) -> dict:
 
 def test_registered_with_the_agreed_spec():
     spec = levels_base.get("tunnels")
-    assert spec.control_hz == 600 and spec.control_hz % 60 == 0
+    assert spec.control_hz == 300 and spec.control_hz % 60 == 0
+    assert spec.control_hz * spec.make_device(spec.default_config()).params.substeps >= 500
     assert spec.protocols == ("training", "evaluation")
     text = " ".join(spec.input_help).lower()
     assert "w / s" in text and "up / down" in text and "gamepad" in text
@@ -50,7 +49,7 @@ def test_short_training_session_records_and_stores_the_player_skill(tmp_path):
     try:
         sa = store.read_samples(a["session_id"])
         sb = store.read_samples(b["session_id"])
-        assert len(sa) == len(sb) == 20 * 600
+        assert len(sa) == len(sb) == 20 * 300
         state = store.get_subject_state("S01", "player/tunnels")
         assert state["practice_min"] == pytest.approx(2 * 20 / 60, rel=1e-6)
     finally:
@@ -98,10 +97,6 @@ def test_snapshot_and_pins_live(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(
-    os.environ.get("TUNNELS_FULL_SESSION") != "1",
-    reason="full 15-minute session (~35 s wall here); set TUNNELS_FULL_SESSION=1",
-)
 def test_full_15_minute_training_session_completes_and_records(tmp_path):
     db = tmp_path / "full.db"
     store = SessionStore(db)
@@ -114,7 +109,7 @@ def test_full_15_minute_training_session_completes_and_records(tmp_path):
     assert s["metrics"]["runs"] >= 2
     store = SessionStore(db)
     try:
-        assert len(store.read_samples(s["session_id"])) == 900 * 600
+        assert len(store.read_samples(s["session_id"])) == 900 * 300
         assert store.list_sessions("S01")[0]["status"] == "complete"
     finally:
         store.close()

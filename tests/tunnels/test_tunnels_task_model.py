@@ -18,11 +18,13 @@ from levels.tunnels.oscillator import TWO_PI, Kernels, TaskGenerator, periodic_d
 DT = 1.0 / 600.0
 
 
-def run(gen: TaskGenerator, seconds: float, r0: float, k: float, err_sq: float = 0.0):
-    n = int(round(seconds / DT))
+def run(
+    gen: TaskGenerator, seconds: float, r0: float, k: float, err_sq: float = 0.0, dt: float = DT
+):
+    n = int(round(seconds / dt))
     out = np.empty((n, gen.model.n_joints))
     for i in range(n):
-        out[i] = gen.step(r0, k, err_sq, DT)
+        out[i] = gen.step(r0, k, err_sq, dt)
     return out
 
 
@@ -101,7 +103,8 @@ def test_reproduces_the_shipped_demonstration_and_the_recorded_torques(bundle):
     m = bundle.torque
     gen = TaskGenerator(m)
     gen.reset(r0=1.0, k=m.k_demo, phase=bundle.recorded_phase[0] % TWO_PI, y=bundle.recorded_tau[0])
-    out = run(gen, (bundle.recorded_t.size - 1) * DT, 1.0, m.k_demo)
+    dt = float(bundle.recorded_t[1] - bundle.recorded_t[0])  # the pipeline's control step
+    out = run(gen, (bundle.recorded_t.size - 1) * dt, 1.0, m.k_demo, dt=dt)
     assert np.all(_nrmse(out, bundle.recorded_tau[1:]) <= 0.03)
 
 
