@@ -246,6 +246,10 @@ class App:
             out.append(ev)
         for kind, data in self.input_hub.drain_events():
             self.notify(_describe_input_event(kind, data))
+            for scene in self.stack.scenes:
+                hook = getattr(scene, "on_input_event", None)
+                if hook is not None:
+                    hook(kind, data)
         return out
 
     def step_frame(

@@ -17,6 +17,8 @@ from typing import Any
 from game.hud import Hud
 from game.scenes import Scene
 
+GAMEPAD_LOST = "Gamepad lost: reconnect it, then resume"
+
 
 class PlayScene(Scene):
     """Play one session.
@@ -64,6 +66,8 @@ class PlayScene(Scene):
                 self.summary = self.session.finish("aborted")
                 raise
         self.hud = self._make_hud(self.app.size)
+        for notice in self.session.notices:  # e.g. "no model of their own; using the default"
+            self.app.notify(notice, 8.0)
         self._listen_to_device_sources()
         # build the therapist overlay now (starting a game is a slow moment anyway), so
         # that F2 does not stall the running game while its widgets are made
@@ -112,6 +116,16 @@ class PlayScene(Scene):
             if ev.key == pygame.K_F2:
                 self.open_therapist()
                 return
+
+    def on_input_event(self, kind: str, data: dict[str, Any]) -> None:
+        """A gamepad lost mid-run pauses a game the subject plays with it (no crash, no score)."""
+        session = self.session
+        if kind != "gamepad_lost" or session is None or self.summary is not None:
+            return
+        sources = getattr(self.app.input_hub, "sources", ("gamepad",))
+        if "gamepad" in sources and session.player is None:
+            session.pause(GAMEPAD_LOST)
+            self.open_pause()
 
     def overlays(self) -> tuple[Any, Any]:
         """The pause and therapist overlays of this game, made once and kept."""

@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from adaptation.challenge import generic_laws
 from adaptation.engine import AdaptationEngine, ParamChange
 from adaptation.state import CHANNELS
 from devices.base import Command
@@ -210,7 +211,7 @@ class Session:
         self.clock = clock
         self.dt = 1.0 / spec.control_hz
         self.steps_per_frame = validate_rates(spec.control_hz, FRAME_HZ)
-        self.level = spec.make_model(config)
+        self.level = spec.make_model(config, options.protocol)
         self.t = 0.0
         self.ticks = 0
         self.samples = 0
@@ -218,6 +219,8 @@ class Session:
         self.status: str | None = None
         self.last_result: StepResult | None = None
         self.frame_ms: list[float] = []
+        #: messages for the user from the session set-up (e.g. a model fallback)
+        self.notices: list[str] = []
         self._player_key = player_key
         self._user_pause: str | None = None
         self._stale = False
@@ -584,6 +587,9 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
                 f"unknown subject {options.subject!r}; add it with "
                 f"'python main.py subjects add {options.subject}'"
             )
+        notice = None
+        if spec.subject_config is not None and store is not None and options.subject is not None:
+            config, notice = spec.subject_config(config, store, options.subject)
         session_clock = ManualClock()
         device = _make_device(options.device, spec, config, options.device_options)
         simulated = _is_simulated(device)
@@ -591,10 +597,12 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
         if callable(reseed):
             reseed(np.random.Generator(np.random.PCG64(ss_device)))
         safety = _make_safety(device, session_clock if simulated else (clock or RealClock()))
-        engine = AdaptationEngine(
-            spec.channel_specs(config),
-            spec.make_laws(config, options.protocol, np.random.Generator(np.random.PCG64(ss_laws))),
-        )
+        specs = spec.channel_specs(config)
+        laws_rng = np.random.Generator(np.random.PCG64(ss_laws))
+        laws = spec.make_laws(config, options.protocol, laws_rng)
+        if options.protocol != "evaluation":  # evaluation runs without performance adaptation
+            laws = generic_laws(specs, laws)
+        engine = AdaptationEngine(specs, laws)
         player = None
         player_key = None
         if player_opts is not None:
@@ -650,6 +658,9 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
         )
         session.level.reset(seed=_int_seed(ss_level))
         session._event("session_start", {"seed": seed, "protocol": options.protocol})
+        if notice:
+            session.notices.append(notice)
+            session._event("notice", {"message": notice})
     except BaseException:
         _undo_build(store, session_id, safety)
         raise

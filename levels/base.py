@@ -165,13 +165,17 @@ class LevelSpec:
         name: CLI name, e.g. "mirror-square".
         title: menu title.
         config_cls: frozen dataclass of the level's parameters (see levels.params).
-        make_model: config -> Level.
+        make_model: (config, protocol) -> Level; ``protocol`` defaults to "training".
         make_view: config -> LevelView.
         make_device: config -> SimulatedDevice, the level's simulated device.
         make_player: (config, options) -> Player; ``options`` are the
             ``--player virtual:key=value`` pairs, already strings.
         channel_specs: config -> ChannelSpecs of the adaptation channels.
-        make_laws: (config, protocol, rng) -> {channel: Law}.
+        make_laws: (config, protocol, rng) -> {channel: Law}. A difficulty
+            channel left without a law gets the generic challenge-point law.
+        subject_config: optional (config, store, subject_id) -> (config, notice):
+            per-subject settings such as a learned model; ``notice`` (or None)
+            is shown to the user and recorded.
         control_hz: fixed-step rate of the model and physics, Hz.
         protocols: protocol names this level supports.
         input_help: one line per input mapping, for docs and the menu.
@@ -180,12 +184,13 @@ class LevelSpec:
     name: str
     title: str
     config_cls: type
-    make_model: Callable[[Any], Level]
+    make_model: Callable[..., Level]
     make_view: Callable[[Any], LevelView]
     make_device: Callable[[Any], SimulatedDevice]
     channel_specs: Callable[[Any], ChannelSpecs]
     make_laws: Callable[[Any, str, np.random.Generator], dict[str, Law]]
     make_player: Callable[[Any, Mapping[str, str]], Player] | None = None
+    subject_config: Callable[[Any, Any, str], tuple[Any, str | None]] | None = None
     control_hz: int = 240
     protocols: tuple[str, ...] = ("training", "evaluation")
     input_help: tuple[str, ...] = ()

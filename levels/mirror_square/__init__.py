@@ -9,7 +9,8 @@ from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.laws import channel_specs, make_laws
 
 
-def _make_model(config: MirrorSquareConfig) -> Any:
+def _make_model(config: MirrorSquareConfig, protocol: str = "training") -> Any:
+    # both protocols run the same trial; the condition parameter selects the adaptation
     from levels.mirror_square.model import MirrorSquareLevel
 
     return MirrorSquareLevel(config)
@@ -29,6 +30,14 @@ def _make_device(config: MirrorSquareConfig) -> Any:
     return MirrorHandlesDevice(config.mass_kg, k, start_positions(config.half_side_m))
 
 
+def _subject_config(config: MirrorSquareConfig, store: Any, subject_id: str) -> Any:
+    from levels.mirror_square.subject import config_for_subject
+
+    if config.model_path:  # an explicit --set model_path wins over the subject's model
+        return config, None
+    return config_for_subject(config, store, subject_id)
+
+
 def _make_player(config: MirrorSquareConfig, options: Any) -> Any:
     from levels.mirror_square.player import make_player
 
@@ -41,6 +50,7 @@ SPEC = register(
         title="Mirror square",
         config_cls=MirrorSquareConfig,
         make_model=_make_model,
+        subject_config=_subject_config,
         make_view=_make_view,
         make_device=_make_device,
         channel_specs=channel_specs,

@@ -48,6 +48,10 @@ def config_for_subject(
     message = None
     model_path = ""
     registered = store.get_subject_state(subject_id, SUBJECT_MODEL_KEY, None)
+    if not registered and subject_model_path(store, subject_id).exists():
+        # a sweep played from the menu or `main.py play` saves here without registering
+        registered = str(subject_model_path(store, subject_id))
+        store.set_subject_state(subject_id, SUBJECT_MODEL_KEY, registered)
     if not registered:
         message = f"subject {subject_id} has no model of their own yet; using the default model"
     else:

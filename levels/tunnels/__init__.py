@@ -15,7 +15,6 @@ three channels; evaluation uses :class:`~adaptation.torque_tracking.TorqueEvalua
 from __future__ import annotations
 
 import dataclasses
-import weakref
 from typing import Any
 
 import numpy as np
@@ -35,24 +34,6 @@ INPUT_HELP: tuple[str, ...] = (
     "simulated exoskeleton: the virtual player (--player virtual:skill=0.5) or the inputs above",
     "any real two-joint device behind the Device protocol: Sample.force = joint torques in N·m",
 )
-
-# make_laws runs before make_model in the session builder with the same config
-# object: remember the protocol per config so the model plays the right one.
-_PROTOCOL_BY_CONFIG: dict[int, tuple[weakref.ref, str]] = {}
-
-
-def _remember_protocol(config: Any, protocol: str) -> None:
-    for key in [k for k, (ref, _) in _PROTOCOL_BY_CONFIG.items() if ref() is None]:
-        del _PROTOCOL_BY_CONFIG[key]
-    _PROTOCOL_BY_CONFIG[id(config)] = (weakref.ref(config), protocol)
-
-
-def protocol_for(config: Any) -> str:
-    """The protocol last passed to ``make_laws`` with this config object ("training" if none)."""
-    hit = _PROTOCOL_BY_CONFIG.get(id(config))
-    if hit is not None and hit[0]() is config:
-        return hit[1]
-    return "training"
 
 
 def channel_specs(config: TunnelsConfig) -> ChannelSpecs:
@@ -124,7 +105,6 @@ def eval_params(config: TunnelsConfig):
 def make_laws(config: TunnelsConfig, protocol: str, rng: np.random.Generator) -> dict[str, Any]:
     if protocol not in PROTOCOLS:
         raise ValueError(f"unknown protocol {protocol!r}; protocols: {', '.join(PROTOCOLS)}")
-    _remember_protocol(config, protocol)
     from adaptation.torque_tracking import TorqueEvaluationLaw, TorqueTrackingLaw
 
     params = law_params(config)
@@ -136,10 +116,10 @@ def make_laws(config: TunnelsConfig, protocol: str, rng: np.random.Generator) ->
     return {"difficulty": law, "assistance": law, "transparency": law}
 
 
-def make_model(config: TunnelsConfig):
+def make_model(config: TunnelsConfig, protocol: str = "training"):
     from levels.tunnels.model import TunnelsLevel
 
-    return TunnelsLevel(config, protocol=protocol_for(config), control_hz=CONTROL_HZ)
+    return TunnelsLevel(config, protocol=protocol, control_hz=CONTROL_HZ)
 
 
 def make_view(config: TunnelsConfig):

@@ -293,6 +293,34 @@ def test_gamepad_plugged_and_lost_mid_session_never_crashes(tmp_path) -> None:
         app.close()
 
 
+def test_gamepad_lost_mid_run_pauses_with_a_message_and_resumes(app, play) -> None:
+    from game.play_scene import GAMEPAD_LOST
+
+    frames(app, 2)
+    app.input_hub.pending.append(("gamepad_lost", {"name": "pad 0"}))
+    frame(app)
+    assert isinstance(app.stack.top, PauseOverlay)
+    assert play.session.paused == GAMEPAD_LOST
+    t = play.session.t
+    frames(app, 5)
+    assert play.session.t == t  # no steps, so nothing scored while the pad is gone
+    press(app, pygame.K_ESCAPE)
+    assert app.stack.top is play and play.session.paused is None
+    kinds = [(kind, d.get("reason")) for _t, kind, d in play.session.events]
+    assert ("pause", GAMEPAD_LOST) in kinds
+
+
+def test_gamepad_lost_does_not_pause_a_virtual_player(app) -> None:
+    probe_spec()
+    app.store.add_subject("S01")
+    options = SessionOptions(game=PROBE, subject="S01", db=app.db_path, seed=7, player="virtual")
+    play = app.stack.push(PlayScene(options))
+    frame(app)
+    app.input_hub.pending.append(("gamepad_lost", {"name": "pad 0"}))
+    frame(app)
+    assert app.stack.top is play and play.session.paused is None
+
+
 def _text_colours(surface, rect) -> set[tuple[int, int, int]]:
     out = set()
     for x in range(rect.left, rect.right, 2):

@@ -144,7 +144,7 @@ def _vec(v: float) -> np.ndarray:
 class ProbeLevel(Level):
     name = NAME
 
-    def __init__(self, config: ProbeConfig) -> None:
+    def __init__(self, config: ProbeConfig, protocol: str = "training") -> None:
         self.cfg = config
         self.reset(0)
 

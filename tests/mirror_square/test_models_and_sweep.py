@@ -165,3 +165,48 @@ def test_recorded_pretrain_sweep_registers_the_subject_model(tmp_path: Path) -> 
     assert len(sessions) == 1
     store.close()
     assert load_bundle(registered).meta["samples"] == 16
+
+
+def test_main_play_uses_the_subjects_model_and_reports_a_fallback(tmp_path: Path) -> None:
+    """`main.py play mirror-square --subject ID` goes through LevelSpec.subject_config."""
+    from game.session import SessionOptions, build_session
+    from game.store import SessionStore
+
+    db = tmp_path / "sessions.db"
+    store = SessionStore(db)
+    store.add_subject("S03")
+    store.set_subject_state("S03", SUBJECT_MODEL_KEY, str(tmp_path / "corrupt.npz"))
+    (tmp_path / "corrupt.npz").write_bytes(b"garbage")
+    store.close()
+    opts = SessionOptions(
+        game="mirror-square", subject="S03", db=db, seed=1, seconds=1.0, player="virtual"
+    )
+    session = build_session(opts)
+    try:
+        assert session.config.model_path == ""  # the default model
+        assert session.notices and "corrupt" in session.notices[0]
+        assert "default model" in session.notices[0]
+        session.run(1.0)
+    finally:
+        summary = session.finish()
+    assert summary["status"] == "complete"
+    store = SessionStore(db)
+    try:
+        kinds = [e.kind for e in store.read_events(summary["session_id"])]
+    finally:
+        store.close()
+    assert "notice" in kinds
+
+    # a model saved at the subject's path (a sweep played from the menu) is picked up
+    store = SessionStore(db)
+    store.set_subject_state("S03", SUBJECT_MODEL_KEY, "")
+    target = subject_model_path(store, "S03")
+    store.close()
+    target.parent.mkdir(parents=True)
+    target.write_bytes(DEFAULT_MODEL.read_bytes())
+    sidecar(target).write_bytes(sidecar(DEFAULT_MODEL).read_bytes())
+    session = build_session(opts)
+    try:
+        assert session.config.model_path == str(target) and not session.notices
+    finally:
+        session.finish()
