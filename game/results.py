@@ -176,6 +176,10 @@ class ResultsScene(GuiScene):
         self.chart: Any = None
         self.chart_rect: Any = None
         self.el: dict[str, Any] = {}
+        #: the game's side-by-side table of this subject's sessions (header row first)
+        self.comparison: list[tuple[str, list[str]]] = []
+        self.comparison_surface: Any = None
+        self.comparison_rect: Any = None
 
     @property
     def complete(self) -> bool:
@@ -186,9 +190,23 @@ class ResultsScene(GuiScene):
         if subject:
             try:
                 self.scores = list(self.app.store.scores(subject, self.summary.get("game")))
+                self.comparison = self._comparison(subject)
             except Exception as exc:  # the results must show even if the history cannot be read
                 self.history_error = f"History unavailable: {exc}"
         super().enter()
+
+    def _comparison(self, subject: str) -> list[tuple[str, list[str]]]:
+        from levels.base import registered
+
+        spec = registered(include_test_only=True).get(str(self.summary.get("game")))
+        if spec is None or spec.compare_sessions is None:
+            return []
+        sessions = [
+            row
+            for row in self.app.store.list_sessions(subject)
+            if row.get("game") == spec.name and row.get("status") == "complete"
+        ]
+        return list(spec.compare_sessions(sessions))
 
     def points(self) -> list[tuple[int | None, float, bool]]:
         current = (
@@ -249,7 +267,34 @@ class ResultsScene(GuiScene):
             pygame.Rect(w // 2 + bw // 2 + 20, by, bw, 50), "Quit", m, object_id="#danger"
         )
         el["message"] = MessageArea(pygame.Rect(40, by - 62, w - 80, 56), m)
-        self.render_chart(pygame.Rect(x0 + lw + 40, 96, w - (x0 + lw + 40) - 40, by - 150))
+        right = pygame.Rect(x0 + lw + 40, 96, w - (x0 + lw + 40) - 40, by - 150)
+        if self.comparison:
+            table_h = min(right.height // 2, 26 * len(self.comparison) + 8)
+            self.render_comparison(
+                pygame.Rect(right.left, right.bottom - table_h, right.width, table_h)
+            )
+            right.height -= table_h + 12
+        self.render_chart(right)
+
+    def render_comparison(self, rect: Any) -> None:
+        """Draw the game's comparison table once into a cached surface."""
+        import pygame
+
+        self.comparison_rect = rect
+        surf = pygame.Surface(rect.size, pygame.SRCALPHA)
+        rows = self.comparison
+        font = self.app.font(20)
+        ncol = 1 + max(len(cells) for _label, cells in rows)
+        label_w = rect.width * 2 // (ncol + 1)
+        col_w = (rect.width - label_w) // max(1, ncol - 1)
+        row_h = min(26, rect.height // max(1, len(rows)))
+        for r, (label, cells) in enumerate(rows):
+            colour = (235, 235, 240) if r == 0 else (170, 175, 185)
+            surf.blit(font.render(str(label), True, colour), (0, r * row_h))
+            for c, cell in enumerate(cells):
+                img = font.render(str(cell), True, (235, 235, 240))
+                surf.blit(img, (label_w + c * col_w, r * row_h))
+        self.comparison_surface = surf
 
     def render_chart(self, rect: Any) -> None:
         """Draw the history chart once into a cached surface."""
@@ -273,6 +318,8 @@ class ResultsScene(GuiScene):
     def draw_content(self, surface: Any, alpha: float) -> None:
         if self.chart is not None:
             surface.blit(self.chart, self.chart_rect)
+        if self.comparison_surface is not None:
+            surface.blit(self.comparison_surface, self.comparison_rect)
 
     def on_event(self, event: Any) -> None:
         import pygame

@@ -176,6 +176,10 @@ class LevelSpec:
         subject_config: optional (config, store, subject_id) -> (config, notice):
             per-subject settings such as a learned model; ``notice`` (or None)
             is shown to the user and recorded.
+        compare_sessions: optional (sessions oldest first, as store dicts with
+            ``metrics``) -> table rows ``[(label, [cell...]), ...]`` whose first
+            row is the header; the results screen shows it when it is not empty
+            (mirror-square: the conditions side by side).
         control_hz: fixed-step rate of the model and physics, Hz.
         protocols: protocol names this level supports.
         input_help: one line per input mapping, for docs and the menu.
@@ -191,6 +195,7 @@ class LevelSpec:
     make_laws: Callable[[Any, str, np.random.Generator], dict[str, Law]]
     make_player: Callable[[Any, Mapping[str, str]], Player] | None = None
     subject_config: Callable[[Any, Any, str], tuple[Any, str | None]] | None = None
+    compare_sessions: Callable[[Any], list[tuple[str, list[str]]]] | None = None
     control_hz: int = 240
     protocols: tuple[str, ...] = ("training", "evaluation")
     input_help: tuple[str, ...] = ()

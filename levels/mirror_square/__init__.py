@@ -38,6 +38,12 @@ def _subject_config(config: MirrorSquareConfig, store: Any, subject_id: str) -> 
     return config_for_subject(config, store, subject_id)
 
 
+def _compare_sessions(sessions: Any) -> list[tuple[str, list[str]]]:
+    from levels.mirror_square.view import comparison_rows
+
+    return comparison_rows(sessions)
+
+
 def _make_player(config: MirrorSquareConfig, options: Any) -> Any:
     from levels.mirror_square.player import make_player
 
@@ -51,6 +57,7 @@ SPEC = register(
         config_cls=MirrorSquareConfig,
         make_model=_make_model,
         subject_config=_subject_config,
+        compare_sessions=_compare_sessions,
         make_view=_make_view,
         make_device=_make_device,
         channel_specs=channel_specs,

@@ -261,3 +261,35 @@ def test_nice_axis_range(lo, hi, expected) -> None:
     got = nice_range(lo, hi)
     assert got == pytest.approx(expected)
     assert got[0] <= min(lo, 0) and got[1] >= hi
+
+
+def test_mirror_square_conditions_are_compared_side_by_side(app) -> None:
+    """After sessions in two conditions the results screen shows them next to each other."""
+    app.store.add_subject("S05")
+    summaries = []
+    for condition in ("unassisted", "fixed-step"):
+        options = SessionOptions(
+            game="mirror-square",
+            subject="S05",
+            db=app.db_path,
+            seed=4,
+            player="virtual",
+            seconds=2.5,
+            overrides={"condition": condition},
+        )
+        app.stack.reset(PlayScene(options))
+        summaries.append(run_until_results(app).summary)
+    results = app.stack.top
+    assert isinstance(results, ResultsScene)
+    header, *rows = results.comparison
+    assert header[1] == ["unassisted", "fixed-step"]
+    assert rows and all(len(cells) == 2 for _label, cells in rows)
+    assert results.comparison_surface is not None
+    before = pygame.Surface(app.size)
+    results.draw(before, 1.0)  # the cached table is blitted without error
+
+
+def test_no_comparison_for_a_single_condition(app) -> None:
+    start_play(app)
+    results = run_until_results(app)
+    assert results.comparison == [] and results.comparison_surface is None
