@@ -100,7 +100,7 @@ _EFFORT = np.zeros(1)
 class NoopLevel(Level):
     name = "bench-noop"
 
-    def __init__(self, config: NoopConfig) -> None:
+    def __init__(self, config: NoopConfig, protocol: str = "training") -> None:
         pass
 
     def reset(self, seed: int | None = None) -> None:

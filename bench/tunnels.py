@@ -1,7 +1,7 @@
 """Per-tick cost of the tunnels game's own parts: virtual player, simulated device, level.
 
 Runs the level's loop (player → effort → device physics → level step →
-command) for ``--seconds`` of session time at 600 Hz with a fixed adaptation
+command) for ``--seconds`` of session time at the game's control rate with a fixed adaptation
 state, timing each part separately, and prints µs per tick next to a
 baseline measured in the same run: the same loop shape calling no-op
 functions (the cost of the timing and the calls themselves). The whole
@@ -33,7 +33,7 @@ from adaptation.state import AdaptState  # noqa: E402
 from levels.base import NO_INPUT  # noqa: E402
 from levels.tunnels import SPEC  # noqa: E402
 
-HZ = 600
+HZ = SPEC.control_hz
 DT = 1.0 / HZ
 
 

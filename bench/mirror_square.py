@@ -1,6 +1,6 @@
 """Mirror-square benchmarks (targets, not timed tests). Run::
 
-    python -m levels.mirror_square.bench [--seconds S] [--seeds N]
+    python bench/mirror_square.py [--seconds S] [--seeds N]
 
 Prints, each beside a baseline measured in the same run (an empty Python
 loop of the same tick count, so figures compare across machines):
@@ -27,11 +27,15 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 import argparse  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+
+# the project root first: bench/adaptation.py must not shadow the adaptation package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from levels.base import NO_INPUT  # noqa: E402
 from levels.mirror_square.config import MirrorSquareConfig  # noqa: E402
