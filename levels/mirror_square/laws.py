@@ -31,8 +31,16 @@ from levels.mirror_square.config import K_MAX, K_MIN, MirrorSquareConfig
 log = logging.getLogger(__name__)
 
 
+_UNUSED = ChannelSpec((), (), (), ())
+
+
 def channel_specs(config: MirrorSquareConfig) -> ChannelSpecs:
+    # only damping adapts here; the other channels are declared empty so the
+    # therapist overlay does not offer knobs that would do nothing
     return ChannelSpecs(
+        difficulty=_UNUSED,
+        transparency=_UNUSED,
+        assistance=_UNUSED,
         damping=ChannelSpec(
             ("healthy", "impaired"),
             (K_MIN, K_MIN),
