@@ -44,7 +44,8 @@ log = logging.getLogger(__name__)
 APP_NAME = "motortrain"
 DB_ENV = "MOTORTRAIN_DB"
 SQLITE_MAGIC = b"SQLite format 3\x00"
-SUBJECT_ID_PATTERN = re.compile(r"[A-Za-z0-9_-]{1,32}")
+# the menu's rule (game/menu.py): 2-32 characters, starting with a letter or digit
+SUBJECT_ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{1,31}")
 STATUSES = ("running", "complete", "aborted")  # sessions.status values
 _F64 = np.dtype("<f8")
 
@@ -188,12 +189,14 @@ def default_db_path() -> Path:
 def validate_subject_id(subject_id: object) -> str:
     """Return ``subject_id`` if it is a pseudonymous code, else raise :class:`SubjectIdError`.
 
-    A code is 1-32 letters, digits, ``_`` or ``-`` (e.g. ``S014``). Names are
-    refused: the store must never hold personal data.
+    A code is 2-32 letters, digits, ``_`` or ``-``, starts with a letter or
+    digit and holds at least one digit (e.g. ``S014``, ``P-0042``), the same
+    rule as the menu's. A plain name such as ``Anna`` is refused: the store
+    must never hold personal data.
     """
     if not isinstance(subject_id, str):
         raise SubjectIdError(f"subject ID must be a string, got {type(subject_id).__name__}")
-    if SUBJECT_ID_PATTERN.fullmatch(subject_id):
+    if SUBJECT_ID_PATTERN.fullmatch(subject_id) and any(c.isdigit() for c in subject_id):
         return subject_id
     if not subject_id.strip():
         why = "it is empty"
@@ -201,11 +204,15 @@ def validate_subject_id(subject_id: object) -> str:
         why = "it contains spaces (it looks like a name)"
     elif len(subject_id) > 32:
         why = "it is longer than 32 characters"
+    elif len(subject_id) < 2:
+        why = "it is shorter than 2 characters"
+    elif not SUBJECT_ID_PATTERN.fullmatch(subject_id):
+        why = "it contains characters other than letters, digits, _ and - (or starts with _ or -)"
     else:
-        why = "it contains characters other than letters, digits, _ and -"
+        why = "it has no digit (it looks like a name)"
     raise SubjectIdError(
-        f"invalid subject ID: {why}. Use a pseudonymous code of 1-32 letters, digits, "
-        "_ or - (e.g. S014); never a person's name."
+        f"invalid subject ID: {why}. Use a pseudonymous code of 2-32 letters, digits, "
+        "_ or - with at least one digit (e.g. S014); never a person's name."
     )
 
 

@@ -18,7 +18,7 @@ def store(tmp_path: Path):
     s.close()
 
 
-@pytest.mark.parametrize("good", ["S01", "p-7", "a_b", "X" * 32, "0"])
+@pytest.mark.parametrize("good", ["S01", "p-7", "a_b1", "X" * 31 + "1", "00", "2024_S3"])
 def test_pseudonymous_ids_are_accepted(good: str) -> None:
     assert validate_subject_id(good) == good
 
@@ -33,6 +33,11 @@ def test_pseudonymous_ids_are_accepted(good: str) -> None:
         ("Müller", "characters"),
         ("a.b@c", "characters"),
         ("S01\n", "spaces"),
+        ("Anna", "no digit"),
+        ("JaneDoe", "no digit"),
+        ("jane_doe", "no digit"),
+        ("7", "shorter than 2"),
+        ("-S01", "starts with"),
     ],
 )
 def test_names_and_odd_ids_are_refused(store: SessionStore, bad: str, why: str) -> None:
