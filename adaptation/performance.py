@@ -49,8 +49,9 @@ def kinematic_features(speed: np.ndarray, fs: float) -> tuple[float, float, int]
     """
     check_finite(fs, "fs", lo=math.ulp(0.0))
     s = np.abs(finite_array(speed, "speed"))
-    mean = float(s.mean())
     peak = float(s.max())
+    # mean of s/peak, rescaled: a plain sum of speeds near the float limit overflows to inf
+    mean = min(float((s / peak).mean()) * peak, peak) if peak > 0.0 else 0.0
     idx = _local_maxima(s)
     n_peaks = int(np.count_nonzero(s[idx] > PEAK_FRACTION * peak)) if idx.size else 0
     return mean, peak, n_peaks
@@ -83,7 +84,10 @@ def sparc(
     to the band between the first and last frequencies whose magnitude reaches
     ``amp_th``; SPARC is minus the arc length of that curve with the frequency
     axis normalized by the band width. It is ≤ 0; closer to 0 is smoother. A
-    spectrum with a single point in the band (e.g. constant speed) gives 0.
+    spectrum with a single point in the band gives 0. ValueError when the
+    profile is zero everywhere, or when no frequency up to ``fc`` reaches
+    ``amp_th`` (a signed velocity oscillating faster than ``fc``: SPARC takes a
+    speed, ``|v|``, whose largest spectral component is at 0 Hz).
 
     Args:
         speed: speed samples (any unit; the measure is scale free).
@@ -98,16 +102,25 @@ def sparc(
     check_finite(amp_th, "amp_th", lo=math.ulp(0.0), hi=1.0)
     if int(padlevel) != padlevel or not 0 <= padlevel <= 12:
         raise ValueError(f"padlevel must be an integer in [0, 12], got {padlevel}")
+    scale = float(np.abs(s).max())
+    if scale <= 0.0:
+        raise ValueError("speed is zero everywhere: SPARC is undefined")
+    s = s / scale  # scale free; keeps the FFT of speeds near the float limit finite
     nfft = 1 << (math.ceil(math.log2(s.size)) + int(padlevel))
     full = np.abs(np.fft.fft(s, nfft)) if fc >= fs / 2 else np.abs(np.fft.rfft(s, nfft))
     top = full.max()
     if top <= 0.0:
-        raise ValueError("speed is zero everywhere: SPARC is undefined")
+        raise ValueError("speed has no spectral content: SPARC is undefined")
     mag = full / top
     freq = np.arange(mag.size) * (fs / nfft)
     keep = freq <= fc
     f_sel, m_sel = freq[keep], mag[keep]
     above = np.flatnonzero(m_sel >= amp_th)
+    if above.size == 0:
+        raise ValueError(
+            f"no spectral magnitude up to fc = {fc} Hz reaches amp_th = {amp_th}: "
+            "SPARC needs a speed profile (|v|), not a signed velocity"
+        )
     f_sel = f_sel[above[0] : above[-1] + 1]
     m_sel = m_sel[above[0] : above[-1] + 1]
     if f_sel.size < 2:

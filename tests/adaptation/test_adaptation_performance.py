@@ -162,13 +162,48 @@ def test_kinematic_features_never_nan(values, fs):
     assert n <= len(values)
 
 
-@given(st.lists(st.floats(-1e6, 1e6), min_size=1, max_size=64))
+@given(st.lists(floats_any, min_size=0, max_size=64))
 def test_sparc_never_nan(values):
     try:
         s = sparc(np.array(values), 100.0)
     except ValueError:
         return
     assert math.isfinite(s) and s <= 0.0
+
+
+@given(st.lists(st.floats(0.0, 1.7e308), min_size=1, max_size=64))
+def test_sparc_of_any_nonnegative_speed_is_finite(values):
+    # a speed (|v| ≥ 0) has its largest spectral component at 0 Hz, inside the band:
+    # SPARC raises only for an all-zero profile
+    v = np.array(values)
+    if not v.any():
+        with pytest.raises(ValueError, match="zero"):
+            sparc(v, 100.0)
+        return
+    s = sparc(v, 100.0)
+    assert math.isfinite(s) and s <= 0.0
+
+
+def test_sparc_signed_velocity_above_fc_is_a_clear_error():
+    # a signed 30 Hz oscillation has no magnitude >= 0.05 up to fc = 10 Hz; this used to be
+    # an IndexError from an empty band
+    v = np.sin(2 * np.pi * 30 * np.arange(100) / 100)
+    with pytest.raises(ValueError, match="signed velocity"):
+        sparc(v, 100.0)
+    with pytest.raises(ValueError, match="amp_th"):
+        sparc(np.array([1.0, -1.0] * 20), 100.0)
+
+
+def test_huge_speeds_do_not_overflow():
+    # SPARC is scale free and the features scale linearly, up to the float limit
+    t = np.arange(-1, 1, 0.01)
+    v = np.exp(-5 * t**2)
+    assert sparc(1e308 * v, 100.0) == pytest.approx(-1.41403, abs=5e-6)
+    mean, peak, n = kinematic_features(np.full(8, 1e308), 100.0)
+    assert (mean, peak, n) == (1e308, 1e308, 0)
+    m1, p1, n1 = kinematic_features(1e300 * v, 100.0)
+    m0, p0, n0 = kinematic_features(v, 100.0)
+    assert m1 == pytest.approx(1e300 * m0) and p1 == pytest.approx(1e300 * p0) and n1 == n0
 
 
 @given(floats_any, floats_any, floats_any)
