@@ -21,8 +21,10 @@ ridge solve on all samples seen since the last :meth:`fit` with the same maps.
 
 from __future__ import annotations
 
+import io
 import json
 import math
+import os
 import zipfile
 from pathlib import Path
 
@@ -57,8 +59,9 @@ def _as_xy(X: object, y: object | None, n_in: int | None) -> tuple[np.ndarray, n
         yy = yy.reshape(-1, 1)
     if yy.ndim != 2 or yy.shape[0] != x.shape[0]:
         raise ValueError(f"y must have one row per sample: X {x.shape}, y {np.shape(y)}")
-    if not np.isfinite(yy).all():
-        raise ValueError("y contains NaN or inf")
+    # Aᵀy of targets near the float limit overflows the accumulators (NaN weights)
+    if yy.size and not np.abs(yy).max() <= _X_MAX:
+        raise ValueError(f"y contains NaN, inf or values beyond ±{_X_MAX:g}")
     return x, yy
 
 
@@ -228,7 +231,8 @@ class BroadLearningSystem:
         """Build the maps from X (seeded) and solve the output weights (eq. 5.4).
 
         Args:
-            X: (N, d) inputs; y: (N,) or (N, k) targets. Finite values only.
+            X: (N, d) inputs; y: (N,) or (N, k) targets. Finite, with magnitudes up to
+                1e100 (larger values raise ValueError).
         """
         x, yy = _as_xy(X, y, None)
         self._y_1d = np.ndim(y) == 1
@@ -319,15 +323,24 @@ class BroadLearningSystem:
         }
 
     def save(self, path: str | Path) -> Path:
-        """Save to ``path``: JSON if it ends in ``.json``, else a numpy ``.npz``."""
+        """Save to ``path``: JSON if it ends in ``.json``, else a numpy ``.npz``.
+
+        Written to a temporary file beside ``path`` and moved over it, so a crash
+        mid-save leaves the previous model intact.
+        """
         self._need_fit()
         path = Path(path)
-        if path.suffix.lower() == ".json":
-            doc = {**self._meta(), "arrays": {k: v.tolist() for k, v in self._arrays().items()}}
-            path.write_text(json.dumps(doc))
-        else:
-            with path.open("wb") as fh:
-                np.savez(fh, meta=np.array(json.dumps(self._meta())), **self._arrays())
+        tmp = path.with_name(path.name + ".tmp")
+        try:
+            with tmp.open("wb") as fh:
+                if path.suffix.lower() == ".json":
+                    arrays = {k: v.tolist() for k, v in self._arrays().items()}
+                    fh.write(json.dumps({**self._meta(), "arrays": arrays}).encode("utf-8"))
+                else:
+                    np.savez(fh, meta=np.array(json.dumps(self._meta())), **self._arrays())
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
         return path
 
     @classmethod
@@ -340,8 +353,6 @@ class BroadLearningSystem:
             raise ValueError(f"cannot read BLS model {path}: {exc}") from None
         try:
             if raw[:2] == b"PK":
-                import io
-
                 with np.load(io.BytesIO(raw), allow_pickle=False) as data:
                     meta = json.loads(str(data["meta"]))
                     arrays = {k: np.array(data[k], dtype=np.float64) for k in _ARRAYS}

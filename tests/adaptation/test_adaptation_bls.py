@@ -189,3 +189,43 @@ def test_sparse_autoencoder_step():
     w_mid = _sparse_autoencoder(z, x, 5.0, 200)
     assert np.count_nonzero(w_mid) < w_ls.size
     assert not np.any(_sparse_autoencoder(z, x, 1e6, 50))
+
+
+def test_huge_targets_raise_instead_of_nan_weights():
+    # y near the float limit used to overflow Aᵀy and give NaN predictions
+    x = np.random.default_rng(0).normal(size=(20, 3))
+    for y in (np.full(20, 1e308), np.full(20, -1e200)):
+        with pytest.raises(ValueError, match="y contains"):
+            BroadLearningSystem(2, 3, 5).fit(x, y)
+    m = BroadLearningSystem(2, 3, 5).fit(x, np.full(20, 1e99))
+    assert np.isfinite(m.predict(x)).all()
+    with pytest.raises(ValueError, match="y contains"):
+        m.partial_fit(x[:2], [math.inf, 0.0])
+
+
+@given(
+    st.lists(st.tuples(*(st.floats(allow_nan=True, allow_infinity=True),) * 4), max_size=12)
+)
+def test_fit_wild_data_raises_or_predicts_finite(rows):
+    data = np.array(rows, dtype=float).reshape(-1, 4)
+    x, y = data[:, :3], data[:, 3]
+    try:
+        m = BroadLearningSystem(2, 3, 5, seed=0).fit(x, y)
+    except ValueError:
+        return
+    assert np.isfinite(m.predict(x)).all()
+
+
+def test_failed_save_keeps_the_previous_model(model, data, tmp_path, monkeypatch):
+    _, _, xt, _ = data
+    path = model.save(tmp_path / "m.npz")
+    before = BroadLearningSystem.load(path).predict(xt)
+
+    def crash(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(np, "savez", crash)
+    with pytest.raises(OSError):
+        BroadLearningSystem(2, 3, 5).fit(xt, xt[:, 0]).save(path)
+    np.testing.assert_array_equal(BroadLearningSystem.load(path).predict(xt), before)
+    assert [p.name for p in tmp_path.iterdir()] == ["m.npz"]  # no temporary left behind
