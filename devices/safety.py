@@ -22,10 +22,19 @@ The safe command has no force, no target and no stiffness; it keeps
 with no field set (``Command.safe()``) is sent as the safe command at once.
 
 Events (``drain_events()``): ``device_stale``, ``device_ok``, ``clamp``
-(``field``, ``requested``, ``sent``; emitted when a field starts being clamped,
-not on every tick), ``invalid_command`` and ``invalid_sample`` (emitted when
-they start), ``device_error`` (the backend raised). ``counters`` counts every
-occurrence.
+(``field``, ``requested``, ``sent``, ``now``), ``clamp_end`` (``field``,
+``commands``: how many commands the episode clamped, ``now``),
+``invalid_command`` and ``invalid_sample`` (emitted when they start),
+``device_error`` (the backend raised). ``counters`` counts every occurrence.
+
+Clamp logging: a *clamp episode* of a field runs from the first command whose
+field had to be altered to the first one that passes unaltered or lacks the
+field; it opens with a ``clamp`` event and closes with ``clamp_end``. A
+set-point field (``position``, ``damping``, ``stiffness``) also logs a
+``clamp`` event every time the requested value changes within the episode,
+so every distinct clamped set point is on record (e.g. each out-of-range
+damping update of a game), while a continuous force that stays saturated
+is one episode, not one event per tick.
 
 Both :meth:`SafetyLimits.read` and :meth:`SafetyLimits.command` run every
 control tick, so they work on Python floats and return the caller's command
@@ -43,6 +52,8 @@ import numpy as np
 from devices.base import Command, Device, DeviceProfile, DeviceStatus, Sample
 
 _INF = math.inf
+# continuous fields: one clamp event per episode (set points log each new value)
+_FORCE_FIELDS = frozenset(("force", "force_rate"))
 
 COUNTER_NAMES: tuple[str, ...] = (
     "reads",
@@ -163,7 +174,8 @@ class SafetyLimits:
         self._safe = safe_command(p)
         self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
         self._events: list[tuple[str, dict]] = []
-        self._clamping: set[str] = set()
+        # field -> [commands clamped in this episode, last requested value logged]
+        self._clamping: dict[str, list] = {}
         self._opened = False
         self._reset_watchdog(None)
 
@@ -351,13 +363,27 @@ class SafetyLimits:
             self._events.append(("invalid_command", {"reason": detail, "now": now}))
         return self._send_safe(now)
 
-    def _clamped(self, field_name: str, requested: list[float], sent: list[float]) -> None:
+    def _clamped(
+        self, field_name: str, requested: list[float], sent: list[float], now: float
+    ) -> None:
         self.counters["clamped_" + field_name] += 1
-        if field_name not in self._clamping:
-            self._clamping.add(field_name)
-            self._events.append(
-                ("clamp", {"field": field_name, "requested": requested, "sent": sent})
-            )
+        episode = self._clamping.get(field_name)
+        if episode is None:
+            self._clamping[field_name] = [1, requested]
+        else:
+            episode[0] += 1
+            if field_name in _FORCE_FIELDS or episode[1] == requested:
+                return
+            episode[1] = requested  # a new set point, clamped as well
+        self._events.append(
+            ("clamp", {"field": field_name, "requested": requested, "sent": sent, "now": now})
+        )
+
+    def _unclamped(self, field_name: str, now: float) -> None:
+        episode = self._clamping.pop(field_name)
+        self._events.append(
+            ("clamp_end", {"field": field_name, "commands": episode[0], "now": now})
+        )
 
     def command(self, cmd: Command) -> Command:
         """Clamp ``cmd`` to the profile, send it, and return what was sent."""
@@ -400,6 +426,8 @@ class SafetyLimits:
         self._bad_cmd_run = False
         if force is None and position is None and damping is None and stiffness is None:
             # an explicit safe command (pause, end of trial) is honoured at once
+            for name in list(self._clamping):
+                self._unclamped(name, now)
             return self._send_safe(now)
 
         clamping = self._clamping
@@ -407,10 +435,10 @@ class SafetyLimits:
             fmax = self._fmax
             out = [fmax if f > fmax else (-fmax if f < -fmax else f) for f in force]
             if out != force:
-                self._clamped("force", force, out)
+                self._clamped("force", force, out, now)
                 changed = True
             elif "force" in clamping:
-                clamping.discard("force")
+                self._unclamped("force", now)
             scale = self._scale
             if scale < 1.0:
                 out = [f * scale for f in out]
@@ -433,10 +461,10 @@ class SafetyLimits:
         if limited:
             if force is None:
                 force = [0.0] * n  # ramping down to "no force" still needs a force field
-            self._clamped("force_rate", force, list(out))
+            self._clamped("force_rate", force, list(out), now)
             changed = True
         elif "force_rate" in clamping:
-            clamping.discard("force_rate")
+            self._unclamped("force_rate", now)
         self._prev_force = out
         self._prev_cmd_now = now
 
@@ -445,34 +473,38 @@ class SafetyLimits:
             lo, hi = self._plo, self._phi
             pos_out = [hi if x > hi else (lo if x < lo else x) for x in position]
             if pos_out != position:
-                self._clamped("position", position, pos_out)
+                self._clamped("position", position, pos_out, now)
                 pos_arr = _frozen(pos_out)
                 changed = True
             elif "position" in clamping:
-                clamping.discard("position")
+                self._unclamped("position", now)
         if damping is not None:
             lo, hi = self._dlo, self._dhi
             d_out = [hi if x > hi else (lo if x < lo else x) for x in damping]
             if d_out != damping:
-                self._clamped("damping", damping, d_out)
+                self._clamped("damping", damping, d_out, now)
                 damp_arr = _frozen(d_out)
                 changed = True
             elif "damping" in clamping:
-                clamping.discard("damping")
+                self._unclamped("damping", now)
         if stiffness is not None:
             kmax = self._kmax
             k_out = [kmax if k > kmax else (0.0 if k < 0.0 else k) for k in stiffness]
             k_changed = k_out != stiffness
             if k_changed:
-                self._clamped("stiffness", stiffness, k_out)
+                self._clamped("stiffness", stiffness, k_out, now)
             elif "stiffness" in clamping:
-                clamping.discard("stiffness")
+                self._unclamped("stiffness", now)
             if self._scale < 1.0:
                 k_out = [k * self._scale for k in k_out]
                 k_changed = True
             if k_changed:
                 stiff_arr = _frozen(k_out)
                 changed = True
+        if clamping:  # a field the level stopped sending is no longer clamped
+            for name in ("force", "position", "damping", "stiffness"):
+                if name in clamping and getattr(cmd, name) is None:
+                    self._unclamped(name, now)
         if not changed:
             return self._send(cmd)
         sent = Command(

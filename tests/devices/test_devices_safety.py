@@ -131,6 +131,59 @@ def test_clamps_every_field_and_reports_once() -> None:
     assert [(d["requested"], d["sent"]) for d in events] == [ev["force"]]
 
 
+def clamp_log(safety: SafetyLimits) -> list[tuple]:
+    """(kind, field, requested or commands) of the clamp events since the last drain."""
+    out = []
+    for kind, data in safety.drain_events():
+        if kind == "clamp":
+            out.append((kind, data["field"], data["requested"]))
+        elif kind == "clamp_end":
+            out.append((kind, data["field"], data["commands"]))
+    return out
+
+
+def test_every_new_clamped_damping_set_point_is_logged() -> None:
+    # mirror-square updates its damping once per window: each out-of-range
+    # update must be on record, not only the first of an episode
+    safety, dev, clock = running()
+    for d in (5.0, 5.0, 7.0, 7.0, -1.0):
+        tick(safety, dev, clock)
+        safety.command(Command(damping=arr(d, 1.0)))
+    assert clamp_log(safety) == [
+        ("clamp", "damping", [5.0, 1.0]),
+        ("clamp", "damping", [7.0, 1.0]),
+        ("clamp", "damping", [-1.0, 1.0]),
+    ]
+    assert safety.counters["clamped_damping"] == 5
+    tick(safety, dev, clock)
+    safety.command(Command(damping=arr(1.0, 1.0)))  # back in range: the episode ends
+    assert clamp_log(safety) == [("clamp_end", "damping", 5)]
+    tick(safety, dev, clock)
+    safety.command(Command(damping=arr(5.0, 1.0)))  # a new episode logs again
+    assert clamp_log(safety) == [("clamp", "damping", [5.0, 1.0])]
+
+
+def test_saturated_force_is_one_episode_and_a_dropped_field_ends_it() -> None:
+    safety, dev, clock = running()
+    clock.advance(1.0)  # the rate limit allows 100 N now
+    for f in (9.0, 10.0, 11.0):
+        tick(safety, dev, clock)
+        safety.command(Command(force=arr(f, 0.0), damping=arr(5.0, 0.0)))
+    log = clamp_log(safety)
+    assert log == [("clamp", "force", [9.0, 0.0]), ("clamp", "damping", [5.0, 0.0])]
+    clock.advance(0.1)  # room for the rate limit
+    tick(safety, dev, clock)
+    safety.command(Command(force=arr(4.0, 0.0)))  # force in range, damping no longer sent
+    assert sorted(clamp_log(safety)) == [("clamp_end", "damping", 3), ("clamp_end", "force", 3)]
+
+
+def test_explicit_safe_command_closes_open_clamp_episodes() -> None:
+    safety, dev, clock = running()
+    safety.command(Command(damping=arr(5.0, 0.0)))
+    safety.command(Command.safe())
+    assert clamp_log(safety) == [("clamp", "damping", [5.0, 0.0]), ("clamp_end", "damping", 1)]
+
+
 def test_force_rate_limit() -> None:
     safety, dev, clock = running()
     tick(safety, dev, clock, 0.01)  # 0.01 s since the last command -> 1 N allowed
