@@ -96,6 +96,8 @@ class App:
         db: session database path; None uses the store's default location.
         settings_path: per-user settings file; None uses the default location.
         fullscreen: start in fullscreen.
+        sleep: ``sleep(seconds)`` between frames; :func:`time.sleep` by default
+            (a test with a :class:`~game.loop.ManualClock` passes ``clock.advance``).
     """
 
     def __init__(
@@ -109,6 +111,7 @@ class App:
         db: str | Path | None = None,
         settings_path: str | Path | None = None,
         fullscreen: bool = False,
+        sleep: Callable[[float], None] | None = None,
     ) -> None:
         import pygame
 
@@ -145,6 +148,8 @@ class App:
         self._last: float | None = None
         self._stack_changed = False
         self._timer: Callable[[], float] = time.perf_counter
+        #: sleeps between frames; tests with a ManualClock pass its ``advance``
+        self._sleep: Callable[[float], None] = sleep or time.sleep
 
     # -- resources ---------------------------------------------------------
     @property
@@ -287,19 +292,7 @@ class App:
         changed = self._stack_changed or self.stack.version != version
         step_time = min(elapsed, 1.0 / self.frame_hz) if changed else elapsed
 
-        steps, alpha = 0, 1.0
-        rate = self.stack.control_hz()
-        if rate is not None:
-            loop = self._loop_for(rate)
-            steps, alpha = loop.advance(step_time)
-            stepped = self.stack.stepped()
-            for i in range(steps):
-                for scene in stepped:
-                    scene.fixed_update(loop.dt)
-                current = self.stack.stepped()
-                if current != stepped:  # a scene ended or was replaced mid-frame
-                    steps = i + 1
-                    break
+        steps, alpha = self._run_steps(step_time)
 
         top = self.stack.top
         if top is not None:
@@ -316,6 +309,59 @@ class App:
         work_ms = (self._timer() - t0) * 1000.0
         self.stats.add(work_ms)
         return FrameInfo(steps, alpha, work_ms)
+
+    def _run_steps(self, elapsed: float) -> tuple[int, float]:
+        """Advance the fixed-step loop by ``elapsed`` s and run the steps due; (steps, alpha)."""
+        rate = self.stack.control_hz()
+        if rate is None:
+            return 0, 1.0
+        loop = self._loop_for(rate)
+        steps, alpha = loop.advance(elapsed)
+        stepped = self.stack.stepped()
+        for i in range(steps):
+            for scene in stepped:
+                scene.fixed_update(loop.dt)
+            if self.stack.stepped() != stepped:  # a scene ended or was replaced mid-frame
+                return i + 1, alpha
+        return steps, alpha
+
+    def paced(self) -> bool:
+        """True when a stepped scene asks for its fixed steps in real time (``paced_steps``).
+
+        A game on real hardware does: a device sending at the control rate
+        would otherwise be read in a burst of ``control_hz/frame_hz`` steps at
+        the start of each frame, i.e. see a fresh sample only at the frame rate.
+        """
+        return self.stack.control_hz() is not None and any(
+            getattr(scene, "paced_steps", False) for scene in self.stack.stepped()
+        )
+
+    def wait_until(self, deadline: float) -> int:
+        """Sleep until ``deadline`` (clock time, s); returns the fixed steps run meanwhile.
+
+        Without a paced scene this is one sleep. With one (see :meth:`paced`),
+        the wait is cut at every control period and each fixed step runs when
+        it falls due, so a 240 Hz device is read 240 times a second, evenly.
+        The steps see the input state of the last frame; events wait for the
+        next frame.
+        """
+        ran = 0
+        version = self.stack.version
+        while self.running and self.stack:
+            left = deadline - self.clock.now()
+            if left <= 0:
+                break
+            if not self.paced() or self.loop is None:
+                self._sleep(left)
+                break
+            self._sleep(min(left, self.loop.until_next_step()))
+            now = self.clock.now()
+            elapsed = 0.0 if self._last is None else max(0.0, now - self._last)
+            self._last = now
+            ran += self._run_steps(elapsed)[0]
+        if self.stack.version != version:
+            self._stack_changed = True
+        return ran
 
     def draw(self, alpha: float) -> None:
         surface = self.surface
@@ -337,14 +383,23 @@ class App:
             surface.blit(img, box)
             y = box.top - 16
 
-    def run(self) -> None:
-        """Run frames at ``frame_hz`` until the window closes or the stack empties."""
-        pace = self.pg.time.Clock()
+    def run(self, max_frames: int | None = None) -> None:
+        """Run frames at ``frame_hz`` until the window closes or the stack empties.
+
+        Sleeping happens between frames (:meth:`wait_until`), never inside an
+        update. ``max_frames`` stops earlier (tests). The window is closed at the end.
+        """
+        frame_s = 1.0 / self.frame_hz
         self._last = self.clock.now()
+        frames = 0
         try:
             while self.running and self.stack:
+                start = self.clock.now()
                 self.step_frame()
-                pace.tick(self.frame_hz)  # sleeps between frames, never inside an update
+                frames += 1
+                if max_frames is not None and frames >= max_frames:
+                    break
+                self.wait_until(start + frame_s)
         finally:
             self.close()
 

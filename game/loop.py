@@ -85,3 +85,7 @@ class FixedStepLoop:
             steps = self.max_steps
         self._acc = max(self._acc, 0.0)
         return steps, min(self._acc / self.dt, 1.0)
+
+    def until_next_step(self) -> float:
+        """Seconds (0..dt) of further elapsed time before :meth:`advance` hands out a step."""
+        return max(0.0, self.dt - self._acc)

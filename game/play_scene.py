@@ -1,10 +1,12 @@
 """The running game: a :class:`~game.session.Session` stepped at the level's rate.
 
-Each fixed step runs one ``Session.tick`` with this frame's input; each frame
-draws the level view (interpolated with ``alpha``) and the HUD. Esc pushes
-the pause overlay (which freezes the game), F2 the therapist overlay (which
-lets it run). When the session is done, or quit from the pause overlay, the
-scene finishes the session and switches to the results screen.
+Each fixed step runs one ``Session.tick`` with this frame's input; with real
+hardware the steps are spread over the frame (:attr:`PlayScene.paced_steps`),
+with a simulated device they run in a burst. Each frame draws the level view
+(interpolated with ``alpha``) and the HUD. Esc pushes the pause overlay
+(which freezes the game), F2 the therapist overlay (which lets it run). When
+the session is done, or quit from the pause overlay, the scene finishes the
+session and switches to the results screen.
 """
 
 from __future__ import annotations
@@ -98,6 +100,17 @@ class PlayScene(Scene):
         # leaving without finishing (window closed, stack cleared): keep the data, mark aborted
         if self.session is not None and self.summary is None:
             self.summary = self.session.finish("aborted")
+
+    @property
+    def paced_steps(self) -> bool:
+        """Real hardware: run each fixed step when it falls due, not in a burst per frame.
+
+        A simulated device (physics, replay) is stepped by the session itself,
+        so a burst is exact; a device sending on its own clock (UDP, LSL) would
+        otherwise be read ``control_hz/60`` times within a millisecond and
+        deliver fresh samples at only the 60 Hz frame rate (see App.wait_until).
+        """
+        return self.session is not None and not self.session.simulated
 
     @property
     def title(self) -> str:

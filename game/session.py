@@ -699,7 +699,9 @@ def run_session(
     A simulated device (the level's physics, a replay) runs on the manual
     clock as fast as the CPU allows, with no sleeping. Real hardware cannot be
     hurried: then the ticks follow ``wall_clock`` (default :class:`RealClock`)
-    through the same fixed-step loop as the app, sleeping between frames.
+    through the same fixed-step loop as the app, one tick per control period
+    (``sleep`` until the next one is due), so a device sending at the control
+    rate is read once per fresh sample rather than in bursts per frame.
 
     With ``render`` every frame (every ``control_hz/60`` ticks) is drawn to an
     off-screen 1280x720 surface by the level's view and timed for the
@@ -729,8 +731,8 @@ def run_session(
         if paced:
             clock = wall_clock or RealClock()
             loop = FixedStepLoop(session.control_hz, FRAME_HZ)
-            frame_s = 1.0 / FRAME_HZ
             last = clock.now()
+        undrawn = 0  # ticks since the last drawn frame
         while not session.done:
             steps = per_frame
             if paced:
@@ -739,16 +741,20 @@ def run_session(
                 last = now
             for _ in range(steps):
                 tick(NO_INPUT)
+                undrawn += 1
                 if session.done:
                     break
-            if view is not None and steps:
+            if view is not None and undrawn and (undrawn >= per_frame or session.done):
+                undrawn = 0
                 t0 = perf()
                 view.draw(surface, session.snapshot(), 1.0)
                 session.record_frame((perf() - t0) * 1000.0)
                 if on_frame is not None:
                     on_frame(surface, len(session.frame_ms) - 1)
-            if paced:
-                sleep(max(0.0, frame_s - (clock.now() - last)))
+            if paced and not session.done:
+                # one tick per control period (not a burst per frame): the device's
+                # fresh samples are read at its own rate
+                sleep(max(0.0, loop.until_next_step() - (clock.now() - last)))
         status = "complete"
     finally:
         summary = session.finish(status)

@@ -295,3 +295,36 @@ def test_the_app_runs_the_same_session_as_a_headless_run(tmp_path) -> None:
         a, b = store.read_samples(app_id), store.read_samples(headless_id)
     assert len(a) == len(b) == app_ticks
     assert all(x.equals(y) for x, y in zip(a, b, strict=True))
+
+
+class Stamped(Counter):
+    """Records the clock time of every fixed step."""
+
+    def __init__(self, clock, paced: bool) -> None:
+        super().__init__(240)
+        self.clock = clock
+        self.paced_steps = paced
+        self.times: list[float] = []
+
+    def fixed_update(self, dt: float) -> None:
+        super().fixed_update(dt)
+        self.times.append(self.clock.now())
+
+
+@pytest.mark.parametrize("paced", [True, False])
+def test_run_spreads_the_steps_of_a_paced_scene_over_the_frame(tmp_path, paced) -> None:
+    """Real hardware (paced_steps): one step per 1/240 s, not a burst of 4 per 1/60 s frame."""
+    from game.loop import ManualClock
+
+    clock = ManualClock()
+    app = make_app(tmp_path, clock=clock, sleep=clock.advance)
+    app.pg.event.clear()
+    scene = app.stack.push(Stamped(clock, paced))
+    app.run(max_frames=31)
+    gaps = [b - a for a, b in zip(scene.times, scene.times[1:], strict=False)]
+    assert scene.steps == pytest.approx(30 * 4, abs=4)
+    if paced:
+        assert all(g == pytest.approx(1 / 240, abs=1e-9) for g in gaps)
+    else:  # the burst the paced mode exists to avoid: 4 steps at one instant per frame
+        assert sum(g == 0 for g in gaps) >= 3 * 29
+    assert clock.now() == pytest.approx(30 / 60, abs=1e-9)  # frames still at 60 Hz

@@ -57,8 +57,8 @@ def make_app(tmp_path: Path, hub: Any | None = None, **kwargs: Any) -> Any:
     from game.app import App
     from game.loop import ManualClock
 
+    kwargs.setdefault("clock", ManualClock())
     app = App(
-        clock=ManualClock(),
         input_hub=hub if hub is not None else RecordingHub(),
         db=tmp_path / "sessions.db",
         settings_path=tmp_path / "settings.toml",

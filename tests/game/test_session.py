@@ -389,3 +389,21 @@ def test_rendered_frames_can_be_exported(tmp_path: Path) -> None:
     summary = run_session(s, render=True, on_frame=save)
     assert frames == list(range(15)) and summary["frame_ms"]["frames"] == 15
     assert (tmp_path / "frame10.png").stat().st_size > 0
+
+
+def test_real_hardware_headless_reads_one_fresh_sample_per_tick(monkeypatch) -> None:
+    """Ticks are spread at the control rate, so a 240 Hz device is seen at 240 Hz, not 60 Hz."""
+    import game.session as session_mod
+
+    clock = _FakeWallClock()
+    device = _HardwareLike(clock)
+    reads: list[float] = []
+    real_read = device.read
+    device.read = lambda: reads.append(clock.now()) or real_read()
+    monkeypatch.setattr(session_mod, "_make_device", lambda *a: device)
+    s = build_session(opts(seconds=0.5), clock=clock)
+    session_mod.run_session(s, wall_clock=clock, sleep=clock.sleep)
+    assert len(reads) == s.ticks == 120
+    assert len(set(reads)) == len(reads)  # no two ticks read the device at the same instant
+    gaps = sorted(b - a for a, b in zip(reads, reads[1:], strict=False))
+    assert gaps[len(gaps) // 2] == pytest.approx(1 / 240, rel=0.05)
