@@ -151,6 +151,8 @@ class AssistanceAsNeeded:
         self.current = []
         self.current_alphas = []
         self._alpha = self._compute_alpha()
+        if self._alpha == 0.0:
+            self.zero_latched = True  # even if the session ends before its first repetition
         return self._alpha
 
     def record(self, performance: float) -> float:
@@ -268,10 +270,22 @@ def intensity_schedule(
 class AssistanceAsNeededLaw:
     """Drive the ``assistance`` channel with ``gain · α`` (eq. 3.4); a :class:`Law`.
 
-    On every tick with ``perf.trial_outcome`` set, records it as the finished
-    repetition's performance and outputs the α of the next repetition; the
-    first update after construction or :meth:`reset` outputs the current α.
-    Reset does not clear the subject's cross-session state.
+    On every valid tick with a finite ``perf.trial_outcome``, records it (clipped
+    to [0, 1]) as the finished repetition's performance and outputs the α of the
+    next repetition; the first update after construction or :meth:`reset`
+    outputs the current α. Reset does not clear the subject's cross-session state.
+
+    Across sessions: build the law on the subject's stored state
+    (``AssistanceAsNeeded.from_dict``; a new subject starts with a fresh
+    :class:`AssistanceAsNeeded`), which starts the next session if none is in
+    progress; at the end call :meth:`end_session` and store the returned dict
+    with the subject. After that the law changes nothing.
+
+    Args:
+        aan: the subject's schedule state.
+        gain: assistance channel value at α = 1 (the sign picks guidance > 0 or
+            error augmentation < 0).
+        n_channels: elements of the assistance channel (all get ``gain · α``).
     """
 
     def __init__(
@@ -289,9 +303,16 @@ class AssistanceAsNeededLaw:
     def reset(self) -> None:
         self._pending = True
 
+    def end_session(self) -> dict:
+        """Close the session in progress; return the state to store with the subject."""
+        self.aan.end_session()
+        return self.aan.to_dict()
+
     def update(
         self, state: AdaptState, perf: Performance, dt: float
     ) -> Mapping[str, tuple[float, ...]]:
+        if not self.aan.in_session:
+            return {}  # after end_session(): idle, the next session needs a new law
         outcome = perf.trial_outcome
         if outcome is not None and perf.valid:
             v = float(outcome)
@@ -344,8 +365,8 @@ def quat_error_rpy(q_c: Sequence[float], q_d: Sequence[float]) -> tuple[float, f
     (tool) frame; the shorter of the two equivalent rotations. Z-Y-X angles:
     roll about x, pitch about y, yaw about z.
     """
-    cw, cx, cy, cz = (float(v) for v in q_c)
-    dw, dx, dy, dz = (float(v) for v in q_d)
+    cw, cx, cy, cz = _vector(q_c, "q_c", 4)
+    dw, dx, dy, dz = _vector(q_d, "q_d", 4)
     nc = math.sqrt(cw * cw + cx * cx + cy * cy + cz * cz)
     nd = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
     if not (nc > 0.0 and nd > 0.0 and math.isfinite(nc) and math.isfinite(nd)):
@@ -362,6 +383,17 @@ def quat_error_rpy(q_c: Sequence[float], q_d: Sequence[float]) -> tuple[float, f
     pitch = math.asin(sp)
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return roll, pitch, yaw
+
+
+def _vector(v: Sequence[float], name: str, n: int) -> tuple[float, ...]:
+    """``v`` as a tuple of ``n`` floats (NaN/inf kept); ValueError on a wrong length."""
+    try:
+        out = tuple(float(x) for x in v)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of {n} numbers, got {v!r}") from None
+    if len(out) != n:
+        raise ValueError(f"{name} needs {n} elements, got {len(out)}")
+    return out
 
 
 def _saturate3(v: tuple[float, float, float], limit: float) -> tuple[float, float, float]:
@@ -410,24 +442,22 @@ def active_constraint(
         gains: the constraint gains.
 
     Returns:
-        ``(f in N, τ in N·m in the tool frame)``. Any non-finite input gives
-        the safe zero wrench.
+        ``(f in N, τ in N·m in the tool frame)``. Any non-finite input or a
+        zero quaternion gives the safe zero wrench; a vector of the wrong length
+        (3 for p, v, ω; 4 for q) raises ValueError.
     """
     g = gains or ConstraintGains()
+    # a wrong length is a wiring mistake and raises; a bad value gives the safe wrench
+    pc, vc, pd, wc = (
+        _vector(v, n, 3) for v, n in ((p_c, "p_c"), (v_c, "v_c"), (p_d, "p_d"), (w_c, "w_c"))
+    )
+    qc, qd = _vector(q_c, "q_c", 4), _vector(q_d, "q_d", 4)
+    a = float(alpha)
+    if not all(math.isfinite(v) for v in (a, *pc, *vc, *pd, *wc)):
+        return _ZERO3, _ZERO3
     try:
-        a = float(alpha)
-        pc = tuple(float(v) for v in p_c)
-        vc = tuple(float(v) for v in v_c)
-        pd = tuple(float(v) for v in p_d)
-        wc = tuple(float(v) for v in w_c)
-        if len(pc) != 3 or len(vc) != 3 or len(pd) != 3 or len(wc) != 3:
-            raise ValueError("positions, velocities and angular velocities need 3 elements")
-        if not all(math.isfinite(v) for v in (a, *pc, *vc, *pd, *wc)):
-            return _ZERO3, _ZERO3
-        err = quat_error_rpy(q_c, q_d)
-    except ValueError as exc:
-        if "need 3" in str(exc):
-            raise
+        err = quat_error_rpy(qc, qd)
+    except ValueError:  # a zero or non-finite quaternion
         return _ZERO3, _ZERO3
     a = min(max(a, 0.0), 1.0)
     f = _saturate3(

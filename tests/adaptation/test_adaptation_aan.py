@@ -118,6 +118,45 @@ def test_from_dict_rejects_bad_data():
             AssistanceAsNeeded.from_dict(bad)
 
 
+def test_zero_at_a_session_start_latches_at_once():
+    # perfect sessions (p = 1): FFA_4 = 1 - 2/(10 - 5 - 2) = 1/3, FFA_5 = 1 - 3/3 = 0 (eq. 3.3)
+    # Delta_5 = -1/3; sigma_{1,5} = 1, FTD = 1 - 0.8 - 0.2*0 = 0.2 (eq. 3.1, 3.2)
+    # alpha_{1,5} = 0 - (-1/3)(0.4 - 1) = -0.2 -> 0 (eq. 3.4), at the start of session 5.
+    # The latch must hold even if that session ends before its first repetition.
+    aan = AssistanceAsNeeded()
+    for _ in range(4):
+        aan.start_session()
+        aan.record(1.0)
+        aan.end_session()
+    assert not aan.zero_latched
+    assert aan.start_session() == 0.0
+    assert aan.zero_latched
+    aan.end_session()  # no repetition done
+    restored = AssistanceAsNeeded.from_dict(json.loads(json.dumps(aan.to_dict())))
+    assert restored.zero_latched and restored.start_session() == 0.0
+
+
+def test_law_state_lives_with_the_subject_across_sessions():
+    # two sessions through the law, the state stored as JSON in between, match the schedule
+    perf = [[0.5] * 8, [0.6] * 8, [0.7, 0.8, 0.9], [0.5]]
+    want = intensity_schedule(perf)
+    stored = None
+    got = []
+    for row in perf:
+        aan = AssistanceAsNeeded() if stored is None else AssistanceAsNeeded.from_dict(stored)
+        law = AssistanceAsNeededLaw(aan)
+        eng = AdaptationEngine(ChannelSpecs(), laws={"assistance": law})
+        alphas = [eng.update(Performance(), 0.01).assistance[0]]
+        for p in row:
+            alphas.append(eng.update(Performance(trial_outcome=p), 0.01).assistance[0])
+        got.append(alphas[: len(row)])
+        stored = json.loads(json.dumps(law.end_session()))
+        # after the session the law is idle: no outcome is recorded any more
+        assert law.update(AdaptState(), Performance(trial_outcome=1.0), 0.01) == {}
+    assert got == [pytest.approx(r, abs=1e-12) for r in want]
+    assert AssistanceAsNeeded.from_dict(stored).session_means == pytest.approx([0.5, 0.6, 0.8, 0.5])
+
+
 def test_alpha_needs_session():
     with pytest.raises(RuntimeError):
         _ = AssistanceAsNeeded().alpha
@@ -226,8 +265,13 @@ def test_active_constraint_safe_outputs():
     bad = list(args)
     bad[2] = (0, 0, 0, 0)
     assert active_constraint(*bad, alpha=1.0) == zero
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="p_c needs 3"):
         active_constraint((0, 0), (0, 0, 0), IDENT, (0, 0, 0), (0, 0, 0), IDENT, 1.0)
+    # a 3-element quaternion is a wiring mistake too (it used to give a silent zero wrench)
+    with pytest.raises(ValueError, match="q_c needs 4"):
+        active_constraint((0, 0, 0), (0, 0, 0), (1, 0, 0), (0, 0, 0), (0.01, 0, 0), IDENT, 1.0)
+    with pytest.raises(ValueError, match="q_d needs 4"):
+        quat_error_rpy(IDENT, (1.0, 0.0, 0.0))
 
 
 vec = st.tuples(*(st.floats(allow_nan=True, allow_infinity=True),) * 3)
@@ -268,18 +312,18 @@ def test_stability_conditions_golden():
             assert is_discretely_stable(k, b, MASS, DT) == (spectral_radius(k, b, MASS, DT) < 1)
 
 
-def _simulate(gains: ConstraintGains, seconds: float = 2.0):
-    """Tool under the constraint, semi-implicit Euler at 600 Hz; starts 5 mm and 0.5 rad off."""
+def _simulate(gains: ConstraintGains, seconds: float = 2.0, dt: float = DT):
+    """Tool under the constraint, semi-implicit Euler at 1/dt Hz; starts 5 mm and 0.5 rad off."""
     p, v, th, w = [0.005, -0.002, 0.001], [0.0, 0.0, 0.0], 0.0, 0.0
     q_d = rot_z(0.5)
     tail = []
-    for _ in range(int(seconds / DT)):
+    for _ in range(int(seconds / dt)):
         q_c = rot_z(th)
         f, tau = active_constraint(p, v, q_c, (0.0, 0.0, w), (0.0, 0.0, 0.0), q_d, 1.0, gains)
-        v = [v[i] + DT * f[i] / MASS for i in range(3)]
-        p = [p[i] + DT * v[i] for i in range(3)]
-        w += DT * tau[2] / INERTIA
-        th += DT * w
+        v = [v[i] + dt * f[i] / MASS for i in range(3)]
+        p = [p[i] + dt * v[i] for i in range(3)]
+        w += dt * tau[2] / INERTIA
+        th += dt * w
         tail.append(w)
     return p, th, tail[-10:]
 
@@ -298,3 +342,18 @@ def test_table_rotational_damping_chatters_at_600hz():
     assert abs(th - 0.5) > 0.4
     assert all(abs(x) > 0.1 for x in tail)
     assert all(a * b < 0 for a, b in zip(tail, tail[1:], strict=False))
+
+
+@pytest.mark.parametrize("rate", [300.0, 500.0, 1000.0])
+def test_default_gains_stable_at_other_loop_rates(rate):
+    # eq. 3.8 at the other control rates of the platform: the defaults stay stable, the
+    # table's B_R = 4 N·m·s/rad does not (beta = 4 / (rate * 1e-4) > 2 below 20 kHz)
+    dt = 1.0 / rate
+    assert is_discretely_stable(1000.0, 30.0, MASS, dt)
+    assert is_discretely_stable(0.03, 0.002, INERTIA, dt)
+    assert not is_discretely_stable(0.03, 4.0, INERTIA, dt)
+    p, th, tail = _simulate(ConstraintGains(), seconds=3.0, dt=dt)
+    assert max(abs(x) for x in p) < 1e-6
+    assert th == pytest.approx(0.5, abs=1e-4)
+    _, th_bad, _ = _simulate(ConstraintGains(b_r=4.0), seconds=1.0, dt=dt)
+    assert abs(th_bad - 0.5) > 0.4
