@@ -214,7 +214,7 @@ class PlayScene(Scene):
             title=self.title,
             score=float(snap.get("score", session.score)),
             t=float(session.t),
-            duration=self.options.seconds,
+            duration=session.end_t,
             paused=paused,
         )
         self.draw_ms = (time.perf_counter() - t0) * 1000.0

@@ -268,9 +268,29 @@ class Session:
     def score(self) -> float:
         return float(self.level.score)
 
+    @property
+    def end_t(self) -> float | None:
+        """Session time (s) at which the session stops: ``--seconds`` or the script's
+        ``end``, whichever is sooner; None when only the level's protocol ends it."""
+        return self._end_t
+
     def snapshot(self) -> dict[str, Any]:
-        """The level snapshot plus ``adapt``, ``drivers``, ``t``, ``paused``, ``score``."""
+        """The level snapshot plus ``adapt``, ``drivers``, ``t``, ``paused``, ``score``.
+
+        With an :attr:`end_t` it also carries ``session_left_s`` (s, >= 0), and
+        a training-protocol ``remaining_s`` (the level's seconds left) is capped
+        at it, so a level's "time left" never promises more than ``--seconds``.
+        """
         snap = dict(self.level.snapshot())
+        end = self._end_t
+        if end is not None:
+            left = max(0.0, end - self.t)
+            snap["session_left_s"] = left
+            remaining = snap.get("remaining_s")
+            if snap.get("protocol", "training") == "training" and isinstance(
+                remaining, int | float
+            ):
+                snap["remaining_s"] = min(float(remaining), left)
         snap["adapt"] = self.engine.state.as_dict()
         snap["drivers"] = {c: self.engine.driver(c) for c in CHANNELS}
         snap["t"] = self.t

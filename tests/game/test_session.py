@@ -407,3 +407,31 @@ def test_real_hardware_headless_reads_one_fresh_sample_per_tick(monkeypatch) -> 
     assert len(set(reads)) == len(reads)  # no two ticks read the device at the same instant
     gaps = sorted(b - a for a, b in zip(reads, reads[1:], strict=False))
     assert gaps[len(gaps) // 2] == pytest.approx(1 / 240, rel=0.05)
+
+
+@pytest.mark.parametrize(("protocol", "seconds"), [("training", 30.0), ("evaluation", 30.0)])
+def test_time_left_never_exceeds_the_session_end(protocol, seconds) -> None:
+    """tunnels' "time left" (protocol time, 900 s) is capped at --seconds; trial counts are not."""
+    s = build_session(SessionOptions(game="tunnels", seed=3, record=False, protocol=protocol,
+                                     seconds=seconds))  # fmt: skip
+    full = build_session(SessionOptions(game="tunnels", seed=3, record=False, protocol=protocol))
+    s.run(1.0)
+    full.run(1.0)
+    snap, ref = s.snapshot(), full.snapshot()
+    assert s.end_t == seconds and full.end_t is None
+    assert snap["session_left_s"] == pytest.approx(seconds - 1.0)
+    assert "session_left_s" not in ref
+    if protocol == "training":
+        assert ref["remaining_s"] > 800  # the protocol's own 15 minutes
+        assert snap["remaining_s"] == pytest.approx(seconds - 1.0)
+    else:  # trials left, not seconds: left alone
+        assert snap["remaining_s"] == ref["remaining_s"]
+    s.finish()
+    full.finish()
+
+
+def test_script_end_is_the_session_end(tmp_path: Path) -> None:
+    script = tmp_path / "s.toml"
+    script.write_text("end = 2.5\n", encoding="utf-8")
+    assert build_session(opts(script=script)).end_t == 2.5
+    assert build_session(opts(script=script, seconds=1.0)).end_t == 1.0
