@@ -10,7 +10,9 @@ Names and options (``--device NAME:key=value,...``):
   (local bind address, default 127.0.0.1), ``port`` (default 50500, 0 = any
   free port), ``robot=HOST:PORT`` (command destination; default: the sender
   of the samples), ``rate`` (command rate in Hz; default the level's control rate),
-  ``queue`` (samples handed out in order per tick; default 1 = latest only).
+  ``queue`` (samples and commands kept in order; default: the level's ticks
+  per rendered frame, ``control_hz // frame_hz``, so that every sample and
+  every command of a frame's burst of ticks is used; 1 = latest only).
 - ``lsl``: a Lab Streaming Layer inlet. Options ``type`` (default EMG),
   ``name``, ``source_id``, ``fields`` (channel blocks joined by ``+``, e.g.
   ``force+position``; default: every channel is EMG), ``timeout`` (s per resolve).
@@ -54,6 +56,8 @@ _OPTIONS: dict[str, tuple[str, ...]] = {
 }
 
 DEFAULT_UDP_PORT = 50500
+#: the rendered frame rate the session runs its ticks in bursts of (game.session.FRAME_HZ)
+DEFAULT_FRAME_HZ = 60
 
 
 class DeviceOptionError(ValueError):
@@ -143,10 +147,18 @@ def _address(name: str, raw: str) -> tuple[str, int]:
     return host, _number(name, "robot port", port, int, 1, 65535)
 
 
-def make_device(name: str, spec: Any, config: Any, options: Mapping[str, str]) -> Device:
+def make_device(
+    name: str,
+    spec: Any,
+    config: Any,
+    options: Mapping[str, str],
+    frame_hz: int = DEFAULT_FRAME_HZ,
+) -> Device:
     """Build the device ``name`` for the level ``spec`` with ``config``.
 
     Nothing is opened or bound here; the session calls ``open()``.
+    ``frame_hz`` (Hz) is the rate of the session's bursts of ticks; the UDP
+    queue defaults to ``max(1, spec.control_hz // frame_hz)`` ticks per burst.
 
     Raises:
         KeyError: unknown device name (the message lists the valid ones).
@@ -165,13 +177,14 @@ def make_device(name: str, spec: Any, config: Any, options: Mapping[str, str]) -
         from devices.udp import UDPDevice
 
         robot = options.get("robot")
+        burst = max(1, int(spec.control_hz) // max(1, int(frame_hz)))
         return UDPDevice(
             profile,
             host=options.get("host", "127.0.0.1"),
             port=_number(name, "port", options.get("port", str(DEFAULT_UDP_PORT)), int, 0, 65535),
             robot=_address(name, robot) if robot else None,
             rate_hz=_number(name, "rate", options.get("rate", str(spec.control_hz)), float, 1, 1e4),
-            queue=_number(name, "queue", options.get("queue", "1"), int, 1, 1024),
+            queue=_number(name, "queue", options.get("queue", str(burst)), int, 1, 1024),
         )
     if name == "lsl":
         from devices.lsl import LSLDevice

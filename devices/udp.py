@@ -1,11 +1,11 @@
 """UDP backend for a real robot (packet format: docs/protocols.md).
 
-A device thread owns the socket. It keeps only the latest valid sample,
+A device thread owns the socket. It keeps the latest ``queue`` samples,
 counts malformed and out-of-order packets (never raising on them), and sends
-the latest command at the device rate, also as a heartbeat when the game
-sends nothing new. The game thread only swaps references (``read`` returns
-the latest sample, ``command`` stores the next command), so it never blocks
-on I/O.
+one command per period at the device rate: the next queued one, or the
+latest again as a heartbeat when the game sent nothing new. The game thread
+only swaps references and appends to bounded deques (``read`` pops the next
+sample, ``command`` queues the next command), so it never blocks on I/O.
 
 The socket is bound in :meth:`UDPDevice.open` only, to 127.0.0.1 unless a
 host is given.
@@ -181,11 +181,15 @@ class UDPDevice:
             of the latest accepted sample.
         rate_hz: command rate, Hz.
         name: device name.
-        queue: samples kept for the game thread, oldest first. 1 (default)
-            keeps only the latest. The game runs its ticks in bursts, one
-            burst per rendered frame, so with ``queue`` = ticks per frame each
-            tick gets the next sample in order (latency at most ``queue``
-            samples; older ones are dropped).
+        queue: samples (and commands) kept in order, 1..1024. 1 keeps only
+            the latest. The game runs its ticks in bursts, one burst per
+            rendered frame, so with ``queue`` = ticks per frame (the
+            registry's default for ``--device udp``) each tick gets the next
+            sample in order and each tick's command goes out in its own
+            period, at most one frame (``queue`` samples) late; older ones
+            are dropped. A passive command (no force, position or stiffness,
+            e.g. the safety gate's safe command) skips the queue and goes
+            out at the next period.
     """
 
     def __init__(
@@ -227,7 +231,9 @@ class UDPDevice:
         self.queue = int(queue)
         # filled by the device thread, emptied by read(); deque ops are atomic
         self._queue: collections.deque[Sample] = collections.deque(maxlen=self.queue)
-        self._cmd: Command = Command.safe()
+        self._cmd: Command = Command.safe()  # the latest command (the heartbeat)
+        # commands not sent yet, oldest first (appended by command(), popped by the thread)
+        self._cmds: collections.deque[Command] = collections.deque(maxlen=self.queue)
         self._status = DeviceStatus.CLOSED
         self._peer: tuple[str, int] | None = None
         self.error: str | None = None
@@ -256,6 +262,7 @@ class UDPDevice:
         self._stop.clear()
         self._latest = None
         self._queue.clear()
+        self._cmds.clear()
         self._cmd = Command.safe()
         self._peer = self.robot
         self._status = DeviceStatus.WAITING
@@ -272,7 +279,12 @@ class UDPDevice:
         return self._latest
 
     def command(self, cmd: Command) -> None:
-        self._cmd = cmd
+        """Queue ``cmd`` for the device thread; a passive command pre-empts the queue."""
+        self._cmd = cmd  # set first: the thread falls back to it when the queue is empty
+        if cmd.force is None and cmd.position is None and cmd.stiffness is None:
+            self._cmds.clear()  # going passive must not wait behind queued forces
+        else:
+            self._cmds.append(cmd)
 
     def close(self) -> None:
         """Stop the thread (it sends one last safe command) and free the socket."""
@@ -360,7 +372,13 @@ class UDPDevice:
                     stale = now - last_rx > stale_after
                     self._status = DeviceStatus.STALE if stale else DeviceStatus.OK
                 if now >= next_send:
-                    send_seq = self._send(sock, send_seq, self._cmd, n)
+                    cmd = self._cmd
+                    if self._cmds:
+                        try:  # noqa: SIM105
+                            cmd = self._cmds.popleft()
+                        except IndexError:  # cleared by a passive command meanwhile
+                            cmd = self._cmd
+                    send_seq = self._send(sock, send_seq, cmd, n)
                     next_send += period
                     if next_send < now:  # we fell behind: do not burst
                         next_send = now + period

@@ -99,6 +99,20 @@ def test_udp_from_options_binds_nothing_until_open() -> None:
         dev.close()
 
 
+def test_udp_queue_defaults_to_the_ticks_of_one_frame() -> None:
+    # 600 Hz control, 60 Hz frames: a burst of 10 ticks, each with its own sample
+    assert make_device("udp", SPEC, None, {"port": "0"}).queue == 10
+    assert make_device("udp", SPEC, None, {"port": "0"}, frame_hz=300).queue == 2
+    assert make_device("udp", SPEC, None, {"port": "0", "queue": "1"}).queue == 1
+
+
+def test_udp_default_frame_rate_is_the_sessions() -> None:
+    session = pytest.importorskip("game.session")
+    from devices.registry import DEFAULT_FRAME_HZ
+
+    assert session.FRAME_HZ == DEFAULT_FRAME_HZ
+
+
 def test_lsl_from_options() -> None:
     dev = make_device("lsl", SPEC, None, {"fields": "force+position", "timeout": "0.5"})
     assert isinstance(dev, LSLDevice)

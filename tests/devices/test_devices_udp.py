@@ -356,6 +356,59 @@ def test_queue_hands_samples_out_in_order_and_drops_the_oldest() -> None:
         UDPDevice(PROFILE, queue=0)
 
 
+def _robot_socket() -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(2.0)
+    return sock
+
+
+def _forces_until(sock: socket.socket, stop: Callable[[Command], bool]) -> list[Command]:
+    out = []
+    while True:
+        cmd = decode_command(sock.recvfrom(4096)[0])[2]
+        out.append(cmd)
+        if stop(cmd):
+            return out
+
+
+def test_queued_commands_each_go_out_in_order() -> None:
+    # a frame's burst of 4 ticks sets 4 commands within microseconds; with
+    # queue=4 every one of them reaches the robot, oldest first
+    robot = _robot_socket()
+    dev = UDPDevice(PROFILE, robot=robot.getsockname(), rate_hz=200.0, queue=4)
+    dev.open()
+    try:
+        burst = [Command(force=np.array([0.1 * k, 0.0])) for k in range(1, 5)]
+        for cmd in burst:
+            dev.command(cmd)
+        got = _forces_until(robot, lambda c: c.force is not None and c.force[0] == 0.4)
+        forces = [round(c.force[0], 3) for c in got if c.force is not None]
+        distinct = [f for i, f in enumerate(forces) if i == 0 or f != forces[i - 1]]
+        assert distinct == [0.1, 0.2, 0.3, 0.4]
+    finally:
+        dev.close()
+        robot.close()
+
+
+def test_a_passive_command_pre_empts_queued_forces() -> None:
+    robot = _robot_socket()
+    dev = UDPDevice(PROFILE, robot=robot.getsockname(), rate_hz=50.0, queue=8)
+    dev.open()
+    try:
+        for k in range(1, 9):
+            dev.command(Command(force=np.array([0.1 * k, 0.0])))
+        dev.command(Command(damping=np.array([0.2, 0.2])))  # e.g. the watchdog's safe command
+        got = _forces_until(robot, lambda c: c.force is None and c.damping is not None)
+        # at most the one force popped before the passive command arrived went out
+        assert len([c for c in got if c.force is not None]) <= 2
+        later = [decode_command(robot.recvfrom(4096)[0])[2] for _ in range(3)]
+        assert all(c.force is None and c.damping.tolist() == [0.2, 0.2] for c in later)
+    finally:
+        dev.close()
+        robot.close()
+
+
 def test_repeated_timestamps_do_not_drift(rig) -> None:
     dev, robot = rig
     for seq in range(1, 6):
