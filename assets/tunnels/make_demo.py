@@ -44,14 +44,19 @@ def make(fs: float = FS, duration: float = DURATION, seed: int = SEED) -> np.nda
     return np.column_stack([t, mcp, pip])
 
 
+def text(rows: np.ndarray | None = None) -> str:
+    """The CSV file's text for ``rows`` (default: :func:`make`)."""
+    rows = make() if rows is None else rows
+    lines = ["# synthetic index-finger flexion-extension, see make_demo.py", "t_s,mcp_rad,pip_rad"]
+    lines += [f"{t:.3f},{a:.5f},{b:.5f}" for t, a, b in rows]
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     out = Path(__file__).resolve().parent / "demo_flexion.csv"
     rows = make()
     with out.open("w", encoding="utf-8", newline="\n") as fh:
-        fh.write("# synthetic index-finger flexion-extension, see make_demo.py\n")
-        fh.write("t_s,mcp_rad,pip_rad\n")
-        for t, a, b in rows:
-            fh.write(f"{t:.3f},{a:.5f},{b:.5f}\n")
+        fh.write(text(rows))
     print(f"wrote {out} ({len(rows)} samples)")
 
 

@@ -39,6 +39,10 @@ the subject must supply (1 − k_ff)·y_d / a). Without a position target (the
 safe command) K = 0: the motor follows the joint (transparent) with the safe
 damping. The motors are first-order position servos (time constant τ_m) with
 a speed limit.
+
+The torque sensor reads ±``sensor_range`` N·m (the game's ``torque_valid_max``):
+a reading beyond it, or any non-finite state, is flagged ``valid=False`` so the
+safety wrapper counts it and its watchdog pauses the session if it persists.
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ import numpy as np
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample
 
 NAME = "tunnels-finger-sea"
+SENSOR_RANGE = 2.0  # N·m, torque sensor range without a config
 
 
 @dataclass(frozen=True)
@@ -124,6 +129,7 @@ class FingerExoSim:
         self.params = params or FingerExoParams()
         noise = getattr(config, "sensor_noise", 0.0) if sensor_noise is None else sensor_noise
         self.sensor_noise = float(noise)
+        self.sensor_range = float(getattr(config, "torque_valid_max", SENSOR_RANGE))
         self.k_hat = self.params.k_passive  # calibrated finger stiffness estimate k̂_p
         self._rng = np.random.default_rng(0)
         self._noise: list[float] = []
@@ -295,7 +301,9 @@ class FingerExoSim:
             t1 += sn * self._noise[i + 1]
             self._ni = i + 2
         self.tau = [t0, t1]
-        ok = math.isfinite(q0 + q1 + v0 + v1 + t0 + t1)
+        lim = self.sensor_range
+        # also False for NaN: a comparison with NaN is False
+        ok = math.isfinite(q0 + q1 + v0 + v1) and -lim <= t0 <= lim and -lim <= t1 <= lim
         # one read-only buffer, three views: cheaper than three small arrays
         buf = np.array((q0, q1, v0, v1, t0, t1))
         buf.flags.writeable = False

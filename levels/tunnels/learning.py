@@ -65,6 +65,7 @@ class RLS:
         self.n = 0
 
     def update(self, phi: np.ndarray, y: np.ndarray) -> None:
+        """One RLS step with regressor ``phi`` (n_features,) and target ``y`` (n_outputs,)."""
         P = self.P
         Pphi = P @ phi
         gain = Pphi / (self.lam + phi @ Pphi)
@@ -73,6 +74,7 @@ class RLS:
         self.n += 1
 
     def predict(self, phi: np.ndarray) -> np.ndarray:
+        """``phiᵀ W``: shape (..., n_outputs)."""
         return phi @ self.W
 
 
@@ -86,7 +88,8 @@ def load_demonstration(path: Path | str) -> Demonstration:
 
     Format: ``#`` comment lines, then a header ``t_s,mcp_<u>,pip_<u>`` with
     ``<u>`` ``rad`` or ``deg``, then one row per sample with strictly
-    increasing time. At least {MIN_ROWS} rows and {MIN_CYCLES} full cycles.
+    increasing time; at least MIN_ROWS rows and MIN_CYCLES full movement cycles. A UTF-8
+    byte-order mark (spreadsheet export) is accepted.
     """
     p = Path(path)
     try:
@@ -100,7 +103,7 @@ def load_demonstration(path: Path | str) -> Demonstration:
 def _load_cached(path_s: str, _mtime: int, _size: int) -> Demonstration:
     path = Path(path_s)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # spreadsheet exports start with a BOM
     except (OSError, UnicodeDecodeError) as exc:
         raise DemonstrationError(f"{path}:0: cannot read the demonstration: {exc}") from None
     header: list[str] | None = None
@@ -355,6 +358,7 @@ def _torque_task_cached(key: tuple, demo: Demonstration, config) -> TaskBundle:
     hit = _BUNDLES.get(key)
     if hit is not None:
         return hit
+    from levels.tunnels import CONTROL_HZ
     from levels.tunnels.device import FingerExoSim
 
     angle, stats = angle_task(
@@ -367,7 +371,7 @@ def _torque_task_cached(key: tuple, demo: Demonstration, config) -> TaskBundle:
         stiffness=config.pipeline_stiffness,
         damping=config.pipeline_damping,
         periods=config.pipeline_periods,
-        control_hz=300,  # the game's control rate (the device sub-steps to 600 Hz)
+        control_hz=CONTROL_HZ,  # the game's control rate (the device sub-steps inside)
     )
     torque = learn_task(
         t,

@@ -23,6 +23,9 @@ A tick whose sample is missing, flagged invalid, non-finite or beyond
 ``torque_valid_max`` is an invalid sample: it is counted, reported with
 ``perf.valid = False``, and neither advances the run clock nor tests walls or
 coins.
+
+Recorded outputs per tick: ``yd_mcp``, ``yd_pip`` (N·m), ``width`` (N·m),
+``phase`` (rad, [0, 2π)) and ``valid`` (1.0 or 0.0: the verdict above).
 """
 
 from __future__ import annotations
@@ -300,7 +303,15 @@ class TunnelsLevel(Level):
         obs["visibility"] = adapt.transparency
         obs["in_run"] = self.state == "run"
         perf = Performance((e0, e1), _EMPTY, outcome, valid)
-        outputs = {"yd_mcp": yd[0], "yd_pip": yd[1], "width": self.width, "phase": self.gen.phase}
+        # "valid" records the level's verdict: a finite reading beyond torque_valid_max is
+        # valid for the device but not for the game
+        outputs = {
+            "yd_mcp": yd[0],
+            "yd_pip": yd[1],
+            "width": self.width,
+            "phase": self.gen.phase,
+            "valid": 1.0 if valid else 0.0,
+        }
         return StepResult(perf, tuple(events) if events else (), outputs, done)
 
     def _coins(self, rt: float, radius: float, e0: float, e1: float, events: list[Event]):

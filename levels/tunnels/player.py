@@ -95,6 +95,8 @@ class TorqueTrackerPlayer:
         if "p0_min" in data:
             self.p0_min = _check(data["p0_min"], "p0_min", 0.1, 1e5)
         self._derive()
+        if self._buf is None:  # restored before the first act: start from the restored skill
+            self.m = [0.6 + 0.4 * self.skill] * 2
 
     # -- session --------------------------------------------------------------
     def _derive(self) -> None:

@@ -188,9 +188,9 @@ class TunnelsView:
         run_text = f"run {snap.get('run', 0)}  survived {snap.get('survival_s', 0.0):5.1f} s"
         surface.blit(small.render(run_text, True, DIM), (10, h - 30))
         state = snap.get("state")
-        msg = None  # a pause message is the app shell's banner
+        msg = None
         if snap.get("paused"):
-            pass
+            pass  # the app shell draws the pause banner and its reason
         elif state == "rest":
             msg = (
                 f"get ready: run {int(snap.get('run', 0)) + 1} in {snap.get('countdown', 0):.1f} s"

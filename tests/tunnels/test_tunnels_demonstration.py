@@ -101,3 +101,21 @@ def test_a_refused_file_leaves_the_shipped_demonstration_in_use(tmp_path):
     bundle = torque_task(new)
     assert bundle.source == str(good)
     assert bundle.torque.k_demo == pytest.approx(2 * np.pi * 0.7, rel=0.01)
+
+
+def test_spreadsheet_export_with_a_byte_order_mark_and_crlf_is_accepted(tmp_path):
+    path = write(tmp_path / "excel.csv")
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_text().replace("\n", "\r\n").encode())
+    demo = load_demonstration(path)
+    assert demo.q.shape == (len(GOOD_ROWS), 2)
+
+
+def test_shipped_demonstration_is_what_make_demo_writes():
+    """The asset is reproducible from its documented recipe, byte for byte."""
+    import importlib.util
+
+    script = DEFAULT_DEMO.parent / "make_demo.py"
+    spec = importlib.util.spec_from_file_location("tunnels_make_demo", script)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert DEFAULT_DEMO.read_text(encoding="utf-8") == mod.text()

@@ -224,3 +224,34 @@ def test_gain_one_follows_the_learned_task_through_the_level(config):
             ref.append(list(level.yd))
     err, ref = np.array(err), np.array(ref)
     assert np.all(rms(err) / (ref.max(axis=0) - ref.min(axis=0)) < 0.05)
+
+
+def test_readings_beyond_the_sensor_range_are_flagged_and_the_watchdog_pauses():
+    """A torque reading beyond ±torque_valid_max is invalid at the source, so the safety
+    wrapper counts it and its watchdog acts, instead of the game alone noticing it."""
+    from dataclasses import replace
+
+    from levels.tunnels.config import TunnelsConfig
+
+    cfg = replace(TunnelsConfig(), torque_valid_max=0.1)
+    clock = ManualClock()
+    dev = FingerExoSim(cfg, sensor_noise=0.0)
+    assert dev.sensor_range == 0.1
+    safe = SafetyLimits(dev, clock)
+    safe.open()
+    hold = Command(position=REST, stiffness=K, damping=B)
+    flags = []
+    for i in range(int(0.5 / DT)):
+        effort = 0.0 if i < 60 else 0.6  # a push that reads ≈ 0.56 N·m at the SEA
+        clock.advance(DT)
+        dev.drive(np.array([effort, 0.0]))
+        dev.advance(DT)
+        s = safe.read()
+        flags.append(s.valid)
+        safe.command(hold)
+    assert all(flags[:60])
+    assert abs(dev.tau[0]) > 0.1 and not dev.read().valid
+    assert safe.counters["invalid_samples"] > 0
+    # persisting invalid readings make the device stale (the session pauses); the safe
+    # command then makes the exoskeleton transparent, which brings the reading back in range
+    assert "device_stale" in [kind for kind, _ in safe.drain_events()]

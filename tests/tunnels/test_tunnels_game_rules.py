@@ -124,6 +124,7 @@ def test_invalid_samples_are_flagged_and_never_scored(level, bad):
     n_bad = 300
     _, results = feed(level, n_bad * DT, make=bad)
     assert all(not r.perf.valid for r in results)
+    assert all(r.outputs["valid"] == 0.0 for r in results)  # the recording keeps the verdict
     assert all(r.perf.error == (0.0, 0.0) for r in results)
     assert level.invalid_samples == n_bad
     assert level.run_t == run_t  # the run clock stood still, no wall was tested

@@ -103,3 +103,24 @@ def test_deterministic_under_a_seed(config):
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
     assert not np.array_equal(a[0], c[0])
     assert all(math.isfinite(v) for v in a[0])
+
+
+def test_a_restored_player_starts_like_a_fresh_one_with_the_same_history():
+    """Restoring the stored state before the first tick gives exactly the player that the
+    stored skill and practice describe (its internal model included)."""
+    obs = {
+        "yd": [0.05, 0.04],
+        "y": [0.01, 0.0],
+        "visibility": (1.0, 0.5),
+        "preview": lambda h: [0.05, 0.04],
+    }
+    fresh = TorqueTrackerPlayer(skill=0.3, practice_min=120.0)
+    fresh.reset(np.random.default_rng(4))
+    # the session runner's order: build with the options, reset, then restore the subject's
+    restored = TorqueTrackerPlayer()
+    restored.reset(np.random.default_rng(4))
+    restored.restore_state({"skill": 0.3, "practice_min": 120.0})
+    assert restored.m == fresh.m
+    a = [fresh.act(obs, DT).tolist() for _ in range(300)]
+    b = [restored.act(obs, DT).tolist() for _ in range(300)]
+    assert a == b

@@ -181,3 +181,58 @@ def test_learning_needs_an_increasing_phase():
     t = np.linspace(0, 1, 50)
     with pytest.raises(ValueError, match="increase"):
         learn_task(t, np.zeros((50, 2)), np.zeros(50), 3.0)
+
+
+def _cycle_in_phase(model, k: float, dt: float = DT) -> tuple[np.ndarray, np.ndarray]:
+    """The generator's steady cycle at r0 = 1 and ``k``: (phase sorted in [0, 2π), y_d)."""
+    gen = TaskGenerator(model, kappa=0.0)
+    gen.reset(r0=1.0, k=k)
+    run(gen, 2 * TWO_PI / k, 1.0, k, dt=dt)  # let any start-up transient decay
+    n = int(round(TWO_PI / k / dt))
+    ph, out = np.empty(n), np.empty((n, model.n_joints))
+    for i in range(n):
+        out[i] = gen.step(1.0, k, 0.0, dt)
+        ph[i] = gen.phase
+    order = np.argsort(ph)
+    return ph[order], out[order]
+
+
+@pytest.mark.parametrize("k_factor", [1.0, 0.5, 1.6])
+def test_generated_cycle_reproduces_the_shipped_demonstration(bundle, k_factor):
+    """The trajectory the generator integrates from w (L1), not the fitted cycle v (L2),
+    matches the shipped (tempo-drifting) demonstration sample by sample on its own phase,
+    NRMSE ≤ 3 %: at k_demo, and with the same shape at other frequencies (k/k_demo scaling)."""
+    from levels.tunnels.learning import DEFAULT_DEMO, _uniform, phase_from_cycles
+
+    model = bundle.angle
+    t, q = _uniform(load_demonstration(DEFAULT_DEMO))
+    phase, _, sel = phase_from_cycles(t, q)
+    ph, cyc = _cycle_in_phase(model, k_factor * model.k_demo)
+    wrapped = np.mod(phase[sel], TWO_PI)
+    gen_at_demo = np.column_stack(
+        [np.interp(wrapped, ph, cyc[:, j], period=TWO_PI) for j in range(2)]
+    )
+    assert np.all(_nrmse(gen_at_demo, q[sel]) <= 0.03)
+
+
+def test_without_the_k_scaling_of_the_beta_term_the_shape_would_change(bundle):
+    """Guard for the test above: a β term left at its k_demo rate distorts a slower cycle.
+
+    Integrates ẏ = (k/k_demo)·Ψw + β(y_m − y) by hand at half speed and checks it
+    departs from the demonstrated cycle by more than the 3 % tolerance.
+    """
+    m = bundle.angle
+    k = 0.5 * m.k_demo
+    dt = 1.0 / 600.0
+    y = m.y_m + m.shape(0.0)
+    phi = 0.0
+    out, ph = [], []
+    for _ in range(int(4 * TWO_PI / k / dt)):
+        phi = (phi + k * dt) % TWO_PI
+        y = y + dt * ((k / m.k_demo) * m.forcing(phi) + m.beta * (m.y_m - y))
+        out.append(y)
+        ph.append(phi)
+    n = int(TWO_PI / k / dt)
+    out, ph = np.array(out[-n:]), np.array(ph[-n:])
+    ref = m.y_m + m.shape(ph)
+    assert np.any(_nrmse(out, ref) > 0.03)

@@ -57,11 +57,45 @@ def test_cursor_alpha_follows_visibility(pg, session):
     assert full.r > faint.r > hidden.r
 
 
-def test_coin_event_plays_a_sound_or_stays_silent(pg, session):
+class _FakeSound:
+    def __init__(self) -> None:
+        self.plays = 0
+
+    def play(self) -> None:
+        self.plays += 1
+
+
+def test_each_new_coin_plays_the_coin_sound_once(pg, session):
+    view = session.spec.make_view(session.config)
+    view._sound = fake = _FakeSound()  # the loaded coin.wav, without an audio device
+    surf = pg.Surface((320, 180))
+    snap = session.snapshot()
+    view.draw(surf, snap, 1.0)  # the first frame only learns the counter
+    view.draw(surf, snap, 1.0)
+    assert fake.plays == 0
+    view.draw(surf, {**snap, "coin": snap["coin"] + 1}, 1.0)
+    view.draw(surf, {**snap, "coin": snap["coin"] + 1}, 1.0)  # same coin, next frame
+    assert fake.plays == 1 and view.sounds_played == 1
+    view.draw(surf, {**snap, "coin": snap["coin"] + 2}, 1.0)
+    assert fake.plays == 2
+
+
+def test_no_audio_device_leaves_the_view_silent(pg, session, monkeypatch):
+    def refuse(*_a, **_k):
+        raise pg.error("no audio device")
+
+    monkeypatch.setattr(pg.mixer, "get_init", lambda: None)
+    monkeypatch.setattr(pg.mixer, "init", refuse)
     view = session.spec.make_view(session.config)
     surf = pg.Surface((320, 180))
     snap = session.snapshot()
     view.draw(surf, snap, 1.0)
-    view.draw(surf, {**snap, "coin": snap["coin"] + 1}, 1.0)
-    # with the dummy audio driver the mixer may open (sound played) or refuse (silent)
-    assert view.sounds_played == 1 or view._sound_failed
+    view.draw(surf, {**snap, "coin": snap["coin"] + 1}, 1.0)  # must not raise
+    view.draw(surf, {**snap, "coin": snap["coin"] + 2}, 1.0)
+    assert view._sound_failed and view.sounds_played == 0
+
+
+def test_shipped_coin_sound_loads(pg):
+    from levels.tunnels.view import COIN_WAV
+
+    assert COIN_WAV.is_file() and COIN_WAV.read_bytes()[:4] == b"RIFF"
