@@ -8,9 +8,13 @@ Each channel is driven by exactly one of (highest priority first):
 
 A law may drive several channels (the torque-tracking law sets difficulty,
 assistance and transparency from one error window); it is stepped once per
-update and the engine keeps only the channels assigned to it. Every output
-is clamped to the game's :class:`~adaptation.state.ChannelSpecs` and every
-change is logged as a :class:`ParamChange`.
+update and the engine keeps only the channels assigned to it. A law is
+stepped even while all its channels are pinned or fixed, so it keeps
+observing the subject (its error windows stay aligned, an assistance-as-needed
+schedule records the repetitions done under a pin) and resumes from the
+pinned value when released. Every output is clamped to the game's
+:class:`~adaptation.state.ChannelSpecs` and every change is logged as a
+:class:`ParamChange`.
 """
 
 from __future__ import annotations
@@ -55,6 +59,10 @@ class Law(Protocol):
     ) -> Mapping[str, tuple[float, ...]]: ...
 
     def reset(self) -> None: ...
+
+
+#: who changed a channel: the engine (law or fixed value), the therapist, or a script
+SOURCES: tuple[str, ...] = ("engine", "therapist", "script")
 
 
 @dataclass(frozen=True)
@@ -125,7 +133,13 @@ class AdaptationEngine:
             self._fixed[channel] = self._validate(channel, values)
 
     def pin(self, channel: str, values: tuple[float, ...], source: str = "therapist") -> None:
-        """Hold ``channel`` at ``values`` until :meth:`unpin`. Refuses out-of-range values."""
+        """Hold ``channel`` at ``values`` until :meth:`unpin`, logged with ``source``.
+
+        Refuses (ValueError, the old value stays) values outside the channel's
+        bounds, a wrong number of values and a source not in :data:`SOURCES`.
+        """
+        if source not in SOURCES:
+            raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
         vals = self._validate(channel, values)
         self._pins[channel] = vals
         self._set(channel, vals, source)
@@ -172,9 +186,20 @@ class AdaptationEngine:
             self._changes.append(ParamChange(self._t, channel, old, values, source))
 
     def update(self, perf: Performance, dt: float) -> AdaptState:
-        """Advance every law by ``dt`` s and return the clamped new state."""
+        """Advance every law by ``dt`` s (finite, > 0) and return the clamped new state.
+
+        Every law is stepped once, with the state before this update; then each
+        channel takes its pin, its fixed value or its law's output, in that order.
+        """
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be a finite positive tick length in s, got {dt}")
         self._t += dt
+        state = self._state
         outputs: dict[int, Mapping[str, tuple[float, ...]]] = {}
+        for law in self._laws.values():
+            key = id(law)
+            if key not in outputs:
+                outputs[key] = law.update(state, perf, dt)
         for channel in CHANNELS:
             if channel in self._pins:
                 continue
@@ -184,10 +209,7 @@ class AdaptationEngine:
             law = self._laws.get(channel)
             if law is None:
                 continue
-            key = id(law)
-            if key not in outputs:
-                outputs[key] = law.update(self._state, perf, dt)
-            values = outputs[key].get(channel)
+            values = outputs[id(law)].get(channel)
             if values is None:
                 continue
             if not all(math.isfinite(v) for v in values):

@@ -101,3 +101,84 @@ def test_state_always_within_bounds(values):
     for _ in values:
         a = eng.update(Performance(), 0.01).assistance
         assert all(math.isfinite(x) and -1.0 <= x <= 1.0 for x in a)
+
+
+def test_bad_dt_is_refused_and_state_kept():
+    law = Scripted([{"difficulty": (0.9,)}])
+    eng = AdaptationEngine(SPECS, laws={"difficulty": law})
+    for dt in (0.0, -0.01, math.nan, math.inf):
+        with pytest.raises(ValueError, match="dt"):
+            eng.update(Performance(), dt)
+    assert law.calls == 0 and eng.time == 0.0 and eng.state.difficulty == (0.5,)
+
+
+def test_pin_source_is_validated():
+    eng = AdaptationEngine(SPECS)
+    with pytest.raises(ValueError, match="source"):
+        eng.pin("difficulty", (0.2,), source="somebody")
+    assert eng.state.difficulty == (0.5,) and not eng.is_pinned("difficulty")
+    eng.pin("difficulty", (0.2,), source="script")
+    assert eng.drain_changes()[0].source == "script"
+
+
+def test_law_keeps_observing_while_its_channels_are_pinned():
+    # the assistance-as-needed law records the repetitions done under a therapist pin, so
+    # after unpinning the assistance is the alpha of the next repetition of the schedule
+    from adaptation.aan import AssistanceAsNeeded, AssistanceAsNeededLaw, intensity_schedule
+
+    perf = [[0.5] * 8, [0.6] * 8, [0.7, 0.8, 0.9]]
+    aan = AssistanceAsNeeded()
+    for row in perf[:2]:
+        aan.start_session()
+        for p in row:
+            aan.record(p)
+        aan.end_session()
+    law = AssistanceAsNeededLaw(aan)
+    eng = AdaptationEngine(ChannelSpecs(), laws={"assistance": law})
+    eng.pin("assistance", (0.3,))
+    for p in perf[2][:2]:
+        assert eng.update(Performance(trial_outcome=p), 0.01).assistance == (0.3,)
+    assert aan.current == [0.7, 0.8]
+    eng.unpin("assistance")
+    law.reset()  # re-emit the current alpha on the next tick
+    # alpha before repetition 3 of session 3 (0.7326336, see test_adaptation_aan)
+    assert eng.update(Performance(), 0.01).assistance == pytest.approx(
+        (intensity_schedule(perf)[2][2],)
+    )
+
+
+def test_pinned_challenge_law_still_counts_trials_and_resumes_from_pin():
+    law = ChallengePointLaw(step=0.1)
+    eng = AdaptationEngine(ChannelSpecs(), laws={"difficulty": law})
+    eng.pin("difficulty", (0.4,))
+    for o in (1.0, 0.0, 1.0):
+        eng.update(Performance(trial_outcome=o), 0.01)
+    assert eng.state.difficulty == (0.4,)
+    assert law.trials == 3 and law.success_rate == pytest.approx(2 / 3)
+    eng.unpin("difficulty")
+    # 0.4 + 0.1 * (1 - 0.7) = 0.43
+    assert eng.update(Performance(trial_outcome=1.0), 0.01).difficulty == pytest.approx((0.43,))
+
+
+def test_laws_see_the_state_before_the_update():
+    # two laws on two channels: each reads the other's channel as it was before this tick
+    seen = []
+
+    class Reader:
+        def __init__(self, channel, value):
+            self.channel, self.value = channel, value
+
+        def update(self, state, perf, dt):
+            seen.append((self.channel, state.difficulty, state.transparency))
+            return {self.channel: (self.value,)}
+
+        def reset(self):
+            pass
+
+    eng = AdaptationEngine(
+        ChannelSpecs(),
+        laws={"difficulty": Reader("difficulty", 0.9), "transparency": Reader("transparency", 0.1)},
+    )
+    eng.update(Performance(), 0.01)
+    assert seen == [("difficulty", (0.5,), (1.0,)), ("transparency", (0.5,), (1.0,))]
+    assert (eng.state.difficulty, eng.state.transparency) == ((0.9,), (0.1,))
