@@ -26,6 +26,7 @@ def test_registered_with_the_agreed_spec():
     text = " ".join(spec.input_help).lower()
     assert "w / s" in text and "up / down" in text and "gamepad" in text
     assert spec.default_config().training_s >= 900.0
+    assert spec.default_config().eval_trials == 10
 
 
 def test_short_training_session_records_and_stores_the_player_skill(tmp_path):
@@ -50,6 +51,9 @@ def test_short_training_session_records_and_stores_the_player_skill(tmp_path):
         sa = store.read_samples(a["session_id"])
         sb = store.read_samples(b["session_id"])
         assert len(sa) == len(sb) == 20 * 300
+        rec = store.read_records(a["session_id"])
+        assert set(rec[-1].outputs) == {"yd_mcp", "yd_pip", "width", "phase", "valid"}
+        assert all(r.outputs["valid"] == 1.0 for r in rec if r.sample is not None)
         state = store.get_subject_state("S01", "player/tunnels")
         assert state["practice_min"] == pytest.approx(2 * 20 / 60, rel=1e-6)
     finally:
@@ -111,5 +115,9 @@ def test_full_15_minute_training_session_completes_and_records(tmp_path):
     try:
         assert len(store.read_samples(s["session_id"])) == 900 * 300
         assert store.list_sessions("S01")[0]["status"] == "complete"
+        # all three adaptations acted during the session (law 1)
+        changes = store.read_param_changes(s["session_id"])
+        by_engine = {c.name for c in changes if c.source == "engine"}
+        assert {"difficulty", "assistance", "transparency"} <= by_engine
     finally:
         store.close()
