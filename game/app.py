@@ -433,11 +433,14 @@ def run_menu(args: Any) -> int:
     return 0
 
 
-def run_play(options: SessionOptions) -> int:
+def run_play(
+    options: SessionOptions, report: Callable[[dict[str, Any]], None] | None = None
+) -> int:
     """``python main.py play GAME`` with a window: the game, then its results screen.
 
     The session is built before the window opens, so a bad option fails with
-    its message (the CLI prints it) and no window flashes up.
+    its message (the CLI prints it) and no window flashes up. ``report`` gets
+    the session summary (``play --json``) once the window has closed.
     """
     from game.play_scene import PlayScene
     from game.session import build_session
@@ -449,6 +452,8 @@ def run_play(options: SessionOptions) -> int:
     except BaseException:
         session.finish("aborted")
         raise
-    app.stack.push(PlayScene(options, session=session))
+    play = app.stack.push(PlayScene(options, session=session))
     app.run()
+    if report is not None and play.summary is not None:
+        report(play.summary)
     return 0

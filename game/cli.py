@@ -70,8 +70,8 @@ def _seed(text: str) -> int:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    if not 0 <= v < 2**63:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2**63 - 1], got {v}")
     return v
 
 
@@ -140,7 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument(
         "--render", action="store_true", help="with --headless: draw every frame off-screen"
     )
-    play.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    play.add_argument(
+        "--json", action="store_true", help="print the summary as one JSON object at the end"
+    )
     play.add_argument("--no-record", action="store_true", help="do not write to the database")
 
     sessions = sub.add_parser("sessions", help="list recorded sessions")
@@ -194,8 +196,6 @@ def _play_options(args: argparse.Namespace) -> Any:
         raise UsageError(f"unknown device {name!r}; valid devices: {', '.join(names)}")
     if args.render and not args.headless:
         raise UsageError("--render draws off-screen and needs --headless")
-    if args.json and not args.headless:
-        raise UsageError("--json prints the summary of a --headless run; add --headless")
     if args.subject is not None:
         from game.store import validate_subject_id
 
@@ -219,6 +219,38 @@ def _play_options(args: argparse.Namespace) -> Any:
         record=not args.no_record,
         device_options=parse_options(dev_opts, f"--device {name}"),
     )
+
+
+#: the keys of ``play --json``, in this order (docs/cli.md); ``frame_ms`` only when drawn
+JSON_KEYS: tuple[str, ...] = (
+    "game",
+    "session_id",
+    "seed",
+    "duration_s",
+    "samples",
+    "score",
+    "metrics",
+    "adaptation",
+    "wall_s",
+    "realtime_factor",
+)
+
+
+def json_summary(summary: dict[str, Any]) -> dict[str, Any]:
+    """The ``--json`` object: exactly :data:`JSON_KEYS`, plus ``frame_ms`` with ``median``
+    and ``p99`` (ms) whenever frames were drawn."""
+    out = {key: summary.get(key) for key in JSON_KEYS}
+    frame_ms = summary.get("frame_ms")
+    if frame_ms:
+        out["frame_ms"] = {"median": frame_ms["median"], "p99": frame_ms["p99"]}
+    return out
+
+
+def _print_summary(summary: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(json_summary(summary), allow_nan=False))
+    else:
+        print(_human_summary(summary))
 
 
 def _human_summary(s: dict[str, Any]) -> str:
@@ -260,18 +292,21 @@ def _cmd_play(args: argparse.Namespace) -> int:
         from game.app import run_play
 
         options.saved_values = _saved_values(args.game)
-        return int(run_play(options) or 0)
+        if not args.json:
+            return int(run_play(options) or 0)
+        # the summary of the windowed session, printed once the window has closed
+        summaries: list[dict[str, Any]] = []
+        code = int(run_play(options, report=summaries.append) or 0)
+        if summaries:
+            _print_summary(summaries[-1], True)
+        return code
     from game.session import build_session, run_session
 
     try:
         session = build_session(options)
     except KeyError as exc:  # e.g. a backend option naming an unknown session
         raise UsageError(_one_line(exc)) from None
-    summary = run_session(session, render=args.render)
-    if args.json:
-        print(json.dumps(summary, sort_keys=False, allow_nan=False))
-    else:
-        print(_human_summary(summary))
+    _print_summary(run_session(session, render=args.render), args.json)
     return EXIT_OK
 
 
@@ -282,6 +317,13 @@ def _open_store(args: argparse.Namespace) -> Any:
 
 
 def _cmd_sessions(args: argparse.Namespace) -> int:
+    if args.subject is not None:
+        from game.store import validate_subject_id
+
+        try:
+            validate_subject_id(args.subject)
+        except ValueError as exc:
+            raise UsageError(f"--subject: {_one_line(exc)}") from None
     store = _open_store(args)
     try:
         rows = store.list_sessions(args.subject)
@@ -337,10 +379,13 @@ def _cmd_subjects(args: argparse.Namespace) -> int:
     from game.store import validate_subject_id
 
     if args.action == "add":
+        from game.menu import validate_subject_id as pseudonymous
+
         try:
             validate_subject_id(args.subject_id)
+            pseudonymous(args.subject_id)  # the menu's rule: a code has a digit (not "Anna")
         except ValueError as exc:
-            raise UsageError(str(exc)) from None
+            raise UsageError(_one_line(exc)) from None
     store = _open_store(args)
     try:
         if args.action == "add":

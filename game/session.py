@@ -611,7 +611,10 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
         if spec.subject_config is not None and store is not None and options.subject is not None:
             config, notice = spec.subject_config(config, store, options.subject)
         session_clock = ManualClock()
-        device = _make_device(options.device, spec, config, options.device_options)
+        device_options = dict(options.device_options)
+        if options.device == "replay" and options.db is not None:
+            device_options.setdefault("db", str(options.db))  # replay from the --db file
+        device = _make_device(options.device, spec, config, device_options)
         simulated = _is_simulated(device)
         reseed = getattr(device, "reseed", None)
         if callable(reseed):

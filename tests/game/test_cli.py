@@ -19,6 +19,7 @@ from game.store import SessionStore  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 GAME = probe_level.NAME
+DB_COMMANDS = ("play", "sessions", "subjects")
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -44,7 +45,15 @@ def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
         (["play", GAME, "--seconds", "-3"], "must be a positive number of seconds"),
         (["play", GAME, "--seconds", "nan"], "must be a positive number of seconds"),
         (["play", GAME, "--seed", "x"], "argument --seed: expected a whole number"),
-        (["play", GAME, "--seed", "-1"], "argument --seed: must be >= 0"),
+        (["play", GAME, "--seed", "-1"], r"argument --seed: must be in \[0, 2\*\*63 - 1\]"),
+        (["play", GAME, "--seed", str(2**63)], r"must be in \[0, 2\*\*63 - 1\]"),
+        (["subjects", "add", "Anna"], "looks like a name"),
+        (["sessions", "--subject", "Jane Doe"], "--subject: invalid subject ID"),
+        (
+            ["play", GAME, "--headless", "--no-record", "--device", "replay:session=4"],
+            # the --db file, not the per-user default
+            r"no session database at .*test_bad_arguments.*/s\.db",
+        ),
         (["play", GAME, "--headless", "--set", "damping"], "--set expects NAME=VALUE"),
         (
             ["play", GAME, "--headless", "--no-record", "--set", "damping=99"],
@@ -55,7 +64,6 @@ def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
             "unknown parameter 'wobble'",
         ),
         (["play", GAME, "--render"], "--render draws off-screen and needs --headless"),
-        (["play", GAME, "--json"], "needs --headless|add --headless"),
         (["play", GAME, "--headless", "--player", "human"], "unknown player 'human'"),
         (["play", GAME, "--headless", "--subject", "Jane Doe"], "looks like a name"),
         (["play", GAME, "--headless", "--config", "missing.toml"], "missing.toml: no such file"),
@@ -71,7 +79,7 @@ def test_bad_arguments_one_line_exit_2(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, argv: list[str], message: str
 ) -> None:
     code, out, err = run(
-        capsys, *argv, *(["--db", str(tmp_path / "s.db")] if "play" in argv else [])
+        capsys, *(["--db", str(tmp_path / "s.db")] if argv[0] in DB_COMMANDS else []), *argv
     )
     assert code == 2
     assert out == ""
@@ -99,9 +107,10 @@ def test_headless_json_summary(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     lines = out.strip().splitlines()
     assert len(lines) == 1
     s = json.loads(lines[0])
-    for key in ("game", "session_id", "seed", "duration_s", "samples", "score", "metrics"):
-        assert key in s
-    assert {"adaptation", "wall_s", "realtime_factor"} <= set(s)
+    assert list(s) == [  # exactly the keys of the issue, no frame_ms without frames
+        "game", "session_id", "seed", "duration_s", "samples", "score", "metrics",
+        "adaptation", "wall_s", "realtime_factor",
+    ]  # fmt: skip
     assert s["game"] == GAME and s["seed"] == 9 and s["duration_s"] == pytest.approx(1.0)
     assert s["samples"] == 240 and "frame_ms" not in s
     store = SessionStore(db)
@@ -119,7 +128,8 @@ def test_headless_render_reports_frame_times(capsys: pytest.CaptureFixture[str])
     )
     assert code == 0
     s = json.loads(out)
-    assert s["frame_ms"]["frames"] == 30 and s["frame_ms"]["median"] >= 0
+    assert set(s) == set(cli.JSON_KEYS) | {"frame_ms"}
+    assert set(s["frame_ms"]) == {"median", "p99"} and s["frame_ms"]["median"] >= 0
 
 
 def test_same_seed_same_recording_through_the_cli(
@@ -281,5 +291,38 @@ def test_main_py_headless_json_end_to_end(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["game"] == game and summary["seed"] == 3 and summary["session_id"] == 1
-    assert summary["frame_ms"]["frames"] == 30
+    assert list(summary) == [*cli.JSON_KEYS, "frame_ms"]
     assert (tmp_path / "s.db").exists()
+
+
+def test_windowed_json_prints_the_summary_after_the_window_closes(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import game.app
+
+    monkeypatch.setenv("MOTORTRAIN_SETTINGS", str(tmp_path / "settings.toml"))
+    summary = {k: 1 for k in cli.JSON_KEYS} | {
+        "status": "complete",
+        "frame_ms": {"median": 2.0, "p99": 5.0, "frames": 60},
+    }
+
+    def fake_play(options: object, report: object = None) -> int:
+        assert callable(report)
+        report(summary)
+        return 0
+
+    monkeypatch.setattr(game.app, "run_play", fake_play)
+    code, out, err = run(capsys, "play", GAME, "--json", "--db", str(tmp_path / "s.db"))
+    assert code == 0, err
+    assert json.loads(out) == {k: 1 for k in cli.JSON_KEYS} | {
+        "frame_ms": {"median": 2.0, "p99": 5.0}
+    }
+
+
+def test_subjects_add_and_list_pseudonymous_codes(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    db = str(tmp_path / "s.db")
+    assert run(capsys, "subjects", "add", "S014", "--db", db)[:2] == (0, "subject S014 added\n")
+    assert run(capsys, "subjects", "add", "S014", "--db", db)[1] == "subject S014 already exists\n"
+    assert run(capsys, "subjects", "list", "--db", db)[1] == "S014\n"
