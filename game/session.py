@@ -643,7 +643,10 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
                     keep = {k: v for k, v in saved.items() if k not in player_opts[1]}
                     if keep:
                         restore(keep)
-        safety.open()  # before the session row: a device that cannot open records nothing
+        try:
+            safety.open()  # before the session row: a device that cannot open records nothing
+        except OSError as exc:  # a port in use, an address not on this machine: say which device
+            raise OSError(f"device {options.device!r} cannot be opened: {exc}") from exc
         recorder = None
         if options.record:
             assert store is not None

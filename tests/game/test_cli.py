@@ -326,3 +326,25 @@ def test_subjects_add_and_list_pseudonymous_codes(
     assert run(capsys, "subjects", "add", "S014", "--db", db)[:2] == (0, "subject S014 added\n")
     assert run(capsys, "subjects", "add", "S014", "--db", db)[1] == "subject S014 already exists\n"
     assert run(capsys, "subjects", "list", "--db", db)[1] == "S014\n"
+
+
+def test_a_device_that_cannot_open_names_itself_exit_1(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import game.session as session_mod
+
+    class Busy:
+        stale = False
+
+        def open(self) -> None:
+            raise OSError(98, "Address already in use")
+
+        def close(self) -> None:
+            pass
+
+    monkeypatch.setattr(session_mod, "_make_safety", lambda device, clock: Busy())
+    code, out, err = run(capsys, "play", GAME, "--headless", "--no-record", "--device", "udp")
+    assert code == 1 and out == ""
+    assert err.strip().splitlines() == [
+        "main.py: device 'udp' cannot be opened: [Errno 98] Address already in use"
+    ]

@@ -82,6 +82,9 @@ def test_default_menu_offers_only_real_games(app) -> None:  # noqa: F811
     frame(app)
     assert menu.games.keys() == registered().keys()
     assert PROBE not in menu.games
+    assert {"tunnels", "mirror-square"} <= menu.games.keys()
+    offered = {opt[1] for opt in menu.el["game"].options_list}
+    assert offered == set(registered())  # what the dropdown shows, not just the dict
 
 
 def test_add_subject_by_typing_and_clicking(app, tmp_path) -> None:  # noqa: F811
