@@ -495,11 +495,16 @@ def is_discretely_stable(stiffness: float, damping: float, mass: float, dt: floa
 
 
 def spectral_radius(stiffness: float, damping: float, mass: float, dt: float) -> float:
-    """Largest |eigenvalue| of the semi-implicit Euler update of eq. 3.8 (< 1: stable)."""
+    """Largest |eigenvalue| of the semi-implicit Euler update of eq. 3.8 (< 1: stable).
+
+    Units as :func:`is_discretely_stable`; +inf when it overflows (far from stable).
+    """
     m = check_finite(mass, "mass", lo=1e-300)
     h = check_finite(dt, "dt", lo=1e-300)
     a = check_finite(stiffness, "stiffness", lo=0.0) * h * h / m
     beta = check_finite(damping, "damping", lo=0.0) * h / m
+    if not (math.isfinite(a) and math.isfinite(beta)):
+        return math.inf  # inf - inf below would be NaN
     tr = 2.0 - a - beta
     det = 1.0 - beta
     disc = tr * tr - 4.0 * det

@@ -126,7 +126,9 @@ def log_interpolation(k_i: float, dk: float, num: int, c: float = 1000.0) -> np.
         return np.full(num, k_i)
     j = np.arange(1, num + 1, dtype=np.float64)
     if c * dk < 700.0:
-        out = k_i + np.log1p(j * (math.expm1(c * dk) / num)) / c
+        # a large fall rounds expm1 to −1: log1p(−1) = −inf at j = num, replaced below
+        with np.errstate(divide="ignore"):
+            out = k_i + np.log1p(j * (math.expm1(c * dk) / num)) / c
     else:
         # e^{c dk} would overflow: ln(1 + j g / num) = c dk + ln(j / num) to double precision
         out = k_i + dk + np.log(j / num) / c

@@ -61,13 +61,18 @@ def dissimilarity(x_impaired: np.ndarray, x_healthy: np.ndarray) -> float:
     """Dissimilarity ``L = Σ_i (x_i^I − x_i^H)²`` of two normalized feature vectors (eq. 1.2).
 
     Both vectors must have the same length (dimensionless normalized features).
+    ValueError when L overflows (features that are not normalized).
     """
     xi = finite_array(x_impaired, "x_impaired")
     xh = finite_array(x_healthy, "x_healthy")
     if xi.shape != xh.shape:
         raise ValueError(f"feature vectors differ in length: {xi.shape} vs {xh.shape}")
     d = xi - xh
-    return float(d @ d)
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = float(d @ d)
+    if not math.isfinite(out):
+        raise ValueError("dissimilarity overflows: are the features normalized?")
+    return out
 
 
 def sparc(

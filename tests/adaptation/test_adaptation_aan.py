@@ -305,6 +305,8 @@ def test_stability_conditions_golden():
     assert spectral_radius(1000.0, 30.0, MASS, DT) < 1.0
     assert spectral_radius(0.03, 0.002, INERTIA, DT) < 1.0
     # consistency of the two checks on a grid
+    # overflowing a and beta (inf - inf) used to give NaN: the radius is +inf
+    assert spectral_radius(0.0, 1.3e154, 1.0, 1.3e154) == math.inf
     # K = 0 leaves one eigenvalue at 1 (position drifts): not stable
     assert not is_discretely_stable(0.0, 10.0, MASS, DT)
     for b in (0.0, 1.0, 10.0, 30.0, 59.0, 61.0, 200.0):

@@ -203,9 +203,7 @@ def test_huge_targets_raise_instead_of_nan_weights():
         m.partial_fit(x[:2], [math.inf, 0.0])
 
 
-@given(
-    st.lists(st.tuples(*(st.floats(allow_nan=True, allow_infinity=True),) * 4), max_size=12)
-)
+@given(st.lists(st.tuples(*(st.floats(allow_nan=True, allow_infinity=True),) * 4), max_size=12))
 def test_fit_wild_data_raises_or_predicts_finite(rows):
     data = np.array(rows, dtype=float).reshape(-1, 4)
     x, y = data[:, :3], data[:, 3]

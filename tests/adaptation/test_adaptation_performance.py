@@ -81,6 +81,9 @@ def test_dissimilarity_bad():
         dissimilarity([], [])
     with pytest.raises(ValueError):
         dissimilarity([math.nan], [1.0])
+    # (1.4e154)^2 overflows: not normalized features, a clear error rather than inf
+    with pytest.raises(ValueError, match="overflows"):
+        dissimilarity([0.0, 0.0], [1.4e154, 1.4e154])
 
 
 def test_sparc_golden():

@@ -97,3 +97,76 @@ def test_damping_law_empty_signals(rows):
     for h, _ in rows:
         eng.update(Performance(signals={"speed_healthy": h}), 0.01)
     assert eng.state.damping == (0.004, 0.005)
+
+
+# -- every public measure and law function: a clear ValueError or a finite output ------
+
+from adaptation import aan as _aan  # noqa: E402
+from adaptation import damping as _damping  # noqa: E402
+from adaptation import performance as _pm  # noqa: E402
+from adaptation import torque_tracking as _tt  # noqa: E402
+
+_CP = ChallengePointLaw()
+_NORM = FeatureNormalizer().fit(np.array([[1.0, 2.0, 0.0], [3.0, 5.0, 2.0], [2.0, 9.0, 1.0]]))
+
+FUNCTIONS = {
+    "amplitude": (lambda a: _tt.amplitude(a[0], a[1]), 2),
+    "frequency": (lambda a: _tt.frequency(a[0], a[1], a[2]), 3),
+    "mtanh": (lambda a: _tt.mtanh(a[0], TorqueTrackingParams()), 1),
+    "mtanh_params": (
+        lambda a: _tt.mtanh(
+            a[0], TorqueTrackingParams(g_guide=a[1], g_aug=a[2], e0=a[3], kappa_m=a[4])
+        ),
+        5,
+    ),
+    "visibility": (lambda a: _tt.visibility(a[0], a[1], a[2]), 3),
+    "feedforward": (lambda a: _tt.feedforward_motor_position(*a), 5),
+    "dissimilarity": (lambda a: _pm.dissimilarity(a[:2], a[2:]), 4),
+    "normalized_metric": (lambda a: _pm.normalized_metric(*a), 3),
+    "repetition_performance": (lambda a: _pm.repetition_performance(*a), 3),
+    "kinematic_features": (lambda a: _pm.kinematic_features(a[1:], a[0]), 6),
+    "sparc": (lambda a: _pm.sparc(a[1:], a[0]), 9),
+    "quat_error_rpy": (lambda a: _aan.quat_error_rpy(a[:4], a[4:]), 8),
+    "spectral_radius": (lambda a: _aan.spectral_radius(*a), 4),
+    "is_discretely_stable": (lambda a: float(_aan.is_discretely_stable(*a)), 4),
+    "active_constraint": (
+        lambda a: _aan.active_constraint(
+            a[0:3], a[3:6], a[6:10], a[10:13], a[13:16], a[16:20], a[20]
+        ),
+        21,
+    ),
+    "fixed_step_delta": (lambda a: _damping.fixed_step_delta(a[:3], a[3:6], a[6]), 7),
+    "saturate": (lambda a: _damping.saturate(a[0], a[1]), 2),
+    "log_interpolation": (lambda a: _damping.log_interpolation(a[0], a[1], 4, a[2]), 3),
+    "normalize_pair": (lambda a: _damping.normalize_pair(a[:3], a[3:], None), 6),
+    "normalize_pair_fitted": (lambda a: _damping.normalize_pair(a[:3], a[3:], _NORM), 6),
+    "sweep_schedule": (lambda a: _damping.sweep_schedule(a[0], a[1], abs(a[2]) + 1e-4, 1.0), 3),
+    "build_training_set": (
+        lambda a: _damping.build_training_set([a[:3]], [a[3:6]], [a[6]], a[7]),
+        8,
+    ),
+    "least_dissimilarity": (lambda a: _damping.least_dissimilarity_damping(a[:3], a[3:]), 6),
+    "challenge_step": (lambda a: _CP.next_difficulty(a[0], a[1]), 2),
+}
+
+
+def _flat(out):
+    if isinstance(out, (tuple, list)):
+        return [v for x in out for v in _flat(x)]
+    return list(np.ravel(np.asarray(out, dtype=float)))
+
+
+@pytest.mark.parametrize("name", sorted(FUNCTIONS))
+@given(data=st.data())
+def test_public_function_raises_or_is_finite(name, data):
+    fn, n = FUNCTIONS[name]
+    args = data.draw(st.lists(wild, min_size=n, max_size=n))
+    try:
+        out = fn(args)
+    except ValueError:
+        return
+    values = _flat(out)
+    if name == "spectral_radius":  # +inf: an overflowing radius, i.e. violently unstable
+        assert all(v >= 0 and not math.isnan(v) for v in values), (args, out)
+        return
+    assert all(math.isfinite(v) for v in values), (name, args, out)
