@@ -1,6 +1,6 @@
 """Mirror-square benchmarks (targets, not timed tests). Run::
 
-    python bench/mirror_square.py [--seconds S] [--seeds N]
+    python bench/mirror_square.py [--seconds S] [--seeds N] [--delay-seconds S]
 
 Prints, each beside a baseline measured in the same run (an empty Python
 loop of the same tick count, so figures compare across machines):
@@ -150,8 +150,8 @@ def frame_ms(frames: int = 600) -> tuple[float, float]:
 
 
 def delays(seconds: float, seeds: int) -> None:
+    """Adjustment delay per condition: median and range over seeds (0: no measurable drop)."""
     for imp in ("0.5", "0.6", "0.7"):
-        rows = {}
         for cond in ("unassisted", "fixed-step", "bls"):
             d, s, L = [], [], []
             for seed in range(seeds):
@@ -163,11 +163,11 @@ def delays(seconds: float, seeds: int) -> None:
                 d.append(m["adjustment_delay_s"])
                 s.append(m["damping_settle_s"])
                 L.append(m["dissimilarity_mean"])
-            rows[cond] = (np.median(d), np.median(s), np.mean(L))
-        for cond, (d, s, L) in rows.items():
             print(
-                f"  impairment {imp} {cond:11s} dissimilarity {L:6.2f}  "
-                f"adjustment delay {d:5.1f} s  damping settles {s:5.1f} s (medians, {seeds} seeds)"
+                f"  impairment {imp} {cond:11s} dissimilarity {np.mean(L):6.2f}  "
+                f"adjustment delay median {np.median(d):5.1f} s "
+                f"[{min(d):.0f}..{max(d):.0f}], {sum(x > 0 for x in d)}/{seeds} with a drop  "
+                f"damping settles {np.median(s):5.1f} s"
             )
 
 
@@ -175,6 +175,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="mirror-square benchmarks")
     ap.add_argument("--seconds", type=float, default=60.0, help="simulated s per measurement")
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument(
+        "--delay-seconds",
+        type=float,
+        default=120.0,
+        help="trial length for the adjustment delays (the steady band is the last quarter)",
+    )
     args = ap.parse_args(argv)
     n = round(args.seconds * HZ)
     base = baseline_us(n)
@@ -191,8 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"one damping decision (BLS): {decision_ms():.3f} ms (target <= 1 ms)")
     med, p99 = frame_ms()
     print(f"view frame 1280x720: median {med:.2f} ms, p99 {p99:.2f} ms (target p99 <= 8 ms)")
-    print("BLS vs fixed-step on the same virtual pairs:")
-    delays(args.seconds, args.seeds)
+    print(f"BLS vs fixed-step on the same virtual pairs ({args.delay_seconds:g} s trials):")
+    delays(args.delay_seconds, args.seeds)
     return 0
 
 

@@ -90,11 +90,44 @@ def layout(width: float, height: float, a: float) -> tuple[float, float, float, 
     return 0.25 * width, 0.75 * width, 0.52 * height, scale
 
 
-def pointer_to_impaired(px: float, py: float, a: float) -> tuple[float, float]:
+class PointerMap:
+    """Where the view last drew the squares: maps the normalised pointer onto them.
+
+    The pointer of :class:`levels.base.InputState` is normalised to the whole
+    window, while the view draws into its own rectangle (below the HUD bar,
+    any window size). The view calls :meth:`set` on every draw with that
+    rectangle; the model maps the pointer with it. Until a view has drawn
+    (headless runs, scripts), the view is taken to fill a 1280×720 window.
+    """
+
+    def __init__(self) -> None:
+        self.set((0.0, 0.0, 1280.0, 720.0), (1280.0, 720.0))
+
+    def set(self, rect: tuple[float, float, float, float], window: tuple[float, float]) -> None:
+        """``rect``: the view's (x, y, w, h) in window pixels; ``window``: (w, h) pixels."""
+        x0, y0, w, h = (float(v) for v in rect)
+        ww, wh = float(window[0]), float(window[1])
+        if not (w > 0 and h > 0 and ww > 0 and wh > 0):
+            return  # a degenerate (minimised) window keeps the last good layout
+        self.rect = (x0, y0, w, h)
+        self.window = (ww, wh)
+
+    def to_impaired(self, px: float, py: float, a: float) -> tuple[float, float]:
+        """Pointer (window-normalised, y down) -> impaired-handle frame (m), half side ``a`` m."""
+        x0, y0, w, h = self.rect
+        _, cx, cy, scale = layout(w, h, a)
+        return (px * self.window[0] - x0 - cx) / scale, (cy - (py * self.window[1] - y0)) / scale
+
+
+def pointer_to_impaired(
+    px: float, py: float, a: float, pointer_map: PointerMap | None = None
+) -> tuple[float, float]:
     """Pointer (normalised window coords, y down) -> impaired-handle frame, m.
 
-    Assumes the :data:`LAYOUT_ASPECT` window the view lays out.
+    With no ``pointer_map``: the view fills a :data:`LAYOUT_ASPECT` window.
     """
+    if pointer_map is not None:
+        return pointer_map.to_impaired(px, py, a)
     w, h = LAYOUT_ASPECT, 1.0
     _, cx, cy, scale = layout(w, h, a)
     return (px * w - cx) / scale, (cy - py * h) / scale

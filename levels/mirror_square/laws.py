@@ -48,7 +48,7 @@ def channel_specs(config: MirrorSquareConfig) -> ChannelSpecs:
             (config.healthy_damping, config.impaired_damping),
             unit="N·s/mm",
             help="viscous damping of each handle; the impaired one is adapted",
-        )
+        ),
     )
 
 

@@ -31,8 +31,14 @@ from adaptation.engine import Performance
 from adaptation.state import AdaptState
 from devices.base import Command, Sample, as_vector
 from levels.base import Event, InputState, Level, StepResult
-from levels.mirror_square.config import MirrorSquareConfig
-from levels.mirror_square.geometry import perimeter, pointer_to_impaired, progress, wrap_delta
+from levels.mirror_square.config import K_MAX, K_MIN, MirrorSquareConfig
+from levels.mirror_square.geometry import (
+    PointerMap,
+    perimeter,
+    pointer_to_impaired,
+    progress,
+    wrap_delta,
+)
 
 NAN = float("nan")
 _SETTLING = Performance(signals={})
@@ -61,31 +67,51 @@ def adjustment_delay(
 ) -> float:
     """Time from the start until the dissimilarity reaches its steady band (s).
 
-    The series is smoothed by a trailing mean over ``smooth`` windows. The
-    steady band lies at or below the mean ``μ`` of the last ``tail`` fraction
-    of the raw windows plus ``max(2 σ / √smooth, 0.1 μ)`` (``σ``: their
-    standard deviation, the noise left after smoothing). The delay is the end
-    time of the first window where the smoothed series is in the band and
-    stays there for at least 80 % of the remaining windows (a rare excursion,
-    e.g. a missed peak at a window edge, does not reset it). NaN with fewer
-    than ``2 · smooth`` windows.
+    Window series ``values`` (one L per window, ending at ``times``, s):
+
+    - steady level ``μ`` and spread ``σ``: mean and standard deviation of the
+      last ``tail`` fraction of the windows; start level ``L₀``: mean of the
+      first ``smooth`` windows. ``s = σ / √smooth`` is the noise of a
+      ``smooth``-window mean.
+    - If ``L₀ − μ ≤ 2 √2 s`` the start is not distinguishable from the steady
+      level (nothing to adjust, e.g. unassisted): the delay is 0.
+    - Otherwise the band is ``L ≤ μ + max(2 s, 0.1 (L₀ − μ))``: within the
+      noise of the steady level, or 90 % of the way down from the start. The
+      series, smoothed by a centred ``smooth``-window mean (no lag), must
+      enter it and stay for at least 80 % of the remaining windows (a rare
+      excursion, e.g. a missed peak at a window edge, does not reset it). The
+      delay is the end time of the first such window; the last time if none.
+
+    The band is defined by the size of the drop, not by the noise alone, so
+    a noisy series that never improves does not get a short delay. NaN with
+    fewer than ``2 · smooth`` windows. The steady level must be reached
+    within the first ``1 − tail`` of the trial for the figure to mean
+    anything: use trials several times longer than the expected delay.
     """
     v = np.asarray(values, dtype=float)
+    t = np.asarray(times, dtype=float)
     n = v.size
     if n < 2 * smooth:
         return NAN
+    # centred moving mean, shrinking at both ends: no lag
     c = np.cumsum(np.concatenate(([0.0], v)))
-    idx = np.arange(1, n + 1)
-    lo = np.maximum(idx - smooth, 0)
-    sm = (c[idx] - c[lo]) / (idx - lo)
+    half = smooth // 2
+    idx = np.arange(n)
+    lo = np.maximum(idx - half, 0)
+    hi = np.minimum(idx + smooth - half, n)
+    sm = (c[hi] - c[lo]) / (hi - lo)
     k = max(3, int(math.ceil(tail * n)))
     mu = float(v[-k:].mean())
-    sd = float(v[-k:].std())
-    inside = sm <= mu + max(2.0 * sd / math.sqrt(smooth), 0.1 * mu)
+    # spread of the smoothed tail, not σ/√smooth: successive windows are correlated
+    s = float(sm[-k:].std())
+    drop = float(v[:smooth].mean()) - mu
+    if drop <= 2.0 * math.sqrt(2.0) * s:
+        return 0.0
+    inside = sm <= mu + max(2.0 * s, 0.1 * drop)
     # fraction of windows inside the band from j on, for every j
     frac = np.cumsum(inside[::-1])[::-1] / np.arange(n, 0, -1)
     ok = np.flatnonzero(inside & (frac >= 0.8))
-    return float(times[int(ok[0])]) if ok.size else float(times[-1])
+    return float(t[int(ok[0])]) if ok.size else float(t[-1])
 
 
 def settling_time(times: np.ndarray, values: np.ndarray, band: float, tail: float = 0.25) -> float:
@@ -131,6 +157,8 @@ class MirrorSquareLevel(Level):
         self._normalizer = normalizer
         self._notice: str | None = None
         self.model_source = "none"
+        # the view's layout for the mouse spring; kept across resets (the window stays)
+        self.pointer_map = PointerMap()
         self.reset(None)
 
     # -- set-up ------------------------------------------------------------
@@ -223,7 +251,9 @@ class MirrorSquareLevel(Level):
 
         Healthy handle: W/A/S/D or arrow keys (``key_force`` per axis) plus the
         right stick. Impaired handle: a virtual spring from the mouse pointer
-        (``mouse_stiffness``, capped at ``mouse_force_cap``) plus the left stick.
+        (``mouse_stiffness``, capped at ``mouse_force_cap``) plus the left stick;
+        the pointer is mapped onto the impaired square where the view drew it
+        (:attr:`pointer_map`).
         """
         cfg = self.cfg
         f = [float(v) for v in player] if player is not None else [NAN, NAN, NAN, NAN]
@@ -241,7 +271,9 @@ class MirrorSquareLevel(Level):
             fx = cfg.stick_force * inputs.axis("lx")
             fy = cfg.stick_force * inputs.axis("ly")
             if inputs.pointer is not None:
-                tx, ty = pointer_to_impaired(inputs.pointer[0], inputs.pointer[1], self.a)
+                tx, ty = pointer_to_impaired(
+                    inputs.pointer[0], inputs.pointer[1], self.a, self.pointer_map
+                )
                 sx = cfg.mouse_stiffness * (tx - self._i[0])
                 sy = cfg.mouse_stiffness * (ty - self._i[1])
                 n = math.hypot(sx, sy)
@@ -254,11 +286,24 @@ class MirrorSquareLevel(Level):
         return np.array(f)
 
     def set_live_parameter(self, name: str, value: Any) -> None:
+        """Live ``healthy_damping`` (N·s/mm, [K_MIN, K_MAX]): the challenge level.
+
+        Refused during the pre-train sweep, which holds the healthy damping
+        fixed so that every window of the training data has the same challenge.
+        """
         if name != "healthy_damping":
             super().set_live_parameter(name, value)
+            return
         v = float(value)
-        if not (math.isfinite(v) and 0.001 <= v <= 0.015):
-            raise ValueError(f"healthy_damping = {v:g} is out of range [0.001, 0.015] N·s/mm")
+        if not (math.isfinite(v) and K_MIN <= v <= K_MAX):
+            raise ValueError(
+                f"healthy_damping = {v:g} is out of range [{K_MIN:g}, {K_MAX:g}] N·s/mm"
+            )
+        if self.cfg.condition == "sweep":
+            raise ValueError(
+                "healthy_damping cannot change during the pre-train sweep: the sweep holds it "
+                f"at {self.k_healthy:g} N·s/mm"
+            )
         self.k_healthy = v
         self._events.append(Event("challenge", {"healthy_damping": v}))
 
@@ -384,7 +429,7 @@ class MirrorSquareLevel(Level):
         self.last_dissimilarity = L
         self.windows.append(
             {
-                "t": self.t,
+                "t": round(self.t, 6),  # window end, s (the sum of dt drifts by ~1e-12)
                 "mean_h": fh[0],
                 "peak_h": fh[1],
                 "peaks_h": fh[2],
@@ -475,6 +520,8 @@ class MirrorSquareLevel(Level):
             "trace_healthy": self.trace_h[-300:],
             "notice": self._notice,
             "score": self.score,
+            # not plain data: the view writes where it drew (the pointer's frame)
+            "pointer_map": self.pointer_map,
         }
 
     def metrics(self) -> dict[str, Any]:

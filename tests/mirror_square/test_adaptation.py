@@ -59,8 +59,8 @@ def test_adjustment_delay_bls_vs_fixed_step(capsys: pytest.CaptureFixture[str]) 
         m = trial.metrics
         figures[cond] = (m["adjustment_delay_s"], m["damping_settle_s"], m["damping_impaired"])
         delay = m["adjustment_delay_s"]
-        # physically guaranteed: a decision needs a full window; nothing beyond the trial
-        assert cfg.window_s <= delay <= SECONDS
+        # physically guaranteed: within the trial (0: no drop beyond the noise)
+        assert 0.0 <= delay <= SECONDS
         # every window's damping change is saturated at dk_limit (eq. 4.3), so reaching the
         # final damping took at least |Δk| / dk_limit windows
         ks = [w["k_impaired"] for w in trial.level.windows]

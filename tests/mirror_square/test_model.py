@@ -151,6 +151,13 @@ def test_device_command_damping_per_dof_and_live_healthy_damping() -> None:
     assert level.k_healthy == 0.012
 
 
+def test_the_sweep_holds_the_healthy_damping_fixed() -> None:
+    level = _level(condition="sweep")
+    with pytest.raises(ValueError, match="pre-train sweep"):
+        level.set_live_parameter("healthy_damping", 0.012)
+    assert level.k_healthy == MirrorSquareConfig().healthy_damping
+
+
 def test_human_inputs_mouse_spring_is_capped_and_keys_drive_healthy() -> None:
     level = _level(mouse_force_cap=1.0, key_force=2.0)
     # pointer far to the right of the impaired handle: the spring saturates at the cap
@@ -169,10 +176,36 @@ def test_adjustment_delay_of_a_decaying_series() -> None:
     t = np.arange(1, 61, dtype=float)
     v = 10.0 * np.exp(-t / 5.0) + 1.0
     d = adjustment_delay(t, v)
-    # 10 e^{-t/5} falls below the 10 % band (0.1) at t = 5 ln 100 ≈ 23 s, plus the smoothing lag
-    assert 22.0 < d < 29.0
-    assert adjustment_delay(t, np.full(60, 2.0)) == 1.0  # already steady
+    # noise-free: steady level μ = 1, start level L0 = mean of the first 5 windows ≈ 6.71;
+    # band μ + 0.1 (L0 − μ) ≈ 1.57: 10 e^{-t/5} ≤ 0.571 at t = 5 ln(17.5) ≈ 14.3 s, and the
+    # centred 5-window mean of the convex decay lies slightly above it
+    assert 14.0 <= d <= 16.0
+    assert adjustment_delay(t, np.full(60, 2.0)) == 0.0  # already steady: nothing to adjust
     assert math.isnan(adjustment_delay(t[:5], v[:5]))
+
+
+def test_adjustment_delay_of_a_noisy_step_has_no_smoothing_lag() -> None:
+    rng = np.random.default_rng(4)
+    t = np.arange(1, 121, dtype=float)
+    step = np.where(t <= 20.0, 10.0, 3.0) + rng.normal(0.0, 1.0, t.size)
+    d = adjustment_delay(t, step)
+    # the drop happens at 20 s; a centred 5-window mean resolves it within 2 windows
+    # (a trailing mean would report it 2 windows late)
+    assert 20.0 <= d <= 23.0
+    # the same drop in a shorter trial: the figure does not depend on the trial length
+    assert adjustment_delay(t[:60], step[:60]) == pytest.approx(d, abs=1.0)
+
+
+def test_adjustment_delay_of_noise_without_a_drop_is_zero() -> None:
+    # a series that never improves (e.g. unassisted) gets no delay, however noisy its windows
+    rng = np.random.default_rng(5)
+    t = np.arange(1, 91, dtype=float)
+    for scale in (0.1, 1.0, 3.0):
+        v = 6.0 + scale * np.abs(rng.standard_normal(t.size))
+        assert adjustment_delay(t, v) == 0.0, scale
+    # a drop smaller than the noise of a 5-window mean is not an adjustment either
+    v = np.where(t <= 10.0, 6.3, 6.0) + rng.normal(0.0, 1.0, t.size)
+    assert adjustment_delay(t, v) == 0.0
 
 
 def test_stroke_sparc_smooth_vs_jerky() -> None:

@@ -114,3 +114,33 @@ def test_pinning_the_damping_channel_sets_both_handles() -> None:
     session.run(2.0)
     assert inner.damping[:2] == (0.011, 0.011)  # the challenge stays; the law adapts I
     session.finish()
+
+
+def test_the_mouse_spring_pulls_towards_the_pointer_where_the_view_drew_the_square() -> None:
+    """The pointer is window-normalised; the view draws below the HUD bar, any window size."""
+    import pygame
+
+    from levels.base import InputState
+    from levels.mirror_square.geometry import layout
+
+    pygame.display.init()
+    pygame.font.init()
+    cfg = MirrorSquareConfig(mouse_force_cap=10.0)
+    level = MirrorSquareLevel(cfg)
+    level.reset(0)
+    view = MirrorSquareView(cfg)
+    for window, bar in (((1280, 720), 40), ((1024, 768), 32), ((1920, 1200), 60)):
+        win = pygame.Surface(window)
+        sub = win.subsurface(pygame.Rect(0, bar, window[0], window[1] - bar))
+        view.draw(sub, level.snapshot(), 1.0)
+        # the pixel where the impaired handle is drawn: its frame position, via the layout
+        _, cx, cy, scale = layout(window[0], window[1] - bar, level.a)
+        ix, iy = level._i[0], level._i[1]
+        px = (cx + ix * scale) / window[0]
+        py = (bar + cy - iy * scale) / window[1]
+        f = level.human_effort(InputState(pointer=(px, py)), None)
+        # pointer on the handle: no spring force
+        assert math.hypot(f[2], f[3]) == pytest.approx(0.0, abs=1e-9), window
+        # 10 cm to the right of it on screen: 10 cm of spring stretch along +x
+        f = level.human_effort(InputState(pointer=(px + 0.1 * scale / window[0], py)), None)
+        assert (f[2], f[3]) == pytest.approx((cfg.mouse_stiffness * 0.1, 0.0), abs=1e-9)
