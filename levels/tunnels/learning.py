@@ -18,9 +18,8 @@
 from __future__ import annotations
 
 import csv
-import functools
+import hashlib
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,6 +47,7 @@ class Demonstration:
     q: np.ndarray
     source: str
     labels: tuple[str, ...] = ("mcp", "pip")
+    digest: str = ""  # of the file's bytes
 
 
 class RLS:
@@ -84,7 +84,7 @@ def _fail(path: Path, line: int, msg: str) -> DemonstrationError:
 
 
 def load_demonstration(path: Path | str) -> Demonstration:
-    """Read and check a joint-angle CSV; cached by (path, mtime, size).
+    """Read and check a joint-angle CSV; cached by (path, content digest).
 
     Format: ``#`` comment lines, then a header ``t_s,mcp_<u>,pip_<u>`` with
     ``<u>`` ``rad`` or ``deg``, then one row per sample with strictly
@@ -93,19 +93,30 @@ def load_demonstration(path: Path | str) -> Demonstration:
     """
     p = Path(path)
     try:
-        st = os.stat(p)
+        data = p.read_bytes()
     except OSError as exc:
-        raise DemonstrationError(f"{p}:0: cannot read the demonstration: {exc.strerror}") from None
-    return _load_cached(str(p), st.st_mtime_ns, st.st_size)
+        why = exc.strerror or exc
+        raise DemonstrationError(f"{p}:0: cannot read the demonstration: {why}") from None
+    # keyed on the content, not the mtime: an edit within the clock's resolution is seen
+    key = (str(p), hashlib.blake2b(data, digest_size=16).hexdigest())
+    demo = _DEMOS.get(key)
+    if demo is None:
+        demo = _parse(p, data, key[1])
+        if len(_DEMOS) >= 16:
+            _DEMOS.clear()
+        _DEMOS[key] = demo
+    return demo
 
 
-@functools.lru_cache(maxsize=16)
-def _load_cached(path_s: str, _mtime: int, _size: int) -> Demonstration:
-    path = Path(path_s)
+_DEMOS: dict[tuple[str, str], Demonstration] = {}
+
+
+def _parse(path: Path, data: bytes, digest: str) -> Demonstration:
     try:
-        text = path.read_text(encoding="utf-8-sig")  # spreadsheet exports start with a BOM
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DemonstrationError(f"{path}:0: cannot read the demonstration: {exc}") from None
+        text = data.decode("utf-8-sig")  # spreadsheet exports start with a BOM
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise _fail(path, line, "not UTF-8 text (is this a CSV file?)") from None
     header: list[str] | None = None
     scale = (1.0, 1.0)
     rows: list[tuple[float, float, float]] = []
@@ -149,7 +160,7 @@ def _load_cached(path_s: str, _mtime: int, _size: int) -> Demonstration:
             path, max(last_line, 1), f"too short: {len(rows)} samples, need at least {MIN_ROWS}"
         )
     arr = np.array(rows)
-    demo = Demonstration(arr[:, 0] - arr[0, 0], arr[:, 1:], str(path))
+    demo = Demonstration(arr[:, 0] - arr[0, 0], arr[:, 1:], str(path), digest=digest)
     try:
         phase_from_cycles(*_uniform(demo))
     except ValueError as exc:
@@ -336,11 +347,9 @@ def torque_task(config) -> TaskBundle:
     """The full pipeline for a config (cached on the fields it depends on)."""
     path = Path(config.demo_path) if config.demo_path else DEFAULT_DEMO
     demo = load_demonstration(path)
-    st = os.stat(path)
     key = (
         demo.source,
-        st.st_mtime_ns,
-        st.st_size,
+        demo.digest,
         config.n_kernels,
         config.kernel_width,
         config.beta,

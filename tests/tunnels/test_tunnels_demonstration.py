@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from levels.params import ParameterError, apply_overrides
 from levels.tunnels.config import TunnelsConfig
@@ -119,3 +121,50 @@ def test_shipped_demonstration_is_what_make_demo_writes():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     assert DEFAULT_DEMO.read_text(encoding="utf-8") == mod.text()
+
+
+_CELL = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True, width=32).map(repr),
+    st.sampled_from(["", " ", "nan", "1e400", "-", "0x10", "1,5", "#", '"', "t_s"]),
+    st.text(max_size=4),
+)
+
+
+@settings(max_examples=150)
+@given(
+    header=st.sampled_from(["t_s,mcp_rad,pip_rad", "t_s,mcp_deg,pip_deg", "t,mcp,pip", "x,y"]),
+    rows=st.lists(st.lists(_CELL, min_size=0, max_size=4), max_size=40),
+    raw=st.binary(max_size=64),
+)
+def test_any_file_is_loaded_or_refused_with_file_and_line(tmp_path_factory, header, rows, raw):
+    """Garbage never escapes as another exception: DemonstrationError naming file:line."""
+    path = tmp_path_factory.mktemp("fuzz") / "demo.csv"
+    body = "\n".join([header] + [",".join(r) for r in rows]).encode("utf-8", "surrogatepass")
+    for data in (body, raw, body + raw):
+        path.write_bytes(data)
+        try:
+            load_demonstration(path)
+        except DemonstrationError as exc:
+            assert str(exc).startswith(f"{path}:")
+            assert str(exc).split(":")[1].isdigit()
+
+
+def test_an_edited_file_is_read_again_even_with_the_same_size_and_mtime(tmp_path):
+    import os
+
+    path = write(tmp_path / "rec.csv")
+    first = load_demonstration(path)
+    st = os.stat(path)
+    text = path.read_text()
+    path.write_text(text.replace("0.000,", "0.001,", 1))  # same size, t0 now differs
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    again = load_demonstration(path)
+    assert again.digest != first.digest
+    assert again.t[1] != first.t[1]
+
+
+def test_a_binary_file_is_refused_naming_the_line(tmp_path):
+    path = tmp_path / "rec.xlsx.csv"
+    path.write_bytes(b"t_s,mcp_rad,pip_rad\n0,0.1,0.2\n\xff\xfe\x00PK")
+    with pytest.raises(DemonstrationError, match=r"rec\.xlsx\.csv:3: not UTF-8"):
+        load_demonstration(path)
