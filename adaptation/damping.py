@@ -517,8 +517,12 @@ class DampingSweepLaw:
     :func:`sweep_schedule`), leaves the healthy side as in the state, and
     records the raw kinematic features of both sides for every full window
     of ``window_s`` s inside each hold (windows that straddle a step are
-    dropped). ``windows`` lists ``(features_healthy, features_impaired, k)``;
-    :attr:`done` turns True after the last hold.
+    dropped). ``windows`` lists ``(features_healthy, features_impaired, k)``
+    with k the impaired damping the handle really had (the state's, which a
+    therapist pin or the channel bounds may make differ from the schedule; a
+    window during which it changed is dropped). Whenever the state differs from
+    the hold's damping the law asks for it again, so releasing a pin returns the
+    handle to the schedule at once. :attr:`done` turns True after the last hold.
     """
 
     def __init__(self, schedule: np.ndarray | None = None, window_s: float = 1.0) -> None:
@@ -535,6 +539,7 @@ class DampingSweepLaw:
         self._t = 0.0
         self._idx = -1
         self._win = _SpeedWindow()
+        self._win_k = math.nan
         self._dt = 0.0
         self._n = 0
         self.windows: list[tuple[tuple[float, float, int], tuple[float, float, int], float]] = []
@@ -556,7 +561,7 @@ class DampingSweepLaw:
         if dt != self._dt:
             self._n = window_ticks(self.window_s, dt)
             self._dt = dt
-        k_h, _ = _damping_pair(state)
+        k_h, k_state = _damping_pair(state)
         t = self._t
         self._t += dt
         if t >= self._end - 1e-9:
@@ -567,8 +572,13 @@ class DampingSweepLaw:
         if idx != self._idx:
             self._idx = idx
             self._win.clear()
+            self._win_k = math.nan
             # the first tick of a hold runs at the new damping: record from the next one
             return {"damping": (k_h, k)}
+        if k_state != self._win_k:
+            # the damping changed under the window (a pin, or its first tick): start over
+            self._win.clear()
+            self._win_k = k_state
         self._win.add(perf)
         if self._win.ticks >= self._n:
             if len(self._win.healthy) >= MIN_WINDOW_SAMPLES:
@@ -577,11 +587,12 @@ class DampingSweepLaw:
                     (
                         kinematic_features(self._win.healthy, fs),
                         kinematic_features(self._win.impaired, fs),
-                        k,
+                        k_state,
                     )
                 )
             self._win.clear()
-        return {}
+        # hold the schedule: after an unpin the handle returns to the hold's damping
+        return {"damping": (k_h, k)} if k_state != k else {}
 
 
 def speeds_to_windows(

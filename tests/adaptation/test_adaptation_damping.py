@@ -245,14 +245,21 @@ def test_damping_law_none_and_skips():
 speeds = st.floats(allow_nan=True, allow_infinity=True, width=32)
 
 
+_RNG = np.random.default_rng(8)
+_X = _RNG.normal(size=(60, 3))
+# a learned step model that asks for big steps (±0.01 N·s/mm) either way
+_BIG_STEPS = BroadLearningSystem(2, 4, 10, seed=0).fit(_X, 0.01 * np.sign(_X[:, 0]))
+
+
 @given(
     st.lists(st.tuples(speeds, speeds, st.booleans()), min_size=0, max_size=60),
-    st.sampled_from(["fixed-step", "none"]),
+    st.sampled_from(["fixed-step", "none", "bls"]),
     st.floats(0.001, 0.015),
 )
 def test_damping_stays_in_range(ticks, method, k0):
     p = DampingParams(window_s=0.04, method=method, fixed_step=0.003, num_substeps=3)
-    law = DampingLaw(p)
+    law = DampingLaw(p, model=_BIG_STEPS if method == "bls" else None)
+    # the law's own clamp (eq. 4.6), not only the engine's: check its planned values too
     specs = ChannelSpecs(
         damping=ChannelSpec(("h", "i"), (0.001, 0.001), (0.015, 0.015), (0.004, k0))
     )
@@ -263,6 +270,8 @@ def test_damping_stays_in_range(ticks, method, k0):
     for e in law.history:
         if "dissimilarity" in e:
             assert math.isfinite(e["dissimilarity"]) and math.isfinite(e["dk"])
+            assert 0.001 <= e["k_to"] <= 0.015 and abs(e["dk"]) <= 0.003 + 1e-15
+    assert all(0.001 <= k <= 0.015 for _, k in law._plan)
 
 
 def _bump(fs: float, n: int) -> np.ndarray:
@@ -313,7 +322,11 @@ def test_sweep_law_schedule_and_validation():
     sched = np.array([[0.0, 0.002], [0.2, 0.004]])
     law = DampingSweepLaw(sched, window_s=0.05)
     state = AdaptState(damping=(0.004, 0.001))
-    outs = [law.update(state, perf(1.0 + (j % 3), 2.0), 0.01) for j in range(45)]
+    outs = []
+    for j in range(45):
+        outs.append(law.update(state, perf(1.0 + (j % 3), 2.0), 0.01))
+        if outs[-1]:
+            state = state.with_channel("damping", outs[-1]["damping"])
     assert outs[0] == {"damping": (0.004, 0.002)}
     assert outs[20] == {"damping": (0.004, 0.004)}
     assert law.done
@@ -321,6 +334,27 @@ def test_sweep_law_schedule_and_validation():
     np.testing.assert_array_equal(k, [0.002] * 3 + [0.004] * 3)
     with pytest.raises(ValueError):
         DampingSweepLaw(np.array([[1.0, 0.002], [0.5, 0.004]]))
+
+
+def test_sweep_labels_the_damping_the_handle_really_had():
+    # a therapist pin during the sweep: windows are labelled with the pinned damping, and
+    # the window the pin cut into is dropped (it used to be labelled with the schedule's k)
+    sched = np.array([[0.0, 0.002], [0.4, 0.004]])
+    law = DampingSweepLaw(sched, window_s=0.05)
+    eng = AdaptationEngine(SPECS, laws={"damping": law})
+    for j in range(80):
+        if j == 12:
+            eng.pin("damping", (0.004, 0.01))
+        if j == 30:
+            eng.unpin("damping")
+        eng.update(perf(1.0 + (j % 3), 2.0), 0.01)
+    _, _, k = law.arrays()
+    # hold 1 (ticks 0-39, k = 0.002 from tick 1): windows 1-5, 6-10 at 0.002; the pin at
+    # tick 12 cuts 11-15, so 12-16, 17-21, 22-26 at 0.01; the unpin at tick 30 cuts 27-31
+    # and the law restores 0.002 from tick 31: 31-35 (36-39 is cut by the next hold).
+    # hold 2 (ticks 40-79, 0.004 from tick 41): 7 windows.
+    np.testing.assert_array_equal(k, [0.002] * 2 + [0.01] * 3 + [0.002] + [0.004] * 7)
+    assert eng.state.damping == (0.004, 0.004)
 
 
 def test_speeds_to_windows():
