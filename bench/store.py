@@ -4,7 +4,8 @@ Prints per-call cost of ``SessionRecorder.record`` (buffering only), the cost
 per row of the whole recorder (buffering + batched commits, headless
 settings), and the same rows inserted by a bare ``executemany`` of
 pre-packed tuples into the same table, with ratios; then the latency of one
-commit at real-time rates (the stall a frame sees). Targets: ``record`` about
+commit at real-time rates (the stall a frame sees), and the file size per
+row with the adaptation state held and changing every tick. Targets: ``record`` about
 3 µs or less; the recorder within a small factor of the bare insert.
 
 Run: ``python bench/store.py [ROWS]``.
@@ -117,6 +118,21 @@ def main() -> None:
         store.close()
         return sorted(lat)
 
+    def bytes_per_row(changing_adapt: bool) -> float:
+        """File size per recorded row (after a checkpoint), the adaptation state held
+        (most ticks of a real session) or changing on every tick (the worst case)."""
+        store, sid = session()
+        rec = SessionRecorder(store, sid)
+        for i, (t, s, adapt, r) in enumerate(ticks):
+            if changing_adapt:
+                adapt = AdaptState((0.5, i * 1e-6), (1.0, 0.8), (0.2, -0.1), ())
+            rec.record(t, s, adapt, r)
+        rec.close()
+        store.conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+        path = store.path
+        store.close()
+        return path.stat().st_size / n
+
     full_s = best_of(recorder_full)  # first: the rows kept by record_only slow the GC
     rec_s = best_of(record_only)
     base_s = best_of(bare_executemany)
@@ -127,6 +143,12 @@ def main() -> None:
     print(f"bare executemany baseline:  {base_s * us:6.2f} us/row  {n / base_s:10.0f} rows/s")
     print(f"ratio recorder / baseline:  {full_s / base_s:6.2f}")
     print(f"share of a 25 us tick (600 Hz at 60x real time): {full_s * us / 25:.0%}")
+    held, changing = bytes_per_row(False), bytes_per_row(True)
+    print(
+        f"file size: {held:.0f} B/row with the adaptation state held, {changing:.0f} B/row "
+        f"with it changing every tick (ratio {held / changing:.2f}); "
+        f"15 min at 300 Hz: {held * 270_000 / 1e6:.0f} MB / {changing * 270_000 / 1e6:.0f} MB"
+    )
     lat = realtime_flushes()
     med, p99, worst = (lat[int(q * (len(lat) - 1))] * 1e3 for q in (0.5, 0.99, 1.0))
     print(

@@ -145,6 +145,9 @@ MIGRATIONS: tuple[tuple[str, ...], ...] = (
         "(SELECT count(*) FROM samples WHERE samples.session_id = sessions.id)",
         "CREATE INDEX sessions_by_subject ON sessions (subject_id, started_at)",
     ),
+    # 3: a sample row may inherit the previous row's adaptation state (layouts with
+    # "adapt_inherited"); no table changes, but older versions cannot read such rows
+    (),
 )
 SCHEMA_VERSION = len(MIGRATIONS)
 _OUR_TABLES = {"subjects", "subject_state", "sessions", "samples", "events", "param_changes"}
@@ -397,7 +400,9 @@ class Layout:
     """How one ``samples.data`` blob splits into channels (see docs/data-format.md).
 
     Counts are float64 elements; named segments list their names in order.
-    ``emg`` is None when the sample carried no EMG.
+    ``emg`` is None when the sample carried no EMG. With ``adapt_inherited``
+    the four adaptation channels (widths as given) are not in the blob: the
+    row has the adaptation state of the session's previous row (schema 3).
     """
 
     position: int = 0
@@ -412,31 +417,44 @@ class Layout:
     error: int = 0
     signals: tuple[str, ...] = ()
     outputs: tuple[str, ...] = ()
+    adapt_inherited: bool = False
 
     def to_json(self) -> str:
-        return dumps({k: getattr(self, k) for k in SEGMENTS})
+        d: dict[str, Any] = {k: getattr(self, k) for k in SEGMENTS}
+        if self.adapt_inherited:  # only then: older layouts keep their exact text
+            d["adapt_inherited"] = True
+        return dumps(d)
 
     @classmethod
     def from_json(cls, text: str) -> Layout:
         d = json.loads(text)
-        return cls(**{k: tuple(d[k]) if k in _NAMED else d[k] for k in SEGMENTS if k in d})
+        fields = {k: tuple(d[k]) if k in _NAMED else d[k] for k in SEGMENTS if k in d}
+        return cls(**fields, adapt_inherited=bool(d.get("adapt_inherited", False)))
 
     def width(self, segment: str) -> int:
+        """Values of ``segment`` per tick (CSV columns)."""
         v = getattr(self, segment)
         return len(v) if segment in _NAMED else (v or 0)
+
+    def stored(self, segment: str) -> int:
+        """Values of ``segment`` in the data blob (0 for inherited adaptation channels)."""
+        if self.adapt_inherited and segment in CHANNELS:
+            return 0
+        return self.width(segment)
 
     def bounds(self) -> dict[str, tuple[int, int]]:
         """``segment -> (start, stop)`` element offsets into the data blob."""
         out, i = {}, 0
         for k in SEGMENTS:
-            n = self.width(k)
+            n = self.stored(k)
             out[k] = (i, i + n)
             i += n
         return out
 
     @property
     def size(self) -> int:
-        return sum(self.width(k) for k in SEGMENTS)
+        """float64 values in the data blob."""
+        return sum(self.stored(k) for k in SEGMENTS)
 
 
 _SAMPLE_COLUMNS = "seq, t, sample_t, valid, trial_outcome, layout, data"
@@ -837,6 +855,7 @@ class SessionStore:
             f"SELECT {_SAMPLE_COLUMNS} FROM samples WHERE session_id=? ORDER BY seq",
             (session_id,),
         )
+        prev: Record | None = None
         for seq, t, sample_t, valid, outcome, layout, data in cur:
             decode = decoders.get(layout)
             if decode is None:
@@ -846,7 +865,8 @@ class SessionStore:
                         f"{layout}"
                     )
                 decode = decoders[layout] = _decoder(layouts[layout], adapt_cache)
-            yield decode(seq, t, sample_t, valid, outcome, data)
+            prev = decode(seq, t, sample_t, valid, outcome, data, prev)
+            yield prev
 
     def read_records(self, session_id: int) -> list[Record]:
         return list(self.iter_records(session_id))
@@ -967,27 +987,39 @@ class SessionStore:
         column = {name: i for i, name in enumerate(header)}
         i_outcome = column["trial_outcome"]
 
-        def placement(lay: Layout) -> list[tuple[int, int]]:
-            """(CSV column, index into the row's values) for every value of a layout."""
-            pairs = []
+        def placement(lay: Layout) -> tuple[list[tuple[int, int]], list[tuple[int, int]], bool]:
+            """(CSV column, index into the row's values) for every value of a layout.
+
+            Returns the pairs of the stored values other than the adaptation
+            state, those of the adaptation state (empty when inherited), and
+            whether the row inherits the previous row's adaptation cells.
+            """
+            pairs, adapt = [], []
             for k, (start, _) in lay.bounds().items():
                 if k in _NAMED:
                     cols = [prefix[k] + n for n in getattr(lay, k)]
                 else:
                     col = f"adapt_{k}" if k in CHANNELS else k
-                    cols = [f"{col}_{i}" for i in range(lay.width(k))]
-                pairs += [(column[c], start + j) for j, c in enumerate(cols)]
-            return pairs
+                    cols = [f"{col}_{i}" for i in range(lay.stored(k))]
+                (adapt if k in CHANNELS else pairs).extend(
+                    (column[c], start + j) for j, c in enumerate(cols)
+                )
+            return pairs, adapt, lay.adapt_inherited
 
         places = {i: placement(lay) for i, lay in self._layouts(session_id).items()}
         n_cols = len(header)
+
+        first_seq = self.conn.execute(
+            "SELECT min(seq) FROM samples WHERE session_id=?", (session_id,)
+        ).fetchone()[0]
 
         def sample_rows() -> Iterator[list[str]]:
             cur = self.conn.execute(
                 f"SELECT {_SAMPLE_COLUMNS} FROM samples WHERE session_id=? ORDER BY seq",
                 (session_id,),
             )
-            for _seq, t, sample_t, valid, outcome, layout, data in cur:
+            adapt_cells: list[tuple[int, str]] = []  # the last row's adaptation columns
+            for seq, t, sample_t, valid, outcome, layout, data in cur:
                 row = [""] * n_cols
                 row[0] = repr(_nan_if_none(t))
                 if valid is not None:
@@ -996,8 +1028,19 @@ class SessionStore:
                 if outcome is not None:
                     row[i_outcome] = repr(outcome)
                 text = list(map(repr, np.frombuffer(data, dtype=_F64).tolist()))
-                for c, v in places[layout]:
+                pairs, adapt_pairs, inherited = places[layout]
+                for c, v in pairs:
                     row[c] = text[v]
+                if inherited:
+                    if seq == first_seq:
+                        raise CorruptStoreError(
+                            f"{self.path}: session {session_id} sample {seq} inherits an "
+                            "adaptation state but is the first row"
+                        )
+                else:
+                    adapt_cells = [(c, text[v]) for c, v in adapt_pairs]
+                for c, v in adapt_cells:
+                    row[c] = v
                 yield row
 
         written = [
@@ -1027,11 +1070,15 @@ class SessionStore:
         return written
 
 
+_UNCHECKED = object()
+
+
 def _decoder(layout: Layout, adapt_cache: dict[bytes, AdaptState]) -> Callable[..., Record]:
     """A row decoder for one layout (offsets computed once).
 
     ``adapt_cache`` is shared by the decoders of one read, so every tick with
-    the same adaptation state gets the same :class:`AdaptState` object.
+    the same adaptation state gets the same :class:`AdaptState` object. A
+    layout with ``adapt_inherited`` takes the state of the previous record.
     """
     b = layout.bounds()
     size = layout.size * 8
@@ -1048,6 +1095,9 @@ def _decoder(layout: Layout, adapt_cache: dict[bytes, AdaptState]) -> Callable[.
     has_emg = layout.emg is not None
     extra_names, signal_names, output_names = layout.extra, layout.signals, layout.outputs
     lens = b"".join(struct.pack("<I", j - i) for i, j in cuts)
+    inherited = layout.adapt_inherited
+    widths = tuple(layout.width(c) for c in CHANNELS)
+    checked: object = _UNCHECKED
 
     def decode(
         seq: int,
@@ -1056,6 +1106,7 @@ def _decoder(layout: Layout, adapt_cache: dict[bytes, AdaptState]) -> Callable[.
         valid: int | None,
         outcome: float | None,
         data: bytes,
+        prev: Record | None,
     ) -> Record:
         if len(data) != size:
             raise CorruptStoreError(
@@ -1073,11 +1124,22 @@ def _decoder(layout: Layout, adapt_cache: dict[bytes, AdaptState]) -> Callable[.
                 dict(zip(extra_names, arr[x0:x1].tolist(), strict=True)),
                 bool(valid),
             )
-        key = lens + data[a0 * 8 : a1 * 8]
-        adapt = adapt_cache.get(key)
-        if adapt is None:
-            vals = arr[a0:a1].tolist()
-            adapt = adapt_cache[key] = AdaptState(*(tuple(vals[i:j]) for i, j in cuts))
+        if inherited:
+            nonlocal checked
+            adapt = None if prev is None else prev.adapt
+            if adapt is not checked:  # a shape check once per distinct state
+                if adapt is None or tuple(len(adapt.get(c)) for c in CHANNELS) != widths:
+                    raise CorruptStoreError(
+                        f"sample {seq}: inherits the adaptation state, but the previous row "
+                        "has none of that shape"
+                    )
+                checked = adapt
+        else:
+            key = lens + data[a0 * 8 : a1 * 8]
+            adapt = adapt_cache.get(key)
+            if adapt is None:
+                vals = arr[a0:a1].tolist()
+                adapt = adapt_cache[key] = AdaptState(*(tuple(vals[i:j]) for i, j in cuts))
         return Record(
             seq=seq,
             t=_nan_if_none(t),
@@ -1232,6 +1294,8 @@ class SessionRecorder:
         self._adapt_obj: AdaptState | None = None
         self._adapt_blob = b""
         self._adapt_lens: tuple[int, ...] = ()
+        # the first row of a recorder carries its state (a resumed session included)
+        self._has_prev = False
         self._samples: list[tuple[Any, ...]] = []
         self._events: list[tuple[Any, ...]] = []
         self._changes: list[tuple[Any, ...]] = []
@@ -1251,10 +1315,10 @@ class SessionRecorder:
         layout = self._key_ids.get(key)
         if layout is not None:  # a level switching between output sets stays cheap
             return layout
-        lp, lv, lf, le, ek, (ld, lt, la, lm), lerr, sk, ok = key
+        lp, lv, lf, le, ek, (ld, lt, la, lm), lerr, sk, ok, inherit = key
         lay = Layout(
             lp // 8, lv // 8, lf // 8, None if le is None else le // 8, ek,
-            ld // 8, lt // 8, la // 8, lm // 8, lerr // 8, sk, ok,
+            ld // 8, lt // 8, la // 8, lm // 8, lerr // 8, sk, ok, inherit,
         )  # fmt: skip
         layout = self._layouts.get(lay)
         if layout is None:
@@ -1302,11 +1366,18 @@ class SessionRecorder:
                 xb = self._pack_named(x, ek, "sample.extra")
             else:
                 ek, xb = (), b""
+        # the state mostly holds for many ticks: a row repeating the previous row's
+        # state leaves it out (layout "adapt_inherited"), ~48 B of a 2-DOF tick
         if adapt is not self._adapt_obj:
             blobs = [pack_floats(adapt.get(c)) for c in CHANNELS]
+            blob = b"".join(blobs)
+            lens = tuple(len(b) for b in blobs)
+            inherit = self._has_prev and blob == self._adapt_blob and lens == self._adapt_lens
             self._adapt_obj = adapt
-            self._adapt_blob = b"".join(blobs)
-            self._adapt_lens = tuple(len(b) for b in blobs)
+            self._adapt_blob = blob
+            self._adapt_lens = lens
+        else:
+            inherit = self._has_prev
         perf = result.perf
         x = perf.error
         rb = _packer(len(x))(*x) if x else b""
@@ -1325,7 +1396,7 @@ class SessionRecorder:
             ob = self._pack_named(x, ok, "outputs")
         else:
             ok, ob = (), b""
-        key = (len(pb), len(vb), len(fb), le, ek, self._adapt_lens, len(rb), sk, ok)
+        key = (len(pb), len(vb), len(fb), le, ek, self._adapt_lens, len(rb), sk, ok, inherit)
         if key != self._key:
             self._key = key
             self._layout = self._layout_for(key)
@@ -1333,8 +1404,9 @@ class SessionRecorder:
         self._seq = seq + 1
         self._samples.append(
             (seq, t, sample_t, valid, outcome, self._layout,
-             b"".join((pb, vb, fb, mb, xb, self._adapt_blob, rb, sb, ob)))
+             b"".join((pb, vb, fb, mb, xb, b"" if inherit else self._adapt_blob, rb, sb, ob)))
         )  # fmt: skip
+        self._has_prev = True
         self._last_t = t
         self._pending += 1
         if self._pending >= self.max_rows or (

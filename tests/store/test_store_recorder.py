@@ -17,7 +17,14 @@ from adaptation.engine import ParamChange, Performance
 from adaptation.state import AdaptState
 from devices.base import Sample
 from game.loop import ManualClock
-from game.store import RecordedEvent, SessionRecorder, SessionStore, StoreError
+from game.store import (
+    CorruptStoreError,
+    Layout,
+    RecordedEvent,
+    SessionRecorder,
+    SessionStore,
+    StoreError,
+)
 from levels.base import StepResult
 
 
@@ -144,18 +151,23 @@ def test_changing_channels_mid_session_get_new_layouts(store: SessionStore) -> N
         (s3, {"b": 4.0, "a": 5.0}),
         (None, {}),
         (s2, {"a": 6.0}),
+        (s2, {"a": 7.0}),
     ]
     with SessionRecorder(store, sid) as rec:
         for i, (s, out) in enumerate(rows):
             rec.record(i, s, adapt, StepResult(Performance(), outputs=out))
     got = store.read_records(sid)
     assert [r.outputs for r in got] == [out for _, out in rows]
-    assert [None if r.sample is None else r.sample.n_dof for r in got] == [2, 2, 3, None, 2]
+    assert [None if r.sample is None else r.sample.n_dof for r in got] == [2, 2, 3, None, 2, 2]
     assert got[2].sample.emg.tolist() == [5.0, 6.0] and got[2].sample.extra == {"x": 1.0}
     n_layouts = store.conn.execute(
         "SELECT count(*) FROM layouts WHERE session_id=?", (sid,)
     ).fetchone()[0]
-    assert n_layouts == 4  # row 4 reuses row 0's layout
+    # row 0 carries the (unchanged) state, the others inherit it: row 4 needs a
+    # layout of its own (row 0's with the state inherited), row 5 reuses row 4's
+    assert n_layouts == 5
+    used = [r[0] for r in store.conn.execute("SELECT layout FROM samples ORDER BY seq")]
+    assert used[5] == used[4] != used[0]
 
 
 def test_size_based_batches(store: SessionStore) -> None:
@@ -305,6 +317,59 @@ def test_non_numeric_outputs_get_a_clear_error(store: SessionStore) -> None:
         rec.record(t, s, a, StepResult(Performance(), outputs={"ok": 1.0, "label": "x"}))
 
 
+def inherited_rows(store: SessionStore, sid: int) -> list[bool]:
+    layouts = {
+        i: Layout.from_json(spec)
+        for i, spec in store.conn.execute("SELECT id, spec FROM layouts WHERE session_id=?", (sid,))
+    }
+    rows = store.conn.execute("SELECT layout FROM samples WHERE session_id=? ORDER BY seq", (sid,))
+    return [layouts[r[0]].adapt_inherited for r in rows]
+
+
+def test_a_repeated_adaptation_state_is_stored_once_and_reads_back_exactly(
+    store: SessionStore,
+) -> None:
+    nan = math.nan
+    a = AdaptState((0.5,), (1.0,), (0.2, -0.1), (0.01, 0.02))
+    states = [
+        a,
+        a,  # the same object
+        AdaptState((0.5,), (1.0,), (0.2, -0.1), (0.01, 0.02)),  # equal values, new object
+        AdaptState((0.5,), (1.0,), (0.2, -0.1), (0.01, -0.0)),  # -0.0 differs from 0.0 bitwise
+        AdaptState((0.5,), (1.0,), (0.2, -0.1), (0.01, 0.0)),
+        AdaptState((nan,), (1.0,), (0.2, -0.1), (0.01, 0.0)),
+        AdaptState((nan,), (1.0,), (0.2, -0.1), (0.01, 0.0)),  # NaN repeats bitwise
+        AdaptState((0.5, 0.5), (1.0,), (0.2,), (0.01, 0.0)),  # other shape, same floats
+        a,
+    ]
+    sid = new_session(store)
+    with SessionRecorder(store, sid) as rec:
+        for i, adapt in enumerate(states):
+            t, sample, _, result = tick_row(i)
+            rec.record(t, sample, adapt, result)
+    want = [False, True, True, False, False, False, True, False, False]
+    assert inherited_rows(store, sid) == want
+    sizes = [r[0] for r in store.conn.execute("SELECT length(data) FROM samples ORDER BY seq")]
+    assert sizes[0] - sizes[1] == 6 * 8  # the six channel values are left out
+    for r, want in zip(store.read_records(sid), states, strict=True):
+        for channel in ("difficulty", "transparency", "assistance", "damping"):
+            assert [bits(v) for v in r.adapt.get(channel)] == [bits(v) for v in want.get(channel)]
+
+
+def test_a_row_inheriting_from_nothing_is_reported_as_corrupt(
+    store: SessionStore, tmp_path: Path
+) -> None:
+    sid = new_session(store)
+    with SessionRecorder(store, sid) as rec:
+        for i in range(3):
+            rec.record(*tick_row(i))
+    store.conn.execute("DELETE FROM samples WHERE session_id=? AND seq=0", (sid,))
+    with pytest.raises(CorruptStoreError, match="inherits"):
+        store.read_records(sid)
+    with pytest.raises(CorruptStoreError, match="inherits"):
+        store.export_csv(sid, tmp_path / "out")
+
+
 def test_resumed_recorder_continues_the_sequence(store: SessionStore) -> None:
     sid = new_session(store)
     rec = SessionRecorder(store, sid)
@@ -319,6 +384,8 @@ def test_resumed_recorder_continues_the_sequence(store: SessionStore) -> None:
     rec2.close()
     for i, r in enumerate(store.read_records(sid)):
         check_tick(r, i)
+    # each recorder's first row carries the state: rows never inherit across recorders
+    assert inherited_rows(store, sid) == [False, True, True, True, True, False, True, True]
     assert [e.kind for e in store.read_events(sid)] == ["a", "b"]
 
 
