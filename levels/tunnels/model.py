@@ -333,7 +333,8 @@ class TunnelsLevel(Level):
     def human_effort(self, inputs: InputState, player: np.ndarray | None) -> np.ndarray:
         """Effort per joint, N·m: the player's, else gamepad ly/ry plus keyboard W/S, Up/Down.
 
-        A full stick deflection is ``max_effort``; a held key ramps the effort at
+        A full stick deflection (axis ±1) is ``max_effort``; axis values beyond ±1
+        are clipped and a non-finite axis counts as centred. A held key ramps the effort at
         ``key_rate`` N·m/s and releasing it holds the level reached.
         """
         if player is not None:
@@ -352,7 +353,11 @@ class TunnelsLevel(Level):
                 ke += cfg.key_rate * self.dt * ((up in keys) - (down in keys))
                 ke = max(-cfg.max_effort, min(cfg.max_effort, ke))
                 self._key_effort[j] = ke
-            e = ke + cfg.max_effort * inputs.axis(axis)
+            ax = inputs.axis(axis)
+            if not -1.0 <= ax <= 1.0:
+                # a non-finite axis is a driver glitch: a centred stick, not full force
+                ax = (1.0 if ax > 0.0 else -1.0) if math.isfinite(ax) else 0.0
+            e = ke + cfg.max_effort * ax
             out[j] = max(-cfg.max_effort, min(cfg.max_effort, e))
         return np.array(out)
 

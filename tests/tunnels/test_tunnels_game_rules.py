@@ -196,3 +196,11 @@ def test_snapshot_is_plain_and_has_the_view_data(level):
     assert snap["state"] == "run" and len(snap["ahead"]) == len(snap["ahead_t"])
     assert snap["coins_ahead"] and all(0 <= d <= 6.0 for _, d in snap["coins_ahead"])
     assert snap["ahead_width"][-1] < snap["ahead_width"][0]  # narrower ahead
+
+
+def test_a_glitching_gamepad_axis_never_becomes_full_effort(level):
+    c = level.cfg
+    nan_pad = InputState(axes={"ly": math.nan, "ry": math.inf})
+    e = level.human_effort(nan_pad, None)
+    assert e.tolist() == [0.0, 0.0]  # a non-finite axis is a centred stick, not a full push
+    assert np.allclose(level.human_effort(InputState(axes={"ly": -7.0}), None)[0], -c.max_effort)
