@@ -107,14 +107,11 @@ def type_into(app: Any, entry: Any, text: str, *, enter: bool = False) -> None:
     click(app, entry)
     entry.set_text("")
     frame(app, [pygame.event.Event(pygame.TEXTINPUT, text=ch) for ch in text])
-    if enter:
+    if enter:  # down and up, as a keyboard sends (pygame_gui ignores a repeat without an up)
+        ret = {"key": pygame.K_RETURN, "mod": 0, "unicode": "\r", "scancode": 40}
         frame(
             app,
-            [
-                pygame.event.Event(
-                    pygame.KEYDOWN, key=pygame.K_RETURN, mod=0, unicode="\r", scancode=40
-                )
-            ],
+            [pygame.event.Event(pygame.KEYDOWN, **ret), pygame.event.Event(pygame.KEYUP, **ret)],
         )
     frame(app)
 

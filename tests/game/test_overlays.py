@@ -363,8 +363,26 @@ def test_every_real_game_plays_in_the_app_with_overlays(tmp_path, game) -> None:
         frames(app, 20)
         therapist = play.open_therapist()
         frames(app, 5)
+        engine = play.session.engine
         for channel in therapist.rows:
             assert therapist.pin(channel, ""), therapist.message
+            assert engine.is_pinned(channel)
+        frames(app, 5)
+        for channel in therapist.rows:  # every channel can be given back, too
+            therapist.unpin(channel)
+            assert not engine.is_pinned(channel) and "released" in therapist.message
+        if "assistance" in therapist.rows and min(engine.specs.assistance.lower) < 0:
+            lower = ", ".join(str(v) for v in engine.specs.assistance.lower)
+            assert therapist.pin("assistance", lower), therapist.message
+            frames(app, 15)
+            assert "error augmentation" in therapist.rows["assistance"]["value"].text
+            therapist.unpin("assistance")
+        for name in therapist.live_parameters():  # each live parameter, through the widgets
+            choose(app, therapist.el["param"], name)
+            current = getattr(play.session.config, name)
+            type_into(app, therapist.el["param_entry"], str(current), enter=True)
+            assert not therapist.message_is_error, therapist.message
+            assert play.session.param_changes[-1].name == name, therapist.message
         frames(app, 5)
         therapist.close()
         pause = play.open_pause()
