@@ -44,7 +44,8 @@ class TorqueTrackingParams:
         k_t: maximum visibility (transparency upper value, in [0, 1]).
         direction: "augment-when-struggling" (source default: guidance at small error,
             augmentation at large error) or "guide-when-struggling" (the reverse).
-        kappa_m: slope of mtanh at its zero crossing scale, 1/(N·m)² (> 0).
+        kappa_m: steepness κ_m of mtanh, 1/(N·m)² (> 0): its slope at the zero
+            crossing is ``dk_ff/de(e0) = −σ κ_m m (1 − ρ²)`` (eq. 2.4).
     """
 
     window_s: float = 2.0
@@ -100,8 +101,9 @@ def mtanh(e: float, params: TorqueTrackingParams) -> float:
     ``k_ff(e) = m·tanh(σ κ_m (e0 − e) − atanh(ρ)) + d`` with
     ``m = (g_guide + g_aug)/2``, ``d = (g_guide − g_aug)/2``, ``ρ = d/m`` and
     σ = +1 for "augment-when-struggling", −1 for "guide-when-struggling".
-    Smooth, bounded in (−g_aug, g_guide), ``k_ff(e0) = 0``. ``e`` is a mean
-    squared error in (N·m)² (≥ 0; +inf gives the bound).
+    Smooth, bounded in (−g_aug, g_guide), ``k_ff(e0) = 0`` with slope
+    ``−σ κ_m m (1 − ρ²)`` there. ``e`` is a mean squared error in (N·m)²
+    (≥ 0; +inf gives the bound); NaN or a negative error raises ValueError.
     """
     e = _error(e, "e")
     p = params

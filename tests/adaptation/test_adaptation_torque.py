@@ -60,6 +60,17 @@ def test_mtanh_golden_asymmetric():
     assert mtanh(1e9, p) == pytest.approx(-0.5)
 
 
+@pytest.mark.parametrize("direction", ["augment-when-struggling", "guide-when-struggling"])
+def test_mtanh_slope_at_zero_crossing(direction):
+    # eq. 2.4: dk_ff/de at e0 = -sigma * kappa_m * m * (1 - rho^2); g_guide = 1, g_aug = 0.5:
+    # m = 0.75, rho = 1/3 -> -sigma * 10 * 0.75 * 8/9 = -sigma * 6.6666667
+    p = TorqueTrackingParams(g_guide=1.0, g_aug=0.5, direction=direction)
+    sigma = 1.0 if direction == "augment-when-struggling" else -1.0
+    h = 1e-6
+    slope = (mtanh(0.1 + h, p) - mtanh(0.1 - h, p)) / (2 * h)
+    assert slope == pytest.approx(-sigma * 20.0 / 3.0, rel=1e-6)
+
+
 def test_mtanh_reversed_direction():
     p = TorqueTrackingParams(direction="guide-when-struggling")
     # sigma = -1: k_ff(0) = tanh(-1) (augmentation once skilled), k_ff(0.2) = tanh(1)
