@@ -247,8 +247,11 @@ class TunnelsLevel(Level):
         else:
             e0 = e1 = 0.0
             self.invalid_samples += 1
-        diff = adapt.difficulty
-        new = self.gen.step(diff[0], diff[1], e0 * e0 + e1 * e1 if running else 0.0, dt)
+        gen = self.gen
+        r0, k = adapt.difficulty
+        if not (r0 > 0.0 and k > 0.0):  # NaN or ≤ 0 (only outside the engine's bounds)
+            r0, k = gen.r0, gen.k
+        new = gen.step(r0, k, e0 * e0 + e1 * e1 if running else 0.0, dt)
         yd[0] = new[0]
         yd[1] = new[1]
         outcome = None
@@ -288,10 +291,11 @@ class TunnelsLevel(Level):
         g = adapt.assistance
         gs = self.gain
         lim = GAIN_SLEW * dt
+        # a NaN gain (only outside the engine's bounds) holds the applied gain
         d = g[0] - gs[0]
-        g0 = gs[0] = gs[0] + (lim if d > lim else (-lim if d < -lim else d))
+        g0 = gs[0] = gs[0] + (lim if d > lim else (-lim if d < -lim else (d if d == d else 0.0)))
         d = g[1] - gs[1]
-        g1 = gs[1] = gs[1] + (lim if d > lim else (-lim if d < -lim else d))
+        g1 = gs[1] = gs[1] + (lim if d > lim else (-lim if d < -lim else (d if d == d else 0.0)))
         force = np.array((g0 * yd[0], g1 * yd[1]))
         force.flags.writeable = False
         self._cmd = Command(force, self._rest_posture, self._damping, self._stiffness)

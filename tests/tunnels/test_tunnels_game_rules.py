@@ -204,3 +204,19 @@ def test_a_glitching_gamepad_axis_never_becomes_full_effort(level):
     e = level.human_effort(nan_pad, None)
     assert e.tolist() == [0.0, 0.0]  # a non-finite axis is a centred stick, not a full push
     assert np.allclose(level.human_effort(InputState(axes={"ly": -7.0}), None)[0], -c.max_effort)
+
+
+def test_a_bad_difficulty_outside_the_engine_keeps_the_task_finite(level):
+    feed(level, 1.0)
+    for bad in ((math.nan, 3.0), (0.0, 3.0), (1.0, 0.0), (1.0, -2.0)):
+        feed(level, 0.1, adapt=dataclasses.replace(STATE, difficulty=bad))
+        assert all(math.isfinite(v) for v in level.yd)
+    assert level.gen.r0 == 1.0 and level.gen.k == 3.0
+
+
+def test_a_nan_gain_holds_the_applied_gain(level):
+    feed(level, 0.5, adapt=dataclasses.replace(STATE, assistance=(0.4, 0.4)))
+    held = list(level.gain)
+    feed(level, 0.2, adapt=dataclasses.replace(STATE, assistance=(math.nan, 0.4)))
+    assert level.gain[0] == held[0] and math.isfinite(level.gain[1])
+    assert np.isfinite(level.device_command().force).all()
