@@ -59,3 +59,12 @@ def test_manual_clock() -> None:
     assert clock.now() == 0.25
     with pytest.raises(ValueError):
         clock.advance(-1)
+
+
+def test_until_next_step_counts_down_to_the_next_step() -> None:
+    loop = FixedStepLoop(240, 60)
+    assert loop.until_next_step() == pytest.approx(1 / 240)
+    assert loop.advance(0.6 / 240) == (0, pytest.approx(0.6))
+    assert loop.until_next_step() == pytest.approx(0.4 / 240)
+    steps, _ = loop.advance(loop.until_next_step())
+    assert steps == 1 and loop.until_next_step() == pytest.approx(1 / 240)
