@@ -69,10 +69,12 @@ def test_zero_alpha_stays_zero():
 def test_schedule_shapes_and_bad_input():
     assert intensity_schedule([]) == []
     assert intensity_schedule([[], [0.5]]) == [[], [1.0]]
-    # an empty session is skipped when looking for the previous session's mean
+    # an empty session is skipped when looking for the previous session's mean:
+    # s = 4 uses p_2 = 0.6 for p_3: FFA_4 = 1 - 2/(10 - 3 - 2) = 0.6, FFA_3 = 1 - 1/5 = 0.8,
+    # Delta_4 = -0.2; sigma = 0.6, FTD = 1 - 0.48 - 0.2*0.6 = 0.4 (eq. 3.1-3.3)
+    # alpha = 0.6 + 0.2*(0.8 - 1) = 0.56 (eq. 3.4)
     a = intensity_schedule([[0.6] * 8, [0.6] * 8, [], [0.5]])
-    b = intensity_schedule([[0.6] * 8, [0.6] * 8, [0.6] * 0])
-    assert b[2] == [] and 0.0 <= a[3][0] <= 1.0
+    assert a[2] == [] and a[3] == [pytest.approx(0.56, abs=1e-12)]
     for bad in ([[math.nan]], [[1.5]], [[-0.1]], [["x"]], [[math.inf]]):
         with pytest.raises(ValueError):
             intensity_schedule(bad)

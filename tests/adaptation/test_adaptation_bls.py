@@ -169,11 +169,13 @@ def test_tiny_and_constant_data():
 )
 def test_predict_bad_input_raises_or_finite(model, rows):
     x = np.array(rows, dtype=float).reshape(-1, 3)
-    try:
-        out = model.predict(x)
-    except ValueError:
+    bad = x.size == 0 or not (np.abs(x) <= 1e100).all()
+    if bad:
+        # empty, NaN, inf or huge input is refused, never predicted
+        with pytest.raises(ValueError):
+            model.predict(x)
         return
-    assert np.isfinite(out).all() or not np.isfinite(x).all()
+    assert np.isfinite(model.predict(x)).all()
 
 
 def test_sparse_autoencoder_step():
