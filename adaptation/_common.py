@@ -42,3 +42,15 @@ def check_finite(value: float, name: str, *, lo: float = -math.inf, hi: float = 
     if not lo <= v <= hi:
         raise ValueError(f"{name} = {v} is outside [{lo}, {hi}]")
     return v
+
+
+def check_int(value: object, name: str, *, lo: int = 1) -> int:
+    """``value`` as an int ≥ ``lo``; ValueError for NaN, inf, fractions, non-numbers or below lo."""
+    try:
+        v = int(value)  # type: ignore[call-overload]
+        ok = v == value
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok or v < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    return v

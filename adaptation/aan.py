@@ -22,7 +22,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from adaptation._common import check_finite
+from adaptation._common import check_finite, check_int
 from adaptation.engine import Performance
 from adaptation.state import AdaptState
 
@@ -68,11 +68,8 @@ class AssistanceAsNeeded:
         s_min: float = 5,
         prior_performance: float = 0.0,
     ) -> None:
-        if int(n_reps) != n_reps or n_reps < 1:
-            raise ValueError(f"n_reps must be a positive integer, got {n_reps}")
-        if int(m_full) != m_full or m_full < 0:
-            raise ValueError(f"m_full must be a non-negative integer, got {m_full}")
-        self.n_reps = int(n_reps)
+        self.n_reps = check_int(n_reps, "n_reps")
+        m_full = check_int(m_full, "m_full", lo=0)
         self.lam = check_finite(lam, "lam", lo=0.0, hi=1.0)
         self.m_full = int(m_full)
         self.s_max = check_finite(s_max, "s_max")
@@ -293,9 +290,7 @@ class AssistanceAsNeededLaw:
     ) -> None:
         self.aan = aan or AssistanceAsNeeded()
         self.gain = check_finite(gain, "gain")
-        if int(n_channels) != n_channels or n_channels < 1:
-            raise ValueError(f"n_channels must be a positive integer, got {n_channels}")
-        self.n_channels = int(n_channels)
+        self.n_channels = check_int(n_channels, "n_channels")
         if not self.aan.in_session:
             self.aan.start_session()
         self._pending = True

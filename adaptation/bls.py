@@ -31,6 +31,8 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
+from adaptation._common import check_int
+
 FORMAT = "motortrain-bls"
 VERSION = 1
 
@@ -108,21 +110,16 @@ class BroadLearningSystem:
         sparse_lam: float = 1e-3,
         sparse_iters: int = 50,
     ) -> None:
-        for name, v in (
-            ("n_feature_groups", n_feature_groups),
-            ("nodes_per_group", nodes_per_group),
-            ("n_enhancement", n_enhancement),
-        ):
-            if int(v) != v or v < 1:
-                raise ValueError(f"{name} must be a positive integer, got {v}")
+        n_feature_groups = check_int(n_feature_groups, "n_feature_groups")
+        nodes_per_group = check_int(nodes_per_group, "nodes_per_group")
+        n_enhancement = check_int(n_enhancement, "n_enhancement")
+        sparse_iters = check_int(sparse_iters, "sparse_iters", lo=0)
         if not (math.isfinite(reg) and reg > 0):
             raise ValueError(f"reg must be finite and > 0, got {reg}")
         if not (math.isfinite(shrink) and shrink > 0):
             raise ValueError(f"shrink must be finite and > 0, got {shrink}")
         if not (math.isfinite(sparse_lam) and sparse_lam >= 0):
             raise ValueError(f"sparse_lam must be finite and >= 0, got {sparse_lam}")
-        if int(sparse_iters) != sparse_iters or sparse_iters < 0:
-            raise ValueError(f"sparse_iters must be a non-negative integer, got {sparse_iters}")
         self.n_feature_groups = int(n_feature_groups)
         self.nodes_per_group = int(nodes_per_group)
         self.n_enhancement = int(n_enhancement)

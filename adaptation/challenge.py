@@ -19,7 +19,7 @@ import math
 from collections import deque
 from collections.abc import Mapping
 
-from adaptation._common import check_finite
+from adaptation._common import check_finite, check_int
 from adaptation.engine import Law, Performance
 from adaptation.state import AdaptState, ChannelSpecs
 
@@ -53,12 +53,8 @@ class ChallengePointLaw:
         self.step = step
         self.lower = check_finite(lower, "lower")
         self.upper = check_finite(upper, "upper", lo=self.lower)
-        if int(index) != index or index < 0:
-            raise ValueError(f"index must be a non-negative integer, got {index}")
-        if int(rate_window) != rate_window or rate_window < 1:
-            raise ValueError(f"rate_window must be a positive integer, got {rate_window}")
-        self.index = int(index)
-        self.rate_window = int(rate_window)
+        self.index = check_int(index, "index", lo=0)
+        self.rate_window = check_int(rate_window, "rate_window")
         self.reset()
 
     @property

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.special
 import scipy.stats
 
-from adaptation._common import check_finite, finite_array, window_ticks
+from adaptation._common import check_finite, check_int, finite_array, window_ticks
 from adaptation.bls import BroadLearningSystem
 from adaptation.engine import Performance
 from adaptation.performance import dissimilarity, kinematic_features
@@ -77,8 +77,7 @@ class DampingParams:
         check_finite(self.fixed_step, "fixed_step", lo=0.0)
         check_finite(self.dk_limit, "dk_limit", lo=0.0)
         check_finite(self.c, "c", lo=1e-12)
-        if int(self.num_substeps) != self.num_substeps or self.num_substeps < 1:
-            raise ValueError(f"num_substeps must be a positive integer, got {self.num_substeps}")
+        check_int(self.num_substeps, "num_substeps")
         check_finite(self.decay, "decay", lo=0.0, hi=1.0)
         check_finite(self.threshold, "threshold", lo=0.0)
         check_finite(self.k_min, "k_min", lo=0.0)
@@ -119,9 +118,7 @@ def log_interpolation(k_i: float, dk: float, num: int, c: float = 1000.0) -> np.
     k_i = check_finite(k_i, "k_i")
     dk = check_finite(dk, "dk")
     c = check_finite(c, "c", lo=1e-12)
-    if int(num) != num or num < 1:
-        raise ValueError(f"num must be a positive integer, got {num}")
-    num = int(num)
+    num = check_int(num, "num")
     if dk == 0.0:
         return np.full(num, k_i)
     j = np.arange(1, num + 1, dtype=np.float64)

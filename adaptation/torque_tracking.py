@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from adaptation._common import check_finite, window_ticks
+from adaptation._common import check_finite, check_int, window_ticks
 from adaptation.engine import Performance
 from adaptation.state import AdaptState
 
@@ -169,10 +169,8 @@ class TorqueTrackingLaw:
     """
 
     def __init__(self, params: TorqueTrackingParams | None = None, n_joints: int = 2) -> None:
-        if int(n_joints) != n_joints or n_joints < 1:
-            raise ValueError(f"n_joints must be a positive integer, got {n_joints}")
         self.params = params or TorqueTrackingParams()
-        self.n_joints = int(n_joints)
+        self.n_joints = check_int(n_joints, "n_joints")
         self.last: dict = {}
         self.reset()
 
@@ -233,8 +231,7 @@ class TorqueEvaluationLaw:
     n_joints: int = 2
 
     def __post_init__(self) -> None:
-        if int(self.n_joints) != self.n_joints or self.n_joints < 1:
-            raise ValueError(f"n_joints must be a positive integer, got {self.n_joints}")
+        self.n_joints = check_int(self.n_joints, "n_joints")
         self.chi: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._pending = False
         self.reset()

@@ -143,6 +143,10 @@ def test_load_corrupt_files(model, tmp_path):
 def test_bad_arguments(model):
     with pytest.raises(ValueError):
         BroadLearningSystem(n_feature_groups=0)
+    # inf and NaN counts used to escape as OverflowError / a bare int() error
+    for bad in (math.inf, math.nan, 2.5, "3", None):
+        with pytest.raises(ValueError, match="n_enhancement must be an integer"):
+            BroadLearningSystem(n_enhancement=bad)
     with pytest.raises(ValueError):
         BroadLearningSystem(reg=0.0)
     with pytest.raises(RuntimeError, match="not fitted"):
