@@ -107,9 +107,6 @@ class MainMenu(GuiScene):
         self._restored = choice is not None
         self.games: dict[str, Any] = {}
         self.subjects: list[str] = []
-        self.message = ""
-        self.message_is_error = False
-        self.el: dict[str, Any] = {}
 
     # -- data ----------------------------------------------------------------
     def _load(self) -> None:
@@ -157,14 +154,6 @@ class MainMenu(GuiScene):
         from devices.registry import DEVICE_HELP
 
         return DEVICE_HELP.get(name, "")
-
-    def say(self, text: str, *, error: bool = False) -> None:
-        """Show ``text`` under the choices (red when ``error``)."""
-        self.message = text
-        self.message_is_error = error
-        area = self.el.get("message")
-        if area is not None:
-            area.show(text, error)
 
     # -- layout --------------------------------------------------------------
     def enter(self) -> None:

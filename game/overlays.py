@@ -120,7 +120,6 @@ class PauseOverlay(_OverlayBase):
     def __init__(self, play: Any) -> None:
         super().__init__(play)
         self.ending = False
-        self.el: dict[str, Any] = {}
         self._shown_reason: tuple[str, str] = ("", "")
 
     def enter(self) -> None:
@@ -215,10 +214,7 @@ class TherapistOverlay(_OverlayBase):
 
     def __init__(self, play: Any) -> None:
         super().__init__(play)
-        self.el: dict[str, Any] = {}
         self.rows: dict[str, dict[str, Any]] = {}
-        self.message = ""
-        self.message_is_error = False
         self._since_refresh = 0.0
         self.param_name: str | None = None
 
@@ -384,12 +380,6 @@ class TherapistOverlay(_OverlayBase):
             current = getattr(self.session.config, self.param_name)
             unit = f" {r.unit}" if r.unit else ""
             _set_text(info, f"now {current}{unit}; allowed {r.describe_range()}")
-
-    def say(self, text: str, *, error: bool = False) -> None:
-        self.message, self.message_is_error = text, error
-        area = self.el.get("message")
-        if area is not None:
-            area.show(text, error)
 
     # -- events --------------------------------------------------------------------
     def on_event(self, event: Any) -> None:

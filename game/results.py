@@ -175,7 +175,6 @@ class ResultsScene(GuiScene):
         self.history_error: str | None = None
         self.chart: Any = None
         self.chart_rect: Any = None
-        self.el: dict[str, Any] = {}
         #: the game's side-by-side table of this subject's sessions (header row first)
         self.comparison: list[tuple[str, list[str]]] = []
         self.comparison_surface: Any = None
@@ -392,9 +391,6 @@ class HistoryScene(GuiScene):
         self.selected: int | None = None
         self.chart: Any = None
         self.chart_rect: Any = None
-        self.el: dict[str, Any] = {}
-        self.message = ""
-        self.message_is_error = False
 
     def enter(self) -> None:
         try:
@@ -483,12 +479,6 @@ class HistoryScene(GuiScene):
     def draw_content(self, surface: Any, alpha: float) -> None:
         if self.chart is not None:
             surface.blit(self.chart, self.chart_rect)
-
-    def say(self, text: str, *, error: bool = False) -> None:
-        self.message, self.message_is_error = text, error
-        area = self.el.get("message")
-        if area is not None:
-            area.show(text, error)
 
     def on_event(self, event: Any) -> None:
         import pygame

@@ -211,6 +211,17 @@ class GuiScene(Scene):
         super().__init__()
         self.manager: Any = None
         self._ui_size: tuple[int, int] | None = None
+        #: the scene's widgets by name; ``el["message"]`` (a MessageArea) shows :meth:`say`
+        self.el: dict[str, Any] = {}
+        self.message = ""
+        self.message_is_error = False
+
+    def say(self, text: str, *, error: bool = False) -> None:
+        """Show ``text`` in the scene's message area (red when ``error``), now or once built."""
+        self.message, self.message_is_error = text, error
+        area = self.el.get("message")
+        if area is not None:
+            area.show(text, error)
 
     def prepare(self, app: App) -> None:
         """Build the UI before the first push (pygame_gui elements take tens of ms)."""

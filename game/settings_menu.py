@@ -71,9 +71,6 @@ class SettingsMenu(GuiScene):
         self.rows = spec.parameters()
         self.values: dict[str, Any] = {}  # current (saved or default) value per parameter
         self.entries: dict[str, Any] = {}
-        self.el: dict[str, Any] = {}
-        self.message = ""
-        self.message_is_error = False
 
     def enter(self) -> None:
         self._load_values()
@@ -156,12 +153,6 @@ class SettingsMenu(GuiScene):
             tool_tip_text="Put every field back to its default value",
         )
         el["back"] = UIButton(pygame.Rect(x0 + cw - bw, by + 44, bw, 50), "Back (Esc)", m)
-
-    def say(self, text: str, *, error: bool = False) -> None:
-        self.message, self.message_is_error = text, error
-        area = self.el.get("message")
-        if area is not None:
-            area.show(text, error)
 
     # -- events ------------------------------------------------------------------
     def on_event(self, event: Any) -> None:
