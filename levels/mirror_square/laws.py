@@ -7,8 +7,8 @@ The damping channel is ``(k_healthy, k_impaired)`` in N·s/mm. Per condition:
 - ``bls``: the same law with the BLS model (subject model from ``model_path``,
   else the shipped default; an unusable model falls back to the fixed-step
   rule with a message).
-- ``sweep``: :class:`SweepLaw` steps ``k_impaired`` through the pre-train
-  schedule (``sweep_start`` .. ``sweep_stop`` by ``sweep_step``, each held
+- ``sweep``: :class:`adaptation.damping.DampingSweepLaw` steps ``k_impaired``
+  through the pre-train schedule (``sweep_start`` .. ``sweep_stop`` by ``sweep_step``, each held
   ``sweep_hold_s``).
 
 Both damping laws consume ``perf.signals["speed_healthy"/"speed_impaired"]``
@@ -19,13 +19,12 @@ sub-steps over the next window (docs/adaptation.md).
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from adaptation.engine import Law, Performance
-from adaptation.state import AdaptState, ChannelSpec, ChannelSpecs
+from adaptation.engine import Law
+from adaptation.state import ChannelSpec, ChannelSpecs
 from levels.mirror_square.config import K_MAX, K_MIN, MirrorSquareConfig
 
 log = logging.getLogger(__name__)
@@ -53,50 +52,12 @@ def channel_specs(config: MirrorSquareConfig) -> ChannelSpecs:
 
 
 def sweep_values(config: MirrorSquareConfig) -> np.ndarray:
-    """The pre-train damping schedule, N·s/mm (one value per hold)."""
-    try:
-        from adaptation.damping import sweep_schedule
+    """The pre-train damping schedule, N·s/mm (one value per hold, eq. 4.9)."""
+    from adaptation.damping import sweep_schedule
 
-        sched = sweep_schedule(
-            config.sweep_start, config.sweep_stop, config.sweep_step, config.sweep_hold_s
-        )
-        sched = np.asarray(sched, dtype=float)
-        if sched.ndim == 2:  # rows (start time s, k)
-            sched = sched[:, 1]
-        return sched
-    except ImportError:
-        n = int(np.floor((config.sweep_stop - config.sweep_start) / config.sweep_step + 1e-9)) + 1
-        return config.sweep_start + config.sweep_step * np.arange(n)
-
-
-class SweepLaw:
-    """Holds ``k_impaired`` at each schedule value for ``hold_s`` seconds (a ``Law``).
-
-    ``k_healthy`` is left as in the current state.
-    """
-
-    def __init__(self, schedule: np.ndarray, hold_s: float) -> None:
-        if len(schedule) == 0 or hold_s <= 0:
-            raise ValueError("the sweep needs at least one damping value and hold_s > 0")
-        self.schedule = [float(v) for v in schedule]
-        self.hold_s = float(hold_s)
-        self.reset()
-
-    def reset(self) -> None:
-        self._t = 0.0
-        self._idx = -1
-
-    def update(
-        self, state: AdaptState, perf: Performance, dt: float
-    ) -> Mapping[str, tuple[float, ...]]:
-        # the value for the tick after this one: index from the time reached
-        idx = min(int((self._t + 1e-9) // self.hold_s), len(self.schedule) - 1)
-        self._t += dt
-        if idx == self._idx:
-            return {}
-        self._idx = idx
-        kh = state.damping[0] if state.damping else self.schedule[idx]
-        return {"damping": (kh, self.schedule[idx])}
+    return sweep_schedule(
+        config.sweep_start, config.sweep_stop, config.sweep_step, config.sweep_hold_s
+    )[:, 1]
 
 
 def damping_params(config: MirrorSquareConfig, method: str) -> Any:
@@ -123,10 +84,8 @@ def make_laws(
     if cond == "unassisted":
         return {}
     if cond == "sweep":
-        try:
-            from adaptation.damping import DampingSweepLaw, sweep_schedule
-        except ImportError:
-            return {"damping": SweepLaw(sweep_values(config), config.sweep_hold_s)}
+        from adaptation.damping import DampingSweepLaw, sweep_schedule
+
         sched = sweep_schedule(
             config.sweep_start, config.sweep_stop, config.sweep_step, config.sweep_hold_s
         )

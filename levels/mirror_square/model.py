@@ -63,18 +63,27 @@ class ScaleNormalizer:
 
 
 def adjustment_delay(
-    times: np.ndarray, values: np.ndarray, tail: float = 0.25, smooth: int = 5
+    times: np.ndarray,
+    values: np.ndarray,
+    tail: float = 0.25,
+    smooth: int = 5,
+    start_windows: int | None = None,
 ) -> float:
     """Time from the start until the dissimilarity reaches its steady band (s).
 
     Window series ``values`` (one L per window, ending at ``times``, s):
 
     - steady level ``μ`` and spread ``σ``: mean and standard deviation of the
-      last ``tail`` fraction of the windows; start level ``L₀``: mean of the
-      first ``smooth`` windows. ``s = σ / √smooth`` is the noise of a
-      ``smooth``-window mean.
-    - If ``L₀ − μ ≤ 2 √2 s`` the start is not distinguishable from the steady
-      level (nothing to adjust, e.g. unassisted): the delay is 0.
+      last ``tail`` fraction of the windows; ``s``: standard deviation of
+      the smoothed series (below) over that tail, the noise of a
+      ``smooth``-window mean (successive windows are correlated, so not
+      ``σ/√smooth``). Start level ``L₀``: mean of the first ``start_windows``
+      windows (1..``smooth``; default ``smooth``): the windows before the
+      damping first moved, so that a law that acts at once is not measured
+      against its own corrected windows.
+    - If ``L₀ − μ ≤ 2 √(s² + σ²/start_windows)`` the start is not
+      distinguishable from the steady level (nothing to adjust, e.g.
+      unassisted): the delay is 0.
     - Otherwise the band is ``L ≤ μ + max(2 s, 0.1 (L₀ − μ))``: within the
       noise of the steady level, or 90 % of the way down from the start. The
       series, smoothed by a centred ``smooth``-window mean (no lag), must
@@ -102,10 +111,11 @@ def adjustment_delay(
     sm = (c[hi] - c[lo]) / (hi - lo)
     k = max(3, int(math.ceil(tail * n)))
     mu = float(v[-k:].mean())
-    # spread of the smoothed tail, not σ/√smooth: successive windows are correlated
+    sd = float(v[-k:].std())
     s = float(sm[-k:].std())
-    drop = float(v[:smooth].mean()) - mu
-    if drop <= 2.0 * math.sqrt(2.0) * s:
+    n0 = min(max(1, smooth if start_windows is None else int(start_windows)), smooth)
+    drop = float(v[:n0].mean()) - mu
+    if drop <= 2.0 * math.sqrt(s * s + sd * sd / n0):
         return 0.0
     inside = sm <= mu + max(2.0 * s, 0.1 * drop)
     # fraction of windows inside the band from j on, for every j
@@ -115,7 +125,10 @@ def adjustment_delay(
 
 
 def settling_time(times: np.ndarray, values: np.ndarray, band: float, tail: float = 0.25) -> float:
-    """Time until ``values`` stay within ``±band`` of their tail mean (80 % rule as above), s."""
+    """Time until ``values`` stay within ``±band`` of their tail mean (80 % rule as above), s.
+
+    0 when they are there from the first window (e.g. an unadapted damping).
+    """
     v = np.asarray(values, dtype=float)
     n = v.size
     if n < 4:
@@ -124,7 +137,9 @@ def settling_time(times: np.ndarray, values: np.ndarray, band: float, tail: floa
     inside = np.abs(v - v[-k:].mean()) <= band
     frac = np.cumsum(inside[::-1])[::-1] / np.arange(n, 0, -1)
     ok = np.flatnonzero(inside & (frac >= 0.8))
-    return float(times[int(ok[0])]) if ok.size else float(times[-1])
+    if not ok.size:
+        return float(times[-1])
+    return 0.0 if ok[0] == 0 else float(times[int(ok[0])])  # 0: settled from the start
 
 
 def stroke_sparc(speeds: Any, starts: list[int], fs: float, min_s: float = 0.3) -> float:
@@ -559,7 +574,11 @@ class MirrorSquareLevel(Level):
 
             L = get("L")
             out["dissimilarity_mean"] = float(L.mean())
-            out["adjustment_delay_s"] = adjustment_delay(get("t"), L)
+            k_w = get("k_impaired")
+            moved = np.flatnonzero(k_w != k_w[0])
+            out["adjustment_delay_s"] = adjustment_delay(
+                get("t"), L, start_windows=int(moved[0]) if moved.size else None
+            )
             out["mean_velocity_error"] = float(np.mean(np.abs(get("mean_i") - get("mean_h"))))
             out["peak_velocity_error"] = float(np.mean(np.abs(get("peak_i") - get("peak_h"))))
             out["n_peaks_error"] = float(np.mean(np.abs(get("peaks_i") - get("peaks_h"))))

@@ -16,7 +16,7 @@ from adaptation.damping import DampingLaw
 from adaptation.engine import Performance
 from adaptation.state import AdaptState
 from levels.mirror_square.config import MirrorSquareConfig
-from levels.mirror_square.laws import SweepLaw, make_laws, sweep_values
+from levels.mirror_square.laws import make_laws, sweep_values
 from levels.mirror_square.sim import run_trial
 
 SECONDS = 40.0
@@ -75,8 +75,9 @@ def test_adjustment_delay_bls_vs_fixed_step(capsys: pytest.CaptureFixture[str]) 
     with capsys.disabled():
         for cond, (d, settle, k) in figures.items():
             print(
-                f"\n[mirror-square] {cond}: adjustment delay {d:.1f} s, damping settles "
-                f"{settle:.1f} s, final K_I {k:.4f} N·s/mm"
+                f"\n[mirror-square] {cond}, one {SECONDS:g} s trial (medians over seeds and "
+                f"longer trials: bench/mirror_square.py): adjustment delay {d:.1f} s, damping "
+                f"settles {settle:.1f} s, final K_I {k:.4f} N·s/mm"
             )
 
 
@@ -101,17 +102,18 @@ def test_determinism_under_a_seed() -> None:
 
 
 def test_sweep_law_schedule() -> None:
-    cfg = MirrorSquareConfig(sweep_step=0.002, sweep_hold_s=2.0)
+    cfg = MirrorSquareConfig(condition="sweep", sweep_step=0.002, sweep_hold_s=2.0)
     sched = sweep_values(cfg)
     assert sched[0] == pytest.approx(0.001) and sched[-1] == pytest.approx(0.015)
     assert len(sched) == 8
     full = sweep_values(MirrorSquareConfig())
     assert len(full) == 71 and np.allclose(np.diff(full), 0.0002)
-    law = SweepLaw(sched, 2.0)
+    law = make_laws(cfg, "training", np.random.default_rng(0))["damping"]
     state = AdaptState(damping=(0.008, 0.008))
+    perf = Performance(signals={"speed_healthy": 100.0, "speed_impaired": 80.0})
     seen = []
     for _ in range(round(16.0 * 240)):
-        out = law.update(state, Performance(), 1 / 240)
+        out = law.update(state, perf, 1 / 240)
         if out:
             state = state.with_channel("damping", out["damping"])
             seen.append(out["damping"][1])

@@ -196,6 +196,15 @@ def test_adjustment_delay_of_a_noisy_step_has_no_smoothing_lag() -> None:
     assert adjustment_delay(t[:60], step[:60]) == pytest.approx(d, abs=1.0)
 
 
+def test_adjustment_delay_start_level_is_taken_before_the_damping_moved() -> None:
+    # a law that corrects within its first decisions: the start level must be the windows
+    # before it acted, else the corrected windows dilute it and the drop goes unseen
+    rng = np.random.default_rng(6)
+    t = np.arange(1, 91, dtype=float)
+    v = np.where(t <= 2.0, 6.0, 3.0) + rng.normal(0.0, 0.5, t.size)
+    assert 2.0 <= adjustment_delay(t, v, start_windows=2) <= 5.0
+
+
 def test_adjustment_delay_of_noise_without_a_drop_is_zero() -> None:
     # a series that never improves (e.g. unassisted) gets no delay, however noisy its windows
     rng = np.random.default_rng(5)
