@@ -62,7 +62,11 @@ class TunnelsConfig:
         help="a coin is collected within this fraction of the current half-width",
     )
     scroll_px_s: float = param(
-        160.0, min=20.0, max=1000.0, unit="px/s", help="view: tunnel scroll speed"
+        160.0,
+        min=20.0,
+        max=1000.0,
+        unit="px/s",
+        help="view: tunnel scroll speed in a 1280 px wide window (scaled with the width)",
     )
     torque_valid_max: float = param(
         2.0, min=0.1, max=20.0, unit="N·m", help="|torque| above this is an invalid sample"

@@ -2,11 +2,13 @@
 
 Layout (any window size, laid out for 1280×720): the MCP tunnel in the upper
 half, the PIP tunnel in the lower half. Time runs right to left past a fixed
-cursor column at 30 % of the width at ``scroll_px_s`` pixels per second; the
+cursor column at 30 % of the width at ``scroll_px_s`` pixels per second (for a
+1280 px wide window, proportionally for others, so the seconds shown ahead stay the same); the
 part right of the column is the tunnel ahead (the task on its current cycle),
 the part left of it the tunnel just travelled. Each cursor's opacity follows
-its joint's visibility (transparency channel). A small panel shows the live
-adaptation values (amplitude, frequency, gain and visibility per joint).
+its joint's visibility (transparency channel). A small panel at the top right,
+in the score bar, shows the live adaptation values (amplitude, frequency, gain
+and visibility per joint). Text and margins scale with the window height.
 
 Sound: when the snapshot's ``coin`` counter grows the view plays
 ``assets/tunnels/coin.wav``. The mixer is initialised lazily and any failure
@@ -41,16 +43,20 @@ class TunnelsView:
     """Draws a tunnels snapshot (see :meth:`levels.tunnels.model.TunnelsLevel.snapshot`)."""
 
     def __init__(self, config: Any) -> None:
-        self.scroll = float(getattr(config, "scroll_px_s", 160.0))
+        self.scroll_1280 = float(getattr(config, "scroll_px_s", 160.0))  # px/s at 1280 px wide
+        self.scroll = self.scroll_1280
         self._fonts: dict[int, Any] = {}
         self._coin_seen: int | None = None
         self._sound: Any = None
         self._sound_failed = False
         self._overlay: Any = None
+        self._unit = 1.0
         self.sounds_played = 0
 
     # -- resources -----------------------------------------------------------
     def _font(self, size: int):
+        """The default font at ``size`` px for a 720 px high window, scaled to this one."""
+        size = max(10, int(size * self._unit))
         f = self._fonts.get(size)
         if f is None:
             if not pygame.font.get_init():
@@ -81,8 +87,10 @@ class TunnelsView:
         self._coin_seen = coin
         adapt = snapshot.get("adapt") or {}
         vis = adapt.get("transparency") or [1.0, 1.0]
-        top = 60
-        bottom = h - 40
+        u = self._unit = h / 720.0  # layout unit: sizes are set for 720 px of height
+        self.scroll = self.scroll_1280 * w / 1280.0  # the same seconds ahead at any width
+        top = int(60 * u)
+        bottom = h - int(40 * u)
         panel_h = (bottom - top) // 2
         lo, hi = snapshot.get("torque_range", (-0.1, 0.3))
         cx = int(w * CURSOR_X)
@@ -151,8 +159,9 @@ class TunnelsView:
                     continue
                 k = min(int(d / step), len(ahead) - 1)
                 x = cx + int(d * self.scroll)
-                pygame.draw.circle(surface, COIN, (x, ypx(ahead[k][j])), 9)
-                pygame.draw.circle(surface, (180, 140, 20), (x, ypx(ahead[k][j])), 9, 2)
+                r = max(3, int(9 * self._unit))
+                pygame.draw.circle(surface, COIN, (x, ypx(ahead[k][j])), r)
+                pygame.draw.circle(surface, (180, 140, 20), (x, ypx(ahead[k][j])), r, 2)
 
     def _draw_cursor(self, overlay, snap, j: int, cx: int, ypx, visibility: float) -> None:
         a = int(255 * max(0.0, min(1.0, visibility)))
@@ -168,9 +177,10 @@ class TunnelsView:
         if len(trail) >= 2:
             pygame.draw.lines(overlay, (*CURSOR, a // 2), False, trail, 2)
         y = snap.get("y") or [0.0, 0.0]
-        pygame.draw.circle(overlay, (*CURSOR, a), (cx, ypx(y[j])), 10)
+        pygame.draw.circle(overlay, (*CURSOR, a), (cx, ypx(y[j])), max(3, int(10 * self._unit)))
 
     def _draw_hud(self, surface, snap, w: int, h: int) -> None:
+        u = self._unit
         f = self._font(34)
         small = self._font(24)
         score = f"score {snap.get('run_score', 0.0):6.1f}"
@@ -183,10 +193,10 @@ class TunnelsView:
         x = 10
         for text in (score, best, f"coins {snap.get('run_coins', 0)}", t_text):
             img = f.render(text, True, TEXT)
-            surface.blit(img, (x, 14))
-            x += img.get_width() + 40
+            surface.blit(img, (x, int(14 * u)))
+            x += img.get_width() + int(40 * u)
         run_text = f"run {snap.get('run', 0)}  survived {snap.get('survival_s', 0.0):5.1f} s"
-        surface.blit(small.render(run_text, True, DIM), (10, h - 30))
+        surface.blit(small.render(run_text, True, DIM), (10, h - int(30 * u)))
         state = snap.get("state")
         msg = None
         if snap.get("paused"):
@@ -201,7 +211,8 @@ class TunnelsView:
             img = self._font(44).render(msg, True, WARN)
             surface.blit(img, img.get_rect(center=(w // 2, h // 2)))
         if not snap.get("valid", True) and state == "run":
-            surface.blit(small.render("no valid torque data", True, WARN), (w - 220, h - 30))
+            img = small.render("no valid torque data", True, WARN)
+            surface.blit(img, (w - img.get_width() - 10, h - int(30 * u)))
 
     def _draw_adapt(self, surface, adapt: Mapping[str, Any], w: int, h: int) -> None:
         diff = adapt.get("difficulty") or []
@@ -209,7 +220,7 @@ class TunnelsView:
         vis = adapt.get("transparency") or []
         if len(diff) < 2:
             return
-        small = self._font(22)
+        small = self._font(19)
 
         def gtext(g: float) -> str:
             return f"aug {-g:.2f}" if g < 0 else f"{g:.2f}"
@@ -221,8 +232,10 @@ class TunnelsView:
             "visibility  "
             + "  ".join(f"{n} {v:.2f}" for n, v in zip(("mcp", "pip"), vis, strict=False)),
         ]
-        y = h - 30 - 20 * len(lines)
+        # top right, in the score bar: never over a tunnel
+        step = int(19 * self._unit)
+        y = max(1, (int(60 * self._unit) - step * len(lines)) // 2)
         for line in lines:
             img = small.render(line, True, DIM)
             surface.blit(img, (w - img.get_width() - 10, y))
-            y += 20
+            y += step

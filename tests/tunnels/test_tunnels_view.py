@@ -32,6 +32,8 @@ def test_draws_at_1280x720_and_small_windows(pg, session):
         surf = pg.Surface(size)
         view.draw(surf, session.snapshot(), 1.0)
         assert surf.get_at((size[0] // 2, size[1] // 2)) is not None
+        # the same seconds of tunnel ahead at any width
+        assert view.scroll == pytest.approx(session.config.scroll_px_s * size[0] / 1280)
 
 
 def test_cursor_alpha_follows_visibility(pg, session):
