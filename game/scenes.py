@@ -106,6 +106,9 @@ class SceneStack:
         below = self.top
         if below is not None:
             below.pause()
+        return self._enter(scene)
+
+    def _enter(self, scene: Scene) -> Scene:
         scene.app = self.app
         scene.stack = self
         self._scenes.append(scene)
@@ -133,15 +136,11 @@ class SceneStack:
 
     def replace(self, scene: Scene) -> Scene:
         """Swap the top scene for ``scene`` (the scene below is not resumed)."""
+        if scene in self._scenes:
+            raise ValueError(f"scene {scene.name!r} is already on the stack")
         if self._scenes:
-            old = self._scenes.pop()
-            old.exit()
-        scene.app = self.app
-        scene.stack = self
-        self._scenes.append(scene)
-        self.version += 1
-        scene.enter()
-        return scene
+            self._scenes.pop().exit()
+        return self._enter(scene)
 
     def clear(self) -> None:
         while self._scenes:

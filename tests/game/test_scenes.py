@@ -103,6 +103,9 @@ def test_errors_and_pop_to_and_reset() -> None:
     stack.push(a)
     with pytest.raises(ValueError, match="already"):
         stack.push(a)
+    with pytest.raises(ValueError, match="already"):
+        stack.replace(a)  # would exit a, then enter it twice
+    assert stack.scenes == (a,) and "exit" not in a.log
     stack.push(b)
     stack.push(c)
     stack.pop_to(a)
