@@ -44,13 +44,17 @@ def check_finite(value: float, name: str, *, lo: float = -math.inf, hi: float = 
     return v
 
 
-def check_int(value: object, name: str, *, lo: int = 1) -> int:
-    """``value`` as an int ≥ ``lo``; ValueError for NaN, inf, fractions, non-numbers or below lo."""
+def check_int(value: object, name: str, *, lo: int = 1, hi: int = 1_000_000) -> int:
+    """``value`` as an int in [lo, hi]; ValueError for NaN, inf, fractions, non-numbers.
+
+    The default upper bound keeps a mistyped count (sub-steps, joints, nodes) from
+    allocating without limit.
+    """
     try:
         v = int(value)  # type: ignore[call-overload]
         ok = v == value
     except (TypeError, ValueError, OverflowError):
         ok = False
-    if not ok or v < lo:
-        raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+    if not ok or not lo <= v <= hi:
+        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
     return v

@@ -290,7 +290,7 @@ class AssistanceAsNeededLaw:
     ) -> None:
         self.aan = aan or AssistanceAsNeeded()
         self.gain = check_finite(gain, "gain")
-        self.n_channels = check_int(n_channels, "n_channels")
+        self.n_channels = check_int(n_channels, "n_channels", hi=64)
         if not self.aan.in_session:
             self.aan.start_session()
         self._pending = True

@@ -110,10 +110,10 @@ class BroadLearningSystem:
         sparse_lam: float = 1e-3,
         sparse_iters: int = 50,
     ) -> None:
-        n_feature_groups = check_int(n_feature_groups, "n_feature_groups")
-        nodes_per_group = check_int(nodes_per_group, "nodes_per_group")
-        n_enhancement = check_int(n_enhancement, "n_enhancement")
-        sparse_iters = check_int(sparse_iters, "sparse_iters", lo=0)
+        n_feature_groups = check_int(n_feature_groups, "n_feature_groups", hi=10_000)
+        nodes_per_group = check_int(nodes_per_group, "nodes_per_group", hi=10_000)
+        n_enhancement = check_int(n_enhancement, "n_enhancement", hi=10_000)
+        sparse_iters = check_int(sparse_iters, "sparse_iters", lo=0, hi=100_000)
         if not (math.isfinite(reg) and reg > 0):
             raise ValueError(f"reg must be finite and > 0, got {reg}")
         if not (math.isfinite(shrink) and shrink > 0):

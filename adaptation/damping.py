@@ -52,7 +52,7 @@ class DampingParams:
         fixed_step: Δk′ of the fixed-step rule, N·s/mm (≥ 0).
         dk_limit: saturation |Δk| ≤ Δk_limit, N·s/mm (≥ 0).
         c: log-interpolation sharpness c, 1/(N·s/mm) (> 0).
-        num_substeps: sub-steps per window (≥ 1).
+        num_substeps: sub-steps per window, in [1, 10000].
         decay: δ, step multiplier while L < threshold, in [0, 1].
         threshold: dissimilarity threshold of the decay (≥ 0, dimensionless).
         k_min: lowest damping, N·s/mm.
@@ -77,7 +77,7 @@ class DampingParams:
         check_finite(self.fixed_step, "fixed_step", lo=0.0)
         check_finite(self.dk_limit, "dk_limit", lo=0.0)
         check_finite(self.c, "c", lo=1e-12)
-        check_int(self.num_substeps, "num_substeps")
+        check_int(self.num_substeps, "num_substeps", hi=10_000)
         check_finite(self.decay, "decay", lo=0.0, hi=1.0)
         check_finite(self.threshold, "threshold", lo=0.0)
         check_finite(self.k_min, "k_min", lo=0.0)

@@ -170,7 +170,7 @@ class TorqueTrackingLaw:
 
     def __init__(self, params: TorqueTrackingParams | None = None, n_joints: int = 2) -> None:
         self.params = params or TorqueTrackingParams()
-        self.n_joints = check_int(n_joints, "n_joints")
+        self.n_joints = check_int(n_joints, "n_joints", hi=64)
         self.last: dict = {}
         self.reset()
 
@@ -231,7 +231,7 @@ class TorqueEvaluationLaw:
     n_joints: int = 2
 
     def __post_init__(self) -> None:
-        self.n_joints = check_int(self.n_joints, "n_joints")
+        self.n_joints = check_int(self.n_joints, "n_joints", hi=64)
         self.chi: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._pending = False
         self.reset()

@@ -170,3 +170,90 @@ def test_public_function_raises_or_is_finite(name, data):
         assert all(v >= 0 and not math.isnan(v) for v in values), (args, out)
         return
     assert all(math.isfinite(v) for v in values), (name, args, out)
+
+
+# -- law settings from a therapist or a settings file: ValueError or a working law ------
+
+from adaptation.aan import ConstraintGains  # noqa: E402
+
+wild_num = st.one_of(wild, st.integers(-(2**70), 2**70))
+
+
+@given(st.lists(wild_num, min_size=11, max_size=11))
+def test_law_settings_raise_or_work(v):
+    makers = [
+        lambda: TorqueTrackingLaw(
+            TorqueTrackingParams(
+                window_s=v[0],
+                kappa_r=v[1],
+                kappa_k=v[2],
+                k0=v[3],
+                g_guide=v[4],
+                g_aug=v[5],
+                e0=v[6],
+                kappa_t=v[7],
+                k_t=v[8],
+                kappa_m=v[9],
+            ),
+            n_joints=2,
+        ),
+        lambda: DampingLaw(
+            DampingParams(
+                window_s=v[0],
+                fixed_step=v[1],
+                dk_limit=v[2],
+                c=v[3],
+                num_substeps=v[10],
+                decay=v[4],
+                threshold=v[5],
+                k_min=v[6],
+                k_max=v[7],
+                method="fixed-step",
+            )
+        ),
+        lambda: ChallengePointLaw(v[0], v[1], lower=v[2], upper=v[3], rate_window=v[10]),
+        lambda: AssistanceAsNeededLaw(
+            AssistanceAsNeeded(
+                n_reps=v[10],
+                lam=v[0],
+                m_full=v[9],
+                s_max=v[1],
+                s_min=v[2],
+                prior_performance=v[3],
+            ),
+            gain=v[4],
+        ),
+    ]
+    for make in makers:
+        try:
+            law = make()
+        except ValueError:
+            continue
+        eng = AdaptationEngine(SPECS, laws=dict.fromkeys(("difficulty", "damping"), law))
+        eng.set_law("assistance", law)
+        for j in range(30):
+            eng.update(_perf(0.1 * j, -0.2, 1.0 if j % 7 == 6 else None, True, j % 5, 2.0), 0.01)
+            _finite_state(eng)
+    try:
+        g = ConstraintGains(*v[:6])
+    except ValueError:
+        return
+    assert all(
+        math.isfinite(getattr(g, f)) and getattr(g, f) >= 0 for f in ("k_t", "b_t", "tau_max")
+    )
+
+
+def test_huge_counts_are_refused_not_allocated():
+    # a mistyped count must not allocate without limit (or overflow a C size)
+    with pytest.raises(ValueError, match="num_substeps"):
+        DampingParams(num_substeps=2**70)
+    with pytest.raises(ValueError, match="rate_window"):
+        ChallengePointLaw(rate_window=2**70)
+    with pytest.raises(ValueError, match="n_joints"):
+        TorqueTrackingLaw(n_joints=10**9)
+    with pytest.raises(ValueError, match="n_channels"):
+        AssistanceAsNeededLaw(n_channels=10**9)
+    with pytest.raises(ValueError, match="n_enhancement"):
+        BroadLearningSystem(n_enhancement=10**7)
+    with pytest.raises(ValueError, match="n_reps"):
+        AssistanceAsNeeded(n_reps=math.inf)
