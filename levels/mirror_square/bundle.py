@@ -25,6 +25,7 @@ from levels.mirror_square.player import ASSETS
 log = logging.getLogger(__name__)
 
 DEFAULT_MODEL = ASSETS / "default_bls.npz"
+N_FEATURES = 3  # mean speed, peak speed, number of peaks (eq. 1.1)
 
 
 class ModelError(ValueError):
@@ -100,11 +101,25 @@ def load_bundle(path: str | Path, source: str = "subject") -> ModelBundle:
         model = BroadLearningSystem.load(p)
     except (OSError, ValueError, KeyError, TypeError, EOFError) as exc:
         raise ModelError(f"BLS model {p}: corrupted ({exc})") from None
+    _check_shapes(p, js, model, normalizer)
     bundle = ModelBundle(model, normalizer, p, meta if isinstance(meta, dict) else {}, source)
     if len(_CACHE) > 8:
         _CACHE.clear()
     _CACHE[key] = bundle
     return ModelBundle(model, normalizer, p, bundle.meta, source)
+
+
+def _check_shapes(p: Path, js: Path, model: Any, normalizer: Any) -> None:
+    """A readable bundle that the damping law cannot use is as bad as a corrupted one."""
+    if not model.fitted or model.n_inputs != N_FEATURES or model.n_outputs != 1:
+        shape = f"{model.n_inputs} -> {model.n_outputs}" if model.fitted else "not fitted"
+        raise ModelError(
+            f"BLS model {p}: not a damping-step model ({shape}; needs {N_FEATURES} -> 1)"
+        )
+    if not normalizer.fitted or any(
+        len(getattr(normalizer, name)) != N_FEATURES for name in ("offset", "lam", "mean", "std")
+    ):
+        raise ModelError(f"BLS model {js}: the normalizer is not for {N_FEATURES} features")
 
 
 def resolve_model(model_path: str | Path | None) -> tuple[ModelBundle | None, str | None]:

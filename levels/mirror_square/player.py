@@ -38,6 +38,8 @@ DEFAULT_TRAJECTORY = ASSETS / "healthy_trajectory.csv"
 TRAJECTORY_HEADER = ("t_s", "x_mm", "y_mm")
 MIN_TRAJECTORY_S = 2.0
 MIN_TRAJECTORY_ROWS = 20
+MAX_TRAJECTORY_MM = 200.0  # the simulated handles' workspace, ± mm about the square's centre
+MIN_TRAJECTORY_EXTENT_MM = 10.0  # less is a file in m, or a hand that did not move
 
 
 def _cap(fx: float, fy: float, cap: float) -> tuple[float, float]:
@@ -252,7 +254,8 @@ def load_trajectory(path: str | Path) -> Trajectory:
 
     Raises :class:`TrajectoryError` naming the file when it is missing,
     unreadable, lacks the header, holds a non-numeric or non-finite value, has
-    non-increasing times, or lasts less than 2 s / 20 rows.
+    non-increasing times, lasts less than 2 s / 20 rows, leaves the ±200 mm
+    workspace, or spans less than 10 mm (positions written in m, say).
     """
     p = Path(path)
     try:
@@ -289,6 +292,18 @@ def load_trajectory(path: str | Path) -> Trajectory:
         )
     if not bool(np.all(np.diff(arr[:, 0]) > 0)):
         raise TrajectoryError(f"trajectory file {p}: times must strictly increase")
+    reach = float(np.abs(arr[:, 1:]).max())
+    if reach > MAX_TRAJECTORY_MM:
+        raise TrajectoryError(
+            f"trajectory file {p}: positions reach {reach:.0f} mm, beyond the handle's "
+            f"±{MAX_TRAJECTORY_MM:g} mm workspace"
+        )
+    extent = float(np.ptp(arr[:, 1:], axis=0).max())
+    if extent < MIN_TRAJECTORY_EXTENT_MM:
+        raise TrajectoryError(
+            f"trajectory file {p}: the path spans only {extent:.2f} mm "
+            f"(at least {MIN_TRAJECTORY_EXTENT_MM:g} mm); are the positions in mm?"
+        )
     return Trajectory(arr[:, 0] - arr[0, 0], arr[:, 1] / 1000.0, arr[:, 2] / 1000.0, str(p))
 
 

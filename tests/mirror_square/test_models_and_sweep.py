@@ -62,6 +62,34 @@ def test_bad_subject_model_falls_back_to_default(tmp_path: Path, damage: str) ->
     assert "subject_bls" in trial.metrics["model_notice"]
 
 
+@pytest.mark.parametrize("wrong", ["model_inputs", "normalizer_features"])
+def test_a_readable_model_of_the_wrong_shape_falls_back_to_default(
+    tmp_path: Path, wrong: str
+) -> None:
+    """A bundle that loads but does not fit the 3-feature damping step must not crash the law."""
+    from adaptation.bls import BroadLearningSystem
+    from adaptation.damping import FeatureNormalizer
+    from levels.mirror_square.bundle import save_bundle
+    from levels.mirror_square.training import BLS_SHAPE
+
+    rng = np.random.default_rng(0)
+    good = load_bundle(DEFAULT_MODEL)
+    n_in = 2 if wrong == "model_inputs" else 3
+    model = BroadLearningSystem(**BLS_SHAPE, seed=0).fit(
+        rng.standard_normal((50, n_in)), rng.standard_normal(50)
+    )
+    normalizer = good.normalizer
+    if wrong == "normalizer_features":
+        normalizer = FeatureNormalizer().fit(rng.uniform(1.0, 2.0, (50, 2)))
+    path = save_bundle(tmp_path / "odd_bls.npz", model, normalizer, {})
+    bundle, message = resolve_model(str(path))
+    assert bundle is not None and bundle.source == "default"
+    assert "odd_bls" in message and "default model" in message
+    cfg = MirrorSquareConfig(condition="bls", model_path=str(path), duration_s=3.0)
+    assert make_laws(cfg, "training", np.random.default_rng(0))["damping"].method == "bls"
+    assert run_trial(cfg, player={}, seed=0).metrics["model_source"] == "default"
+
+
 def test_no_usable_model_at_all_uses_fixed_step(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
     import levels.mirror_square.bundle as bundle_mod
 

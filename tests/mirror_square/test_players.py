@@ -96,6 +96,12 @@ def _write(path: Path, text: str) -> Path:
             "t_s,x_mm,y_mm\n" + "".join(f"{(i % 30) * 0.1},0,0\n" for i in range(60)),
             "strictly increase",
         ),
+        # positions written in m: a 0.2 mm "square"
+        (
+            "t_s,x_mm,y_mm\n" + "".join(f"{i * 0.1},{(i % 10) * 0.02},-0.1\n" for i in range(40)),
+            "spans only",
+        ),
+        ("t_s,x_mm,y_mm\n" + "".join(f"{i * 0.1},{i * 10.0},0\n" for i in range(40)), "workspace"),
     ],
 )
 def test_malformed_trajectory_names_the_file(tmp_path: Path, content: str, match: str) -> None:
