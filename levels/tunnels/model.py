@@ -190,10 +190,12 @@ class TunnelsLevel(Level):
         events.append(Event(kind, {"run": self.run_index, "t": self.t}))
 
     def _end_run(self, reason: str, events: list[Event]) -> float:
-        score = self.run_t + self.run_coins
+        # reported to 1 ns: the run clock is a sum of ticks, its last digits are rounding
+        surv = round(self.run_t, 9)
+        score = surv + self.run_coins
         rec = {
             "run": self.run_index,
-            "survival_s": self.run_t,
+            "survival_s": surv,
             "coins": self.run_coins,
             "score": score,
             "reason": reason,
@@ -444,9 +446,9 @@ class TunnelsLevel(Level):
             runs.append(
                 {
                     "run": self.run_index,
-                    "survival_s": self.run_t,
+                    "survival_s": round(self.run_t, 9),
                     "coins": self.run_coins,
-                    "score": self.run_t + self.run_coins,
+                    "score": round(self.run_t, 9) + self.run_coins,
                     "reason": "stopped",
                     "adapt": self.run_start_adapt,
                 }
@@ -456,8 +458,8 @@ class TunnelsLevel(Level):
             "protocol": self.protocol,
             "runs": len(runs),
             "coins": self.coins_total,
-            "survival_s": float(np.mean(surv)) if surv else 0.0,
-            "survival_total_s": float(sum(surv)),
+            "survival_s": round(float(np.mean(surv)), 9) if surv else 0.0,
+            "survival_total_s": round(math.fsum(surv), 9),
             "survival_best_s": float(max(surv)) if surv else 0.0,
             "best_score": self.score,
             "rms_error": {j: math.sqrt(self.sum_sq[i] / n) for i, j in enumerate(JOINTS)},

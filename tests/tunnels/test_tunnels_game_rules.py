@@ -86,6 +86,7 @@ def test_wall_contact_ends_the_run_after_the_grace_period(level):
     end = next(e for e in events if e.kind == "run_end")
     assert end.data["reason"] == "wall"
     assert end.data["survival_s"] == pytest.approx(c.grace_s, abs=2 * DT)
+    assert end.data["survival_s"] == round(end.data["survival_s"], 9)  # no summation dust
     assert end.data["score"] == pytest.approx(end.data["survival_s"] + end.data["coins"])
     outcomes = [r.perf.trial_outcome for r in results if r.perf.trial_outcome is not None]
     assert outcomes == [pytest.approx(min(1.0, c.grace_s / c.trial_max_s), abs=1e-3)]
