@@ -361,6 +361,9 @@ def _cmd_sessions(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {out} is a file; give a directory (it is created if missing)")
     store = _open_store(args)
     try:
         try:

@@ -348,3 +348,28 @@ def test_a_device_that_cannot_open_names_itself_exit_1(
     assert err.strip().splitlines() == [
         "main.py: device 'udp' cannot be opened: [Errno 98] Address already in use"
     ]
+
+
+def test_replay_of_another_games_session_and_export_to_a_file_are_refused(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    db = str(tmp_path / "s.db")
+    code, out, err = run(
+        capsys, "play", GAME, "--headless", "--json", "--seconds", "0.2", "--db", db
+    )
+    assert code == 0, err
+    sid = json.loads(out)["session_id"]
+    code, out, err = run(
+        capsys, "play", "tunnels", "--headless", "--no-record", "--db", db,
+        "--device", f"replay:session={sid}",
+    )  # fmt: skip
+    assert code == 2 and out == ""
+    assert err.strip().splitlines() == [
+        f"main.py: session {sid} was recorded with {GAME}, not tunnels; "
+        f"replay it with 'python main.py play {GAME} --device replay:session={sid}'"
+    ]
+    afile = tmp_path / "afile"
+    afile.write_text("keep me", encoding="utf-8")
+    code, out, err = run(capsys, "export", str(sid), "--out", str(afile), "--db", db)
+    assert code == 2 and "--out:" in err and "is a file" in err and len(err.splitlines()) == 1
+    assert afile.read_text(encoding="utf-8") == "keep me"
