@@ -120,13 +120,17 @@ class AdaptationEngine:
         return vals
 
     def set_law(self, channel: str, law: Law | None) -> None:
+        """Drive ``channel`` by ``law`` (None: no law); TypeError if it is not a :class:`Law`."""
         self._check(channel)
+        if law is not None and not isinstance(law, Law):
+            raise TypeError(f"the law for {channel} needs update() and reset(), got {law!r}")
         if law is None:
             self._laws.pop(channel, None)
         else:
             self._laws[channel] = law
 
     def set_fixed(self, channel: str, values: tuple[float, ...] | None) -> None:
+        """Hold ``channel`` at ``values`` (checked as by :meth:`pin`) under any pin; None frees."""
         if values is None:
             self._fixed.pop(channel, None)
         else:

@@ -46,11 +46,12 @@ class ChannelSpec:
     """Meaning and bounds of one channel for one game.
 
     Attributes:
-        labels: one name per element, e.g. ``("mcp", "pip")``.
-        lower: lower bound per element.
-        upper: upper bound per element.
+        labels: one name per element, e.g. ``("mcp", "pip")``; empty: channel unused.
+        lower: lower bound per element, in ``unit``.
+        upper: upper bound per element (≥ lower), in ``unit``.
+        initial: the value at session start, within the bounds.
         unit: unit of the elements ("" for dimensionless).
-        initial: the value at session start.
+        help: one line for the therapist overlay and the docs.
     """
 
     labels: tuple[str, ...]
@@ -69,6 +70,7 @@ class ChannelSpec:
                 raise ValueError(f"initial value {v} outside [{lo}, {hi}]")
 
     def clamp(self, values: tuple[float, ...]) -> tuple[float, ...]:
+        """Each value clamped to its element's [lower, upper]; ValueError on a wrong length."""
         if len(values) != len(self.labels):
             raise ValueError(f"expected {len(self.labels)} values, got {len(values)}")
         return tuple(

@@ -182,3 +182,10 @@ def test_laws_see_the_state_before_the_update():
     eng.update(Performance(), 0.01)
     assert seen == [("difficulty", (0.5,), (1.0,)), ("transparency", (0.5,), (1.0,))]
     assert (eng.state.difficulty, eng.state.transparency) == ((0.9,), (0.1,))
+
+
+def test_set_law_refuses_a_non_law():
+    eng = AdaptationEngine(SPECS)
+    with pytest.raises(TypeError, match="update"):
+        eng.set_law("difficulty", lambda state, perf, dt: {})
+    assert eng.driver("difficulty") == "none"
