@@ -37,6 +37,7 @@ INPUT_HELP: tuple[str, ...] = (
 
 
 def channel_specs(config: TunnelsConfig) -> ChannelSpecs:
+    """Meaning, unit and bounds of the four channels (module docstring); learns the task once."""
     from levels.tunnels.learning import torque_task
 
     k_demo = torque_task(config).torque.k_demo
@@ -65,6 +66,7 @@ def channel_specs(config: TunnelsConfig) -> ChannelSpecs:
 
 
 def law_params(config: TunnelsConfig):
+    """The training law's parameters (docs/adaptation.md section 2) from the game config."""
     from adaptation.torque_tracking import TorqueTrackingParams
 
     return TorqueTrackingParams(
@@ -103,6 +105,7 @@ def eval_params(config: TunnelsConfig):
 
 
 def make_laws(config: TunnelsConfig, protocol: str, rng: np.random.Generator) -> dict[str, Any]:
+    """One law object for difficulty, assistance and transparency: law (1) or χ randomization."""
     if protocol not in PROTOCOLS:
         raise ValueError(f"unknown protocol {protocol!r}; protocols: {', '.join(PROTOCOLS)}")
     from adaptation.torque_tracking import TorqueEvaluationLaw, TorqueTrackingLaw

@@ -152,6 +152,7 @@ class TunnelsConfig:
     )
 
     def validate(self) -> None:
+        """Cross-field checks; a set ``demo_path`` must load (else DemonstrationError)."""
         if self.width_min > self.width0:
             raise ValueError(
                 f"width_min ({self.width_min:g} N·m) must not exceed width0 ({self.width0:g} N·m)"

@@ -96,6 +96,7 @@ class TunnelsLevel(Level):
         return 1.0, min(self.task.k_demo, self.cfg.k0)
 
     def reset(self, seed: int | None = None) -> None:
+        """Back to the start of the protocol: rest before run 1, y_d on its cycle at ϕ = 0."""
         cfg = self.cfg
         self.rng = np.random.default_rng(seed)
         r0, k = self.initial_difficulty()
@@ -218,6 +219,11 @@ class TunnelsLevel(Level):
     def step(
         self, sample: Sample | None, inputs: InputState, adapt: AdaptState, dt: float
     ) -> StepResult:
+        """One control tick of ``dt`` s: validate the sample, step y_d, apply the rules (G1, G2).
+
+        ``perf.error`` is y − y_d per joint (N·m, 0 on invalid ticks) against the y_d
+        shown this tick; the command for the device is ready in :meth:`device_command`.
+        """
         cfg = self.cfg
         self.dt = dt
         t = self.t = self.t + dt
@@ -374,6 +380,7 @@ class TunnelsLevel(Level):
 
     # -- views and metrics ------------------------------------------------
     def snapshot(self) -> dict[str, Any]:
+        """Plain data for the view: torques in N·m, times in s, the tunnel ahead and behind."""
         cfg = self.cfg
         gen = self.gen
         n_ahead = 90
@@ -436,6 +443,7 @@ class TunnelsLevel(Level):
         return rng
 
     def metrics(self) -> dict[str, Any]:
+        """The ``--json`` metrics (docs/tunnels.md, "Metrics"); a run cut by the end counts."""
         n = max(self.n_err, 1)
         a = self.adapt
         diff = a.difficulty if a is not None else self.initial_difficulty()

@@ -52,10 +52,12 @@ class Kernels:
 
     @property
     def centres(self) -> np.ndarray:
+        """c_i = 2π i / N, rad."""
         return np.arange(self.n) * (TWO_PI / self.n)
 
     @property
     def sigma(self) -> float:
+        """Kernel width σ, rad."""
         return self.width * TWO_PI / self.n
 
     def __call__(self, phi: np.ndarray | float) -> np.ndarray:

@@ -67,6 +67,7 @@ class TorqueTrackerPlayer:
 
     # -- persistence --------------------------------------------------------
     def to_dict(self) -> dict[str, float]:
+        """The state stored with the subject, plus ``current_skill`` (s of P6, read only)."""
         return {
             "skill": self.skill0,
             "practice_min": self.practice_min,
