@@ -236,3 +236,25 @@ def test_without_the_k_scaling_of_the_beta_term_the_shape_would_change(bundle):
     out, ph = np.array(out[-n:]), np.array(ph[-n:])
     ref = m.y_m + m.shape(ph)
     assert np.any(_nrmse(out, ref) > 0.03)
+
+
+def test_two_step_pipeline_records_the_passive_finger_torques_and_the_game_uses_them(
+    config, bundle
+):
+    """Step 2 records what the physics demands: a passive finger held by the impedance
+    K about the learned angles q_ref carries τ ≈ K·k_p/(K + k_p)·(q_ref − q_0) (quasi-static;
+    link inertia and damping make the rest). Step 3's model is the game's task."""
+    from levels.tunnels.device import FingerExoParams
+    from levels.tunnels.model import TunnelsLevel
+
+    p = FingerExoParams()
+    q_ref = bundle.angle.y_m + bundle.angle.shape(np.mod(bundle.recorded_phase, TWO_PI))
+    big_k = config.pipeline_stiffness
+    for j in range(2):
+        k_eff = big_k * p.k_passive[j] / (big_k + p.k_passive[j])
+        pred = k_eff * (q_ref[:, j] - p.rest[j])
+        tau = bundle.recorded_tau[:, j]
+        assert np.corrcoef(pred, tau)[0, 1] > 0.98
+        assert np.sqrt(np.mean((pred - tau) ** 2)) / np.ptp(tau) < 0.08
+    assert bundle.angle.unit == "rad" and bundle.torque.unit == "N·m"
+    assert TunnelsLevel(config).task is bundle.torque
