@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from devices.base import Command, DeviceProfile, DeviceStatus, Sample  # noqa: E402
+from devices.base import Command, DeviceProfile, DeviceStatus, Sample, as_vector  # noqa: E402
 from devices.safety import SafetyLimits  # noqa: E402
 from game.loop import ManualClock  # noqa: E402
 
@@ -64,9 +64,12 @@ def bench(n_dof: int, n: int) -> None:
     dev = TickDevice(n_dof, n)
     clock = ManualClock()
     safety = SafetyLimits(dev, clock)
-    ok = Command(force=np.full(n_dof, 1.0))
-    big = Command(force=np.full(n_dof, 9.0))
-    damp = Command(damping=np.full(n_dof, 0.5))
+    # read-only arrays, as the levels build them (devices.base.as_vector)
+    ok = Command(force=as_vector(np.full(n_dof, 1.0)))
+    big = Command(force=as_vector(np.full(n_dof, 9.0)))
+    damp = Command(damping=as_vector(np.full(n_dof, 0.5)))
+    # a writeable buffer is copied before it is sent (it could change after the check)
+    writeable = Command(force=np.full(n_dof, 1.0))
     dt = 1.0 / 600.0
 
     def bare_read(m: int) -> None:
@@ -114,6 +117,7 @@ def bench(n_dof: int, n: int) -> None:
         "pass-through": per_call(safe_command(ok), n) - base_clock - sr,
         "clamped": per_call(safe_command(big), n) - base_clock - sr,
         "damping only": per_call(safe_command(damp), n) - base_clock - sr,
+        "writeable": per_call(safe_command(writeable), n) - base_clock - sr,
     }
     print(f"{n_dof} DOF, {n} calls (best of 5)")
     print(

@@ -404,6 +404,13 @@ class SafetyLimits:
             position = None if cmd.position is None else cmd.position.tolist()
             damping = None if cmd.damping is None else cmd.damping.tolist()
             stiffness = None if cmd.stiffness is None else cmd.stiffness.tolist()
+            # a writeable array could change after this check (a UDP thread sends later)
+            mutable = (
+                (force is not None and cmd.force.flags.writeable)
+                or (position is not None and cmd.position.flags.writeable)
+                or (damping is not None and cmd.damping.flags.writeable)
+                or (stiffness is not None and cmd.stiffness.flags.writeable)
+            )
             isfinite = math.isfinite
             for vals in (force, position, damping, stiffness):
                 if vals is not None:
@@ -505,8 +512,15 @@ class SafetyLimits:
             for name in ("force", "position", "damping", "stiffness"):
                 if name in clamping and getattr(cmd, name) is None:
                     self._unclamped(name, now)
-        if not changed:
+        if not changed and not mutable:
             return self._send(cmd)
+        if mutable:  # send read-only copies of exactly what was checked
+            if pos_arr is not None and pos_arr.flags.writeable:
+                pos_arr = _frozen(position)
+            if damp_arr is not None and damp_arr.flags.writeable:
+                damp_arr = _frozen(damping)
+            if stiff_arr is not None and stiff_arr.flags.writeable:
+                stiff_arr = _frozen(stiffness)
         sent = Command(
             force=_frozen(out) if (cmd.force is not None or limited) else None,
             position=pos_arr,

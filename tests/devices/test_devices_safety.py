@@ -35,6 +35,12 @@ def arr(*v: float) -> np.ndarray:
     return np.array(v, dtype=float)
 
 
+def frozen(*v: float) -> np.ndarray:
+    a = arr(*v)
+    a.flags.writeable = False
+    return a
+
+
 def running() -> tuple[SafetyLimits, PointMassDevice, ManualClock]:
     safety, dev, clock = make()
     tick(safety, dev, clock)
@@ -93,10 +99,24 @@ def test_tighter_profile_is_accepted_and_used() -> None:
 
 def test_in_range_command_passes_through_unchanged() -> None:
     safety, dev, clock = running()
-    cmd = Command(force=arr(0.1, -0.1), damping=arr(0.3, 0.4))
+    cmd = Command(force=frozen(0.1, -0.1), damping=frozen(0.3, 0.4))
     assert safety.command(cmd) is cmd
     assert dev.commands[-1] is cmd
     assert safety.drain_events() == []
+
+
+def test_writeable_arrays_are_copied_so_later_changes_never_reach_the_device() -> None:
+    # the UDP thread encodes the command later: a level reusing its buffer must not be
+    # able to slip an unchecked value past the gate
+    safety, dev, clock = running()
+    force, damping = arr(0.1, -0.1), arr(0.3, 0.4)
+    sent = safety.command(Command(force=force, damping=damping))
+    force[:] = 1e9
+    damping[:] = -5.0
+    assert dev.commands[-1] is sent
+    assert sent.force.tolist() == [0.1, -0.1] and sent.damping.tolist() == [0.3, 0.4]
+    assert not sent.force.flags.writeable and not sent.damping.flags.writeable
+    assert safety.drain_events() == []  # nothing was clamped
 
 
 def test_clamps_every_field_and_reports_once() -> None:
