@@ -238,3 +238,27 @@ def test_main_play_uses_the_subjects_model_and_reports_a_fallback(tmp_path: Path
         assert session.config.model_path == str(target) and not session.notices
     finally:
         session.finish()
+
+
+def test_the_default_model_is_the_one_the_shipped_script_makes() -> None:
+    """The asset's metadata matches the script's pairs, sweep and BLS shape (no silent drift)."""
+    from levels.mirror_square import train_default_model as tdm
+    from levels.mirror_square.training import BLS_SHAPE
+
+    meta = load_bundle(DEFAULT_MODEL).meta
+    assert meta["script"] == "python -m levels.mirror_square.train_default_model"
+    pairs = [(d["impairment"], d["healthy_damping"]) for d in meta["trained_on"]]
+    assert pairs == [(i, k) for i in tdm.IMPAIRMENTS for k in tdm.HEALTHY_DAMPINGS]
+    cfg = MirrorSquareConfig()
+    assert meta["sweep"] == {
+        "start": cfg.sweep_start,
+        "stop": cfg.sweep_stop,
+        "step": cfg.sweep_step,
+        "hold_s": cfg.sweep_hold_s,
+    }
+    assert meta["bls"] == dict(BLS_SHAPE, seed=2024)
+    # the script's sweep runner on one short pair: records per window, tagged with the pair
+    base = replace(MirrorSquareConfig(), sweep_step=0.007, sweep_hold_s=2.0)
+    (rec,) = tdm.run_sweeps((0.6,), (0.008,), base=base, seed=1, verbose=False)
+    assert rec["impairment"] == 0.6 and rec["healthy_damping"] == 0.008
+    assert sorted(set(rec["k_impaired"].tolist())) == pytest.approx([0.001, 0.008, 0.015])
