@@ -97,7 +97,22 @@ def test_no_audio_device_leaves_the_view_silent(pg, session, monkeypatch):
     assert view._sound_failed and view.sounds_played == 0
 
 
-def test_shipped_coin_sound_loads(pg):
+def test_shipped_coin_sound_is_what_make_coin_sound_writes():
+    """coin.wav is a 16-bit mono chime reproducible from its script (±1 LSB across libm)."""
+    import importlib.util
+    import wave
+
+    import numpy as np
+
     from levels.tunnels.view import COIN_WAV
 
-    assert COIN_WAV.is_file() and COIN_WAV.read_bytes()[:4] == b"RIFF"
+    script = COIN_WAV.parent / "make_coin_sound.py"
+    spec = importlib.util.spec_from_file_location("tunnels_make_coin_sound", script)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    with wave.open(str(COIN_WAV), "rb") as w:
+        assert (w.getnchannels(), w.getsampwidth(), w.getframerate()) == (1, 2, mod.RATE)
+        data = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2")
+    want = mod.make()
+    assert data.size == want.size and 0.1 < data.size / mod.RATE < 0.5
+    assert np.abs(data.astype(int) - want.astype(int)).max() <= 1
