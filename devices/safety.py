@@ -160,7 +160,7 @@ class SafetyLimits:
             check_profile(profile, device.profile)
         self._dev = device
         self._clock = clock
-        self.profile = profile
+        self._profile = profile
         self.name = getattr(device, "name", type(device).__name__)
         p = profile
         self._n = p.n_dof
@@ -194,6 +194,11 @@ class SafetyLimits:
         self._prev_cmd_now: float | None = None
         self._invalid_run = False
         self._bad_cmd_run = False
+
+    @property
+    def profile(self) -> DeviceProfile:
+        """The enforced limits (read-only: fixed at construction, never raised by a game)."""
+        return self._profile
 
     @property
     def inner(self) -> Device:

@@ -78,6 +78,15 @@ def test_profile_cannot_raise_limits(change: dict) -> None:
         SafetyLimits(dev, ManualClock(), DeviceProfile(**fields))
 
 
+def test_a_game_cannot_swap_the_enforced_profile() -> None:
+    safety, dev, clock = running()
+    with pytest.raises(AttributeError):
+        safety.profile = DeviceProfile(n_dof=2, max_force=1e6)  # type: ignore[misc]
+    clock.advance(1.0)
+    tick(safety, dev, clock)
+    assert safety.command(Command(force=arr(1e6, 0.0))).force.tolist() == [5.0, 0.0]
+
+
 def test_tighter_profile_is_accepted_and_used() -> None:
     dev = PointMassDevice()
     tight = DeviceProfile(
