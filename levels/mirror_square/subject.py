@@ -43,7 +43,10 @@ def config_for_subject(
 
     Sets ``model_path`` to the subject's registered model if it loads, else
     leaves it empty (the default model); a sweep condition saves to the
-    subject's model path.
+    subject's model path. A subject without a model is worth a message only
+    in the ``bls`` condition (the others use the model just for the feature
+    scale; the sweep is about to make one); a registered model that does not
+    load gets one in every condition.
     """
     message = None
     model_path = ""
@@ -53,7 +56,8 @@ def config_for_subject(
         registered = str(subject_model_path(store, subject_id))
         store.set_subject_state(subject_id, SUBJECT_MODEL_KEY, registered)
     if not registered:
-        message = f"subject {subject_id} has no model of their own yet; using the default model"
+        if config.condition == "bls":
+            message = f"subject {subject_id} has no model of their own yet; using the default model"
     else:
         try:
             load_bundle(registered)

@@ -188,22 +188,25 @@ class MirrorSquareView:
 
 
 def comparison_rows(sessions: Sequence[Mapping[str, Any]]) -> list[tuple[str, list[str]]]:
-    """Latest mirror-square metrics per condition, side by side.
+    """Latest mirror-square metrics per training condition, side by side.
 
     ``sessions`` are session dicts with a ``metrics`` mapping (e.g. from
     ``SessionStore.list_sessions``), oldest first. Returns ``[("metric",
     [condition...]), (label, [value per condition])...]``; empty with fewer
-    than two conditions.
+    than two conditions. Pre-train sweeps are not a training condition (their
+    dissimilarity spans the whole damping range) and are left out; the
+    healthy damping and length rows show whether the columns share one
+    challenge level.
     """
     latest: dict[str, Mapping[str, Any]] = {}
     for s in sessions:
         m = s.get("metrics") or {}
         cond = m.get("condition") if isinstance(m, Mapping) else None
-        if cond:
+        if cond and cond != "sweep":
             latest[str(cond)] = m
     if len(latest) < 2:
         return []
-    conds = [c for c in ("unassisted", "fixed-step", "bls", "sweep") if c in latest]
+    conds = [c for c in ("unassisted", "fixed-step", "bls") if c in latest]
     keys = (
         ("dissimilarity_mean", "dissimilarity", "{:.2f}"),
         ("adjustment_delay_s", "adjust. delay s", "{:.1f}"),
@@ -215,6 +218,8 @@ def comparison_rows(sessions: Sequence[Mapping[str, Any]]) -> list[tuple[str, li
         ("sparc_impaired", "SPARC impaired", "{:.2f}"),
         ("sparc_healthy", "SPARC healthy", "{:.2f}"),
         ("damping_impaired", "K_I N·s/mm", "{:.4f}"),
+        ("damping_healthy", "K_H N·s/mm", "{:.4f}"),
+        ("duration_s", "length s", "{:.0f}"),
     )
     rows: list[tuple[str, list[str]]] = [("metric", conds)]
     for key, label, fmt in keys:

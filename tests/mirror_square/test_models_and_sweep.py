@@ -161,6 +161,12 @@ def test_subject_model_lives_under_the_store_and_is_found_via_subject_state(
     assert tmp_path in path.parents and "S01" in str(path)
     cfg, msg = config_for_subject(MirrorSquareConfig(), store, "S01")
     assert cfg.model_path == "" and "no model of their own" in msg
+    # the sweep is about to train one, and unassisted does not adapt: nothing to warn about
+    for cond in ("sweep", "unassisted"):
+        cfg, msg = config_for_subject(MirrorSquareConfig(condition=cond), store, "S01")
+        assert msg is None, cond
+    cfg, _ = config_for_subject(MirrorSquareConfig(condition="sweep"), store, "S01")
+    assert cfg.model_out == str(path)
     # a registered model that has gone missing: clear message, default used
     store.set_subject_state("S01", SUBJECT_MODEL_KEY, str(tmp_path / "lost.npz"))
     cfg, msg = config_for_subject(MirrorSquareConfig(), store, "S01")

@@ -95,6 +95,12 @@ def test_conditions_side_by_side() -> None:
     assert rows[0] == ("metric", ["unassisted", "fixed-step", "bls"])
     assert rows[1] == ("dissimilarity", ["8.00", "–", "3.00"])
     assert comparison_rows(sessions[:1]) == []
+    # a pre-train sweep is not a condition to compare; the challenge level is shown
+    sweep = {"metrics": {"condition": "sweep", "dissimilarity_mean": 20.0}}
+    assert comparison_rows([sessions[0], sweep]) == []
+    labelled = dict(comparison_rows(sessions + [sweep]))
+    assert labelled["metric"] == ["unassisted", "fixed-step", "bls"]
+    assert "K_H N·s/mm" in labelled and "length s" in labelled
     import pygame
 
     pygame.font.init()
