@@ -71,6 +71,17 @@ def _check_crc(data: bytes) -> None:
         raise PacketError("crc")
 
 
+def _header(data: bytes, magic: bytes) -> tuple[int, int, int, int, float]:
+    """Check CRC, magic and version; return (flags, n_dof, n_emg/reserved, seq, t)."""
+    _check_crc(data)
+    got, version, flags, n, n_extra, seq, t = HEADER.unpack_from(data, 0)
+    if got != magic:
+        raise PacketError("magic", repr(got))
+    if version != VERSION:
+        raise PacketError("version", str(version))
+    return flags, n, n_extra, seq, t
+
+
 def encode_sample(
     seq: int,
     t: float,
@@ -97,12 +108,7 @@ def encode_sample(
 
 def decode_sample(data: bytes, n_dof: int | None = None) -> SamplePacket:
     """Unpack a robot sample; raises :class:`PacketError` for anything malformed."""
-    _check_crc(data)
-    magic, version, flags, n, n_emg, seq, t = HEADER.unpack_from(data, 0)
-    if magic != SAMPLE_MAGIC:
-        raise PacketError("magic", repr(magic))
-    if version != VERSION:
-        raise PacketError("version", str(version))
+    flags, n, n_emg, seq, t = _header(data, SAMPLE_MAGIC)
     if not math.isfinite(t):
         raise PacketError("timestamp", repr(t))
     if not 1 <= n <= MAX_DOF or n_emg > MAX_EMG or (n_dof is not None and n != n_dof):
@@ -141,12 +147,7 @@ def encode_command(seq: int, t: float, cmd: Command, n_dof: int) -> bytes:
 
 def decode_command(data: bytes) -> tuple[int, float, Command]:
     """Unpack a command packet (the robot side; used by tests and fake robots)."""
-    _check_crc(data)
-    magic, version, fields, n, _reserved, seq, t = HEADER.unpack_from(data, 0)
-    if magic != COMMAND_MAGIC:
-        raise PacketError("magic", repr(magic))
-    if version != VERSION:
-        raise PacketError("version", str(version))
+    fields, n, _reserved, seq, t = _header(data, COMMAND_MAGIC)
     if not 1 <= n <= MAX_DOF or fields & ~0x0F:
         raise PacketError("n_dof", f"n_dof={n} fields={fields:#x}")
     present = [name for name, bit in FIELD_BITS if fields & bit]

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 import numpy as np
 
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample
@@ -88,3 +91,12 @@ def make_samples(n: int, dt: float = 0.01, n_dof: int = 2, seed: int = 1) -> lis
         )
         for k in range(n)
     ]
+
+
+def wait_for(cond: Callable[[], bool], what: str, timeout: float = 8.0) -> None:
+    """Liveness wait for device threads (a generous bound, not a speed check)."""
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.002)

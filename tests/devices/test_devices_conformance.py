@@ -14,7 +14,6 @@ from __future__ import annotations
 import importlib
 import socket
 import threading
-import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from devtest_helpers import PointMassDevice, make_samples
+from devtest_helpers import PointMassDevice, make_samples, wait_for
 
 import devices.base
 from devices.base import Command, Device, DeviceStatus, Sample
@@ -35,15 +34,6 @@ from game.loop import ManualClock
 from levels.base import registered
 
 DT = 0.01
-
-
-def wait_for(cond: Callable[[], bool], what: str, timeout: float = 8.0) -> None:
-    """Liveness wait for device threads (a generous bound, not a speed check)."""
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.002)
 
 
 @dataclass

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import math
-import time
 import uuid
-from collections.abc import Callable
 
 import numpy as np
 import pytest
+from devtest_helpers import wait_for
 
 from devices.base import Command, DeviceProfile, DeviceStatus
 from devices.lsl import LSLDevice, check_fields, lsl_to_sample
@@ -16,15 +15,6 @@ from devices.safety import SafetyLimits
 from game.loop import ManualClock
 
 PROFILE = DeviceProfile(n_dof=2, stale_after_s=0.1)
-
-
-def wait_for(cond: Callable[[], bool], what: str, timeout: float = 8.0) -> None:
-    """Liveness wait for the device thread (a generous bound, not a speed check)."""
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.005)
 
 
 # ------------------------------------------------------------ conversion

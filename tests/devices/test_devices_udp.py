@@ -6,12 +6,12 @@ import contextlib
 import math
 import socket
 import struct
-import time
 import zlib
 from collections.abc import Callable
 
 import numpy as np
 import pytest
+from devtest_helpers import wait_for
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -33,15 +33,6 @@ PROFILE = DeviceProfile(
     n_dof=2, max_force=3.0, max_force_rate=1e6, damping_range=(0.0, 1.0), safe_damping=0.2,
     stale_after_s=0.1, resume_ramp_s=0.0,
 )  # fmt: skip
-
-
-def wait_for(cond: Callable[[], bool], what: str, timeout: float = 5.0) -> None:
-    """Liveness wait for the device thread (a generous bound, not a speed check)."""
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.002)
 
 
 class FakeRobot:
