@@ -33,8 +33,6 @@ def _make_device(config: MirrorSquareConfig) -> Any:
 def _subject_config(config: MirrorSquareConfig, store: Any, subject_id: str) -> Any:
     from levels.mirror_square.subject import config_for_subject
 
-    if config.model_path:  # an explicit --set model_path wins over the subject's model
-        return config, None
     return config_for_subject(config, store, subject_id)
 
 

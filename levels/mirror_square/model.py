@@ -484,7 +484,12 @@ class MirrorSquareLevel(Level):
             self._sweep_trained = info
             return info
         info.update(meta)
-        if out:
+        if not out:
+            info["warning"] = (
+                "the trained model was not saved: run the sweep with --subject ID "
+                "or --set model_out=PATH"
+            )
+        else:
             from levels.mirror_square.bundle import save_bundle
 
             try:

@@ -48,6 +48,8 @@ def config_for_subject(
     scale; the sweep is about to make one); a registered model that does not
     load gets one in every condition.
     """
+    if config.model_path:  # an explicit --set model_path wins over the subject's model
+        return _sweep_to_subject(config, store, subject_id), None
     message = None
     model_path = ""
     registered = store.get_subject_state(subject_id, SUBJECT_MODEL_KEY, None)
@@ -64,10 +66,16 @@ def config_for_subject(
             model_path = str(registered)
         except ModelError as exc:
             message = f"{exc}; using the default model"
-    cfg = replace(config, model_path=model_path)
-    if cfg.condition == "sweep" and not cfg.model_out:
-        cfg = replace(cfg, model_out=str(subject_model_path(store, subject_id)))
-    return cfg, message
+    return _sweep_to_subject(replace(config, model_path=model_path), store, subject_id), message
+
+
+def _sweep_to_subject(
+    config: MirrorSquareConfig, store: Any, subject_id: str
+) -> MirrorSquareConfig:
+    """A sweep without an explicit ``model_out`` trains the subject's own model."""
+    if config.condition == "sweep" and not config.model_out:
+        return replace(config, model_out=str(subject_model_path(store, subject_id)))
+    return config
 
 
 def run_pretrain_sweep(

@@ -132,6 +132,13 @@ def test_short_sweep_trains_and_saves_a_model_that_the_game_uses(tmp_path: Path)
     assert use.metrics["model_source"] == "subject"
 
 
+def test_a_sweep_with_nowhere_to_save_says_so() -> None:
+    cfg = MirrorSquareConfig(condition="sweep", sweep_step=0.007, sweep_hold_s=2.0)
+    info = run_trial(cfg, player={}, seed=5).metrics["sweep"]
+    assert "not saved" in info["warning"] and "--subject" in info["warning"]
+    assert "model_path" not in info
+
+
 def test_sweep_records_drop_transients_and_best_damping() -> None:
     windows = []
     for k in (0.002, 0.004, 0.006):
@@ -167,6 +174,11 @@ def test_subject_model_lives_under_the_store_and_is_found_via_subject_state(
         assert msg is None, cond
     cfg, _ = config_for_subject(MirrorSquareConfig(condition="sweep"), store, "S01")
     assert cfg.model_out == str(path)
+    # an explicit model to start from does not stop the sweep saving with the subject
+    cfg, msg = config_for_subject(
+        MirrorSquareConfig(condition="sweep", model_path="elsewhere.npz"), store, "S01"
+    )
+    assert (cfg.model_path, cfg.model_out, msg) == ("elsewhere.npz", str(path), None)
     # a registered model that has gone missing: clear message, default used
     store.set_subject_state("S01", SUBJECT_MODEL_KEY, str(tmp_path / "lost.npz"))
     cfg, msg = config_for_subject(MirrorSquareConfig(), store, "S01")
