@@ -16,6 +16,8 @@ Names and options (``--device NAME:key=value,...``):
 - ``lsl``: a Lab Streaming Layer inlet. Options ``type`` (default EMG),
   ``name``, ``source_id``, ``fields`` (channel blocks joined by ``+``, e.g.
   ``force+position``; default: every channel is EMG), ``timeout`` (s per resolve).
+- ``udp`` and ``lsl`` also take the watchdog options ``stale_after`` (s, a
+  shorter timeout than the profile's) and ``ramp`` (s, a longer resume ramp).
 - ``replay``: a recorded session. Options ``session=ID`` (required) and
   ``db=PATH`` (default: the per-user session database).
 
@@ -26,11 +28,13 @@ never raise a limit.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from devices.base import Device, DeviceProfile, DeviceStatus
+from devices.safety import check_profile
 
 DEVICE_NAMES: tuple[str, ...] = ("sim", "keyboard", "mouse", "gamepad", "udp", "lsl", "replay")
 INPUT_SOURCES: tuple[str, ...] = ("keyboard", "mouse", "gamepad")
@@ -40,8 +44,9 @@ DEVICE_HELP: dict[str, str] = {
     "keyboard": "the simulated device played with the keyboard only",
     "mouse": "the simulated device played with the mouse only",
     "gamepad": "the simulated device played with a gamepad only",
-    "udp": "a robot over UDP (host, port, robot=HOST:PORT, rate, queue)",
-    "lsl": "a Lab Streaming Layer stream (type, name, source_id, fields, timeout)",
+    "udp": "a robot over UDP (host, port, robot=HOST:PORT, rate, queue, stale_after, ramp)",
+    "lsl": "a Lab Streaming Layer stream (type, name, source_id, fields, timeout, "
+    "stale_after, ramp)",
     "replay": "a recorded session played back (session=ID, db=PATH)",
 }
 
@@ -50,8 +55,8 @@ _OPTIONS: dict[str, tuple[str, ...]] = {
     "keyboard": (),
     "mouse": (),
     "gamepad": (),
-    "udp": ("host", "port", "robot", "rate", "queue"),
-    "lsl": ("type", "name", "source_id", "fields", "timeout"),
+    "udp": ("host", "port", "robot", "rate", "queue", "stale_after", "ramp"),
+    "lsl": ("type", "name", "source_id", "fields", "timeout", "stale_after", "ramp"),
     "replay": ("session", "db"),
 }
 
@@ -147,6 +152,31 @@ def _address(name: str, raw: str) -> tuple[str, int]:
     return host, _number(name, "robot port", port, int, 1, 65535)
 
 
+def _safety_profile(name: str, options: Mapping[str, str], profile: DeviceProfile) -> DeviceProfile:
+    """``profile`` with the watchdog options applied; they may only make it safer.
+
+    ``stale_after`` (s, 0 < value <= the profile's ``stale_after_s``) shortens
+    the watchdog timeout; ``ramp`` (s, the profile's ``resume_ramp_s`` <=
+    value <= 60) lengthens the resume ramp.
+    """
+    changes: dict[str, float] = {}
+    if "stale_after" in options:
+        limit = profile.stale_after_s
+        value = _number(name, "stale_after", options["stale_after"], float, 0.0, limit)
+        if not value > 0:
+            raise DeviceOptionError(f"device {name!r}: option stale_after must be > 0 s")
+        changes["stale_after_s"] = value
+    if "ramp" in options:
+        changes["resume_ramp_s"] = _number(
+            name, "ramp", options["ramp"], float, profile.resume_ramp_s, 60.0
+        )
+    if not changes:
+        return profile
+    tightened = dataclasses.replace(profile, **changes)
+    check_profile(tightened, profile)  # never looser than the device
+    return tightened
+
+
 def make_device(
     name: str,
     spec: Any,
@@ -173,6 +203,8 @@ def make_device(
     if name in INPUT_SOURCES:
         return InputDrivenDevice(spec.make_device(config), (name,))
     profile = spec.make_device(config).profile
+    if name in ("udp", "lsl"):
+        profile = _safety_profile(name, options, profile)
     if name == "udp":
         from devices.udp import UDPDevice
 

@@ -113,6 +113,28 @@ def test_udp_default_frame_rate_is_the_sessions() -> None:
     assert session.FRAME_HZ == DEFAULT_FRAME_HZ
 
 
+@pytest.mark.parametrize("name", ["udp", "lsl"])
+def test_watchdog_options_only_tighten_the_profile(name: str) -> None:
+    base = PointMassDevice().profile  # stale_after_s 0.05 s, resume_ramp_s 0.5 s
+    dev = make_device(name, SPEC, None, {"stale_after": "0.02", "ramp": "2.5"})
+    assert dev.profile.stale_after_s == 0.02 and dev.profile.resume_ramp_s == 2.5
+    assert dev.profile.max_force == base.max_force  # nothing else changes
+    gate = SafetyLimits(dev, ManualClock())
+    assert gate.profile.resume_ramp_s == 2.5  # the safety gate enforces it
+    for option, value, why in [
+        ("stale_after", "0.5", "outside"),  # a longer timeout than the device's
+        ("stale_after", "0", "must be > 0"),
+        ("stale_after", "nan", "outside"),
+        ("ramp", "0.1", "outside"),  # a shorter ramp than the device's
+        ("ramp", "inf", "outside"),
+        ("ramp", "soon", "not a float"),
+    ]:
+        with pytest.raises(DeviceOptionError, match=why):
+            make_device(name, SPEC, None, {option: value})
+    with pytest.raises(DeviceOptionError, match="unknown option"):
+        make_device("sim", SPEC, None, {"ramp": "2"})
+
+
 def test_lsl_from_options() -> None:
     dev = make_device("lsl", SPEC, None, {"fields": "force+position", "timeout": "0.5"})
     assert isinstance(dev, LSLDevice)
