@@ -285,9 +285,15 @@ def _proc_start_token(pid: int) -> str | None:
     return fields[19].decode() if len(fields) > 19 else None
 
 
+def _host_token() -> str:
+    """This machine, pseudonymised: host names often carry a person's name."""
+    digest = hashlib.sha256(socket.gethostname().encode("utf-8", "replace")).hexdigest()
+    return "sha256:" + digest[:16]
+
+
 def _writer_identity() -> dict[str, Any]:
     pid = os.getpid()
-    return {"host": socket.gethostname(), "pid": pid, "start": _proc_start_token(pid)}
+    return {"host": _host_token(), "pid": pid, "start": _proc_start_token(pid)}
 
 
 def _pid_alive(pid: int) -> bool:
@@ -327,7 +333,8 @@ def writer_alive(writer_json: str | None) -> bool:
         host, pid, start = writer["host"], int(writer["pid"]), writer.get("start")
     except (ValueError, TypeError, KeyError):
         return False
-    if host != socket.gethostname() or pid <= 0:
+    # files written before the host was hashed hold the plain name
+    if host not in (_host_token(), socket.gethostname()) or pid <= 0:
         return False
     # a restarted app may get its old PID back (containers): the start time tells them apart
     if pid != os.getpid() and not _pid_alive(pid):

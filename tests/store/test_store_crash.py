@@ -6,6 +6,7 @@ import json
 import os
 import selectors
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -201,6 +202,9 @@ def test_writer_liveness_rules() -> None:
     me = store_mod._writer_identity()
     assert writer_alive(json.dumps(me))
     assert not writer_alive(json.dumps({**me, "host": me["host"] + "-elsewhere"}))
+    # the host name is pseudonymised
+    assert me["host"].startswith("sha256:") and me["host"] != socket.gethostname()
+    assert writer_alive(json.dumps({**me, "host": socket.gethostname()}))  # older files
     assert not writer_alive(json.dumps({**me, "pid": 0}))
     assert not writer_alive("not json") and not writer_alive(None) and not writer_alive("{}")
     if me["start"] is not None:
