@@ -153,12 +153,17 @@ class FeatureNormalizer:
         return self.offset is not None
 
     def fit(self, features: object) -> FeatureNormalizer:
-        """Fit on (N, d) raw features (both sides stacked)."""
+        """Fit on (N, d) raw features (both sides stacked); ValueError if not finite."""
         f = finite_array(features, "features", ndim=2)
         offset = 1.0 - f.min(axis=0)
+        with np.errstate(over="ignore"):
+            shifted = f + offset
+        # a fitted normalizer must stay finite, or its saved bundle would not load (from_dict)
+        if not (np.isfinite(offset).all() and np.isfinite(shifted).all()):
+            raise ValueError("features too large to normalize (the Box-Cox shift overflows)")
         lam = np.ones(f.shape[1])
         for j in range(f.shape[1]):
-            u = f[:, j] + offset[j]
+            u = shifted[:, j]
             if np.ptp(u) > 0 and u.size >= 2:
                 try:
                     lj = float(scipy.stats.boxcox_normmax(u, method="mle"))
@@ -168,10 +173,14 @@ class FeatureNormalizer:
         self.offset, self.lam = offset, lam
         self.mean = np.zeros(f.shape[1])
         self.std = np.ones(f.shape[1])
-        b = self._boxcox(f)
-        mean = b.mean(axis=0)
-        std = b.std(axis=0)
+        with np.errstate(over="ignore", invalid="ignore"):
+            b = self._boxcox(f)
+            mean = b.mean(axis=0)
+            std = b.std(axis=0)
         std[~(std > 0)] = 1.0
+        if not (np.isfinite(mean).all() and np.isfinite(std).all()):
+            self.offset = self.lam = self.mean = self.std = None
+            raise ValueError("features too large to normalize (the Box-Cox transform overflows)")
         self.mean, self.std = mean, std
         return self
 

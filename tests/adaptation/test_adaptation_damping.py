@@ -141,6 +141,13 @@ def test_feature_normalizer():
         FeatureNormalizer.from_dict({"offset": [1.0], "lam": [1.0], "mean": [0.0], "std": [0.0]})
     with pytest.raises(RuntimeError):
         FeatureNormalizer().transform([1.0, 2.0, 3.0])
+    # features spanning the float range overflow the shift: refused, not a NaN mean that
+    # would fail to load from a saved bundle later
+    huge = np.column_stack([np.r_[1e308, -1e308, np.zeros(8)], np.arange(10.0), np.ones(10)])
+    bad = FeatureNormalizer()
+    with pytest.raises(ValueError, match="too large"):
+        bad.fit(huge)
+    assert not bad.fitted
     # constant columns do not divide by zero
     const = FeatureNormalizer().fit(np.ones((10, 3)))
     np.testing.assert_array_equal(const.transform(np.ones(3)), 0.0)
