@@ -372,9 +372,41 @@ class Session:
         except (KeyError, ValueError) as exc:
             msg = exc.args[0] if exc.args else str(exc)
             raise ParameterError(str(msg)) from None
-        self.config = new_config
+        old_config, self.config = self.config, new_config
         self._log_changes([ParamChange(self.t, name, (old,), (value,), source)])
+        self._follow_channel_start(old_config, new_config, source)
         return value
+
+    def _follow_channel_start(self, old_config: Any, new_config: Any, source: str) -> None:
+        """A live parameter that is a channel's start value moves that element now.
+
+        E.g. mirror-square's ``healthy_damping`` is element 0 of the damping
+        channel: without this the level would use the new value while the
+        engine, the recording and the overlay kept the old one. A pinned
+        channel stays pinned (at the new value); a fixed one is left alone.
+        """
+        try:
+            before = self.spec.channel_specs(old_config)
+            after = self.spec.channel_specs(new_config)
+        except (TypeError, ValueError):  # the new value does not make valid channel specs
+            return
+        engine = self.engine
+        for channel in CHANNELS:
+            a, b = before.get(channel).initial, after.get(channel).initial
+            if a == b or len(a) != len(b) or engine.driver(channel) == "fixed":
+                continue
+            now = engine.state.get(channel)
+            values = tuple(y if x != y else v for x, y, v in zip(a, b, now, strict=True))
+            pinned = engine.is_pinned(channel)
+            try:
+                engine.pin(channel, values, source)
+            except ValueError:  # outside the channel's bounds: the level's value still applies
+                continue
+            if not pinned:
+                engine.unpin(channel)  # back to its law, from the new value
+        changes = engine.drain_changes()
+        if changes:
+            self._log_changes(changes)
 
     def pause(self, reason: str = "Paused") -> None:
         """Stop the level (time keeps running); the device gets the safe command."""

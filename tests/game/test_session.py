@@ -435,3 +435,24 @@ def test_script_end_is_the_session_end(tmp_path: Path) -> None:
     script.write_text("end = 2.5\n", encoding="utf-8")
     assert build_session(opts(script=script)).end_t == 2.5
     assert build_session(opts(script=script, seconds=1.0)).end_t == 1.0
+
+
+@pytest.mark.parametrize("pinned", [False, True])
+def test_a_live_start_value_moves_its_channel_too(pinned: bool) -> None:
+    """mirror-square's healthy_damping is damping[0]: level, engine and recording agree."""
+    s = build_session(
+        SessionOptions(game="mirror-square", seed=2, record=False, seconds=5, player="virtual")
+    )
+    s.run(0.5)
+    impaired = s.engine.state.damping[1]
+    if pinned:
+        s.pin("damping", (0.008, impaired))
+    s.set_parameter("healthy_damping", "0.0045")
+    assert s.engine.state.damping == (0.0045, impaired)
+    assert s.engine.is_pinned("damping") is pinned
+    s.run(0.5)
+    assert s.level.k_healthy == 0.0045 and s.engine.state.damping[0] == 0.0045
+    assert s.snapshot()["adapt"]["damping"][0] == 0.0045  # what the recorder and overlay see
+    changes = [(c.name, c.source) for c in s.param_changes]
+    assert ("healthy_damping", "therapist") in changes and ("damping", "therapist") in changes
+    s.finish()
