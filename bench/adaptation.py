@@ -2,7 +2,8 @@
 
 Targets (not timed tests): BLS fit N = 5000, ~200 nodes ≤ 50 ms; one prediction
 ≤ 50 µs; partial_fit of one window ≤ 2 ms; one damping decision per 1 s window
-≤ 1 ms (the source: 50 ms on a 3.7 GHz desktop); one engine update ≤ 20 µs.
+≤ 1 ms (the source: 50 ms on a 3.7 GHz desktop); one engine update ≤ 20 µs (with
+the torque-tracking, damping, and assistance-as-needed + challenge-point laws).
 
 Run: ``python bench/adaptation.py`` (``make bench``). BLAS is limited to one
 thread, as in the game process.
@@ -26,7 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
+from adaptation.aan import AssistanceAsNeeded, AssistanceAsNeededLaw  # noqa: E402
 from adaptation.bls import BroadLearningSystem  # noqa: E402
+from adaptation.challenge import ChallengePointLaw  # noqa: E402
 from adaptation.damping import DampingLaw, DampingParams, train_damping_model  # noqa: E402
 from adaptation.engine import AdaptationEngine, Performance  # noqa: E402
 from adaptation.performance import kinematic_features  # noqa: E402
@@ -60,7 +63,7 @@ def row(name: str, value: float, target: float, baseline_name: str, baseline: fl
     ok = "ok " if value <= target else "SLOW"
     print(
         f"{ok} {name:<34} {fmt(value)}  (target {fmt(target).strip()})   "
-        f"{baseline_name:<34} {fmt(baseline)}   ratio {value / baseline:7.2f}"
+        f"{baseline_name:<34} {fmt(baseline)}   ratio {value / baseline:7.3g}"
     )
 
 
@@ -157,6 +160,17 @@ def main() -> None:
     st = AdaptState()
     base = per_call(lambda: st.with_channel("difficulty", (0.5,)), 20000)
     row("engine update, damping law 240 Hz", eng_d, 20e-6, "one AdaptState.with_channel", base)
+
+    # steady-hand and generic laws: a repetition / trial ends every 600 ticks
+    aan_law = AssistanceAsNeededLaw(AssistanceAsNeeded(m_full=0))
+    cp = ChallengePointLaw()
+    eng_a = AdaptationEngine(ChannelSpecs(), laws={"assistance": aan_law, "difficulty": cp})
+    ap = [Performance(trial_outcome=0.6 if i % 600 == 599 else None) for i in range(1200)]
+    it3 = iter(range(10**9))
+    eng_aan = per_call(lambda: eng_a.update(ap[next(it3) % 1200], 1 / 600), 12000)
+    eng0a = AdaptationEngine(ChannelSpecs(), laws={"assistance": _Null(), "difficulty": _Null()})
+    eng_an = per_call(lambda: eng0a.update(ap[0], 1 / 600), 12000)
+    row("engine update, AAN + challenge laws", eng_aan, 20e-6, "engine update, no-op law", eng_an)
 
     slow = [r[0] for r in ROWS if r[1] > r[2]]
     print("all figures within target" if not slow else f"over target: {', '.join(set(slow))}")
