@@ -1234,6 +1234,10 @@ class SessionRecorder:
     never stalls the game loop for long. :meth:`flush` and :meth:`close` wait
     the store's full timeout and raise.
 
+    A row whose adaptation state is bit for bit the previous row's leaves the
+    state out (layout ``adapt_inherited``, docs/data-format.md); the first
+    row a recorder writes always carries it.
+
     Args:
         store: the open store.
         session_id: a ``running`` session of ``store``.
