@@ -421,7 +421,7 @@ class DampingLaw:
         self.method = (
             "fixed-step" if self.params.method == "bls" and model is None else self.params.method
         )
-        self._max_history = int(max_history)
+        self._max_history = check_int(max_history, "max_history", hi=10_000_000)
         self.reset()
 
     def reset(self) -> None:

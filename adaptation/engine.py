@@ -149,6 +149,8 @@ class AdaptationEngine:
         self._set(channel, vals, source)
 
     def unpin(self, channel: str) -> None:
+        """Release a pin: the fixed value or law drives ``channel`` from the next update on
+        (a channel with neither keeps the pinned value)."""
         self._check(channel)
         self._pins.pop(channel, None)
 
