@@ -74,7 +74,7 @@ def _safety_wrapped() -> Case:
     return Case(lambda: SafetyLimits(PointMassDevice(), clock), feed)
 
 
-def _udp() -> Case:
+def _udp(queue: int = 1) -> Case:
     robot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     robot.bind(("127.0.0.1", 0))
 
@@ -84,7 +84,10 @@ def _udp() -> Case:
                      dev.local_address)  # fmt: skip
 
     return Case(
-        lambda: UDPDevice(PointMassDevice().profile, rate_hz=100.0), feed, True, robot.close
+        lambda: UDPDevice(PointMassDevice().profile, rate_hz=100.0, queue=queue),
+        feed,
+        True,
+        robot.close,
     )
 
 
@@ -145,6 +148,7 @@ CASES: dict[str, Callable[[], Case]] = {
     "input-driven": _input_driven,
     "safety-wrapped": _safety_wrapped,
     "udp": _udp,
+    "udp-queue4": lambda: _udp(queue=4),  # the registry's default for a 240 Hz game
     "lsl": _lsl,
 }
 CASES.update({f"level-sim:{name}": _level_sim(name) for name in sorted(_registered_levels())})
