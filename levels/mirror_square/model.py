@@ -542,7 +542,15 @@ class MirrorSquareLevel(Level):
             "score": self.score,
             # not plain data: the view writes where it drew (the pointer's frame)
             "pointer_map": self.pointer_map,
+            "sweep_step": self._sweep_step(),
         }
+
+    def _sweep_step(self) -> tuple[int, int] | None:
+        """(hold now, holds in all), 1-based, during the pre-train sweep; else None."""
+        n = len(self.sweep_schedule)
+        if not n:
+            return None
+        return min(int(self.t // self.cfg.sweep_hold_s) + 1, n), n
 
     def metrics(self) -> dict[str, Any]:
         """Evaluation metrics of the trial (issue 5, section 5), the key ones first.

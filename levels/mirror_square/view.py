@@ -125,7 +125,8 @@ class MirrorSquareView:
                     pts = [to_px(side_cx, sx * p[0], p[1]) for p in recent]
                     pygame.draw.lines(surface, GUIDE, False, pts, 3)
         sym = bool(snapshot.get("in_symmetry", False))
-        tol_px = max(2, int(float(snapshot.get("symmetry_tol_mm", 60.0)) / 1000.0 * scale))
+        tol_mm = float(snapshot.get("symmetry_tol_mm", self.config.symmetry_tol_mm))
+        tol_px = max(2, int(tol_mm / 1000.0 * scale))
         ghost = to_px(cxi, -hx, hy)
         pygame.draw.circle(surface, TOL_RING, ghost, tol_px, 1)
         pygame.draw.circle(surface, GUIDE, ghost, 9, 2)
@@ -155,7 +156,7 @@ class MirrorSquareView:
             surface.blit(img, (lx, top + bar_h + 6))
         # symmetry meter
         err = float(snapshot.get("mirror_error_mm", 0.0))
-        tol = float(snapshot.get("symmetry_tol_mm", 40.0))
+        tol = float(snapshot.get("symmetry_tol_mm", self.config.symmetry_tol_mm))
         mw, mh = int(0.4 * w), 14
         mx, my = (w - mw) // 2, h - 44
         pygame.draw.rect(surface, MIRROR_LINE, (mx, my, mw, mh), 1)
@@ -176,6 +177,9 @@ class MirrorSquareView:
             f"in symmetry {float(snapshot.get('time_in_symmetry', 0.0)):.1f} s   "
             f"{snapshot.get('condition', '')}   K_H {k_h:.4f}  K_I {k_i:.4f} N·s/mm"
         )
+        sweep = snapshot.get("sweep_step")
+        if sweep:  # the pre-train sweep: which damping hold of how many
+            line += f"   sweep step {sweep[0]}/{sweep[1]}"
         img = self.text.render(line, 22, TEXT)
         surface.blit(img, ((w - img.get_width()) // 2, h - 24))
         for cx, name, colour in ((cxh, "healthy", HEALTHY), (cxi, "impaired", IMPAIRED)):

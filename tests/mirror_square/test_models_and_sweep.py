@@ -134,6 +134,8 @@ def test_short_sweep_trains_and_saves_a_model_that_the_game_uses(tmp_path: Path)
 
 def test_a_sweep_with_nowhere_to_save_says_so() -> None:
     cfg = MirrorSquareConfig(condition="sweep", sweep_step=0.007, sweep_hold_s=2.0)
+    trial = run_trial(cfg, player={}, seed=5, seconds=2.5)
+    assert trial.level.snapshot()["sweep_step"] == (2, 3)  # the view shows the progress
     info = run_trial(cfg, player={}, seed=5).metrics["sweep"]
     assert "not saved" in info["warning"] and "--subject" in info["warning"]
     assert "model_path" not in info

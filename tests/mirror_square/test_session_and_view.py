@@ -83,6 +83,7 @@ def test_view_draws_a_snapshot_off_screen() -> None:
     assert left != (18, 20, 28, 255) and right != (18, 20, 28, 255)
     small = pygame.Surface((640, 360))
     view.draw(small, snap, 0.0)
+    view.draw(small, {**snap, "sweep_step": (3, 71)}, 1.0)  # the sweep's progress line
 
 
 def test_conditions_side_by_side() -> None:
