@@ -25,7 +25,8 @@ Events (``drain_events()``): ``device_stale``, ``device_ok``, ``clamp``
 (``field``, ``requested``, ``sent``, ``now``), ``clamp_end`` (``field``,
 ``commands``: how many commands the episode clamped, ``now``),
 ``invalid_command`` and ``invalid_sample`` (emitted when they start),
-``device_error`` (the backend raised). ``counters`` counts every occurrence.
+``device_error`` (a backend call raised; once per run of failures of that
+call, ``where`` = ``read``, ``command`` or ``close``). ``counters`` counts every occurrence.
 
 Clamp logging: a *clamp episode* of a field runs from the first command whose
 field had to be altered to the first one that passes unaltered or lacks the
@@ -176,6 +177,7 @@ class SafetyLimits:
         self._events: list[tuple[str, dict]] = []
         # field -> [commands clamped in this episode, last requested value logged]
         self._clamping: dict[str, list] = {}
+        self._failing: set[str] = set()  # backend calls raising since their last success
         self._opened = False
         self._reset_watchdog(None)
 
@@ -236,6 +238,7 @@ class SafetyLimits:
         self._dev.open()
         self._opened = True
         self._clamping.clear()
+        self._failing.clear()
         self._reset_watchdog(self._clock.now())
 
     def close(self) -> None:
@@ -253,7 +256,10 @@ class SafetyLimits:
 
     def _error(self, where: str, exc: BaseException) -> None:
         self.counters["device_errors"] += 1
-        self._events.append(("device_error", {"where": where, "error": repr(exc)}))
+        # one event per run of failures of one call (a dead backend raises every tick)
+        if where not in self._failing:
+            self._failing.add(where)
+            self._events.append(("device_error", {"where": where, "error": repr(exc)}))
 
     # ------------------------------------------------------------- watchdog
     def _go_stale(self, now: float, reason: str) -> None:
@@ -294,6 +300,9 @@ class SafetyLimits:
         except Exception as exc:
             self._error("read", exc)
             s = None
+        else:
+            if self._failing:
+                self._failing.discard("read")
         now = self._clock.now()
         if self._started is None:
             self._started = now
@@ -353,6 +362,9 @@ class SafetyLimits:
             self._dev.command(cmd)
         except Exception as exc:
             self._error("command", exc)
+        else:
+            if self._failing:
+                self._failing.discard("command")
         return cmd
 
     def _send_safe(self, now: float) -> Command:

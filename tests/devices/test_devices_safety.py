@@ -490,6 +490,31 @@ def test_backend_exceptions_never_escape() -> None:
     assert safety.stale
 
 
+def test_a_backend_failing_every_tick_logs_one_error_per_run() -> None:
+    class Flaky(PointMassDevice):
+        broken = True
+
+        def read(self) -> Sample | None:
+            if self.broken:
+                raise OSError("cable pulled")
+            return super().read()
+
+    dev = Flaky()
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock)
+    safety.open()
+    for _ in range(50):
+        tick(safety, dev, clock)
+    errors = [d for k, d in safety.drain_events() if k == "device_error"]
+    assert [d["where"] for d in errors] == ["read"]  # not 50 rows in the session's events
+    assert safety.counters["device_errors"] == 50
+    dev.broken = False
+    tick(safety, dev, clock)
+    dev.broken = True
+    tick(safety, dev, clock)  # a new run of failures is logged again
+    assert [k for k, _ in safety.drain_events()].count("device_error") == 1
+
+
 def test_close_sends_safe_command_once() -> None:
     safety, dev, clock = running()
     safety.command(Command(force=arr(0.01, 0.0)))
