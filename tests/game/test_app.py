@@ -207,7 +207,8 @@ def test_nothing_opens_a_display_or_font_at_import() -> None:
     code = (
         "import json, pygame\n"
         "import game.app, game.scenes, game.menu, game.settings_menu, game.overlays\n"
-        "import game.results, game.hud, game.play_scene\n"
+        "import game.results, game.hud, game.play_scene, game.cli, game.session\n"
+        "import levels.tunnels.view, levels.mirror_square.view\n"
         "print(json.dumps([pygame.display.get_init(), pygame.font.get_init(),\n"
         "                  pygame.display.get_surface() is None]))\n"
     )

@@ -280,3 +280,40 @@ def test_live_parameters_are_accepted_while_running(name: str) -> None:
     session.run(0.25)
     session.finish()
     assert not refused, "live parameters refused by the level: " + "; ".join(refused)
+
+
+def test_models_never_import_pygame() -> None:
+    """Every real game's model, device, player and laws run a session without pygame loaded.
+
+    A fresh interpreter (this one has pygame loaded by other tests) imports
+    every game package and ticks a short headless session of each.
+    """
+    import subprocess
+    import sys
+
+    root = Path(levels_base.__file__).resolve().parents[1]
+    code = "\n".join(
+        [
+            "import importlib, pathlib, sys",
+            "from levels import base",
+            "for init in sorted(pathlib.Path(base.__file__).parent.glob('*/__init__.py')):",
+            "    importlib.import_module(f'levels.{init.parent.name}')",
+            "from game.session import SessionOptions, build_session",
+            "for name, spec in sorted(base.registered().items()):",
+            "    player = 'virtual' if spec.make_player else None",
+            "    s = build_session(SessionOptions(game=name, seed=1, seconds=0.2, record=False,",
+            "                                     player=player))",
+            "    s.run(0.2)",
+            "    s.finish()",
+            "    print(name, s.ticks)",
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('pygame', 'pygame_gui')))",
+        ]
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    ran = {line.split()[0] for line in lines[:-1]}
+    assert ran == set(levels_base.registered()) and ran, lines
+    assert lines[-1] == "[]", f"pygame loaded without a view: {lines[-1]}"
