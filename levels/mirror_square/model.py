@@ -341,7 +341,8 @@ class MirrorSquareLevel(Level):
             self.k_impaired = damp[1]
             if damp[0] != self._seen_kh:
                 # the channel's healthy value moved: a therapist pin or script, not a law
-                if self._seen_kh == self._seen_kh:
+                # (a live change that the session mirrored into the channel is not a new one)
+                if self._seen_kh == self._seen_kh and damp[0] != self.k_healthy:
                     self.k_healthy = damp[0]
                     events.append(Event("challenge", {"healthy_damping": damp[0]}))
                 self._seen_kh = damp[0]

@@ -151,6 +151,19 @@ def test_device_command_damping_per_dof_and_live_healthy_damping() -> None:
     assert level.k_healthy == 0.012
 
 
+def test_a_live_change_mirrored_into_the_channel_is_one_challenge_event() -> None:
+    level = _level()
+    level.step(None, NO_INPUT, ADAPT, DT)
+    level.set_live_parameter("healthy_damping", 0.012)
+    moved = AdaptState(damping=(0.012, 0.005))  # the session moves the channel's element too
+    events = [e for _ in range(3) for e in level.step(None, NO_INPUT, moved, DT).events]
+    assert [e.data for e in events if e.kind == "challenge"] == [{"healthy_damping": 0.012}]
+    # a pin of the whole channel (a new healthy value) is a challenge change of its own
+    events = level.step(None, NO_INPUT, AdaptState(damping=(0.010, 0.005)), DT).events
+    assert [e.data for e in events if e.kind == "challenge"] == [{"healthy_damping": 0.010}]
+    assert level.k_healthy == 0.010
+
+
 def test_the_sweep_holds_the_healthy_damping_fixed() -> None:
     level = _level(condition="sweep")
     with pytest.raises(ValueError, match="pre-train sweep"):
