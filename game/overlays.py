@@ -71,9 +71,14 @@ def describe_range(spec: ChannelSpec) -> str:
 
 
 def parse_values(text: str, channel: str, spec: ChannelSpec) -> tuple[float, ...]:
-    """``"0.5, -0.2"`` -> floats, one per element of ``spec``; raises ValueError."""
+    """``"0.5, -0.2"`` -> floats, one per element of ``spec``; raises ValueError.
+
+    A single value sets every element (``"0.5"`` pins both joints at 0.5).
+    """
     parts = [p for p in text.replace(";", ",").replace(" ", ",").split(",") if p]
     n = len(spec.labels)
+    if len(parts) == 1 and n > 1:
+        parts = parts * n
     if len(parts) != n:
         raise ValueError(
             f"{channel} takes {n} value(s) ({', '.join(spec.labels)}), got {len(parts)}"

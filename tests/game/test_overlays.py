@@ -18,6 +18,7 @@ from test_app_gui_support import (
     type_into,
 )
 
+from adaptation.state import ChannelSpec
 from game.overlays import PauseOverlay, TherapistOverlay, describe_channel, parse_values
 from game.play_scene import PlayScene
 from game.session import STALE_MESSAGE, SessionOptions
@@ -221,6 +222,11 @@ def test_parse_values() -> None:
     assert parse_values(" 0.5 ", "difficulty", spec) == (0.5,)
     with pytest.raises(ValueError, match="takes 1 value"):
         parse_values("", "difficulty", spec)
+    two = ChannelSpec(("mcp", "pip"), (-1.0, -1.0), (1.0, 1.0), (0.0, 0.0))
+    assert parse_values("0.5", "assistance", two) == (0.5, 0.5)  # one value: every joint
+    assert parse_values("0.5; -0.2", "assistance", two) == (0.5, -0.2)
+    with pytest.raises(ValueError, match=r"takes 2 value\(s\) \(mcp, pip\), got 3"):
+        parse_values("1 2 3", "assistance", two)
 
 
 def test_keyboard_device_listens_to_the_keyboard_only(tmp_path) -> None:
