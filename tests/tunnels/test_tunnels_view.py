@@ -31,7 +31,14 @@ def test_draws_at_1280x720_and_small_windows(pg, session):
     for size in ((1280, 720), (640, 360)):
         surf = pg.Surface(size)
         view.draw(surf, session.snapshot(), 1.0)
-        assert surf.get_at((size[0] // 2, size[1] // 2)) is not None
+        from levels.tunnels.view import COIN, PANEL, TUNNEL
+
+        x = int(size[0] * 0.6)
+        column = {tuple(surf.get_at((x, y)))[:3] for y in range(size[1])}
+        assert TUNNEL in column and PANEL in column  # both tunnels drawn across the panels
+        everything = {tuple(surf.get_at((x, y)))[:3] for x in range(0, size[0], 2)
+                      for y in range(0, size[1], 2)}  # fmt: skip
+        assert COIN in everything  # coins ahead on the centre lines
         # the same seconds of tunnel ahead at any width
         assert view.scroll == pytest.approx(session.config.scroll_px_s * size[0] / 1280)
 
