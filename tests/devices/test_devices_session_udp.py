@@ -90,3 +90,38 @@ def test_session_pauses_on_a_lost_robot_and_resumes() -> None:
     finally:
         robot.close()
     assert dev.status.value == "closed"
+
+
+def test_a_burst_of_ticks_gets_one_fresh_sample_each_by_default() -> None:
+    # the app runs a frame's ticks back to back; a 240 Hz robot's 4 samples of that
+    # frame must reach the 4 ticks in order, not the newest one 4 times
+    clock = ManualClock()
+    options = SessionOptions(
+        game="mirror-square", device="udp", device_options={"port": "0"}, record=False, seed=3
+    )
+    session = build_session(options, clock=clock)
+    dev = session.device.inner
+    assert dev.queue == session.steps_per_frame == 4
+    n, dt = dev.profile.n_dof, session.dt
+    robot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    robot.bind(("127.0.0.1", 0))
+    try:
+        seq = 0
+        for _frame in range(5):
+            for _ in range(4):  # the robot streams at the control rate
+                seq += 1
+                z = np.zeros(n)
+                robot.sendto(encode_sample(seq, seq * dt, z, z, z), dev.local_address)
+            end = time.monotonic() + 5.0
+            while dev.counters["accepted"] < seq:  # liveness wait for the device thread
+                assert time.monotonic() < end, "samples did not arrive"
+                time.sleep(0.001)
+            for _ in range(session.steps_per_frame):  # one frame's burst of ticks
+                clock.advance(dt)
+                session.tick(NO_INPUT)
+        session.finish("complete")
+    finally:
+        robot.close()
+    # every tick read a fresh sample (latest-only would give 5: one per burst)
+    assert session.device.counters["fresh_samples"] == 20
+    assert session.samples == 20
