@@ -292,11 +292,14 @@ def _cmd_play(args: argparse.Namespace) -> int:
         from game.app import run_play
 
         options.saved_values = _saved_values(args.game)
-        if not args.json:
-            return int(run_play(options) or 0)
         # the summary of the windowed session, printed once the window has closed
         summaries: list[dict[str, Any]] = []
-        code = int(run_play(options, report=summaries.append) or 0)
+        try:
+            if not args.json:
+                return int(run_play(options) or 0)
+            code = int(run_play(options, report=summaries.append) or 0)
+        except KeyError as exc:  # raised while the session is built, before any window
+            raise UsageError(_one_line(exc)) from None
         if summaries:
             _print_summary(summaries[-1], True)
         return code

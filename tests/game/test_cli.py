@@ -373,3 +373,21 @@ def test_replay_of_another_games_session_and_export_to_a_file_are_refused(
     code, out, err = run(capsys, "export", str(sid), "--out", str(afile), "--db", db)
     assert code == 2 and "--out:" in err and "is a file" in err and len(err.splitlines()) == 1
     assert afile.read_text(encoding="utf-8") == "keep me"
+
+
+def test_windowed_build_errors_are_one_line_exit_2(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The windowed path reports a session that cannot be built like --headless does."""
+    import game.app
+
+    monkeypatch.setenv("MOTORTRAIN_SETTINGS", str(tmp_path / "settings.toml"))
+
+    def failing_play(options: object, report: object = None) -> int:
+        raise KeyError("unknown thing 'x'; valid things: a, b")
+
+    monkeypatch.setattr(game.app, "run_play", failing_play)
+    for extra in ([], ["--json"]):
+        code, out, err = run(capsys, "play", GAME, *extra, "--db", str(tmp_path / "s.db"))
+        assert (code, out) == (2, "")
+        assert err.strip().splitlines() == ["main.py: unknown thing 'x'; valid things: a, b"]
