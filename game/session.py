@@ -650,6 +650,12 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
             _check_replay_game(spec, device_options)
         device = _make_device(options.device, spec, config, device_options)
         simulated = _is_simulated(device)
+        if player_opts is not None and (not simulated or options.device == "replay"):
+            who = "the recording" if options.device == "replay" else "the person at the device"
+            raise SessionError(
+                f"--player virtual plays a simulated device; with --device {options.device} "
+                f"{who} plays (leave out --player)"
+            )
         reseed = getattr(device, "reseed", None)
         if callable(reseed):
             reseed(np.random.Generator(np.random.PCG64(ss_device)))

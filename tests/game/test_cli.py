@@ -65,6 +65,10 @@ def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
         ),
         (["play", GAME, "--render"], "--render draws off-screen and needs --headless"),
         (["play", GAME, "--headless", "--player", "human"], "unknown player 'human'"),
+        (
+            ["play", GAME, "--headless", "--no-record", "--player", "virtual", "--device", "udp"],
+            "--player virtual plays a simulated device; with --device udp the person",
+        ),
         (["play", GAME, "--headless", "--subject", "Jane Doe"], "looks like a name"),
         (["play", GAME, "--headless", "--config", "missing.toml"], "missing.toml: no such file"),
         (["play", GAME, "--headless", "--script", "missing.toml"], "cannot read script"),

@@ -456,3 +456,14 @@ def test_a_live_start_value_moves_its_channel_too(pinned: bool) -> None:
     changes = [(c.name, c.source) for c in s.param_changes]
     assert ("healthy_damping", "therapist") in changes and ("damping", "therapist") in changes
     s.finish()
+
+
+def test_virtual_player_is_refused_with_a_replay(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    recorded = run_headless(opts(db, seconds=0.2))
+    replay = {"session": str(recorded["session_id"])}
+    with pytest.raises(SessionError, match="with --device replay the recording plays"):
+        build_session(opts(db, device="replay", device_options=replay, player="virtual"))
+    s = build_session(opts(db, device="replay", device_options=replay))  # db from options
+    assert s.simulated
+    s.finish()
