@@ -90,13 +90,15 @@ def outlet_factory():
     return pylsl, make
 
 
-def _connected_device(pylsl, make, fields=("force",)) -> tuple[LSLDevice, object, str]:
+def _connected_device(
+    pylsl, make, fields=("force",), profile: DeviceProfile = PROFILE
+) -> tuple[LSLDevice, object, str]:
     source = f"mt-{uuid.uuid4().hex}"
     outlet = make(source)
     # bounded check that discovery works on this host's loopback at all
     if not pylsl.resolve_bypred(f"source_id='{source}'", 1, 3.0):
         pytest.skip("LSL stream discovery does not work on this host")
-    dev = LSLDevice(PROFILE, stream_type=None, source_id=source, fields=fields)
+    dev = LSLDevice(profile, stream_type=None, source_id=source, fields=fields)
     dev.open()
     wait_for(lambda: dev.stream_info is not None, "inlet")
     return dev, outlet, source
@@ -104,7 +106,10 @@ def _connected_device(pylsl, make, fields=("force",)) -> tuple[LSLDevice, object
 
 def test_loopback_stream_arrives_as_samples(outlet_factory) -> None:
     pylsl, make = outlet_factory
-    dev, outlet, _ = _connected_device(pylsl, make)
+    # a long wall-clock timeout: a loaded machine must not turn the status STALE here
+    dev, outlet, _ = _connected_device(
+        pylsl, make, profile=DeviceProfile(n_dof=2, stale_after_s=30)
+    )
     try:
         assert dev.stream_info["channels"] == 6
         k = 0
