@@ -12,6 +12,7 @@ Sim devices of every registered level are included automatically.
 from __future__ import annotations
 
 import importlib
+import math
 import socket
 import threading
 import uuid
@@ -283,3 +284,28 @@ def test_status_transitions_behind_safety(case: Case) -> None:
     finally:
         safety.close()
     assert safety.status is DeviceStatus.CLOSED
+
+
+@pytest.mark.parametrize("spec_name", sorted(_registered_levels()))
+def test_no_game_parameter_changes_the_device_limits(spec_name: str) -> None:
+    # real backends take their limits from the game's simulated device: every
+    # parameter of the game's table, at either end of its range, leaves them alone
+    from levels.params import ParameterError, apply_overrides
+
+    spec = _registered_levels()[spec_name]
+    base = spec.default_config()
+    profile = spec.make_device(base).profile
+    tried = 0
+    for name, row in spec.parameters().items():
+        if row.type not in (int, float):
+            continue
+        for end in (row.min, row.max):
+            if end is None or not math.isfinite(end):
+                continue
+            try:
+                config = apply_overrides(base, {name: end})
+            except ParameterError:  # an end the config's own cross-checks refuse
+                continue
+            assert spec.make_device(config).profile == profile, (name, end)
+            tried += 1
+    assert tried > 0
