@@ -143,6 +143,8 @@ class App:
         self.stats = FrameStats()
         self.running = True
         self.notices: list[Notice] = []
+        #: the summary of the last session finished in this app (see PlayScene)
+        self.last_summary: dict[str, Any] | None = None
         self._fonts: dict[int, Any] = {}
         self._store: Any | None = None
         self._last: float | None = None
@@ -440,7 +442,8 @@ def run_play(
 
     The session is built before the window opens, so a bad option fails with
     its message (the CLI prints it) and no window flashes up. ``report`` gets
-    the session summary (``play --json``) once the window has closed.
+    the summary of the last session played (``play --json``) once the window
+    has closed.
     """
     from game.play_scene import PlayScene
     from game.session import build_session
@@ -452,8 +455,8 @@ def run_play(
     except BaseException:
         session.finish("aborted")
         raise
-    play = app.stack.push(PlayScene(options, session=session))
+    app.stack.push(PlayScene(options, session=session))
     app.run()
-    if report is not None and play.summary is not None:
-        report(play.summary)
+    if report is not None and app.last_summary is not None:
+        report(app.last_summary)  # the last session: "Play again" may have started more
     return 0

@@ -65,7 +65,7 @@ class PlayScene(Scene):
             try:
                 self.view = self.session.spec.make_view(self.session.config)
             except BaseException:
-                self.summary = self.session.finish("aborted")
+                self._finish("aborted")
                 raise
         self.hud = self._make_hud(self.app.size)
         for notice in self.session.notices:  # e.g. "no model of their own; using the default"
@@ -99,7 +99,7 @@ class PlayScene(Scene):
             hub.sources = self._hub_sources
         # leaving without finishing (window closed, stack cleared): keep the data, mark aborted
         if self.session is not None and self.summary is None:
-            self.summary = self.session.finish("aborted")
+            self._finish("aborted")
 
     @property
     def paced_steps(self) -> bool:
@@ -179,13 +179,19 @@ class PlayScene(Scene):
         if session.done:
             self.end("complete")
 
+    def _finish(self, status: str) -> None:
+        """Finish the session; the app keeps the summary as ``last_summary`` (``play --json``)."""
+        self.summary = self.session.finish(status)
+        if self.app is not None:
+            self.app.last_summary = self.summary
+
     def end(self, status: str) -> None:
         """Finish the session and show the results (pops any overlay first)."""
         if self.summary is not None:
             return
         from game.results import ResultsScene
 
-        self.summary = self.session.finish(status)
+        self._finish(status)
         if self.stack.top is not self:
             self.stack.pop_to(self)
         self.stack.replace(ResultsScene(self.summary, options=self.options, choice=self.choice))
