@@ -191,6 +191,13 @@ class UDPDevice:
             are dropped. A passive command (no force, position or stiffness,
             e.g. the safety gate's safe command) skips the queue and goes
             out at the next period.
+
+    Game watchdog: when the game has not called :meth:`command` for more
+    than ``profile.stale_after_s`` (wall clock; a hung or stalled game loop),
+    the thread sends the safe command instead of repeating the last one, so
+    the heartbeat never keeps a force alive on the robot for a game that
+    stopped (counter ``game_silent``, once per silent spell). The next
+    command is sent as usual.
     """
 
     def __init__(
@@ -223,6 +230,7 @@ class UDPDevice:
             "resyncs": 0,
             "sent": 0,
             "send_errors": 0,
+            "game_silent": 0,
         }
         self.malformed_reasons: dict[str, int] = {}
         self._sock: socket.socket | None = None
@@ -233,6 +241,7 @@ class UDPDevice:
         # filled by the device thread, emptied by read(); deque ops are atomic
         self._queue: collections.deque[Sample] = collections.deque(maxlen=self.queue)
         self._cmd: Command = Command.safe()  # the latest command (the heartbeat)
+        self._cmd_count = 0  # command() calls: the thread sees the game is alive
         # commands not sent yet, oldest first (appended by command(), popped by the thread)
         self._cmds: collections.deque[Command] = collections.deque(maxlen=self.queue)
         self._status = DeviceStatus.CLOSED
@@ -282,6 +291,7 @@ class UDPDevice:
     def command(self, cmd: Command) -> None:
         """Queue ``cmd`` for the device thread; a passive command pre-empts the queue."""
         self._cmd = cmd  # set first: the thread falls back to it when the queue is empty
+        self._cmd_count += 1
         if cmd.force is None and cmd.position is None and cmd.stiffness is None:
             self._cmds.clear()  # going passive must not wait behind queued forces
         else:
@@ -313,6 +323,10 @@ class UDPDevice:
         last_rx: float | None = None
         send_seq = 0
         next_send = time.monotonic()
+        safe = safe_command(self.profile)
+        seen_count = self._cmd_count
+        count_at = next_send  # when the game last called command()
+        silent = False
         try:
             while not self._stop.is_set():
                 timeout = max(0.0, next_send - time.monotonic())
@@ -379,11 +393,22 @@ class UDPDevice:
                             cmd = self._cmds.popleft()
                         except IndexError:  # cleared by a passive command meanwhile
                             cmd = self._cmd
+                    count = self._cmd_count
+                    if count != seen_count:
+                        seen_count, count_at, silent = count, now, False
+                    elif now - count_at > stale_after:
+                        # the game loop stopped commanding (hung, stalled): the heartbeat
+                        # must not keep its last force alive on the robot
+                        if not silent:
+                            silent = True
+                            self.counters["game_silent"] += 1
+                            self._cmds.clear()
+                        cmd = safe
                     send_seq = self._send(sock, send_seq, cmd, n)
                     next_send += period
                     if next_send < now:  # we fell behind: do not burst
                         next_send = now + period
-            self._send(sock, send_seq, safe_command(self.profile), n)
+            self._send(sock, send_seq, safe, n)
         except OSError as exc:
             if exc.errno != errno.EBADF or not self._stop.is_set():
                 self.error = repr(exc)

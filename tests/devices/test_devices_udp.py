@@ -318,8 +318,13 @@ def test_loopback_robot_follows_commands_and_trips_its_own_watchdog() -> None:
     try:
         robot.start()
         wait_for(lambda: dev.read() is not None, "robot samples")
-        dev.command(Command(force=np.array([1.0, -1.0]), damping=np.array([0.1, 0.1])))
-        wait_for(lambda: robot.x[0] > 0.001 and robot.x[1] < -0.001, "the robot moving")
+        push = Command(force=np.array([1.0, -1.0]), damping=np.array([0.1, 0.1]))
+
+        def moving() -> bool:
+            dev.command(push)  # as the game does every tick (else the game watchdog trips)
+            return robot.x[0] > 0.001 and robot.x[1] < -0.001
+
+        wait_for(moving, "the robot moving")
         assert dev.read().position[0] > 0.0
         assert robot.damping == [0.1, 0.1]
         dev.close()  # the game goes away: the robot's watchdog stops the force
@@ -395,6 +400,27 @@ def test_a_passive_command_pre_empts_queued_forces() -> None:
         assert len([c for c in got if c.force is not None]) <= 2
         later = [decode_command(robot.recvfrom(4096)[0])[2] for _ in range(3)]
         assert all(c.force is None and c.damping.tolist() == [0.2, 0.2] for c in later)
+    finally:
+        dev.close()
+        robot.close()
+
+
+def test_a_silent_game_gets_the_safe_command_not_its_last_force() -> None:
+    # a hung game loop: the device thread's heartbeat must not keep the force alive
+    robot = _robot_socket()
+    dev = UDPDevice(PROFILE, robot=robot.getsockname(), rate_hz=200.0)  # stale_after 0.1 s
+    dev.open()
+    try:
+        dev.command(Command(force=np.array([1.0, 0.0])))
+        _forces_until(robot, lambda c: c.force is not None)  # it went out
+        got = _forces_until(robot, lambda c: c.force is None)  # then the game fell silent
+        assert got[-1].damping.tolist() == [0.2, 0.2]  # the profile's safe command
+        later = [decode_command(robot.recvfrom(4096)[0])[2] for _ in range(3)]
+        assert all(c.force is None for c in later)
+        assert dev.counters["game_silent"] == 1
+        dev.command(Command(force=np.array([0.5, 0.0])))  # the game is back
+        back = _forces_until(robot, lambda c: c.force is not None)
+        assert back[-1].force.tolist() == [0.5, 0.0]
     finally:
         dev.close()
         robot.close()
