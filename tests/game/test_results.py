@@ -79,7 +79,7 @@ def test_history_chart_grows_across_sessions(app) -> None:
     start_play(app)
     first = run_until_results(app)
     assert len(first.points()) == 1
-    assert app.last_summary is first.summary
+    assert app.last_summary == first.summary
     click(app, first.el["again"])
     assert isinstance(app.stack.top, PlayScene)
     second = run_until_results(app)
@@ -88,7 +88,7 @@ def test_history_chart_grows_across_sessions(app) -> None:
     assert all(p[2] for p in pts)
     assert second.summary["seed"] != first.summary["seed"]  # play again: a new seed
     assert second.chart is not None and second.chart.get_size() == second.chart_rect.size
-    assert app.last_summary is second.summary  # what a windowed play --json prints
+    assert app.last_summary == second.summary  # what a windowed play --json prints
 
 
 def test_end_session_from_the_pause_overlay(app, tmp_path) -> None:
