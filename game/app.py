@@ -349,14 +349,17 @@ class App:
         """
         ran = 0
         version = self.stack.version
+        if self._stack_changed:  # as in step_frame: a new scene does not catch up set-up time
+            self._last = self.clock.now()
         while self.running and self.stack:
             left = deadline - self.clock.now()
             if left <= 0:
                 break
-            if not self.paced() or self.loop is None:
+            rate = self.stack.control_hz()
+            if rate is None or not self.paced():
                 self._sleep(left)
                 break
-            self._sleep(min(left, self.loop.until_next_step()))
+            self._sleep(min(left, self._loop_for(rate).until_next_step()))
             now = self.clock.now()
             elapsed = 0.0 if self._last is None else max(0.0, now - self._last)
             self._last = now

@@ -329,3 +329,23 @@ def test_run_spreads_the_steps_of_a_paced_scene_over_the_frame(tmp_path, paced) 
     else:  # the burst the paced mode exists to avoid: 4 steps at one instant per frame
         assert sum(g == 0 for g in gaps) >= 3 * 29
     assert clock.now() == pytest.approx(30 / 60, abs=1e-9)  # frames still at 60 Hz
+
+
+def test_paced_steps_do_not_catch_up_a_slow_scene_start(tmp_path) -> None:
+    """A paced game pushed in a frame that took 10 ms starts from then, not 10 ms behind."""
+    from game.loop import ManualClock
+
+    clock = ManualClock()
+    app = make_app(tmp_path, clock=clock, sleep=clock.advance)
+    app.pg.event.clear()
+    app.stack.push(Counter(None))
+    app._last = clock.now()
+    app.step_frame(elapsed=0.0)
+    scene = Stamped(clock, True)
+    app.stack.replace(scene)
+    clock.advance(0.010)  # the new scene took 10 ms to set up
+    app._stack_changed = True
+    start = clock.now()
+    ran = app.wait_until(start + 1 / 60 - 0.010)  # 6.7 ms: one step is due, not three
+    assert ran == 1 and scene.times == [pytest.approx(start + 1 / 240, abs=1e-9)]
+    app.close()
