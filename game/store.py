@@ -742,10 +742,17 @@ class SessionStore:
         """Create a ``running`` session and return its id.
 
         ``subject_id`` None records an anonymous session; an unknown (valid)
-        subject is created. ``config`` is stored as JSON (a dataclass is
-        converted field by field). Seeds beyond 64 bits are stored as text.
+        subject is created; an existing subject is used as stored (files from
+        before the ID rule required a digit keep working). ``config`` is stored
+        as JSON (a dataclass is converted field by field). Seeds beyond 64 bits
+        are stored as text.
         """
-        sid = None if subject_id is None else self.add_subject(subject_id)
+        if subject_id is None:
+            sid = None
+        elif isinstance(subject_id, str) and self.has_subject(subject_id):
+            sid = subject_id  # already stored (maybe under an older, looser ID rule)
+        else:
+            sid = self.add_subject(subject_id)
         for name, value in (("game", game), ("device", device), ("protocol", protocol)):
             if not isinstance(value, str) or not value:
                 raise ValueError(f"{name} must be a non-empty string")

@@ -140,3 +140,12 @@ def test_closed_store_refuses_use(tmp_path: Path) -> None:
     s.close()
     with pytest.raises(StoreError, match="closed"):
         s.list_subjects()
+
+
+def test_a_subject_stored_under_the_older_id_rule_can_still_play(store: SessionStore) -> None:
+    # version 1 of the rule allowed IDs without a digit; such rows must stay usable
+    store.conn.execute("INSERT INTO subjects (id, created_at) VALUES ('ab', 'x')")
+    sid = store.start_session("ab", "probe", "sim", "training", 1, {})
+    assert store.get_session(sid)["subject_id"] == "ab"
+    with pytest.raises(SubjectIdError, match="no digit"):
+        store.start_session("cd", "probe", "sim", "training", 1, {})  # a new one is refused
