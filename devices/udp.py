@@ -163,6 +163,18 @@ def decode_command(data: bytes) -> tuple[int, float, Command]:
     return seq, t, Command(**out)
 
 
+def _scaled(cmd: Command, scale: float) -> Command:
+    """``cmd`` with force and stiffness multiplied by ``scale`` (0..1)."""
+    if cmd.force is None and cmd.stiffness is None:
+        return cmd
+    return Command(
+        force=None if cmd.force is None else cmd.force * scale,
+        position=cmd.position,
+        damping=cmd.damping,
+        stiffness=None if cmd.stiffness is None else cmd.stiffness * scale,
+    )
+
+
 def seq_newer(seq: int, last: int) -> bool:
     """Serial-number order (RFC 1982 style) on 32 bits: is ``seq`` after ``last``?"""
     diff = (seq - last) & 0xFFFFFFFF
@@ -196,8 +208,9 @@ class UDPDevice:
     than ``profile.stale_after_s`` (wall clock; a hung or stalled game loop),
     the thread sends the safe command instead of repeating the last one, so
     the heartbeat never keeps a force alive on the robot for a game that
-    stopped (counter ``game_silent``, once per silent spell). The next
-    command is sent as usual.
+    stopped (counter ``game_silent``, once per silent spell). When commands
+    come back, force and stiffness ramp up from zero over
+    ``profile.resume_ramp_s`` (wall clock), as after a stale device.
     """
 
     def __init__(
@@ -327,6 +340,8 @@ class UDPDevice:
         seen_count = self._cmd_count
         count_at = next_send  # when the game last called command()
         silent = False
+        ramp_s = self.profile.resume_ramp_s
+        resume_at: float | None = None  # end of the last silent spell (ramp start)
         try:
             while not self._stop.is_set():
                 timeout = max(0.0, next_send - time.monotonic())
@@ -395,6 +410,8 @@ class UDPDevice:
                             cmd = self._cmd
                     count = self._cmd_count
                     if count != seen_count:
+                        if silent:
+                            resume_at = now
                         seen_count, count_at, silent = count, now, False
                     elif now - count_at > stale_after:
                         # the game loop stopped commanding (hung, stalled): the heartbeat
@@ -404,6 +421,13 @@ class UDPDevice:
                             self.counters["game_silent"] += 1
                             self._cmds.clear()
                         cmd = safe
+                    if resume_at is not None and not silent:
+                        # back from a silent spell: ramp force and stiffness up from zero
+                        scale = (now - resume_at) / ramp_s if ramp_s > 0 else 1.0
+                        if scale >= 1.0:
+                            resume_at = None
+                        else:
+                            cmd = _scaled(cmd, scale)
                     send_seq = self._send(sock, send_seq, cmd, n)
                     next_send += period
                     if next_send < now:  # we fell behind: do not burst

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import socket
 import struct
@@ -420,7 +421,31 @@ def test_a_silent_game_gets_the_safe_command_not_its_last_force() -> None:
         assert dev.counters["game_silent"] == 1
         dev.command(Command(force=np.array([0.5, 0.0])))  # the game is back
         back = _forces_until(robot, lambda c: c.force is not None)
-        assert back[-1].force.tolist() == [0.5, 0.0]
+        assert back[-1].force.tolist() == [0.5, 0.0]  # PROFILE has no resume ramp
+    finally:
+        dev.close()
+        robot.close()
+
+
+def test_after_a_silent_spell_the_force_ramps_up_from_zero() -> None:
+    robot = _robot_socket()
+    profile = dataclasses.replace(PROFILE, resume_ramp_s=30.0)  # far longer than the test
+    dev = UDPDevice(profile, robot=robot.getsockname(), rate_hz=200.0)
+    dev.open()
+    push = Command(force=np.array([2.0, -1.0]))
+    try:
+        dev.command(push)
+        first = _forces_until(robot, lambda c: c.force is not None)[-1]
+        assert first.force.tolist() == [2.0, -1.0]  # no spell yet: no ramp
+        _forces_until(robot, lambda c: c.force is None)  # the game fell silent
+        ramped = []
+        while len(ramped) < 5:  # the game is back, commanding every tick
+            dev.command(push)
+            cmd = decode_command(robot.recvfrom(4096)[0])[2]
+            if cmd.force is not None:
+                ramped.append(cmd.force.tolist())
+        assert all(0.0 <= f[0] < 2.0 and f[1] == -f[0] / 2 for f in ramped)
+        assert [f[0] for f in ramped] == sorted(f[0] for f in ramped)
     finally:
         dev.close()
         robot.close()
