@@ -159,6 +159,8 @@ class DeviceProfile:
         max_stiffness: impedance stiffness limit, N/m or N·m/rad.
         stale_after_s: watchdog timeout: no fresh valid sample for this long is stale.
         resume_ramp_s: assistance ramps from 0 to 1 over this time after a stale spell.
+        max_reading: |force| readings beyond this, N or N·m, are sensor faults:
+            the safety wrapper marks such samples invalid (inf: no check).
     """
 
     n_dof: int
@@ -171,6 +173,7 @@ class DeviceProfile:
     max_stiffness: float = 1000.0
     stale_after_s: float = 0.2
     resume_ramp_s: float = 1.0
+    max_reading: float = math.inf
 
     def __post_init__(self) -> None:
         lo, hi = self.damping_range
@@ -178,6 +181,8 @@ class DeviceProfile:
             raise ValueError(f"inconsistent device profile: {self}")
         if self.safe_damping is not None and not lo <= self.safe_damping <= hi:
             raise ValueError("safe_damping must lie within damping_range")
+        if not self.max_reading > 0:
+            raise ValueError("max_reading must be > 0 (inf: no check)")
         if self.stale_after_s <= 0 or self.resume_ramp_s < 0:
             raise ValueError("stale_after_s must be > 0 and resume_ramp_s >= 0")
 

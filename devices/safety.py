@@ -99,6 +99,8 @@ def check_profile(profile: DeviceProfile, device_profile: DeviceProfile) -> None
         problems.append(
             f"position_range {p.position_range} exceeds device range {d.position_range}"
         )
+    if p.max_reading > d.max_reading:
+        problems.append(f"max_reading {p.max_reading} > device sensor range {d.max_reading}")
     if p.stale_after_s > d.stale_after_s:
         problems.append(f"stale_after_s {p.stale_after_s} > device timeout {d.stale_after_s}")
     if p.resume_ramp_s < d.resume_ramp_s:
@@ -171,6 +173,7 @@ class SafetyLimits:
         self._plo, self._phi = (float(v) for v in p.position_range)
         self._kmax = float(p.max_stiffness)
         self._stale_after = float(p.stale_after_s)
+        self._max_reading = float(p.max_reading)
         self._ramp_s = float(p.resume_ramp_s)
         self._safe = safe_command(p)
         self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
@@ -316,6 +319,8 @@ class SafetyLimits:
                     + sum(s.velocity.tolist())
                     + sum(s.force.tolist())
                 )
+                if ok and self._max_reading < math.inf:
+                    ok = max(map(abs, s.force.tolist())) <= self._max_reading
             except (AttributeError, TypeError, ValueError):
                 ok = False
             valid = getattr(s, "valid", False) is True

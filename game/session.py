@@ -231,6 +231,8 @@ class Session:
         n_dof = int(getattr(getattr(self._inner, "profile", None), "n_dof", 1))
         self._zero_effort = np.zeros(n_dof)
         self._sim = self._inner if _is_simulated(self._inner) else None
+        # a simulated device with an end (a replay) finishes the session when it ends
+        self._finite = self._sim if hasattr(type(self._sim), "finished") else None
         self._cursor = None
         if script is not None:
             from game.script import ScriptCursor
@@ -501,6 +503,10 @@ class Session:
         end = self._end_t
         if end is not None and t >= end - 1e-9:
             self.done = True
+        if self._finite is not None and self._finite.finished and not self.done:
+            # a replay that has played its last sample ends the run (not a "signal lost" pause)
+            self.done = True
+            self._event("replay_end", {})
         return result
 
     def run(self, seconds: float, inputs: InputState = NO_INPUT) -> int:

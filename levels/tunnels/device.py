@@ -105,6 +105,7 @@ PROFILE = DeviceProfile(
     max_stiffness=6.0,  # N·m/rad
     stale_after_s=0.1,
     resume_ramp_s=1.0,
+    max_reading=20.0,  # N·m: beyond the torque sensor's hard range a reading is a fault
 )
 
 

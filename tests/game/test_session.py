@@ -467,3 +467,24 @@ def test_virtual_player_is_refused_with_a_replay(tmp_path: Path) -> None:
     s = build_session(opts(db, device="replay", device_options=replay))  # db from options
     assert s.simulated
     s.finish()
+
+
+def test_a_replay_ends_the_session_when_its_recording_ends(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    recorded = run_headless(opts(db, seconds=0.5, player="virtual"))
+    replay = {"session": str(recorded["session_id"])}
+    s = build_session(opts(db, device="replay", device_options=replay, seconds=5.0))
+    ticks = s.run(5.0)
+    assert s.done and s.paused is None  # ended, not paused with "signal lost"
+    assert ticks == recorded["samples"]
+    kinds = [kind for _t, kind, _d in s.events]
+    assert "replay_end" in kinds and "device_stale" not in kinds
+    summary = s.finish()
+    assert summary["samples"] == recorded["samples"]
+    store = SessionStore(db)
+    try:
+        played = store.read_samples(summary["session_id"])
+        original = store.read_samples(recorded["session_id"])
+    finally:
+        store.close()
+    assert all(a.equals(b) for a, b in zip(played, original, strict=True))
