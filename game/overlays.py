@@ -338,7 +338,7 @@ class TherapistOverlay(_OverlayBase):
         )
         el["hint"] = UILabel(
             pygame.Rect(12, rect.height - 58, iw - 12, 24),
-            "The game keeps running. Pin with an empty field to hold the current value.",
+            "The game keeps running. Pin with the field empty: hold the value.",
             m,
             panel,
             object_id="#hint",
@@ -359,8 +359,8 @@ class TherapistOverlay(_OverlayBase):
         state = "STALE" if getattr(device, "stale", False) else "ok"
         ramp = float(getattr(device, "assistance_scale", 1.0))
         return (
-            f"device {state}, assist {ramp:.0%}, clamps {clamps} · frames "
-            f"{stats.median:.1f}/{stats.p99:.1f} ms (median/p99) · dropped steps {dropped}"
+            f"device {state} · assist {ramp:.0%} · clamps {clamps} · frame "
+            f"{stats.median:.1f}/{stats.p99:.1f} ms · dropped {dropped}"
         )
 
     def refresh(self) -> None:
