@@ -242,7 +242,7 @@ class TherapistOverlay(_OverlayBase):
         return [c for c in CHANNELS if self.specs.get(c).labels]
 
     def live_parameters(self) -> dict[str, Any]:
-        return {n: r for n, r in self.session.spec.parameters().items() if r.live}
+        return self.session.live_parameters()
 
     # -- layout --------------------------------------------------------------------
     def build(self) -> None:
@@ -382,7 +382,7 @@ class TherapistOverlay(_OverlayBase):
         info = self.el.get("param_info")
         if info is not None and self.param_name is not None:
             r = self.live_parameters()[self.param_name]
-            current = getattr(self.session.config, self.param_name)
+            current = self.session.parameter_value(self.param_name)
             unit = f" {r.unit}" if r.unit else ""
             _set_text(info, f"now {current}{unit}; allowed {r.describe_range()}")
 

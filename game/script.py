@@ -90,7 +90,9 @@ class Script:
 
         Raises :class:`ScriptError` naming the file and the entry.
         """
-        rows = spec.parameters()
+        from game.session import CHALLENGE_PARAMETERS
+
+        rows = {**spec.parameters(), **CHALLENGE_PARAMETERS}
         channels = spec.channel_specs(config)
         for act in self.actions:
             if act.kind == "set":

@@ -60,7 +60,7 @@ from devices.base import Command
 from game.loop import Clock, FixedStepLoop, ManualClock, RealClock, validate_rates
 from levels import base as levels_base
 from levels.base import NO_INPUT, InputState, LevelSpec, StepResult
-from levels.params import ParameterError, apply_overrides
+from levels.params import ParameterError, apply_overrides, param, table
 
 FRAME_HZ = 60
 RENDER_SIZE = (1280, 720)
@@ -70,6 +70,26 @@ PLAYER_STATE_KEY = "player/{game}"
 
 class SessionError(ValueError):
     """The session cannot be built as asked (bad option); the message says why."""
+
+
+@dataclass(frozen=True)
+class ChallengeSettings:
+    """Therapist settings of the generic challenge-point law (docs/adaptation.md, eq. 6.1).
+
+    Offered (``--set``, scripts, the therapist overlay) only in sessions where
+    that law drives difficulty: a training session of a game whose difficulty
+    channel no law of its own drives.
+    """
+
+    challenge_target: float = param(
+        0.7, min=0.05, max=0.95, help="per-trial success rate p* the generic law keeps", live=True
+    )
+    challenge_step: float = param(
+        0.05, min=0.0, max=0.5, unit="difficulty/trial", help="difficulty step s", live=True
+    )
+
+
+CHALLENGE_PARAMETERS = table(ChallengeSettings)
 
 
 @dataclass
@@ -221,6 +241,9 @@ class Session:
         self.frame_ms: list[float] = []
         #: messages for the user from the session set-up (e.g. a model fallback)
         self.notices: list[str] = []
+        #: the generic challenge-point law when it drives difficulty, and its settings
+        self.challenge: Any | None = None
+        self.challenge_settings = ChallengeSettings()
         self._player_key = player_key
         self._user_pause: str | None = None
         self._stale = False
@@ -350,12 +373,42 @@ class Session:
         if was:
             self._event("unpin", {"channel": channel, "source": source})
 
+    def live_parameters(self) -> dict[str, Any]:
+        """Rows of every parameter that may change now: the level's ``live`` ones,
+        plus the generic challenge law's settings when that law runs."""
+        rows = {n: r for n, r in self.spec.parameters().items() if r.live}
+        if self.challenge is not None:
+            rows.update(CHALLENGE_PARAMETERS)
+        return rows
+
+    def parameter_value(self, name: str) -> Any:
+        """The current value of a parameter of :meth:`live_parameters` (or of the config)."""
+        if name in CHALLENGE_PARAMETERS:
+            return getattr(self.challenge_settings, name)
+        return getattr(self.config, name)
+
+    def _set_challenge(self, name: str, raw: Any, source: str) -> Any:
+        if self.challenge is None:
+            raise ParameterError(f"{name}: the generic challenge law does not run in this session")
+        new = apply_overrides(self.challenge_settings, {name: raw})
+        value = getattr(new, name)
+        old = getattr(self.challenge_settings, name)
+        try:
+            setattr(self.challenge, name.removeprefix("challenge_"), value)
+        except ValueError as exc:
+            raise ParameterError(f"{name}: {exc}") from None
+        self.challenge_settings = new
+        self._log_changes([ParamChange(self.t, name, (old,), (value,), source)])
+        return value
+
     def set_parameter(self, name: str, raw: Any, source: str = "therapist") -> Any:
-        """Change a ``live`` level parameter now; returns the parsed value.
+        """Change a ``live`` parameter now; returns the parsed value.
 
         Raises :class:`ParameterError` (naming the parameter and its range) and
         keeps the old value when ``raw`` is refused or the parameter is not live.
         """
+        if name in CHALLENGE_PARAMETERS:
+            return self._set_challenge(name, raw, source)
         rows = self.spec.parameters()
         row = rows.get(name)
         if row is None:
@@ -595,6 +648,8 @@ def load_config(spec: LevelSpec, options: SessionOptions) -> Any:
 
         values.update(read_config_file(options.config_file, spec))
     values.update(options.overrides)
+    for name in CHALLENGE_PARAMETERS:  # session settings, not the level's (see build_session)
+        values.pop(name, None)
     return apply_overrides(spec.default_config(), values)
 
 
@@ -669,8 +724,25 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
         specs = spec.channel_specs(config)
         laws_rng = np.random.Generator(np.random.PCG64(ss_laws))
         laws = spec.make_laws(config, options.protocol, laws_rng)
+        challenge_values = {k: v for k, v in options.overrides.items() if k in CHALLENGE_PARAMETERS}
+        challenge_settings = apply_overrides(ChallengeSettings(), challenge_values)
+        challenge = None
         if options.protocol != "evaluation":  # evaluation runs without performance adaptation
-            laws = generic_laws(specs, laws)
+            with_generic = generic_laws(
+                specs,
+                laws,
+                target=challenge_settings.challenge_target,
+                step=challenge_settings.challenge_step,
+            )
+            if with_generic.get("difficulty") is not laws.get("difficulty"):
+                challenge = with_generic["difficulty"]
+            laws = with_generic
+        if challenge_values and challenge is None:
+            raise ParameterError(
+                f"{', '.join(challenge_values)}: the generic challenge law does not run in this "
+                f"session ({spec.name} {options.protocol} has no difficulty channel for it or "
+                "a law of its own)"
+            )
         engine = AdaptationEngine(specs, laws)
         player = None
         player_key = None
@@ -707,6 +779,8 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
                 "device_options": dict(options.device_options),
                 "control_hz": spec.control_hz,
             }
+            if challenge is not None:
+                stored_config["challenge"] = dataclasses.asdict(challenge_settings)
             session_id = store.start_session(
                 options.subject, spec.name, options.device, options.protocol, seed, stored_config
             )
@@ -728,6 +802,8 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
             clock=session_clock,
             player_key=player_key,
         )
+        session.challenge = challenge
+        session.challenge_settings = challenge_settings
         session.level.reset(seed=_int_seed(ss_level))
         session._event("session_start", {"seed": seed, "protocol": options.protocol})
         if notice:
