@@ -236,6 +236,7 @@ class MirrorSquareLevel(Level):
         self._trace_every = 4
         # windows
         self._win_h: list[float] = []
+        self._win_ticks = 0  # ticks in the window, valid or not: windows are in seconds
         self._win_i: list[float] = []
         self._win_n = 0
         self.windows: list[dict[str, float]] = []
@@ -347,6 +348,10 @@ class MirrorSquareLevel(Level):
                     events.append(Event("challenge", {"healthy_damping": damp[0]}))
                 self._seen_kh = damp[0]
         if sample is None or not sample.valid:
+            # the window is time, like the damping law's: a missing sample still counts
+            self._win_ticks += 1
+            if self._win_ticks * dt >= cfg.window_s - 1e-9:
+                self._close_window(1.0 / dt)
             return StepResult(Performance(valid=False), tuple(events))
         hx, hy, ix, iy = sample.position.tolist()
         hvx, hvy, ivx, ivy = sample.velocity.tolist()
@@ -384,7 +389,8 @@ class MirrorSquareLevel(Level):
         self._laps(hx, hy, ix, iy, events)
         self._win_h.append(sh)
         self._win_i.append(si)
-        if len(self._win_h) * dt >= cfg.window_s - 1e-9:
+        self._win_ticks += 1
+        if self._win_ticks * dt >= cfg.window_s - 1e-9:
             self._close_window(1.0 / dt)
         done = self.t >= self.duration - 1e-9
         if done and not self._done:
@@ -435,8 +441,12 @@ class MirrorSquareLevel(Level):
 
         wh = np.asarray(self._win_h)
         wi = np.asarray(self._win_i)
+        n_ticks = self._win_ticks
         self._win_h = []
         self._win_i = []
+        self._win_ticks = 0
+        if wh.size < max(2, n_ticks // 2):
+            return  # mostly missing data: no features from this window
         fh = kinematic_features(wh, fs)
         fi = kinematic_features(wi, fs)
         norm = self._normalizer.transform(np.array([fh, fi], dtype=float))
