@@ -5,24 +5,12 @@ from __future__ import annotations
 import math
 
 import pytest
+from test_model import REQUIRED  # the required metric keys, written once
 
 from game.session import SessionOptions, build_session, run_headless
 from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.model import MirrorSquareLevel
 from levels.mirror_square.view import MirrorSquareView, comparison_rows, draw_comparison
-
-REQUIRED = (
-    "dissimilarity_mean",
-    "adjustment_delay_s",
-    "mean_velocity_error",
-    "peak_velocity_error",
-    "n_peaks_error",
-    "force_difference_n",
-    "position_error_mm",
-    "sparc_impaired",
-    "sparc_healthy",
-    "damping_impaired",
-)
 
 
 def test_headless_session_summary_has_the_metrics() -> None:
