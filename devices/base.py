@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -47,6 +47,19 @@ def _frozen(values: object) -> np.ndarray:
         arr = arr.reshape(-1)
     arr.flags.writeable = False
     return arr
+
+
+def _reading(values: object) -> np.ndarray:
+    """``values`` as a read-only float64 vector; one that already is one is shared, not copied."""
+    if (
+        type(values) is np.ndarray
+        and values.dtype == np.float64
+        and values.ndim == 1
+        and not values.flags.writeable
+        and values.flags.owndata
+    ):
+        return values
+    return _frozen(values)
 
 
 def _total(arr: np.ndarray) -> float:
@@ -119,6 +132,52 @@ class Sample:
         extra = extra if extra is not None else {}
         return cls(float(t), pos, vel, frc, em, extra, valid and finite)
 
+    @classmethod
+    def emg_block(
+        cls,
+        times: Sequence[float],
+        position: object,
+        velocity: object,
+        force: object,
+        emg: object,
+    ) -> list[Sample]:
+        """One sample per row of ``emg`` (n, channels), at ``times`` (n values, s),
+        all carrying the same position/velocity/force reading.
+
+        For sources that deliver several EMG samples per control tick (an
+        amplifier's block). The result equals ``[make(t, position, velocity,
+        force, emg=row) ...]`` (the same checks and flags) but the arrays are
+        converted and checked once per block, not once per sample: the rows are
+        read-only views of one read-only copy of ``emg``, and position, velocity
+        and force are shared read-only arrays.
+        """
+        pos, vel, frc = _reading(position), _reading(velocity), _reading(force)
+        n = pos.size
+        if vel.size != n or frc.size != n:
+            raise ValueError(
+                f"position, velocity and force need the same length, got "
+                f"{n}, {vel.size}, {frc.size}"
+            )
+        em = np.array(emg, dtype=np.float64)
+        if em.ndim != 2 or em.shape[0] != len(times):
+            raise ValueError(f"emg needs shape ({len(times)}, channels), got {em.shape}")
+        em.flags.writeable = False
+        ts = [float(t) for t in times]
+        reading_ok = math.isfinite(_total(pos) + _total(vel) + _total(frc))
+        if math.isfinite(sum(ts) + sum(em.ravel().tolist())):  # the usual case: one check
+            row_ok = [reading_ok] * len(ts)
+        else:
+            row_ok = (np.isfinite(em).all(axis=1) & np.isfinite(ts) & reading_ok).tolist()
+        new = object.__new__
+        out: list[Sample] = []
+        for t, row, ok in zip(ts, em, row_ok, strict=True):
+            s = new(cls)  # frozen: the fields go straight into the instance dict
+            vars(s).update(
+                t=t, position=pos, velocity=vel, force=frc, emg=row, extra={}, valid=ok
+            )  # fmt: skip
+            out.append(s)
+        return out
+
     @property
     def n_dof(self) -> int:
         return int(self.position.size)
@@ -132,7 +191,7 @@ class Sample:
             return bool(np.array_equal(a, b, equal_nan=True))
 
         return (
-            self.t == other.t
+            (self.t == other.t or (math.isnan(self.t) and math.isnan(other.t)))
             and self.valid == other.valid
             and same(self.position, other.position)
             and same(self.velocity, other.velocity)

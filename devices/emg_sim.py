@@ -44,6 +44,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy import signal
 
+from devices import emg_kernels
+from devices.emg_kernels import mix_samples
+
 CHANNELS = 8
 GROUPS = ("flexor", "extensor")
 MIN_RATE_HZ = 200.0
@@ -204,6 +207,17 @@ class EmgSimulator:
         #: samples of activation-independent noise generated at a time (0.25 s)
         self._block = max(1, int(round(NOISE_BLOCK_S * self.rate)))
         self.invalid_inputs = 0
+        fp = self.fatigue_params
+        mp = np.zeros(emg_kernels.MIX_PARAMS)
+        mp[emg_kernels.M_RATE], mp[emg_kernels.M_MAINS] = self.rate, self.mains
+        mp[emg_kernels.M_NORM_LO], mp[emg_kernels.M_NORM_HI] = self._norm_lo, self._norm_hi
+        mp[emg_kernels.M_ROOT_C] = math.sqrt(subject.common_share)
+        mp[emg_kernels.M_ROOT_I] = math.sqrt(1.0 - subject.common_share)
+        mp[emg_kernels.M_T_FATIGUE], mp[emg_kernels.M_T_RECOVER] = fp.time, fp.recovery
+        mp[emg_kernels.M_AMP_GAIN] = fp.amplitude_gain
+        mp[emg_kernels.M_BETA0], mp[emg_kernels.M_BETA1] = fp.low_share
+        self._mix_params = mp
+        self._held = np.zeros((1, len(GROUPS)))  # the held activation row of a tick
         self._start_session(float(session_shift))
 
     # -- sessions -------------------------------------------------------------
@@ -224,11 +238,14 @@ class EmgSimulator:
         self._fatigue = np.zeros(len(GROUPS))
         self._drift = s.drift_rms * self._rng.standard_normal(CHANNELS)  # stationary start
         self._k = 0  # samples since the session started
-        self._blk: tuple[np.ndarray, ...] | None = None  # the prefetched noise block
+        #: the prefetched noise block, rows: lo, hi (streams each), sensor, drift (8 each)
+        self._blk: np.ndarray | None = None
         self._blk_i = 0
         # hum: per-channel amplitude and phase of this session
         self._hum_amp = s.hum_amplitude * self._rng.uniform(0.5, 1.5, CHANNELS)
         self._hum_phase = self._rng.uniform(0.0, 2.0 * math.pi, CHANNELS)
+        # per channel: mixing W (one column per group), hum amplitude, hum phase
+        self._channels = np.ascontiguousarray(np.column_stack([w, self._hum_amp, self._hum_phase]))
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -287,70 +304,30 @@ class EmgSimulator:
         kick = (s.drift_rms * math.sqrt(1.0 - rho_b * rho_b)) * draws[2 * st + CHANNELS :]
         drift, _zf = signal.lfilter([1.0], [1.0, -rho_b], kick, zi=(rho_b * self._drift)[:, None])
         self._drift = drift[:, -1].copy()
-        self._blk = (lo, hi, sensor, drift)
+        self._blk = np.ascontiguousarray(np.vstack([lo, hi, sensor, drift]))
         self._blk_i = 0
 
-    def _noise(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(lo, hi, sensor noise, drift) for the next ``n`` samples, each (streams, n);
-        the sensor-noise array is a fresh copy (the caller adds to it)."""
-        parts: list[tuple[np.ndarray, ...]] = []
-        left = n
-        while left > 0:
-            if self._blk is None or self._blk_i >= self._block:
-                self._refill()
-            i = self._blk_i
-            k = min(left, self._block - i)
-            parts.append(tuple(arr[:, i : i + k] for arr in self._blk))  # type: ignore[union-attr]
-            self._blk_i = i + k
-            left -= k
-        if len(parts) == 1:
-            lo, hi, sensor, drift = parts[0]
-            return lo, hi, sensor.copy(), drift
-        return tuple(np.concatenate(col, axis=1) for col in zip(*parts, strict=True))  # type: ignore[return-value]
-
     def _activations(self, activations: np.ndarray | tuple[float, float], n: int) -> np.ndarray:
+        """Activations as a (1, 2) (held) or (n, 2) array in [0, 1]; values outside are
+        clipped and NaN is rest, both counted in ``invalid_inputs``."""
+        if type(activations) is tuple and len(activations) == len(GROUPS):
+            f, e = activations  # the per-tick path: a held pair of floats
+            if 0.0 <= f <= 1.0 and 0.0 <= e <= 1.0:
+                held = self._held
+                held[0, 0], held[0, 1] = f, e
+                return held
         a = np.asarray(activations, dtype=float)
         if a.shape == (len(GROUPS),):
-            a = np.broadcast_to(a, (n, len(GROUPS)))
+            a = a[None, :]
         elif a.shape != (n, len(GROUPS)):
             raise ValueError(
                 f"activations must have shape (2,) or ({n}, 2) (flexor, extensor), got {a.shape}"
             )
         bad = ~np.isfinite(a) | (a < 0.0) | (a > 1.0)
         if bad.any():  # counted, never fatal: NaN is rest, the rest clipped to [0, 1]
-            self.invalid_inputs += int(bad.sum())
+            self.invalid_inputs += int(bad.sum()) * (n if a.shape[0] == 1 else 1)
             a = np.clip(np.nan_to_num(a, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
-        return a
-
-    def _advance_fatigue(self, a: np.ndarray) -> np.ndarray:
-        """F_g at each sample (the value the sample uses), exact for activation held
-        over each sample period; advances the state past the block."""
-        fp = self.fatigue_params
-        dt = 1.0 / self.rate
-        rate = a / fp.time + (1.0 - a) / fp.recovery  # 1/s, > 0
-        target = (a / fp.time) / rate
-        alpha = np.exp(-rate * dt)
-        beta = (1.0 - alpha) * target
-        if a.shape[0] > 1 and np.all(a[0] == a[-1]) and np.all(a == a[0]):
-            # held activation: closed form F_k = F∞ + (F_0 − F∞) α^k
-            powers = alpha[0] ** np.arange(a.shape[0] + 1)[:, None]
-            traj = target[0] + (self._fatigue - target[0]) * powers
-            self._fatigue = np.clip(traj[-1], 0.0, 1.0)
-            return np.clip(traj[:-1], 0.0, 1.0)
-        out = np.empty_like(a)
-        f = self._fatigue.copy()
-        chunk = 512  # keeps the running products far from underflow
-        for i in range(0, a.shape[0], chunk):
-            al, be = alpha[i : i + chunk], beta[i : i + chunk]
-            # F_{k+1} = α_k F_k + β_k, solved with running products
-            p = np.cumprod(al, axis=0)
-            p_prev = np.vstack([np.ones((1, al.shape[1])), p[:-1]])
-            acc = np.cumsum(be / p, axis=0)
-            acc_prev = np.vstack([np.zeros((1, al.shape[1])), acc[:-1]])
-            out[i : i + chunk] = p_prev * (f + acc_prev)
-            f = p[-1] * (f + acc[-1])
-        self._fatigue = np.clip(f, 0.0, 1.0)
-        return np.clip(out, 0.0, 1.0)
+        return np.ascontiguousarray(a)
 
     def generate(self, activations: np.ndarray | tuple[float, float], n_samples: int) -> np.ndarray:
         """The next ``n_samples`` samples, shape (n_samples, 8), in counts.
@@ -358,7 +335,8 @@ class EmgSimulator:
         ``activations``: (flexor, extensor) in [0, 1], either one pair held for
         the block or one pair per sample, shape (n_samples, 2). Values outside
         [0, 1] are clipped and NaN is taken as 0 (rest); both are counted in
-        ``invalid_inputs``.
+        ``invalid_inputs`` (once per sample they apply to). The mixing (S1)-(S5)
+        runs in :func:`devices.emg_kernels.mix_samples`.
         """
         n = int(n_samples)
         if n < 0 or n != n_samples:
@@ -366,30 +344,26 @@ class EmgSimulator:
         if n == 0:
             return np.zeros((0, CHANNELS))
         a = self._activations(activations, n)
-        s = self.subject
-        lo, hi, x, drift = self._noise(n)
-        fat = self._advance_fatigue(a).T  # (2, n)
-        fp = self.fatigue_params
-        b0, b1 = fp.low_share
-        low = b0 + (b1 - b0) * fat  # β_g of (S4)
-        w_lo = np.sqrt(low) * self._norm_lo
-        w_hi = np.sqrt(1.0 - low) * self._norm_hi
-        envelope = a.T * (1.0 + fp.amplitude_gain * fat)  # (2, n)
-        root_c, root_i = math.sqrt(s.common_share), math.sqrt(1.0 - s.common_share)
-        per = 1 + CHANNELS
-        for g in range(len(GROUPS)):
-            rows = slice(g * per, (g + 1) * per)
-            m = w_lo[g] * lo[rows] + w_hi[g] * hi[rows]  # (S3), unit variance per stream
-            src = root_c * m[:1] + root_i * m[1:]
-            x += (envelope[g] * src) * self._mixing[:, g : g + 1]
-        # hum and drift (S6)
-        t = (self._k + np.arange(n)) / self.rate
-        x += self._hum_amp[:, None] * np.sin(
-            (2.0 * math.pi * self.mains) * t + self._hum_phase[:, None]
-        )
-        x += drift
-        x = x.T
-        self._k += n
+        x = np.empty((n, CHANNELS))
+        done = 0
+        while done < n:
+            if self._blk is None or self._blk_i >= self._block:
+                self._refill()
+            i = self._blk_i
+            k = min(n - done, self._block - i)
+            mix_samples(
+                self._mix_params,
+                self._channels,
+                self._blk,
+                i,
+                a if a.shape[0] == 1 else a[done : done + k],
+                self._fatigue,
+                self._k,
+                x if k == n else x[done : done + k],
+            )
+            self._blk_i = i + k
+            self._k += k
+            done += k
         if self.quantize:
             x = np.clip(np.round(x), *MYO_RANGE)
         return x

@@ -288,6 +288,14 @@ def make_classifier(
     raise ValueError(f"unknown classifier {name!r}; known: {', '.join(CLASSIFIERS)}")
 
 
+#: the scikit-learn modules training a classifier imports (lazily: most sessions never train)
+TRAINING_MODULES: dict[str, tuple[str, ...]] = {
+    "lda": ("sklearn.discriminant_analysis",),
+    "lda+lpboost": ("sklearn.discriminant_analysis",),
+    "rf": ("sklearn.ensemble",),
+}
+
+
 def classifier_from_arrays(
     name: str, n_classes: int, arrays: dict[str, np.ndarray], rng: np.random.Generator
 ) -> Classifier:

@@ -18,6 +18,7 @@ and raises :class:`PipelineFileError` (one line) when it is missing or corrupt.
 
 from __future__ import annotations
 
+import importlib
 import json
 import zipfile
 from collections.abc import Sequence
@@ -28,6 +29,7 @@ import numpy as np
 
 from adaptation.emg.classifiers import (
     CLASSIFIERS,
+    TRAINING_MODULES,
     Classifier,
     classifier_from_arrays,
     make_classifier,
@@ -169,6 +171,18 @@ class Decision:
 Recording = tuple[np.ndarray, np.ndarray]  # (samples (n, ch), labels (n,))
 
 
+def load_training_modules(config: PipelineConfig) -> None:
+    """Import now what training a pipeline of ``config`` will import (scikit-learn,
+    ~0.5 s), so a live session that calibrates does not stall when calibration ends."""
+    names = set(TRAINING_MODULES.get(config.classifier, ()))
+    if config.reduction == "pca":
+        names.add("sklearn.decomposition")
+    elif config.reduction == "lda":
+        names.add("sklearn.discriminant_analysis")
+    for name in sorted(names):
+        importlib.import_module(name)
+
+
 class EmgPipeline:
     """Filter, window, featurise, reduce, classify and vote (see the module doc)."""
 
@@ -193,9 +207,7 @@ class EmgPipeline:
         """Filter one recording and return (features, majority labels, pure flags)."""
         x = np.asarray(samples, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.config.n_channels:
-            raise ValueError(
-                f"expected (n, {self.config.n_channels}) samples, got shape {x.shape}"
-            )
+            raise ValueError(f"expected (n, {self.config.n_channels}) samples, got shape {x.shape}")
         length, step = self.config.window
         filtered = filter_recording(x, self.config.filter_spec())
         feats = self.window_features(sliding_windows(filtered, length, step))

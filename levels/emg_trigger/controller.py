@@ -47,6 +47,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from levels.emg_trigger import kernels
+from levels.emg_trigger.kernels import afsmc_step, fuzzy_weights
+
 CONTROLLERS: tuple[str, ...] = ("adaptive", "pd")
 
 
@@ -93,26 +96,12 @@ class FuzzyBasis:
     def size(self) -> int:
         return len(self.q_centers) * len(self.dq_centers)
 
-    def weights(self, q: float, dq: float) -> list[float]:
-        """ξ(x) at x = (q, q̇) as a list (the controller's fast path); see ``__call__``."""
-        iq, idq = 1.0 / self.q_width, 1.0 / self.dq_width
-        exp = math.exp
-        mq = [exp(-(((q - c) * iq) ** 2)) for c in self.q_centers]
-        md = [exp(-(((dq - c) * idq) ** 2)) for c in self.dq_centers]
-        total = sum(mq) * sum(md)  # Σ_l Π_i μ = product of the per-input sums on a full grid
-        if not total > 1e-300:  # far outside every set: the nearest rule takes it all
-            w = [0.0] * self.size
-            w[
-                int(np.argmin(np.abs(self._cq - q))) * len(self._cd)
-                + int(np.argmin(np.abs(self._cd - dq)))
-            ] = 1.0
-            return w
-        inv = 1.0 / total
-        return [a * b * inv for a in mq for b in md]
-
     def __call__(self, q: float, dq: float) -> np.ndarray:
-        """ξ(x) at x = (q, q̇): non-negative, sums to 1, shape (size,)."""
-        return np.asarray(self.weights(q, dq))
+        """ξ(x) at x = (q, q̇): non-negative, sums to 1, shape (size,)
+        (:func:`levels.emg_trigger.kernels.fuzzy_weights`)."""
+        xi = np.empty(self.size)
+        fuzzy_weights(self._cq, self.q_width, self._cd, self.dq_width, float(q), float(dq), xi)
+        return xi
 
 
 def default_basis(q_span: float = 1.2, dq_span: float = 2.0, sets: int = 5) -> FuzzyBasis:
@@ -186,91 +175,92 @@ class AdaptiveFuzzySlidingMode:
     def __init__(self, config: AfsmcConfig) -> None:
         self.config = config
         self._g0 = 1.0 / config.nominal_inertia
+        c = np.zeros(kernels.AFSMC_PARAMS)
+        c[kernels.C_LAM], c[kernels.C_K] = config.lam, config.k
+        c[kernels.C_GAMMA_F], c[kernels.C_GAMMA_G] = config.gamma_f, config.gamma_g
+        c[kernels.C_GAMMA_DELTA], c[kernels.C_TAU0] = config.gamma_delta, config.tau0
+        c[kernels.C_PHI], c[kernels.C_FMAX] = config.phi, config.f_max
+        c[kernels.C_GLO], c[kernels.C_GHI] = config.g_lo * self._g0, config.g_hi * self._g0
+        c[kernels.C_DELTA_INIT], c[kernels.C_DELTA_MAX] = config.delta_init, config.delta_max
+        c[kernels.C_LEAK], c[kernels.C_G0] = config.leakage, self._g0
+        c[kernels.C_TLIM] = config.torque_limit
+        c[kernels.C_QW], c[kernels.C_DQW] = config.basis.q_width, config.basis.dq_width
+        self._c = c
+        self._cq = np.asarray(config.basis.q_centers, dtype=float)
+        self._cd = np.asarray(config.basis.dq_centers, dtype=float)
+        self._xi = np.zeros(config.basis.size)
         self.reset()
 
     def reset(self) -> None:
         n = self.config.basis.size
-        # Python lists: 25 rules are cheaper to update element by element than via numpy
-        self._theta_f = [0.0] * n
-        self._theta_g = [self._g0] * n
-        self.delta = float(self.config.delta_init)
-        self._last: dict[str, float] = {
-            "s": 0.0,
-            "f_hat": 0.0,
-            "g_hat": self._g0,
-            "u": 0.0,
-            "u_r": 0.0,
-            "saturated": 0.0,
-        }
+        self._theta_f = np.zeros(n)
+        self._theta_g = np.full(n, self._g0)
+        self._out = np.zeros(kernels.AFSMC_OUT)
+        self._out[kernels.O_GHAT] = self._g0
+        self._out[kernels.O_DELTA] = float(self.config.delta_init)
+
+    @property
+    def delta(self) -> float:
+        """δ̂ of eq 20, rad/s²."""
+        return float(self._out[kernels.O_DELTA])
 
     @property
     def theta_f(self) -> np.ndarray:
-        """Θ_f (rad/s²), one weight per rule."""
-        return np.asarray(self._theta_f)
+        """Θ_f (rad/s²), one weight per rule (a copy)."""
+        return self._theta_f.copy()
 
     @property
     def theta_g(self) -> np.ndarray:
-        """Θ_g (rad/s² per N·m), one weight per rule."""
-        return np.asarray(self._theta_g)
+        """Θ_g (rad/s² per N·m), one weight per rule (a copy)."""
+        return self._theta_g.copy()
 
     def command(
         self, q: float, dq: float, q_d: float, dq_d: float, ddq_d: float, dt: float
     ) -> float:
         """Output torque u (N·m) of eq 18 for link state (q rad, dq rad/s) and
-        desired (q_d, dq_d, ddq_d); adapts Θ_f, Θ_g, δ̂ over ``dt`` s (eq 16, 17, 20)."""
-        c = self.config
-        if not all(math.isfinite(v) for v in (q, dq, q_d, dq_d, ddq_d)) or not dt > 0:
-            self._last.update(u=0.0, saturated=1.0)
+        desired (q_d, dq_d, ddq_d); adapts Θ_f, Θ_g, δ̂ over ``dt`` s (eq 16, 17, 20)
+        in :func:`levels.emg_trigger.kernels.afsmc_step`."""
+        if not (
+            math.isfinite(q)
+            and math.isfinite(dq)
+            and math.isfinite(q_d)
+            and math.isfinite(dq_d)
+            and math.isfinite(ddq_d)
+            and dt > 0
+        ):
+            self._out[kernels.O_U] = 0.0
+            self._out[kernels.O_SAT] = 1.0
             return 0.0
-        e = q - q_d
-        de = dq - dq_d
-        s = de + c.lam * e  # eq 12
-        xi = c.basis.weights(q, dq)  # eq 15
-        tf, tg = self._theta_f, self._theta_g
-        f_hat = sum(t * x for t, x in zip(tf, xi, strict=True))  # eq 13
-        g_hat = sum(t * x for t, x in zip(tg, xi, strict=True))  # eq 14
-        chi = g_hat / (g_hat * g_hat + c.tau0)  # eq 19
-        sat = s / c.phi
-        sat = 1.0 if sat > 1.0 else (-1.0 if sat < -1.0 else sat)
-        u_r = self.delta * sat  # eq 20, robust term
-        u = chi * (-f_hat + ddq_d - c.lam * de - c.k * s - u_r)  # eq 18
-        lim = c.torque_limit
-        saturated = abs(u) > lim
-        u = max(-lim, min(lim, u))
-        if not saturated:  # conditional integration: no adaptation on a clipped command
-            kf = c.gamma_f * s * dt  # eq 16
-            kg = c.gamma_g * s * u * dt  # eq 17
-            keep = 1.0 - c.leakage * dt  # σ-modification toward the initial Θ
-            pull = c.leakage * dt * self._g0
-            fmax, glo, ghi = c.f_max, c.g_lo * self._g0, c.g_hi * self._g0
-            self._theta_f = [
-                min(fmax, max(-fmax, (t + kf * x) * keep)) for t, x in zip(tf, xi, strict=True)
-            ]
-            self._theta_g = [
-                min(ghi, max(glo, t * keep + pull + kg * x)) for t, x in zip(tg, xi, strict=True)
-            ]
-            d = self.delta + c.leakage * dt * (c.delta_init - self.delta)
-            if abs(s) > c.phi:  # eq 20 outside the boundary layer only
-                d += c.gamma_delta * abs(s) * dt
-            self.delta = min(c.delta_max, max(0.0, d))
-        self._last = {
-            "s": s,
-            "f_hat": f_hat,
-            "g_hat": g_hat,
-            "u": u,
-            "u_r": u_r,
-            "saturated": float(saturated),
-        }
-        return u
+        return afsmc_step(
+            self._c,
+            self._cq,
+            self._cd,
+            self._theta_f,
+            self._theta_g,
+            self._xi,
+            self._out,
+            q,
+            dq,
+            q_d,
+            dq_d,
+            ddq_d,
+            dt,
+        )
 
     def state(self) -> dict[str, Any]:
         """Θ_f (rad/s²), Θ_g (rad/s² per N·m), δ̂ (rad/s²) and the last step's
         s, f̂, ĝ, u, u_r, saturated."""
+        o = self._out.tolist()
         return {
             "theta_f": self.theta_f,
             "theta_g": self.theta_g,
-            "delta": self.delta,
-            **self._last,
+            "delta": o[kernels.O_DELTA],
+            "s": o[kernels.O_S],
+            "f_hat": o[kernels.O_FHAT],
+            "g_hat": o[kernels.O_GHAT],
+            "u": o[kernels.O_U],
+            "u_r": o[kernels.O_UR],
+            "saturated": o[kernels.O_SAT],
         }
 
 

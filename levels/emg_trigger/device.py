@@ -38,7 +38,8 @@ PROFILE = DeviceProfile(
     stale_after_s=0.2,
     resume_ramp_s=1.0,
 )
-_ZERO2 = (0.0, 0.0)
+_ZERO2 = np.zeros(2)  # the samples' position, velocity and force: the joints live in the level
+_ZERO2.flags.writeable = False
 #: deliver samples in blocks of this length, s (like an amplifier's packets; a block
 #: adds up to its length of latency). 0: every tick, which a time-placed replay reproduces
 BLOCK_S = 0.0
@@ -97,9 +98,13 @@ class EmgSimDevice:
     # -- Drivable ---------------------------------------------------------------
     def drive(self, effort: np.ndarray) -> None:
         """Activations (flexor, extensor) in [0, 1]; NaN is rest."""
-        a = [float(v) for v in np.asarray(effort, dtype=float).reshape(-1)[:2]]
+        a = np.asarray(effort, dtype=float).reshape(-1)[:2].tolist()
         a += [0.0] * (2 - len(a))
-        self._activation = tuple(0.0 if not math.isfinite(v) else min(1.0, max(0.0, v)) for v in a)
+        f, e = a
+        self._activation = (
+            min(1.0, max(0.0, f)) if math.isfinite(f) else 0.0,
+            min(1.0, max(0.0, e)) if math.isfinite(e) else 0.0,
+        )
 
     def advance(self, dt: float) -> None:
         """Owe the samples of ``dt`` s at the current activation; emit a block when due."""
@@ -126,10 +131,8 @@ class EmgSimDevice:
         x = self.sim.generate(act, n)
         rate = self.rate_hz
         k0 = self._k
-        make = Sample.make
-        batch = [
-            make((k0 + i + 1) / rate, _ZERO2, _ZERO2, _ZERO2, emg=row) for i, row in enumerate(x)
-        ]
+        times = [(k0 + i + 1) / rate for i in range(n)]
+        batch = Sample.emg_block(times, _ZERO2, _ZERO2, _ZERO2, x)
         self._k += n
         pending = self._pending
         pending.extend(batch)

@@ -33,7 +33,8 @@ Integration: ``step(τ, dt)`` holds τ over dt (one control period, e.g.
 (600 Hz control × 4 = 2.4 kHz physics by default). Dissipative
 velocity-dependent terms (friction slope, viscous, end-stop damping) are
 treated linearly implicitly, so a stiff Coulomb smoothing cannot make the
-step unstable; the spring is symplectic. The constructor checks that the
+step unstable; the spring is symplectic. The sub-steps are compiled
+(:func:`levels.emg_trigger.kernels.joint_step`). The constructor checks that the
 stiffest spring mode (tangent stiffness at the rated torque) satisfies
 ω·dt_sub ≤ 1 at the rate given by ``min_control_hz``.
 
@@ -49,6 +50,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from levels.emg_trigger import kernels
+from levels.emg_trigger.kernels import joint_step
 
 GRAVITY = 9.81  # m/s²
 
@@ -347,6 +351,23 @@ class HarmonicDriveJoint:
         if self._jl <= 0.0:
             raise ValueError("the link and the arm together need a positive inertia")
         self.max_dt = 1.0 / min_control_hz * 1.000001  # the longest control period, s
+        p = np.zeros(kernels.JOINT_PARAMS)
+        p[kernels.P_N], p[kernels.P_JM], p[kernels.P_JL] = self._n, self._jm, self._jl
+        p[kernels.P_GRAV], p[kernels.P_HANG] = self._grav, lk.hang_angle
+        p[kernels.P_K1], p[kernels.P_K3], p[kernels.P_CS] = d.k1, d.k3, d.flex_damping
+        p[kernels.P_QMIN], p[kernels.P_QMAX] = lk.q_min, lk.q_max
+        p[kernels.P_KSTOP], p[kernels.P_CSTOP] = lk.stop_stiffness, lk.stop_damping
+        for slot, f in ((kernels.P_FM, d.motor_friction), (kernels.P_FO, d.output_friction)):
+            p[slot : slot + 5] = (
+                f.coulomb,
+                f.static,
+                f.viscous,
+                f.stribeck_velocity,
+                f.smoothing_velocity,
+            )
+        self._p = p
+        self._amps = np.array(d.ke_amplitude, dtype=float)
+        self._phases = np.array(d.ke_phase, dtype=float)
         w = self.stiffest_mode()
         if w / (min_control_hz * self.substeps) > 1.0:
             raise ValueError(
@@ -396,6 +417,7 @@ class HarmonicDriveJoint:
         self._dq = float(dq)
         self._thm = float(q) * self._n
         self._wm = float(dq) * self._n
+        self._st = np.array([self._thm, self._wm, self._q, self._dq])
         self._applied = 0.0
         self._saturated = False
 
@@ -421,57 +443,20 @@ class HarmonicDriveJoint:
     def step(self, torque: float, dt: float, external: float = 0.0) -> float:
         """Advance ``dt`` s (≤ the validated control period) with output torque
         command ``torque`` N·m held constant and external link torque
-        ``external`` N·m; returns the applied (saturated) torque."""
+        ``external`` N·m; returns the applied (saturated) torque.
+
+        The sub-steps run in :func:`levels.emg_trigger.kernels.joint_step`."""
         if not (dt > 0.0 and dt <= self.max_dt):
             raise ValueError(f"dt must be in (0, {self.max_dt:.6g}] s, got {dt}")
         tau, sat = self.saturate(torque)
         ext = float(external) if math.isfinite(external) else 0.0
         self._applied, self._saturated = tau, sat
-        h = dt / self.substeps
-        d = self.params.drive
-        lk = self.params.link
-        n, jm, jl = self._n, self._jm, self._jl
-        fm, fo = d.motor_friction, d.output_friction
-        k1, k3, cs = d.k1, d.k3, d.flex_damping
-        amps, phs = d.ke_amplitude, d.ke_phase
-        hang, grav = lk.hang_angle, self._grav
-        thm, wm, q, dq = self._thm, self._wm, self._q, self._dq
-        tau_m = tau / n
-        for _ in range(self.substeps):
-            ke = 0.0
-            dke = 0.0
-            for i in range(len(amps)):
-                arg = 2.0 * (i + 1) * thm + phs[i]
-                ke += amps[i] * math.sin(arg)
-                dke += 2.0 * (i + 1) * amps[i] * math.cos(arg)
-            jac = 1.0 / n + dke  # ∂Δ/∂θ_m
-            delta = thm / n + ke - q
-            ddelta = wm * jac - dq
-            ts = k1 * delta + k3 * delta * delta * delta + cs * ddelta
-            # motor body (J1): linearly implicit in its own friction
-            am = (tau_m - fm.torque(wm) - ts * jac) / jm
-            wm += h * am / (1.0 + h * fm.slope(wm) / jm)
-            # link body (J2)
-            stop = 0.0
-            cstop = 0.0
-            if q > lk.q_max:
-                stop = -lk.stop_stiffness * (q - lk.q_max)
-                if dq > 0.0:
-                    stop -= lk.stop_damping * dq
-                    cstop = lk.stop_damping
-            elif q < lk.q_min:
-                stop = -lk.stop_stiffness * (q - lk.q_min)
-                if dq < 0.0:
-                    stop -= lk.stop_damping * dq
-                    cstop = lk.stop_damping
-            al = (ts - fo.torque(dq) - grav * math.sin(q + hang) + stop + ext) / jl
-            dq += h * al / (1.0 + h * (fo.slope(dq) + cstop) / jl)
-            # positions with the new velocities (symplectic Euler)
-            thm += h * wm
-            q += h * dq
-        if not all(math.isfinite(v) for v in (thm, wm, q, dq)):
+        st = self._st
+        if not joint_step(
+            self._p, self._amps, self._phases, st, tau, ext, dt / self.substeps, self.substeps
+        ):
             raise FloatingPointError(f"{self.params.name}: joint state diverged")
-        self._thm, self._wm, self._q, self._dq = thm, wm, q, dq
+        self._thm, self._wm, self._q, self._dq = st.tolist()
         return tau
 
     # -- read-out -------------------------------------------------------------
@@ -559,20 +544,26 @@ class ExoArm:
         external: tuple[float, float] = (0.0, 0.0),
     ) -> tuple[float, ...]:
         """Advance both joints by ``dt`` s; returns the applied torques (N·m)."""
-        if len(torques) != len(self.joints) or len(external) != len(self.joints):
-            raise ValueError(f"need {len(self.joints)} torques and external torques")
-        return tuple(
-            j.step(float(t), dt, float(e))
-            for j, t, e in zip(self.joints, torques, external, strict=True)
+        joints = self.joints
+        if len(torques) != len(joints) or len(external) != len(joints):
+            raise ValueError(f"need {len(joints)} torques and external torques")
+        wrist, elbow = joints
+        return (
+            wrist.step(float(torques[0]), dt, float(external[0])),
+            elbow.step(float(torques[1]), dt, float(external[1])),
         )
 
     @property
-    def q(self) -> tuple[float, ...]:
-        return tuple(j.q for j in self.joints)
+    def q(self) -> tuple[float, float]:
+        """Link angles (wrist, elbow), rad."""
+        wrist, elbow = self.joints
+        return wrist._q, elbow._q
 
     @property
-    def dq(self) -> tuple[float, ...]:
-        return tuple(j.dq for j in self.joints)
+    def dq(self) -> tuple[float, float]:
+        """Link velocities (wrist, elbow), rad/s."""
+        wrist, elbow = self.joints
+        return wrist._dq, elbow._dq
 
     def joint(self, name: str) -> HarmonicDriveJoint:
         if name not in JOINT_NAMES:

@@ -55,7 +55,12 @@ from typing import Any
 
 import numpy as np
 
-from adaptation.emg.pipeline import EmgPipeline, PipelineConfig, PipelineFileError
+from adaptation.emg.pipeline import (
+    EmgPipeline,
+    PipelineConfig,
+    PipelineFileError,
+    load_training_modules,
+)
 from adaptation.engine import Performance
 from adaptation.state import AdaptState
 from devices.base import Command, Sample, SampleBatch
@@ -93,6 +98,8 @@ class EmgTriggerLevel(Level):
         self.config = config
         self.protocol = protocol
         self.dt_control = 1.0 / CONTROL_HZ
+        # what calibration will train with is imported now, not mid-session
+        load_training_modules(self._pipeline_config(8))
         self.reset(0)
 
     # ------------------------------------------------------------------ set-up
@@ -225,9 +232,9 @@ class EmgTriggerLevel(Level):
         """Activations (flexor, extensor) in [0, 1]: the player's, else the gamepad
         triggers (LT flex, RT extend) or held keys (F / left: flex, E / right: extend)."""
         if player is not None:
-            p = np.asarray(player, dtype=float).reshape(-1)
-            if p.size >= 2 and np.isfinite(p[:2]).all():
-                return np.clip(p[:2], 0.0, 1.0)
+            p = np.asarray(player, dtype=float).reshape(-1)[:2].tolist()
+            if len(p) == 2 and math.isfinite(p[0] + p[1]):
+                return np.array([min(1.0, max(0.0, p[0])), min(1.0, max(0.0, p[1]))])
         keys = inputs.keys
         flex = max(inputs.axis("lt"), 0.7 if ("f" in keys or "left" in keys) else 0.0)
         ext = max(inputs.axis("rt"), 0.7 if ("e" in keys or "right" in keys) else 0.0)
@@ -620,11 +627,12 @@ class EmgTriggerLevel(Level):
         arm = self.arm
         q, dq = arm.q, arm.dq
         if self.paused:
-            u = (0.0, 0.0)
+            u: tuple[float, float] = (0.0, 0.0)
         else:
-            u = tuple(
-                ctrl.command(q[i], dq[i], q_d, dq_d, ddq_d, dt)
-                for i, ctrl in enumerate(self.controllers)
+            wrist, elbow = self.controllers
+            u = (
+                wrist.command(q[0], dq[0], q_d, dq_d, ddq_d, dt),
+                elbow.command(q[1], dq[1], q_d, dq_d, ddq_d, dt),
             )
         self._u = u
         n = max(1, math.ceil(dt * CONTROL_HZ - 1e-9))  # a caller's longer tick: equal parts

@@ -1,0 +1,121 @@
+"""The compiled kernels against their own Python source, and the block sample factory.
+
+``py_func`` is the function numba compiled; running both on the same inputs shows
+that compilation changes nothing but speed (the physics itself is checked against
+hand-worked equations in test_joint_controllers.py and test_emg_simulator.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from devices.base import Sample
+from devices.emg_kernels import mix_samples
+from devices.emg_sim import EmgSimulator, EmgSubject
+from levels.emg_trigger.controller import make_controller
+from levels.emg_trigger.joint import ExoArm
+from levels.emg_trigger.kernels import afsmc_step, joint_step
+
+
+def test_joint_kernel_matches_its_python_source():
+    joint = ExoArm().joints[1]
+    rng = np.random.default_rng(1)
+    st_c = np.array([0.3 * 100, 2.0, 0.29, 0.02])
+    st_p = st_c.copy()
+    for _ in range(200):
+        tau = float(rng.uniform(-30.0, 30.0))
+        ok_c = joint_step(joint._p, joint._amps, joint._phases, st_c, tau, 0.1, 1 / 2400, 4)
+        ok_p = joint_step.py_func(joint._p, joint._amps, joint._phases, st_p, tau, 0.1, 1 / 2400, 4)
+        assert ok_c and ok_p
+    np.testing.assert_allclose(st_c, st_p, rtol=1e-12, atol=1e-15)
+
+
+def test_joint_kernel_reports_divergence_and_keeps_the_state():
+    joint = ExoArm().joints[0]
+    st0 = np.array([0.0, 0.0, 0.0, 0.0])
+    st1 = st0.copy()
+    assert not joint_step(joint._p, joint._amps, joint._phases, st1, math.inf, 0.0, 1e-4, 2)
+    np.testing.assert_array_equal(st1, st0)
+
+
+def test_afsmc_kernel_matches_its_python_source():
+    a = make_controller("adaptive", "elbow")
+    b = make_controller("adaptive", "elbow")
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        q, dq, qd, dqd, ddqd = rng.normal(0.0, [0.3, 1.0, 0.3, 1.0, 2.0])
+        u_a = a.command(q, dq, qd, dqd, ddqd, 1 / 300)
+        u_b = afsmc_step.py_func(
+            b._c, b._cq, b._cd, b._theta_f, b._theta_g, b._xi, b._out, q, dq, qd, dqd, ddqd,
+            1 / 300,
+        )  # fmt: skip
+        assert u_a == pytest.approx(u_b, rel=1e-12, abs=1e-12)
+    np.testing.assert_allclose(a.theta_f, b.theta_f, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.theta_g, b.theta_g, rtol=1e-12)
+    assert a.delta == pytest.approx(b.delta, rel=1e-12)
+
+
+def test_kernels_take_int_arguments_without_compiling_again():
+    c = make_controller("adaptive", "wrist")
+    before = len(afsmc_step.signatures)
+    c.command(0, 0, 0, 0, 0, 1)  # ints: converted by the explicit signature
+    assert len(afsmc_step.signatures) == before == 1
+
+
+def test_emg_mixing_kernel_matches_its_python_source():
+    sim = EmgSimulator(EmgSubject(0.5, 3.6), 1000.0, np.random.default_rng(3))
+    sim.generate((0.2, 0.1), 10)  # fills the noise block
+    acts = np.ascontiguousarray(np.random.default_rng(4).uniform(0.0, 1.0, (40, 2)))
+    fat_c, fat_p = np.array([0.2, 0.6]), np.array([0.2, 0.6])
+    out_c, out_p = np.empty((40, 8)), np.empty((40, 8))
+    args = (sim._mix_params, sim._channels, sim._blk, 10, acts)
+    mix_samples(*args, fat_c, 10, out_c)
+    mix_samples.py_func(*args, fat_p, 10, out_p)
+    np.testing.assert_allclose(out_c, out_p, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fat_c, fat_p, rtol=1e-12)
+
+
+finite = st.floats(-1e3, 1e3)
+value = st.one_of(finite, st.just(math.nan), st.just(math.inf), st.just(-math.inf))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(1, 6).flatmap(
+        lambda n: st.tuples(
+            st.lists(st.one_of(finite, st.just(math.nan)), min_size=n, max_size=n),
+            st.lists(st.lists(value, min_size=3, max_size=3), min_size=n, max_size=n),
+            st.lists(value, min_size=2, max_size=2),
+        )
+    )
+)
+def test_emg_block_equals_one_make_per_row(case):
+    times, rows, reading = case
+    pos = np.array(reading)
+    block = Sample.emg_block(times, pos, np.zeros(2), np.zeros(2), np.array(rows))
+    one_by_one = [
+        Sample.make(t, pos, np.zeros(2), np.zeros(2), emg=row)
+        for t, row in zip(times, rows, strict=True)
+    ]
+    assert len(block) == len(one_by_one)
+    for a, b in zip(block, one_by_one, strict=True):
+        assert a.equals(b)
+        assert not a.emg.flags.writeable and not a.position.flags.writeable
+
+
+def test_emg_block_copies_its_input_and_checks_shapes():
+    rows = np.ones((2, 8))
+    pos = np.zeros(2)
+    block = Sample.emg_block([0.1, 0.2], pos, pos, pos, rows)
+    rows[:] = 5.0
+    pos[:] = 7.0
+    assert block[0].emg[0] == 1.0 and block[1].position[0] == 0.0
+    with pytest.raises(ValueError, match="emg needs shape"):
+        Sample.emg_block([0.1], pos, pos, pos, rows)
+    with pytest.raises(ValueError, match="same length"):
+        Sample.emg_block([0.1, 0.2], pos, np.zeros(3), pos, rows)
