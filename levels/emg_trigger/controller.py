@@ -41,6 +41,7 @@ q_d = ±A(1 − cos ωt).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -59,6 +60,8 @@ class JointController(Protocol):
     name: str
 
     def reset(self) -> None: ...
+
+    def retune(self, **fields: Any) -> None: ...
 
     def command(
         self, q: float, dq: float, q_d: float, dq_d: float, ddq_d: float, dt: float
@@ -174,6 +177,21 @@ class AdaptiveFuzzySlidingMode:
 
     def __init__(self, config: AfsmcConfig) -> None:
         self.config = config
+        self._pack()
+        self.reset()
+
+    def retune(self, **fields: Any) -> None:
+        """Replace config fields (e.g. ``k``) keeping Θ_f, Θ_g and δ̂: a therapist's gain
+        change does not throw away what the controller has learnt."""
+        self.config = dataclasses.replace(self.config, **fields)
+        g0 = self._g0
+        self._pack()
+        if self._g0 != g0 or self._theta_f.size != self._xi.size:
+            self.reset()  # a new nominal inertia or rule grid: nothing learnt still applies
+
+    def _pack(self) -> None:
+        """The config as the kernel's parameter vector."""
+        config = self.config
         self._g0 = 1.0 / config.nominal_inertia
         c = np.zeros(kernels.AFSMC_PARAMS)
         c[kernels.C_LAM], c[kernels.C_K] = config.lam, config.k
@@ -188,8 +206,9 @@ class AdaptiveFuzzySlidingMode:
         self._c = c
         self._cq = np.asarray(config.basis.q_centers, dtype=float)
         self._cd = np.asarray(config.basis.dq_centers, dtype=float)
-        self._xi = np.zeros(config.basis.size)
-        self.reset()
+        if getattr(self, "_xi", None) is None or self._xi.size != config.basis.size:
+            self._xi = np.zeros(config.basis.size)
+            self._theta_f = np.zeros(0)  # a new rule grid: reset() must follow
 
     def reset(self) -> None:
         n = self.config.basis.size
@@ -290,6 +309,10 @@ class PdController:
     def __init__(self, config: PdConfig) -> None:
         self.config = config
         self.reset()
+
+    def retune(self, **fields: Any) -> None:
+        """Replace config fields (e.g. ``kp``, ``kd``)."""
+        self.config = dataclasses.replace(self.config, **fields)
 
     def reset(self) -> None:
         self._last: dict[str, float] = {"u": 0.0, "e": 0.0, "saturated": 0.0}

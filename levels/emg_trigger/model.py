@@ -70,6 +70,7 @@ from levels.emg_trigger.controller import (
     AFSMC_GAINS,
     PD_GAINS,
     CosineTrajectory,
+    JointController,
     make_controller,
 )
 from levels.emg_trigger.joint import JOINT_NAMES, ExoArm, SubjectArm
@@ -113,6 +114,7 @@ class EmgTriggerLevel(Level):
         )
         self.arm.reset()
         self._gain = math.nan
+        self.controllers: tuple[JointController, ...] = ()  # a new session: nothing learnt
         self._build_controllers(1.0)
         self.traj = CosineTrajectory(c.amplitude, c.omega)
         self.pipeline: EmgPipeline | None = None
@@ -134,8 +136,7 @@ class EmgTriggerLevel(Level):
         self._calib_X: list[np.ndarray] = []
         self._calib_y: list[int] = []
         # decoder stream
-        self._buf: list[np.ndarray] = []
-        self._buffered = 0
+        self._buf: list[np.ndarray] = []  # EMG rows (channels,) not yet decoded
         self._n_seen = 0
         self._label = 0
         self._confidence = 0.0
@@ -184,18 +185,27 @@ class EmgTriggerLevel(Level):
         self._adapt_assist = (float(c.amplitude), float(c.gain_scale))
 
     def _build_controllers(self, gain: float) -> None:
+        """Controllers with their gains × ``gain``; existing ones are retuned in place,
+        so a gain change keeps what the AFSMC has learnt."""
         if gain == self._gain:
             return
         self._gain = gain
         kind = self.config.controller
+        existing = getattr(self, "controllers", ())
+        keep = len(existing) == len(JOINT_NAMES) and all(c.name == kind for c in existing)
         ctrls = []
-        for name in JOINT_NAMES:
+        for i, name in enumerate(JOINT_NAMES):
             if kind == "adaptive":
                 base = {"lam": 20.0, "k": 20.0, **AFSMC_GAINS[name]}
-                ctrls.append(make_controller(kind, name, k=base["k"] * gain))
+                fields = {"k": base["k"] * gain}
             else:
                 kp, kd = PD_GAINS[name]
-                ctrls.append(make_controller(kind, name, kp=kp * gain, kd=kd * gain))
+                fields = {"kp": kp * gain, "kd": kd * gain}
+            if keep:
+                existing[i].retune(**fields)
+                ctrls.append(existing[i])
+            else:
+                ctrls.append(make_controller(kind, name, **fields))
         self.controllers = tuple(ctrls)
 
     def _pipeline_config(self, n_channels: int) -> PipelineConfig:
@@ -275,10 +285,14 @@ class EmgTriggerLevel(Level):
         rows = [s.emg for s in good]
         if rows:
             self._since_valid = 0.0
-            self._check_rate(good[0].t, good[-1].t, len(good), events)
-            x = np.vstack(rows) if len(rows) > 1 else rows[0][None, :]
-            self._buf.append(x)
-            self._buffered += x.shape[0]
+            if not self._rate_checked:
+                self._check_rate(good[0].t, good[-1].t, len(good), events)
+            if rows[0].size != rows[-1].size:  # a stream that changed its channel count
+                rows = [r for r in rows if r.size == rows[-1].size]
+                self._buf.clear()
+            elif self._buf and self._buf[-1].size != rows[0].size:
+                self._buf.clear()
+            self._buf.extend(rows)  # rows until the next decoder step: one array per step
         else:
             self._since_valid += dt
         outcome: float | None = None
@@ -292,9 +306,9 @@ class EmgTriggerLevel(Level):
                 f"{self.pipeline.config.n_channels}: recalibrate",
             )
         step = self.pipeline.config.window[1] if self.pipeline is not None else 1
-        if self._buffered >= step:
-            x = np.vstack(self._buf) if len(self._buf) > 1 else self._buf[0]
-            self._buf, self._buffered = [], 0
+        if len(self._buf) >= step:
+            x = np.array(self._buf)
+            self._buf.clear()
             self._check_signal(x, events)
             if not self.paused:
                 outcome = self._decode(x, events, inputs)

@@ -119,3 +119,33 @@ def test_emg_block_copies_its_input_and_checks_shapes():
         Sample.emg_block([0.1], pos, pos, pos, rows)
     with pytest.raises(ValueError, match="same length"):
         Sample.emg_block([0.1, 0.2], pos, np.zeros(3), pos, rows)
+
+
+def test_a_gain_change_keeps_what_the_afsmc_learnt():
+    c = make_controller("adaptive", "elbow")
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        c.command(*rng.normal(0.0, [0.3, 1.0, 0.3, 1.0, 2.0]), 1 / 300)
+    theta_f, theta_g, delta = c.theta_f, c.theta_g, c.delta
+    assert np.abs(theta_f).max() > 0.0
+    c.retune(k=30.0)
+    assert c.config.k == 30.0 and c._c[c._c.size - 1] == c.config.basis.dq_width
+    np.testing.assert_array_equal(c.theta_f, theta_f)
+    np.testing.assert_array_equal(c.theta_g, theta_g)
+    assert c.delta == delta
+    c.retune(nominal_inertia=0.3)  # a new initial gain: the learnt weights no longer apply
+    assert np.all(c.theta_f == 0.0) and np.allclose(c.theta_g, 1.0 / 0.3)
+
+
+def test_the_level_retunes_its_controllers_in_place_on_a_gain_change():
+    from levels.emg_trigger.config import EmgTriggerConfig
+    from levels.emg_trigger.model import EmgTriggerLevel
+
+    level = EmgTriggerLevel(EmgTriggerConfig())
+    before = level.controllers
+    level._build_controllers(1.3)
+    assert level.controllers[0] is before[0] and level.controllers[1] is before[1]
+    assert level.controllers[1].config.k == pytest.approx(20.0 * 1.3)
+    assert level.controllers[0].config.k == pytest.approx(30.0 * 1.3)
+    level.reset(1)  # a new session starts from fresh controllers
+    assert level.controllers[0] is not before[0]
