@@ -83,6 +83,8 @@ from devices.base import (
 _INF = math.inf
 # continuous fields: one clamp event per episode (set points log each new value)
 _FORCE_FIELDS = frozenset(("force", "force_rate"))
+#: no reading has passed the checks yet in this read (see SafetyLimits._take)
+_UNSEEN: tuple[object, object, object] = (object(), object(), object())
 
 COUNTER_NAMES: tuple[str, ...] = (
     "reads",
@@ -304,6 +306,7 @@ class SafetyLimits:
         self._last_t = -_INF
         self._latest: Sample | None = None
         self._raw: object = None  # the backend's last sample object (identity check)
+        self._passed: tuple[object, object, object] = _UNSEEN  # arrays a sample passed with
         self._stale = False
         self._ever_fresh = False
         self._resume_at: float | None = None  # start of the current resume ramp
@@ -434,6 +437,7 @@ class SafetyLimits:
             self._started = now
         if s is not None and s is not self._raw:
             self._raw = s
+            self._passed = _UNSEEN
             self._take(s, now)
         if not self._stale:
             self._check_timeout(now)
@@ -472,6 +476,7 @@ class SafetyLimits:
         now = self._clock.now()
         if self._started is None:
             self._started = now
+        self._passed = _UNSEEN  # a reading passes once per batch, not across batches
         taken: list[Sample] = []
         flags: list[bool] = []  # stale right after the sample was taken
         for s in raw:
@@ -506,18 +511,38 @@ class SafetyLimits:
         """Check one new sample from the backend; sets ``_latest`` and feeds the watchdog."""
         self._latest = s
         try:
-            ok = s.position.size == self._n and math.isfinite(
-                s.t + sum(s.position.tolist()) + sum(s.velocity.tolist()) + sum(s.force.tolist())
-            )
-            if ok and self._check_reading:
-                mr = self._max_reading
-                if mr is not None:
-                    ok = max(map(abs, s.force.tolist())) <= mr
-                else:
-                    ok = all(
-                        abs(f) <= m
-                        for f, m in zip(s.force.tolist(), self._reading_dof, strict=True)
-                    )
+            if (
+                s.position is self._passed[0]
+                and s.velocity is self._passed[1]
+                and s.force is self._passed[2]
+            ):
+                # the reading the previous sample of this batch passed with (read-only arrays
+                # shared by a block, Sample.emg_block): only the time stamp is new
+                ok = math.isfinite(s.t)
+            else:
+                ok = s.position.size == self._n and math.isfinite(
+                    s.t
+                    + sum(s.position.tolist())
+                    + sum(s.velocity.tolist())
+                    + sum(s.force.tolist())
+                )
+                if ok and self._check_reading:
+                    mr = self._max_reading
+                    if mr is not None:
+                        ok = max(map(abs, s.force.tolist())) <= mr
+                    else:
+                        ok = all(
+                            abs(f) <= m
+                            for f, m in zip(s.force.tolist(), self._reading_dof, strict=True)
+                        )
+                if (
+                    ok
+                    and type(s) is Sample
+                    and not s.position.flags.writeable
+                    and not s.velocity.flags.writeable
+                    and not s.force.flags.writeable
+                ):
+                    self._passed = (s.position, s.velocity, s.force)
         except (AttributeError, TypeError, ValueError):
             ok = False
         valid = getattr(s, "valid", False) is True

@@ -2068,12 +2068,33 @@ class SessionRecorder:
     def _add_batch(self, seq: int, batch: Sequence[Sample]) -> None:
         """Buffer the rows of one tick's batch: a run of samples of one shape per row."""
         runs: list[tuple[tuple[Any, ...], list[float], bytearray, list[bytes]]] = []
+        prev: Sample | None = None
+        head = b""  # position, velocity and force bytes of ``prev``
+        le: int | None = None  # its EMG length in bytes
         for s in batch:
-            pb, vb, fb, mb, le = _sample_blobs(s)
             x = s.extra
+            if (
+                prev is not None
+                and not x
+                and s.position is prev.position
+                and s.velocity is prev.velocity
+                and s.force is prev.force
+                and type(s.emg) is np.ndarray
+                and s.emg.dtype is _F64
+                and s.emg.size * 8 == le
+            ):
+                # a block's samples share one reading (Sample.emg_block): only the EMG differs
+                run = runs[-1]
+                run[1].append(float(s.t))
+                run[2].append(1 if s.valid else 0)
+                run[3].append(head + s.emg.tobytes())
+                continue
+            pb, vb, fb, mb, le = _sample_blobs(s)
             ek = tuple(x) if x else ()
             xb = self._pack_named(x, ek, "sample.extra") if x else b""
             key = (len(pb), len(vb), len(fb), le, ek, (0, 0, 0, 0), 0, (), (), False)
+            head = pb + vb + fb
+            prev = None if x or le is None else s
             if not runs or runs[-1][0] != key:
                 runs.append((key, [], bytearray(), []))
             run = runs[-1]

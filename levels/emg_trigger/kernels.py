@@ -258,3 +258,46 @@ def afsmc_step(
     out[O_S], out[O_FHAT], out[O_GHAT] = s, f_hat, g_hat
     out[O_U], out[O_UR], out[O_SAT] = u, u_r, 1.0 if saturated else 0.0
     return u
+
+
+# -- EMG signal check (model.py, "Bad input") -----------------------------------------
+
+
+@njit(
+    "int64(float64[:, ::1], int64, float64[:, ::1], float64, float64[::1], float64[::1])",
+    cache=True,
+)
+def ring_check(
+    ring: np.ndarray,
+    at: int,
+    x: np.ndarray,
+    saturation: float,
+    spread: np.ndarray,
+    saturated: np.ndarray,
+) -> int:
+    """Write the newest ``min(len(x), len(ring))`` rows of ``x`` into the ring buffer
+    ``ring`` (n, channels) from row ``at`` on (wrapping), then per channel over the
+    whole ring: ``spread`` = max − min (counts) and ``saturated`` = the share of
+    samples with |x| ≥ ``saturation`` (0..1). Returns the next write row."""
+    n, ch = ring.shape
+    k = min(x.shape[0], n)
+    first = x.shape[0] - k
+    for j in range(k):
+        r = (at + j) % n
+        for c in range(ch):
+            ring[r, c] = x[first + j, c]
+    for c in range(ch):
+        lo = ring[0, c]
+        hi = ring[0, c]
+        count = 0
+        for r in range(n):
+            v = ring[r, c]
+            if v < lo:
+                lo = v
+            if v > hi:
+                hi = v
+            if abs(v) >= saturation:
+                count += 1
+        spread[c] = hi - lo
+        saturated[c] = count / n
+    return (at + k) % n

@@ -74,6 +74,7 @@ from levels.emg_trigger.controller import (
     make_controller,
 )
 from levels.emg_trigger.joint import JOINT_NAMES, ExoArm, SubjectArm
+from levels.emg_trigger.kernels import ring_check
 
 CLASS_NAMES = ("rest", "flex", "extend")
 JOINT_SUBSTEPS = 5  # 1.5 kHz physics: the stiffest drawn arm (1290 rad/s) keeps ω·dt < 0.9
@@ -358,17 +359,21 @@ class EmgTriggerLevel(Level):
             self._ring = np.zeros((n, ch))
             self._ring_i = 0
             self._ring_n = 0
-        k = min(x.shape[0], n)
-        idx = (self._ring_i + np.arange(k)) % n
-        self._ring[idx] = x[-k:]
-        self._ring_i = (self._ring_i + k) % n
-        self._ring_n = min(n, self._ring_n + k)
+            self._spread = np.zeros(ch)
+            self._saturated = np.zeros(ch)
+        spread, sat = self._spread, self._saturated
+        self._ring_i = ring_check(
+            self._ring,
+            self._ring_i,
+            np.ascontiguousarray(x, dtype=np.float64),
+            float(self.config.saturation_counts),
+            spread,
+            sat,
+        )
+        self._ring_n = min(n, self._ring_n + x.shape[0])
         self.fault_cleared = True
         if self._ring_n < n:
             return
-        ring = self._ring
-        spread = ring.max(axis=0) - ring.min(axis=0)
-        sat = (np.abs(ring) >= self.config.saturation_counts).mean(axis=0)
         flat = np.flatnonzero(spread <= self.config.flat_counts)
         high = np.flatnonzero(sat >= 0.5)
         why = None

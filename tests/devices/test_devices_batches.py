@@ -246,3 +246,24 @@ def test_udp_batches_hand_over_every_packet_in_order() -> None:
     finally:
         robot.close()
         gate.close()
+
+
+def test_block_samples_sharing_one_reading_are_each_still_checked() -> None:
+    dev = BatchDevice()
+    gate, clock = opened(dev)
+    rows = np.ones((3, EMG_CHANNELS))
+    # a good block: every sample passes, the time stamp of each one is still looked at
+    dev.pending = Sample.emg_block([0.01, math.nan, 0.03], [0.0], [0.0], [0.0], rows)
+    dev.pending[1] = Sample(math.nan, *(dev.pending[0].position,) * 3, rows[1])  # same arrays
+    clock.advance(0.001)
+    batch = gate.read_batch()
+    assert [s.valid for s in batch] == [True, False, True]
+    # a reading over the sensor range shared by a whole block fails every sample
+    dev.pending = Sample.emg_block([0.04, 0.05], [0.0], [0.0], [11.0], rows[:2])
+    clock.advance(0.001)
+    assert [s.valid for s in gate.read_batch()] == [False, False]
+    # the next batch shares nothing with the last pass: a new bad reading is caught
+    good = Sample.emg_block([0.06], [0.0], [0.0], [0.0], rows[:1])[0]
+    dev.pending = [good, Sample(0.07, good.position, good.velocity, np.array([math.inf]), rows[0])]
+    clock.advance(0.001)
+    assert [s.valid for s in gate.read_batch()] == [True, False]

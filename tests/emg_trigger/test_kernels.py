@@ -149,3 +149,21 @@ def test_the_level_retunes_its_controllers_in_place_on_a_gain_change():
     assert level.controllers[0].config.k == pytest.approx(30.0 * 1.3)
     level.reset(1)  # a new session starts from fresh controllers
     assert level.controllers[0] is not before[0]
+
+
+def test_ring_check_matches_the_ring_it_keeps():
+    from levels.emg_trigger.kernels import ring_check
+
+    rng = np.random.default_rng(6)
+    ring = np.zeros((50, 3))
+    mirror: list[np.ndarray] = []
+    at = 0
+    spread, sat = np.zeros(3), np.zeros(3)
+    for n in (7, 1, 50, 60, 13):  # shorter than, equal to and longer than the ring
+        x = np.ascontiguousarray(rng.normal(0.0, 60.0, (n, 3)))
+        at = ring_check(ring, at, x, 100.0, spread, sat)
+        mirror.extend(x)
+        last = np.array(mirror[-50:])
+        assert sorted(map(tuple, ring)) == sorted(map(tuple, last))
+        np.testing.assert_array_equal(spread, last.max(axis=0) - last.min(axis=0))
+        np.testing.assert_array_equal(sat, (np.abs(last) >= 100.0).mean(axis=0))
