@@ -163,7 +163,7 @@ def test_ring_check_matches_the_ring_it_keeps():
         x = np.ascontiguousarray(rng.normal(0.0, 60.0, (n, 3)))
         at = ring_check(ring, at, x, 100.0, spread, sat)
         mirror.extend(x)
-        last = np.array(mirror[-50:])
+        last = np.array(([np.zeros(3)] * 50 + mirror)[-50:])  # the ring starts at zeros
         assert sorted(map(tuple, ring)) == sorted(map(tuple, last))
         np.testing.assert_array_equal(spread, last.max(axis=0) - last.min(axis=0))
         np.testing.assert_array_equal(sat, (np.abs(last) >= 100.0).mean(axis=0))
