@@ -82,12 +82,23 @@ FAULT_WINDOW_S = 0.2  # the span each channel check looks at, s
 LOST_AFTER_S = 0.2  # no valid sample for this long: the stream is lost, s
 RESUME_AFTER_S = 1.0  # good signal for this long ends a pause, s
 CALIB_SETTLE_S = 0.5  # the first part of a calibration hold is not labelled, s
+#: a window is active when its amplitude is at least this times the median rest window's
+ACTIVE_RATIO = 2.5
+#: a contraction prompt with fewer active windows than this share is prompted again
+MIN_ACTIVE_SHARE = 0.5
+MAX_REPEATS = 2  # times one calibration prompt is repeated before it is taken as it is
 TRACE_S = 1.0  # EMG traces in the snapshot, s
 TRACE_POINTS = 100
 PLOT_S = 4.0  # tracking plot span, s
 PLOT_EVERY = 10  # ticks between tracking plot points
 CORRECT_POINTS = 10.0
 PENALTY = 5.0
+
+
+def _amplitude(x: np.ndarray) -> float:
+    """RMS (counts) of raw EMG rows (n, channels) about each channel's mean: the
+    activation bar's value and the calibration's activity measure."""
+    return float(np.sqrt(np.mean(np.square(x - x.mean(axis=0)))))
 
 
 class EmgTriggerLevel(Level):
@@ -127,15 +138,14 @@ class EmgTriggerLevel(Level):
             if c.calibrate == "always":
                 self.trained = False
         self._phase_t0 = 0.0
-        self._calib_steps = [
-            (kind, cls, rep)
-            for rep in range(1, c.calib_reps + 1)
-            for cls in (0, 1, 2)
-            for kind in ("countdown", "hold")
-        ]
+        self._calib_steps = self._prompts()
         self._calib_i = 0
         self._calib_X: list[np.ndarray] = []
         self._calib_y: list[int] = []
+        self._calib_amp: list[float] = []  # each window's amplitude (counts RMS)
+        self._calib_step: list[int] = []  # the calibration step each window came from
+        self._repeats: dict[tuple[int, int], int] = {}
+        self._stream_n = 0  # raw samples given to the decoder since its stream started
         # decoder stream
         self._buf: list[np.ndarray] = []  # EMG rows (channels,) not yet decoded
         self._n_seen = 0
@@ -300,6 +310,7 @@ class EmgTriggerLevel(Level):
         if self.pipeline is None and rows:
             self.pipeline = EmgPipeline(self._pipeline_config(rows[0].size))
             self._stream_t0 = self.t - dt
+            self._stream_n = 0
         elif self.pipeline is not None and rows and rows[0].size != self.pipeline.config.n_channels:
             self._fault(
                 events,
@@ -431,7 +442,8 @@ class EmgTriggerLevel(Level):
         pipe = self.pipeline
         assert pipe is not None
         self._trace = np.vstack([self._trace, x])[-int(TRACE_S * self.config.emg_rate) :]
-        self._activation = float(np.sqrt(np.mean(np.square(x - x.mean(axis=0)))))
+        self._activation = _amplitude(x)
+        self._stream_n += x.shape[0]
         if not self.trained:
             feats, ends = pipe.stream_features(x)
             if self.phase == "calibration" and feats.shape[0]:
@@ -456,11 +468,17 @@ class EmgTriggerLevel(Level):
             return
         rate = self.config.emg_rate
         start = self._phase_t0 + CALIB_SETTLE_S
+        length = self.pipeline.config.window[0] if self.pipeline is not None else 1
+        trace = self._trace
         for f, end in zip(feats, ends.tolist(), strict=True):
             t_end = self._sample_time(end, rate)
             if t_end >= start:
+                stop = trace.shape[0] - (self._stream_n - end)  # the window's end in the trace
+                rows = trace[max(0, stop - length) : max(0, stop)]
                 self._calib_X.append(f)
                 self._calib_y.append(cls)
+                self._calib_amp.append(_amplitude(rows) if rows.shape[0] > 1 else math.nan)
+                self._calib_step.append(self._calib_i)
 
     def _sample_time(self, end_index: int, rate: float) -> float:
         return self._stream_t0 + end_index / rate
@@ -532,22 +550,106 @@ class EmgTriggerLevel(Level):
         kind, cls, rep = self._calib_steps[self._calib_i]
         length = c.calib_countdown_s if kind == "countdown" else c.calib_hold_s
         if self.t - self._phase_t0 >= length:
+            if kind == "hold" and cls in (1, 2):
+                self._check_prompt(cls, rep, events)
             self._calib_i += 1
             self._phase_t0 = self.t
             self.cue_id += 1
             if self._calib_i >= len(self._calib_steps):
                 self._finish_calibration(events)
 
+    def _prompts(self) -> list[tuple[str, int, int]]:
+        """The calibration's (kind, class, rep) steps: per rep rest, flex, extend, each a
+        countdown then a hold."""
+        return [
+            (kind, cls, rep)
+            for rep in range(1, self.config.calib_reps + 1)
+            for cls in (0, 1, 2)
+            for kind in ("countdown", "hold")
+        ]
+
+    def _active_level(self) -> float:
+        """The amplitude (counts RMS) from which a window counts as a contraction:
+        ACTIVE_RATIO × the median rest window's (NaN before any rest window)."""
+        rest = [a for a, y in zip(self._calib_amp, self._calib_y, strict=True) if y == 0]
+        rest = [a for a in rest if math.isfinite(a)]
+        return ACTIVE_RATIO * float(np.median(rest)) if rest else math.nan
+
+    def _check_prompt(self, cls: int, rep: int, events: list[Event]) -> None:
+        """After a flex/extend hold: too few active windows (the subject did not
+        contract, or barely) and the prompt comes again, at most MAX_REPEATS times."""
+        level = self._active_level()
+        if not math.isfinite(level):
+            return
+        amps = [
+            a
+            for a, k in zip(self._calib_amp, self._calib_step, strict=True)
+            if k == self._calib_i and math.isfinite(a)
+        ]
+        active = sum(a >= level for a in amps)
+        if amps and active >= MIN_ACTIVE_SHARE * len(amps):
+            return
+        done = self._repeats.get((cls, rep), 0)
+        if done >= MAX_REPEATS:
+            return
+        self._repeats[(cls, rep)] = done + 1
+        at = self._calib_i + 1
+        self._calib_steps[at:at] = [("countdown", cls, rep), ("hold", cls, rep)]
+        self.notice = f"no {CLASS_NAMES[cls]} seen in rep {rep}: once more"
+        events.append(
+            Event(
+                "calibration_repeat",
+                {"t": self.t, "class": CLASS_NAMES[cls], "rep": rep, "active": active},
+            )
+        )
+
+    def _calibration_windows(self, events: list[Event]) -> tuple[np.ndarray, np.ndarray]:
+        """The windows to train on: rest windows below the active level (no twitches),
+        flex/extend windows at or above it (no missed starts), then without a flex or
+        extend prompt whose windows look like the other class (the wrong muscle:
+        nearer the other class's mean than the mean of its own class's other prompts,
+        in standardised features)."""
+        X = np.vstack(self._calib_X)
+        y = np.asarray(self._calib_y, dtype=np.int64)
+        amp = np.asarray(self._calib_amp)
+        step = np.asarray(self._calib_step)
+        level = self._active_level()
+        if math.isfinite(level):
+            known = np.isfinite(amp)
+            active = known & (amp >= level)
+            keep = ~known | np.where(y == 0, ~active, active)
+            X, y, step = X[keep], y[keep], step[keep]
+        z = (X - X.mean(axis=0)) / np.where(X.std(axis=0) > 1e-12, X.std(axis=0), 1.0)
+        drop = np.zeros(y.size, dtype=bool)
+        for cls in (1, 2):
+            for k in np.unique(step[y == cls]).tolist():
+                mine = step == k
+                same, other = (y == cls) & ~mine, y == 3 - cls
+                if not same.any() or not other.any():
+                    continue
+                m = z[mine].mean(axis=0)
+                if np.linalg.norm(m - z[other].mean(axis=0)) < np.linalg.norm(
+                    m - z[same].mean(axis=0)
+                ):
+                    drop |= mine
+                    events.append(
+                        Event(
+                            "calibration_prompt_dropped", {"t": self.t, "class": CLASS_NAMES[cls]}
+                        )
+                    )
+        return X[~drop], y[~drop]
+
     def _finish_calibration(self, events: list[Event]) -> None:
         pipe = self.pipeline
-        y = np.asarray(self._calib_y, dtype=np.int64)
-        if pipe is None or y.size == 0 or len(set(y.tolist())) < 3:
+        X, y = self._calibration_windows(events) if self._calib_y else (None, None)
+        if pipe is None or X is None or y is None or len(set(y.tolist())) < 3:
             self.notice = "calibration recorded too little of every class; calibrating again"
             self._calib_i = 0
-            self._calib_X, self._calib_y = [], []
+            self._calib_steps, self._repeats = self._prompts(), {}
+            self._calib_X, self._calib_y, self._calib_amp, self._calib_step = [], [], [], []
             events.append(Event("calibration_retry", {"t": self.t}))
             return
-        pipe.fit_features(np.vstack(self._calib_X), y)
+        pipe.fit_features(X, y)
         self.trained = True
         self._label = 0
         events.append(Event("calibration_end", {"t": self.t, "windows": int(y.size)}))
