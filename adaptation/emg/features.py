@@ -20,14 +20,25 @@ where P_j = |rfft(x − mean x)|_j² is the periodogram at f_j = j·rate/N.
 Thresholds are in the signal's units (after filtering) and must be >= 0.
 
 Feature sets (names used by the pipeline): see :data:`FEATURE_SETS`.
+
+The functions below are the vectorised statement of these definitions.
+:func:`extract` computes the time-domain ones (and their logs) for all
+windows and channels in one compiled pass,
+:func:`adaptation.emg.kernels.time_domain_features`, which sums in the same
+order and so gives the same values to the last bit (tested against these
+functions); the log is numpy's in both. A streaming decision costs ~2 µs
+there instead of ~45 µs of small numpy calls.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+
+from adaptation.emg import kernels
 
 #: Feature names per set. "hudgins" is the classic MAV/WL/ZC/SSC set.
 FEATURE_SETS: dict[str, tuple[str, ...]] = {
@@ -44,6 +55,19 @@ KNOWN_FEATURES = (
 )  # fmt: skip
 #: Floor inside the log features (signal units), so a flat channel gives a finite value.
 LOG_FLOOR = 1e-3
+#: Features computed by the compiled time-domain pass, with their kernel codes.
+TD_CODES: dict[str, int] = {
+    "mav": kernels.TD_MAV,
+    "rms": kernels.TD_RMS,
+    "wl": kernels.TD_WL,
+    "zc": kernels.TD_ZC,
+    "ssc": kernels.TD_SSC,
+    "wamp": kernels.TD_WAMP,
+    "logmav": kernels.TD_LOGMAV_ARG,
+    "logrms": kernels.TD_LOGRMS_ARG,
+    "logwl": kernels.TD_LOGWL_ARG,
+}
+LOG_FEATURES = ("logmav", "logrms", "logwl")
 
 
 def _check(w: np.ndarray) -> np.ndarray:
@@ -175,6 +199,44 @@ class FeatureConfig:
         return per * n_channels
 
 
+@dataclass(frozen=True)
+class _Plan:
+    """Where each feature of a configuration goes in :func:`extract`'s output."""
+
+    width: int
+    codes: np.ndarray  # kernel codes of the time-domain features, (k,) int64
+    columns: np.ndarray  # their first columns, (k,) int64
+    log_spans: tuple[tuple[int, int], ...]  # column ranges holding log arguments
+    others: tuple[tuple[str, int, int], ...]  # (name, first, end) of the rest
+
+
+@lru_cache(maxsize=64)
+def _plan(config: FeatureConfig, n_channels: int) -> _Plan:
+    codes, columns, others = [], [], []
+    spans: list[list[int]] = []
+    col = 0
+    for name in config.names:
+        end = col + (config.ar_order if name == "ar" else 1) * n_channels
+        if name in TD_CODES:
+            codes.append(TD_CODES[name])
+            columns.append(col)
+            if name in LOG_FEATURES:
+                if spans and spans[-1][1] == col:
+                    spans[-1][1] = end  # adjacent logs: one np.log call
+                else:
+                    spans.append([col, end])
+        else:
+            others.append((name, col, end))
+        col = end
+    return _Plan(
+        col,
+        np.array(codes, dtype=np.int64),
+        np.array(columns, dtype=np.int64),
+        tuple((a, b) for a, b in spans),
+        tuple(others),
+    )
+
+
 def extract(windows: np.ndarray, config: FeatureConfig) -> np.ndarray:
     """Feature matrix (n_windows, F): the features of ``config`` for every channel.
 
@@ -183,33 +245,30 @@ def extract(windows: np.ndarray, config: FeatureConfig) -> np.ndarray:
     """
     w = _check(windows)
     n = w.shape[0]
-    blocks: list[np.ndarray] = []
-    for name in config.names:
-        if name == "mav":
-            blocks.append(mav(w))
-        elif name == "rms":
-            blocks.append(rms(w))
-        elif name == "wl":
-            blocks.append(waveform_length(w))
-        elif name == "logmav":
-            blocks.append(np.log(mav(w) + LOG_FLOOR))
-        elif name == "logrms":
-            blocks.append(np.log(rms(w) + LOG_FLOOR))
-        elif name == "logwl":
-            blocks.append(np.log(waveform_length(w) / (w.shape[1] - 1) + LOG_FLOOR))
-        elif name == "zc":
-            blocks.append(zero_crossings(w, config.zc_threshold))
-        elif name == "ssc":
-            blocks.append(slope_sign_changes(w, config.ssc_threshold))
-        elif name == "wamp":
-            blocks.append(willison_amplitude(w, config.wamp_threshold))
-        elif name == "ar":
-            blocks.append(ar_coefficients(w, config.ar_order).reshape(n, -1))
+    plan = _plan(config, w.shape[2])
+    out = np.empty((n, plan.width))
+    if plan.codes.size:
+        kernels.time_domain_features(
+            w,
+            plan.codes,
+            plan.columns,
+            config.zc_threshold,
+            config.ssc_threshold,
+            config.wamp_threshold,
+            LOG_FLOOR,
+            out,
+        )
+    for a, b in plan.log_spans:
+        block = out[:, a:b]
+        np.log(block, out=block)
+    for name, a, b in plan.others:
+        if name == "ar":
+            out[:, a:b] = ar_coefficients(w, config.ar_order).reshape(n, b - a)
         elif name == "mnf":
-            blocks.append(mean_frequency(w, config.rate_hz))
+            out[:, a:b] = mean_frequency(w, config.rate_hz)
         elif name == "mdf":
-            blocks.append(median_frequency(w, config.rate_hz))
-    return np.concatenate(blocks, axis=1)
+            out[:, a:b] = median_frequency(w, config.rate_hz)
+    return out
 
 
 def feature_labels(config: FeatureConfig, n_channels: int) -> list[str]:

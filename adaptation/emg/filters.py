@@ -9,9 +9,13 @@ those edges needs a sample rate above 2 × 450 Hz; the Myo armband samples at
 - below that: Butterworth high-pass at ``highpass_hz`` plus the notch (when
   the mains frequency is below Nyquist).
 
-The filter is one second-order-section cascade (``scipy.signal`` sos) run by
-``sosfilt`` with its state carried from batch to batch, so filtering a
-recording in pieces gives the same output as filtering it at once.
+The filter is one second-order-section cascade (designed by ``scipy.signal``)
+with its state carried from batch to batch, so filtering a recording in
+pieces gives the same output as filtering it at once. It runs in
+:func:`adaptation.emg.kernels.sos_cascade`, the recursion of
+``scipy.signal.sosfilt`` compiled (same operations in the same order, so the
+same output to the last bit) without sosfilt's per-call overhead: a 50 ms batch
+at 1200 Hz costs ~3 µs instead of ~30 µs.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import signal
+
+from adaptation.emg.kernels import sos_cascade
 
 
 @dataclass(frozen=True)
@@ -128,16 +134,21 @@ class EmgFilter:
         x = np.asarray(batch, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.n_channels:
             raise ValueError(f"expected (n, {self.n_channels}) samples, got shape {x.shape}")
+        y = np.empty(x.shape)
         if x.shape[0] == 0:
-            return x.copy()
-        finite = np.isfinite(x)
-        if not finite.all():
-            self.nonfinite_count += int((~finite).sum())
-            x = np.where(finite, x, 0.0)
-        if self._zi is None:
+            return y
+        zi = self._zi
+        if zi is None:
+            first = np.where(np.isfinite(x[0]), x[0], 0.0)
             # (sections, 2) x (channels,) -> (sections, 2, channels)
-            self._zi = self._zi_unit[:, :, None] * x[0][None, None, :]
-        y, self._zi = signal.sosfilt(self.sos, x, axis=0, zi=self._zi)
+            zi = self._zi_unit[:, :, None] * first[None, None, :]
+        elif zi.shape != self._zi_unit.shape + (self.n_channels,):
+            # the kernel does not check bounds: a state of another shape must not reach it
+            raise ValueError(f"filter state of shape {zi.shape} does not fit this filter")
+        elif zi.dtype != np.float64 or not zi.flags.c_contiguous:
+            zi = np.ascontiguousarray(zi, dtype=np.float64)
+        self._zi = zi
+        self.nonfinite_count += sos_cascade(self.sos, zi, x, y)
         return y
 
 

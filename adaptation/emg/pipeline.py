@@ -199,7 +199,7 @@ class EmgPipeline:
     # -- features -------------------------------------------------------------
     def window_features(self, windows: np.ndarray) -> np.ndarray:
         """Raw features (n_windows, F) of filtered windows (n_windows, N, channels)."""
-        return extract(windows, self.config.feature_config())
+        return extract(windows, self._features)
 
     def recording_features(
         self, samples: np.ndarray, labels: np.ndarray | None = None
@@ -306,6 +306,9 @@ class EmgPipeline:
     def reset_stream(self) -> None:
         """Start a new stream: filter state, window buffer and vote forgotten."""
         length, step = self.config.window
+        self._length, self._step = length, step
+        self._features = self.config.feature_config()
+        self._width = self._features.width(self.config.n_channels)
         self._filter = EmgFilter(self.config.filter_spec(), self.config.n_channels)
         self._windows = StreamingWindows(length, step, self.config.n_channels)
         self._vote = make_vote(self.config.vote, self.config.vote_n)
@@ -316,14 +319,18 @@ class EmgPipeline:
 
         Returns the raw feature rows (k, F) of the windows this batch of raw
         samples (n, channels) completed, and each window's end sample index (k,).
+        The rows equal :meth:`recording_features` of the whole stream's windows
+        to the last bit, whatever the batch sizes (the filter, windows and
+        features compute the same operations in the same order).
         """
         windows = self._windows.push(self._filter.process(batch))
-        length, step = self.config.window
-        ends = (self._emitted + np.arange(windows.shape[0])) * step + length
-        self._emitted += windows.shape[0]
-        if windows.shape[0] == 0:
-            return np.empty((0, self.config.feature_config().width(self.config.n_channels))), ends
-        return self.window_features(windows), ends
+        k = windows.shape[0]
+        first = self._emitted * self._step + self._length
+        ends = np.arange(first, first + k * self._step, self._step)
+        self._emitted += k
+        if k == 0:
+            return np.empty((0, self._width)), ends
+        return extract(windows, self._features), ends
 
     def process(self, batch: np.ndarray) -> list[Decision]:
         """Streaming: raw samples (n, channels) in, decisions of completed windows out."""
@@ -333,11 +340,12 @@ class EmgPipeline:
         if feats.shape[0] == 0:
             return []
         proba = self.predict_proba_features(feats)
-        out = []
-        for p, f, end in zip(proba, feats, ends.tolist(), strict=True):
-            raw = int(np.argmax(p))
-            out.append(Decision(end, raw, self._vote(raw), p, f))
-        return out
+        raws = proba.argmax(axis=1).tolist()
+        vote = self._vote
+        return [
+            Decision(end, raw, vote(raw), p, f)
+            for p, f, end, raw in zip(proba, feats, ends.tolist(), raws, strict=True)
+        ]
 
     # -- files --------------------------------------------------------------------
     def save(self, path: str | Path) -> None:

@@ -59,7 +59,10 @@ class StreamingWindows:
     """Cut a stream of sample batches into sliding windows.
 
     ``push(batch)`` returns the windows completed by that batch, shape
-    (k, length, channels), k >= 0. Memory: at most ``length + batch`` samples.
+    (k, length, channels), k >= 0, as a new array the caller may keep.
+    Samples go into a preallocated buffer that is compacted only when full
+    (no concatenation per batch); it holds at most ``length + batch`` samples
+    that are still needed.
     """
 
     def __init__(self, length: int, step: int, n_channels: int) -> None:
@@ -71,30 +74,47 @@ class StreamingWindows:
         self.reset()
 
     def reset(self) -> None:
-        self._buffer = np.empty((0, self.n_channels))
-        self._buffer_start = 0  # stream index of _buffer[0]
+        # room for two windows and a step: compaction every ~length + step samples
+        self._buf = np.empty((2 * self.length + self.step, self.n_channels))
+        self._lo = 0  # _buf[_lo:_hi] holds the samples still needed
+        self._hi = 0
+        self._buffer_start = 0  # stream index of _buf[_lo]
         self._next_start = 0  # stream index where the next window starts
         self.samples_seen = 0
+
+    def _make_room(self, n: int) -> None:
+        """Move the kept samples to the front, growing the buffer if ``n`` more do not fit."""
+        keep = self._hi - self._lo
+        buf = self._buf
+        if keep + n > buf.shape[0]:
+            buf = np.empty((max(2 * buf.shape[0], keep + n + self.length), self.n_channels))
+        buf[:keep] = self._buf[self._lo : self._hi]
+        self._buf, self._lo, self._hi = buf, 0, keep
 
     def push(self, batch: np.ndarray) -> np.ndarray:
         x = np.asarray(batch, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != self.n_channels:
             raise ValueError(f"expected (n, {self.n_channels}) samples, got shape {x.shape}")
-        buf = np.concatenate([self._buffer, x]) if self._buffer.shape[0] else x
-        self.samples_seen += x.shape[0]
-        end = self._buffer_start + buf.shape[0]
-        n_new = 0
-        if end - self._next_start >= self.length:
-            n_new = (end - self._next_start - self.length) // self.step + 1
-        offset = self._next_start - self._buffer_start
-        if n_new:
-            region = buf[offset : offset + (n_new - 1) * self.step + self.length]
-            out = np.ascontiguousarray(sliding_windows(region, self.length, self.step))
-            self._next_start += n_new * self.step
+        n = x.shape[0]
+        if self._hi + n > self._buf.shape[0]:
+            self._make_room(n)
+        self._buf[self._hi : self._hi + n] = x
+        self._hi += n
+        self.samples_seen += n
+        end = self._buffer_start + self._hi - self._lo
+        ready = end - self._next_start
+        if ready < self.length:
+            return np.empty((0, self.length, self.n_channels))
+        n_new = (ready - self.length) // self.step + 1
+        first = self._lo + self._next_start - self._buffer_start
+        if n_new == 1:  # the usual case in a live stream: one window, one copy
+            out = self._buf[None, first : first + self.length].copy()
         else:
-            out = np.empty((0, self.length, self.n_channels))
+            region = self._buf[first : first + (n_new - 1) * self.step + self.length]
+            out = np.ascontiguousarray(sliding_windows(region, self.length, self.step))
+        self._next_start += n_new * self.step
         # keep from the next window's start (or the tail if it starts later)
         keep_from = min(self._next_start, end) - self._buffer_start
-        self._buffer = buf[keep_from:].copy()
+        self._lo += keep_from
         self._buffer_start += keep_from
         return out
