@@ -11,6 +11,11 @@ Prints each figure beside a baseline measured in the same run:
 - frame time at 1280×720 (the ticks of one 60 Hz frame, the snapshot and the
   view's draw), median and p99 (target p99 ≤ 8 ms), beside a frame that only
   clears the screen;
+- the decoder's cost per 50 ms step (8 channels, default pipeline) at
+  200 Hz and 1200 Hz: ``EmgPipeline.process`` (target ≤ 40 µs at 1200 Hz) and
+  ``stream_features`` (calibration), beside the same step done by the numpy
+  and scipy reference (``sosfilt``, concatenated windows, the numpy feature
+  functions, the same classifier);
 - onset-to-trigger latency with the vote (target ≤ 150 ms): a trained
   decoder, the activation stepped from rest to a held flexion or extension
   (60 % of full) at known times; the time to the trigger event, median and
@@ -38,6 +43,9 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from adaptation.emg import features as emg_features  # noqa: E402
+from adaptation.emg.pipeline import EmgPipeline, PipelineConfig  # noqa: E402
+from adaptation.emg.windows import sliding_windows  # noqa: E402
 from adaptation.state import AdaptState  # noqa: E402
 from devices.base import SampleBatch  # noqa: E402
 from game.session import headless_session  # noqa: E402
@@ -142,6 +150,80 @@ def frames(n_frames: int, seed: int) -> None:
     )
 
 
+class _ReferenceDecoder:
+    """One streaming step as numpy and scipy do it: the baseline of :func:`decoder`."""
+
+    def __init__(self, pipe: EmgPipeline) -> None:
+        from scipy import signal
+
+        self.pipe, self.sosfilt = pipe, signal.sosfilt
+        self.sos = pipe._filter.sos
+        self.zi: np.ndarray | None = None
+        self.buf = np.empty((0, pipe.config.n_channels))
+        self.length, self.step = pipe.config.window
+        self.fc = pipe.config.feature_config()
+
+    def features(self, x: np.ndarray) -> np.ndarray:
+        if self.zi is None:
+            self.zi = self.pipe._filter._zi_unit[:, :, None] * x[0][None, None, :]
+        y, self.zi = self.sosfilt(self.sos, x, axis=0, zi=self.zi)
+        buf = np.concatenate([self.buf, y])
+        n = (buf.shape[0] - self.length) // self.step + 1 if buf.shape[0] >= self.length else 0
+        w = np.ascontiguousarray(sliding_windows(buf, self.length, self.step)[:n])
+        self.buf = buf[n * self.step :].copy()
+        F, fc = emg_features, self.fc
+        blocks = {
+            "logmav": lambda: np.log(F.mav(w) + F.LOG_FLOOR),
+            "logwl": lambda: np.log(F.waveform_length(w) / (w.shape[1] - 1) + F.LOG_FLOOR),
+            "zc": lambda: F.zero_crossings(w, fc.zc_threshold),
+            "ssc": lambda: F.slope_sign_changes(w, fc.ssc_threshold),
+        }
+        return np.concatenate([blocks[name]() for name in fc.names], axis=1)
+
+    def decide(self, x: np.ndarray) -> list[int]:
+        feats = self.features(x)
+        return [int(p.argmax()) for p in self.pipe.predict_proba_features(feats)]
+
+
+def _per_call_us(fn, batches: np.ndarray) -> float:
+    gc.collect()
+    times = []
+    for b in batches:
+        t0 = time.perf_counter()
+        fn(b)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times[20:]) * 1e6)
+
+
+def decoder(seed: int, steps: int = 1500) -> None:
+    rng = np.random.default_rng(seed)
+    pattern = np.array([[2.0] * 8, [2.0] * 4 + [30.0] * 4, [30.0] * 4 + [2.0] * 4])
+    for rate in (200.0, 1200.0):
+        cfg = PipelineConfig(rate_hz=rate)
+        assert cfg.feature_set == "loghudgins", "the reference below spells out loghudgins"
+        n = int(2 * rate)
+        train = [
+            (rng.normal(size=(n, 8)) * pattern[c] * 20, np.full(n, c)) for c in (0, 1, 0, 2, 1, 2)
+        ]
+        pipe = EmgPipeline(cfg).fit(train)
+        step = cfg.window[1]
+        batches = rng.normal(size=(steps, step, 8)) * 40
+        pipe.reset_stream()
+        t_process = _per_call_us(pipe.process, batches)
+        pipe.reset_stream()
+        t_features = _per_call_us(pipe.stream_features, batches)
+        ref = _ReferenceDecoder(pipe)
+        t_ref = _per_call_us(ref.decide, batches)
+        ref = _ReferenceDecoder(pipe)
+        t_ref_f = _per_call_us(ref.features, batches)
+        print(
+            f"decoder, one {step}-sample step at {rate:g} Hz (8 ch, {cfg.feature_set}, LDA): "
+            f"process {t_process:.1f} us ({t_ref / t_process:.1f}x faster than numpy/scipy "
+            f"{t_ref:.1f} us), stream_features {t_features:.1f} us ({t_ref_f / t_features:.1f}x "
+            f"vs {t_ref_f:.1f} us)" + ("; target <= 40 us" if rate == 1200.0 else "")
+        )
+
+
 def _trained(cfg: EmgTriggerConfig, seed: int):
     level = EmgTriggerLevel(cfg)
     level.reset(seed)
@@ -203,6 +285,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
     print("emg-trigger benchmarks (figures under load when the machine is shared)")
+    decoder(args.seed)
     realtime(args.seconds, args.seed)
     frames(args.frames, args.seed)
     latency(args.seed, args.onsets)

@@ -24,10 +24,12 @@ Feature sets (names used by the pipeline): see :data:`FEATURE_SETS`.
 The functions below are the vectorised statement of these definitions.
 :func:`extract` computes the time-domain ones (and their logs) for all
 windows and channels in one compiled pass,
-:func:`adaptation.emg.kernels.time_domain_features`, which sums in the same
-order and so gives the same values to the last bit (tested against these
-functions); the log is numpy's in both. A streaming decision costs ~2 µs
-there instead of ~45 µs of small numpy calls.
+:func:`adaptation.emg.kernels.time_domain_features` (~4 µs for a 1200 Hz
+streaming window instead of ~45 µs of small numpy calls). It sums each
+window's samples in order, as numpy does for C-ordered windows, so the values
+are these functions' to the last bit there (to rounding, ~1e-15 relative, where
+numpy sums pairwise); the counts are exact and the log is numpy's. The
+offline and the streaming paths both go through it, so they agree exactly.
 """
 
 from __future__ import annotations

@@ -15,9 +15,10 @@ operations. These two loops do it in one pass each:
 ``NUMBA_DISABLE_JIT=1`` runs them as plain Python (same results, slower).
 Each has an explicit signature: it is compiled (or loaded from numba's cache)
 at import, never at a live session's first decision, and an int argument is
-converted rather than compiled for. No ``fastmath``: every sum runs in the
-numpy reference's order (sequentially over a window's samples), so the
-results are the reference's to the last bit.
+converted rather than compiled for. No ``fastmath``: the filter's output is
+``sosfilt``'s to the last bit, and every feature sum runs over a window's
+samples in order (numpy's order on C-ordered windows; where numpy sums
+pairwise the two agree to rounding, ~1e-15 relative).
 """
 
 from __future__ import annotations

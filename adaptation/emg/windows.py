@@ -111,7 +111,8 @@ class StreamingWindows:
             out = self._buf[None, first : first + self.length].copy()
         else:
             region = self._buf[first : first + (n_new - 1) * self.step + self.length]
-            out = np.ascontiguousarray(sliding_windows(region, self.length, self.step))
+            # a copy always (when step == length the view is already contiguous)
+            out = sliding_windows(region, self.length, self.step).copy()
         self._next_start += n_new * self.step
         # keep from the next window's start (or the tail if it starts later)
         keep_from = min(self._next_start, end) - self._buffer_start
