@@ -62,6 +62,20 @@ def _reading(values: object) -> np.ndarray:
     return _frozen(values)
 
 
+_ALL_VALID: dict[int, np.ndarray] = {}
+
+
+def _all_valid(n: int) -> np.ndarray:
+    """A read-only array of ``n`` True (shared: blocks of one size reuse it)."""
+    arr = _ALL_VALID.get(n)
+    if arr is None:
+        arr = np.ones(n, dtype=bool)
+        arr.flags.writeable = False
+        if len(_ALL_VALID) < 64:
+            _ALL_VALID[n] = arr
+    return arr
+
+
 def _total(arr: np.ndarray) -> float:
     # builtin sum over tolist() beats ndarray.sum() for the 1-8 elements of a DOF vector
     return sum(arr.tolist()) if arr.size <= 16 else float(arr.sum())
@@ -142,41 +156,10 @@ class Sample:
         emg: object,
     ) -> list[Sample]:
         """One sample per row of ``emg`` (n, channels), at ``times`` (n values, s),
-        all carrying the same position/velocity/force reading.
-
-        For sources that deliver several EMG samples per control tick (an
-        amplifier's block). The result equals ``[make(t, position, velocity,
-        force, emg=row) ...]`` (the same checks and flags) but the arrays are
-        converted and checked once per block, not once per sample: the rows are
-        read-only views of one read-only copy of ``emg``, and position, velocity
-        and force are shared read-only arrays.
-        """
-        pos, vel, frc = _reading(position), _reading(velocity), _reading(force)
-        n = pos.size
-        if vel.size != n or frc.size != n:
-            raise ValueError(
-                f"position, velocity and force need the same length, got "
-                f"{n}, {vel.size}, {frc.size}"
-            )
-        em = np.array(emg, dtype=np.float64)
-        if em.ndim != 2 or em.shape[0] != len(times):
-            raise ValueError(f"emg needs shape ({len(times)}, channels), got {em.shape}")
-        em.flags.writeable = False
-        ts = [float(t) for t in times]
-        reading_ok = math.isfinite(_total(pos) + _total(vel) + _total(frc))
-        if math.isfinite(sum(ts) + sum(em.ravel().tolist())):  # the usual case: one check
-            row_ok = [reading_ok] * len(ts)
-        else:
-            row_ok = (np.isfinite(em).all(axis=1) & np.isfinite(ts) & reading_ok).tolist()
-        new = object.__new__
-        out: list[Sample] = []
-        for t, row, ok in zip(ts, em, row_ok, strict=True):
-            s = new(cls)  # frozen: the fields go straight into the instance dict
-            vars(s).update(
-                t=t, position=pos, velocity=vel, force=frc, emg=row, extra={}, valid=ok
-            )  # fmt: skip
-            out.append(s)
-        return out
+        all carrying the same position/velocity/force reading: the samples of
+        :meth:`SampleBlock.make` (the same checks and flags as one :meth:`make`
+        per row, done once per block)."""
+        return SampleBlock.make(times, position, velocity, force, emg).samples()
 
     @property
     def n_dof(self) -> int:
@@ -199,6 +182,128 @@ class Sample:
             and same(self.emg, other.emg)
             and self.extra == other.extra
         )
+
+
+@dataclass(frozen=True, eq=False)
+class SampleBlock:
+    """Samples of one source that share one reading: an amplifier's packet of EMG.
+
+    The n samples at ``times`` (s) carry the rows of ``emg`` (n, channels) and
+    the same ``position``/``velocity``/``force`` reading. ``valid[i]`` is the
+    flag :meth:`Sample.make` would give sample i (its time, EMG row and the
+    reading all finite). Every array is read-only. A high-rate source hands
+    its samples over as blocks so that the safety gate, the level and the
+    recorder handle a tick's samples as arrays (the batch's per-sample view,
+    :meth:`samples`, is built only when something asks for it). Build one
+    with :meth:`make`.
+    """
+
+    times: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+    emg: np.ndarray
+    valid: np.ndarray
+    #: every sample valid and the times strictly increasing (set by :meth:`make`)
+    in_order: bool = False
+
+    @classmethod
+    def make(
+        cls,
+        times: Sequence[float] | np.ndarray,
+        position: object,
+        velocity: object,
+        force: object,
+        emg: object,
+        copy: bool = True,
+    ) -> SampleBlock:
+        """A block of ``len(times)`` samples, with read-only copies of the inputs (an
+        already read-only float64 reading vector is shared). ``copy=False`` takes
+        ``times`` and ``emg`` float64 arrays as they are (a source handing over
+        arrays it just made and never touches again). Raises ValueError on
+        mismatched shapes."""
+        pos, vel, frc = _reading(position), _reading(velocity), _reading(force)
+        n = pos.size
+        if vel.size != n or frc.size != n:
+            raise ValueError(
+                f"position, velocity and force need the same length, got "
+                f"{n}, {vel.size}, {frc.size}"
+            )
+        if copy or not (
+            type(times) is np.ndarray and type(emg) is np.ndarray and emg.dtype == np.float64
+        ):
+            ts = np.array(times, dtype=np.float64).reshape(-1)
+            em = np.array(emg, dtype=np.float64)
+        else:
+            ts, em = times.astype(np.float64, copy=False).reshape(-1), emg
+        if em.ndim != 2 or em.shape[0] != ts.size:
+            raise ValueError(f"emg needs shape ({ts.size}, channels), got {em.shape}")
+        reading_ok = math.isfinite(_total(pos) + _total(vel) + _total(frc))
+        tl = ts.tolist()
+        # Python float sums: any NaN or inf (or an overflow) makes them non-finite, quietly
+        if reading_ok and math.isfinite(sum(tl) + sum(em.ravel().tolist())):  # the usual case
+            valid = _all_valid(len(tl))
+            ordered = all(a < b for a, b in zip(tl, tl[1:]))
+        else:
+            valid = np.isfinite(em).all(axis=1) & np.isfinite(ts) & reading_ok
+            valid.flags.writeable = False
+            ordered = False
+        ts.flags.writeable = False
+        em.flags.writeable = False
+        block = object.__new__(cls)  # frozen: the fields go straight into the instance dict
+        vars(block).update(
+            times=ts, position=pos, velocity=vel, force=frc, emg=em, valid=valid, in_order=ordered
+        )
+        return block
+
+    def __len__(self) -> int:
+        return int(self.times.size)
+
+    def __iter__(self) -> Iterator[Sample]:
+        return iter(self.samples())
+
+    def sample(self, i: int) -> Sample:
+        """Sample ``i`` (negative counts from the end) as a :class:`Sample`."""
+        s = object.__new__(Sample)  # frozen: the fields go straight into the instance dict
+        vars(s).update(
+            t=float(self.times[i]), position=self.position, velocity=self.velocity,
+            force=self.force, emg=self.emg[i], extra={}, valid=bool(self.valid[i]),
+        )  # fmt: skip
+        return s
+
+    def samples(self) -> list[Sample]:
+        """Every sample of the block, oldest first (the EMG rows are views)."""
+        new = object.__new__
+        pos, vel, frc = self.position, self.velocity, self.force
+        out: list[Sample] = []
+        for t, row, ok in zip(self.times.tolist(), self.emg, self.valid.tolist(), strict=True):
+            s = new(Sample)
+            vars(s).update(
+                t=t, position=pos, velocity=vel, force=frc, emg=row, extra={}, valid=ok
+            )  # fmt: skip
+            out.append(s)
+        return out
+
+    @classmethod
+    def concat(cls, blocks: Sequence[SampleBlock]) -> SampleBlock:
+        """One block of ``blocks`` in order (they must share the reading's arrays)."""
+        if len(blocks) == 1:
+            return blocks[0]
+        first = blocks[0]
+        for b in blocks[1:]:
+            if not (
+                b.position is first.position
+                and b.velocity is first.velocity
+                and b.force is first.force
+            ):
+                raise ValueError("blocks of different readings cannot be joined")
+        ts = np.concatenate([b.times for b in blocks])
+        em = np.concatenate([b.emg for b in blocks])
+        valid = np.concatenate([b.valid for b in blocks])
+        for a in (ts, em, valid):
+            a.flags.writeable = False
+        ordered = all(b.in_order for b in blocks) and bool((ts[1:] > ts[:-1]).all())
+        return cls(ts, first.position, first.velocity, first.force, em, valid, ordered)
 
 
 @dataclass(frozen=True, eq=False)
@@ -491,11 +596,12 @@ class Batched(Protocol):
     """A backend that can hand over every sample since the last call, oldest first.
 
     ``read_batch`` never blocks and returns an empty list when nothing new
-    arrived. A consumer uses either ``read`` (latest) or ``read_batch``
+    arrived; a source of many samples per tick may return them as one
+    :class:`SampleBlock`. A consumer uses either ``read`` (latest) or ``read_batch``
     (everything), not both: they may share one bounded buffer.
     """
 
-    def read_batch(self) -> list[Sample]: ...
+    def read_batch(self) -> list[Sample] | SampleBlock: ...
 
 
 def unwrap(device: Any) -> Any:
@@ -512,7 +618,6 @@ def unwrap(device: Any) -> Any:
     raise ValueError(f"wrapper chain of {type(device).__name__} does not end")
 
 
-@dataclass(frozen=True, eq=False)
 class SampleBatch:
     """Every sample since the level's last tick, oldest first (a signal window).
 
@@ -523,24 +628,68 @@ class SampleBatch:
         held: what :meth:`~devices.safety.SafetyLimits.read` would return at
             this tick when ``samples`` is empty: the last sample, flagged
             invalid while the device is stale; None before the first sample.
+        block: the same samples as one :class:`SampleBlock` when the source
+            handed them over as one (None otherwise). A level that reads
+            ``block`` sees arrays; ``samples`` is then built from it on first use.
 
     ``latest`` is therefore exactly what ``read()`` gives a level that does
     not ask for batches, so ``Level.step(batch.latest, ...)`` behaves as before.
+    Read-only.
     """
 
-    samples: tuple[Sample, ...] = ()
-    held: Sample | None = None
+    __slots__ = ("_samples", "_held", "_block", "_latest")
+
+    def __init__(
+        self,
+        samples: Sequence[Sample] = (),
+        held: Sample | None = None,
+        block: SampleBlock | None = None,
+    ) -> None:
+        if block is not None and samples:
+            raise ValueError("a batch is either samples or a block, not both")
+        self._samples: tuple[Sample, ...] | None = tuple(samples) if block is None else None
+        self._held = held
+        self._block = block
+        self._latest: Sample | None = None
+
+    @property
+    def samples(self) -> tuple[Sample, ...]:
+        if self._samples is None:
+            assert self._block is not None
+            out = self._block.samples()
+            if out and self._latest is not None:
+                out[-1] = self._latest  # the one object ``latest`` already gave out
+            self._samples = tuple(out)
+        return self._samples
+
+    @property
+    def held(self) -> Sample | None:
+        return self._held
+
+    @property
+    def block(self) -> SampleBlock | None:
+        return self._block
 
     @property
     def latest(self) -> Sample | None:
         """The newest sample of the batch, else the held one (None before any sample)."""
-        return self.samples[-1] if self.samples else self.held
+        if self._samples is not None:
+            return self._samples[-1] if self._samples else self._held
+        assert self._block is not None
+        if not len(self._block):
+            return self._held
+        if self._latest is None:
+            self._latest = self._block.sample(-1)
+        return self._latest
 
     def __len__(self) -> int:
-        return len(self.samples)
+        return len(self._samples) if self._samples is not None else len(self._block or ())
 
     def __iter__(self) -> Iterator[Sample]:
         return iter(self.samples)
+
+    def __repr__(self) -> str:
+        return f"SampleBatch({len(self)} samples, block={self._block is not None})"
 
 
 # ----------------------------------------------------------------- poses

@@ -77,6 +77,7 @@ from devices.base import (
     DeviceStatus,
     Sample,
     SampleBatch,
+    SampleBlock,
     unwrap,
 )
 
@@ -476,6 +477,11 @@ class SafetyLimits:
         now = self._clock.now()
         if self._started is None:
             self._started = now
+        if type(raw) is SampleBlock:
+            batch = self._take_block(raw, now)
+            if batch is not None:
+                return batch
+            raw = raw.samples()  # anything unusual: every sample on its own, below
         self._passed = _UNSEEN  # a reading passes once per batch, not across batches
         taken: list[Sample] = []
         flags: list[bool] = []  # stale right after the sample was taken
@@ -506,6 +512,62 @@ class SafetyLimits:
         if out:
             latest = out[-1]
         return SampleBatch(out, latest)
+
+    def _take_block(self, block: SampleBlock, now: float) -> SampleBatch | None:
+        """The fast path of :meth:`read_batch` for a block whose samples all pass: the
+        same checks and watchdog updates as one :meth:`_take` per sample (the shared
+        reading is checked once, the time stamps together). None when any sample
+        fails a check, a time stamp is not newer than the last, or the device is or
+        becomes stale: the caller then takes the samples one by one."""
+        n = len(block)
+        if n == 0:
+            return None
+        ts = block.times
+        try:
+            # in_order: SampleBlock.make found every sample valid and the times increasing
+            ok = (
+                block.in_order is True
+                and not ts.flags.writeable
+                and not block.position.flags.writeable
+                and not block.velocity.flags.writeable
+                and not block.force.flags.writeable
+                and block.position.size == self._n
+                and math.isfinite(
+                    sum(block.position.tolist())
+                    + sum(block.velocity.tolist())
+                    + sum(block.force.tolist())
+                )
+                and float(ts[0]) > self._last_t
+            )
+            if ok and self._check_reading:
+                force = block.force.tolist()
+                mr = self._max_reading
+                if mr is not None:
+                    ok = max(map(abs, force)) <= mr
+                else:
+                    ok = all(abs(f) <= m for f, m in zip(force, self._reading_dof, strict=True))
+        except (AttributeError, TypeError, ValueError):
+            return None
+        if not ok or self._stale:
+            return None
+        last = float(ts[-1])
+        if not math.isfinite(last):
+            return None
+        self._invalid_run = False
+        self._last_t = last
+        self._last_fresh_now = now
+        self.counters["fresh_samples"] += n
+        self._ever_fresh = True
+        batch = SampleBatch(block=block)
+        self._latest = self._raw = batch.latest
+        self._check_timeout(now)
+        if self._resume_at is not None:
+            self._update_ramp(now)
+        if self._stale:  # e.g. the backend reports itself lost: nothing of it is valid
+            out = tuple(replace(x, valid=False) for x in block.samples())
+            self._latest = out[-1]
+            return SampleBatch(out, out[-1])
+        return batch
 
     def _take(self, s: Any, now: float) -> None:
         """Check one new sample from the backend; sets ``_latest`` and feeds the watchdog."""

@@ -776,7 +776,7 @@ class Session:
                     if sample is not None:
                         if record is not None:
                             if batched:  # every sample of the batch: a replay gives it back
-                                record(t, sample, state, result, batch.samples)
+                                record(t, sample, state, result, batch)
                             else:
                                 record(t, sample, state, result)
                         samples += 1

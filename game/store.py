@@ -38,7 +38,7 @@ import numpy as np
 
 from adaptation.engine import ParamChange
 from adaptation.state import CHANNELS, AdaptState
-from devices.base import Sample
+from devices.base import Sample, SampleBatch, SampleBlock
 from devices.replay import Recording
 from game import privacy
 from levels.base import StepResult
@@ -1985,7 +1985,7 @@ class SessionRecorder:
         sample: Sample | None,
         adapt: AdaptState,
         result: StepResult,
-        batch: Sequence[Sample] | None = None,
+        batch: Sequence[Sample] | SampleBatch | None = None,
     ) -> None:
         """Buffer one tick: the sample, the adaptation state and the level's outputs.
 
@@ -2065,8 +2065,32 @@ class SessionRecorder:
         ):
             self._flush(raise_errors=False)
 
-    def _add_batch(self, seq: int, batch: Sequence[Sample]) -> None:
+    def _add_block(self, seq: int, block: SampleBlock) -> None:
+        """Buffer one tick's block as one row, packed as arrays: the same bytes as its
+        samples one by one (position, velocity, force, EMG per sample)."""
+        n = len(block)
+        head = block.position.tobytes() + block.velocity.tobytes() + block.force.tobytes()
+        emg = block.emg.tobytes()
+        width = len(emg) // n
+        data = b"".join([head + emg[i : i + width] for i in range(0, len(emg), width)])
+        key = (
+            block.position.size * 8, block.velocity.size * 8, block.force.size * 8,
+            width, (), (0, 0, 0, 0), 0, (), (), False,
+        )  # fmt: skip
+        valid = b"\x01" * n if block.in_order else block.valid.astype(np.uint8).tobytes()
+        self._batches.append(
+            (seq, 0, n, self._layout_for(key), block.times.astype(_F64).tobytes(), valid, data)
+        )
+        self._pending += 1
+
+    def _add_batch(self, seq: int, batch: Sequence[Sample] | SampleBatch) -> None:
         """Buffer the rows of one tick's batch: a run of samples of one shape per row."""
+        if isinstance(batch, SampleBatch):
+            block = batch.block
+            if block is not None and len(block) and block.emg.ndim == 2:
+                self._add_block(seq, block)
+                return
+            batch = batch.samples
         runs: list[tuple[tuple[Any, ...], list[float], bytearray, list[bytes]]] = []
         prev: Sample | None = None
         head = b""  # position, velocity and force bytes of ``prev``

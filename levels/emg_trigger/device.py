@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from devices.base import ROTATIONAL, Command, DeviceProfile, DeviceStatus, Sample
+from devices.base import ROTATIONAL, Command, DeviceProfile, DeviceStatus, Sample, SampleBlock
 from devices.emg_sim import EmgSimulator, EmgSubject
 from levels.emg_trigger.controller import RATED_TORQUE
 
@@ -67,7 +67,9 @@ class EmgSimDevice:
         self._activation = (0.0, 0.0)
         self._due = 0.0  # samples owed (fractional)
         self._k = 0
-        self._pending: list[Sample] = []
+        self._pending: list[SampleBlock] = []
+        self._pending_n = 0
+        self._last: SampleBlock | None = None  # the newest block (read() is its last sample)
         self._latest: Sample | None = None
         self._owed: list[tuple[int, tuple[float, float]]] = []
         self._owed_n = 0
@@ -85,11 +87,16 @@ class EmgSimDevice:
         self._status = DeviceStatus.CLOSED
 
     def read(self) -> Sample | None:
+        if self._latest is None and self._last is not None:
+            self._latest = self._last.sample(-1)
         return self._latest
 
-    def read_batch(self) -> list[Sample]:
-        out, self._pending = self._pending, []
-        return out
+    def read_batch(self) -> SampleBlock | list[Sample]:
+        """Every sample since the last call as one block, oldest first ([] if none)."""
+        pending, self._pending, self._pending_n = self._pending, [], 0
+        if not pending:
+            return []
+        return SampleBlock.concat(pending)
 
     def command(self, cmd: Command) -> None:
         self.commands += 1
@@ -117,7 +124,7 @@ class EmgSimDevice:
         self._due -= n
         self._owed.append((n, self._activation))
         self._owed_n += n
-        if self._owed_n >= self._block or self._latest is None:  # the first at once
+        if self._owed_n >= self._block or self._last is None:  # the first at once
             self._emit()
 
     def _emit(self) -> None:
@@ -131,11 +138,13 @@ class EmgSimDevice:
         x = self.sim.generate(act, n)
         rate = self.rate_hz
         k0 = self._k
-        times = [(k0 + i + 1) / rate for i in range(n)]
-        batch = Sample.emg_block(times, _ZERO2, _ZERO2, _ZERO2, x)
+        times = (k0 + 1 + np.arange(n)) / rate
+        block = SampleBlock.make(times, _ZERO2, _ZERO2, _ZERO2, x, copy=False)  # ours alone
         self._k += n
         pending = self._pending
-        pending.extend(batch)
-        if len(pending) > MAX_PENDING:  # nobody collects batches: keep the newest only
-            del pending[: len(pending) - MAX_PENDING]
-        self._latest = batch[-1]
+        pending.append(block)
+        self._pending_n += n
+        while self._pending_n - len(pending[0]) >= MAX_PENDING:
+            # nobody collects batches: keep the newest blocks only
+            self._pending_n -= len(pending.pop(0))
+        self._last, self._latest = block, None

@@ -147,7 +147,8 @@ class EmgTriggerLevel(Level):
         self._repeats: dict[tuple[int, int], int] = {}
         self._stream_n = 0  # raw samples given to the decoder since its stream started
         # decoder stream
-        self._buf: list[np.ndarray] = []  # EMG rows (channels,) not yet decoded
+        self._buf: list[np.ndarray] = []  # EMG chunks (n, channels) not yet decoded
+        self._buf_n = 0  # rows in them
         self._n_seen = 0
         self._label = 0
         self._confidence = 0.0
@@ -292,42 +293,57 @@ class EmgTriggerLevel(Level):
         events: list[Event] = []
         self.t += dt
         self._tick += 1
-        good = [s for s in batch.samples if s.valid and s.emg is not None]
-        rows = [s.emg for s in good]
-        if rows:
+        block = batch.block
+        if block is not None:  # a source's block: its valid rows as one array
+            valid = block.valid
+            if block.in_order:  # every sample valid
+                emg, times = block.emg, block.times
+            else:
+                emg, times = block.emg[valid], block.times[valid]
+            chunk: np.ndarray | None = emg if emg.shape[0] else None
+            first_t, last_t = (float(times[0]), float(times[-1])) if emg.shape[0] else (0.0, 0.0)
+        else:
+            good = [s for s in batch.samples if s.valid and s.emg is not None]
+            rows = [s.emg for s in good]
+            if rows and rows[0].size != rows[-1].size:  # a stream that changed its channels
+                good = [s for s in good if s.emg.size == rows[-1].size]
+                rows = [s.emg for s in good]
+            chunk = np.array(rows) if rows else None
+            first_t, last_t = (good[0].t, good[-1].t) if rows else (0.0, 0.0)
+        if chunk is not None:
             self._since_valid = 0.0
             if not self._rate_checked:
-                self._check_rate(good[0].t, good[-1].t, len(good), events)
-            if rows[0].size != rows[-1].size:  # a stream that changed its channel count
-                rows = [r for r in rows if r.size == rows[-1].size]
+                self._check_rate(first_t, last_t, chunk.shape[0], events)
+            if self._buf and self._buf[-1].shape[1] != chunk.shape[1]:
                 self._buf.clear()
-            elif self._buf and self._buf[-1].size != rows[0].size:
-                self._buf.clear()
-            self._buf.extend(rows)  # rows until the next decoder step: one array per step
+                self._buf_n = 0
+            self._buf.append(chunk)  # chunks until the next decoder step: one array per step
+            self._buf_n += chunk.shape[0]
         else:
             self._since_valid += dt
         outcome: float | None = None
-        if self.pipeline is None and rows:
-            self.pipeline = EmgPipeline(self._pipeline_config(rows[0].size))
+        if self.pipeline is None and chunk is not None:
+            self.pipeline = EmgPipeline(self._pipeline_config(chunk.shape[1]))
             self._stream_t0 = self.t - dt
             self._stream_n = 0
-        elif self.pipeline is not None and rows and rows[0].size != self.pipeline.config.n_channels:
+        elif chunk is not None and chunk.shape[1] != self.pipeline.config.n_channels:
             self._fault(
                 events,
-                f"the stream has {rows[0].size} EMG channels, the decoder "
+                f"the stream has {chunk.shape[1]} EMG channels, the decoder "
                 f"{self.pipeline.config.n_channels}: recalibrate",
             )
         step = self.pipeline.config.window[1] if self.pipeline is not None else 1
-        if len(self._buf) >= step:
-            x = np.array(self._buf)
+        if self._buf_n >= step:
+            x = np.concatenate(self._buf) if len(self._buf) > 1 else self._buf[0]
             self._buf.clear()
+            self._buf_n = 0
             self._check_signal(x, events)
             if not self.paused:
                 outcome = self._decode(x, events, inputs)
         if self._since_valid > LOST_AFTER_S and not self.paused and self.t > LOST_AFTER_S:
             self._fault(events, f"EMG stream lost (no valid sample for {LOST_AFTER_S:g} s)")
         if self.paused:
-            ok = rows and self.fault_cleared and not self.rate_fault
+            ok = chunk is not None and self.fault_cleared and not self.rate_fault
             self._good_s = self._good_s + dt if ok else 0.0
             if self._good_s >= RESUME_AFTER_S:
                 self.paused = False
@@ -357,7 +373,7 @@ class EmgTriggerLevel(Level):
         perf = Performance(
             error=(q[0] - self._qd, q[1] - self._qd),
             trial_outcome=outcome,
-            valid=not self.paused and bool(rows or self._since_valid < LOST_AFTER_S),
+            valid=not self.paused and (chunk is not None or self._since_valid < LOST_AFTER_S),
         )
         return StepResult(perf, tuple(events), outputs, self._done)
 

@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from adaptation.state import AdaptState
 from devices.base import Sample
 from devices.emg_kernels import mix_samples
 from devices.emg_sim import EmgSimulator, EmgSubject
@@ -167,3 +168,37 @@ def test_ring_check_matches_the_ring_it_keeps():
         assert sorted(map(tuple, ring)) == sorted(map(tuple, last))
         np.testing.assert_array_equal(spread, last.max(axis=0) - last.min(axis=0))
         np.testing.assert_array_equal(sat, (np.abs(last) >= 100.0).mean(axis=0))
+
+
+def test_the_level_gives_the_same_session_from_blocks_as_from_their_samples():
+    from devices.base import SampleBatch
+    from levels.base import NO_INPUT
+    from levels.emg_trigger.config import CONTROL_HZ, EmgTriggerConfig
+    from levels.emg_trigger.device import EmgSimDevice
+    from levels.emg_trigger.model import EmgTriggerLevel
+    from levels.emg_trigger.player import VirtualEmgPlayer
+
+    def session(as_block: bool):
+        cfg = EmgTriggerConfig(calib_reps=1, calib_hold_s=2.0, calib_countdown_s=1.0, cues=3)
+        level, dev, player = EmgTriggerLevel(cfg), EmgSimDevice(cfg.emg_rate, seed=3), None
+        level.reset(3)
+        dev.reseed(np.random.default_rng(3))
+        dev.open()
+        player = VirtualEmgPlayer(skill=0.9)
+        player.reset(np.random.default_rng(4))
+        adapt = AdaptState((0.0,), (), (cfg.amplitude, cfg.gain_scale), ())
+        out = []
+        for _ in range(int(25 * CONTROL_HZ)):
+            dev.drive(level.human_effort(NO_INPUT, player.act(level.observation(), 1 / CONTROL_HZ)))
+            dev.advance(1 / CONTROL_HZ)
+            got = dev.read_batch()
+            if as_block and len(got):
+                batch = SampleBatch(block=got)
+            else:
+                samples = tuple(got)
+                batch = SampleBatch(samples, samples[-1] if samples else None)
+            r = level.step_batch(batch, NO_INPUT, adapt, 1 / CONTROL_HZ)
+            out.append((dict(r.outputs), [e.kind for e in r.events]))
+        return out, level.metrics()
+
+    assert session(True) == session(False)
