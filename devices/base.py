@@ -34,6 +34,7 @@ import enum
 import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import pairwise
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -243,7 +244,7 @@ class SampleBlock:
         # Python float sums: any NaN or inf (or an overflow) makes them non-finite, quietly
         if reading_ok and math.isfinite(sum(tl) + sum(em.ravel().tolist())):  # the usual case
             valid = _all_valid(len(tl))
-            ordered = all(a < b for a, b in zip(tl, tl[1:]))
+            ordered = all(a < b for a, b in pairwise(tl))
         else:
             valid = np.isfinite(em).all(axis=1) & np.isfinite(ts) & reading_ok
             valid.flags.writeable = False
