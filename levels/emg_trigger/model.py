@@ -594,6 +594,8 @@ class EmgTriggerLevel(Level):
     def _check_prompt(self, cls: int, rep: int, events: list[Event]) -> None:
         """After a flex/extend hold: too few active windows (the subject did not
         contract, or barely) and the prompt comes again, at most MAX_REPEATS times."""
+        if self.notice is not None and self.notice == self._repeat_notice:
+            self.notice = None  # the prompt it asked again for is done
         level = self._active_level()
         if not math.isfinite(level):
             return
@@ -611,13 +613,15 @@ class EmgTriggerLevel(Level):
         self._repeats[(cls, rep)] = done + 1
         at = self._calib_i + 1
         self._calib_steps[at:at] = [("countdown", cls, rep), ("hold", cls, rep)]
-        self.notice = f"no {CLASS_NAMES[cls]} seen in rep {rep}: once more"
+        self.notice = self._repeat_notice = f"no {CLASS_NAMES[cls]} seen in rep {rep}: once more"
         events.append(
             Event(
                 "calibration_repeat",
                 {"t": self.t, "class": CLASS_NAMES[cls], "rep": rep, "active": active},
             )
         )
+
+    _repeat_notice: str | None = None
 
     def _calibration_windows(self, events: list[Event]) -> tuple[np.ndarray, np.ndarray]:
         """The windows to train on: rest windows below the active level (no twitches),
@@ -666,6 +670,8 @@ class EmgTriggerLevel(Level):
             events.append(Event("calibration_retry", {"t": self.t}))
             return
         pipe.fit_features(X, y)
+        if self.notice is not None and self.notice == self._repeat_notice:
+            self.notice = None
         self.trained = True
         self._label = 0
         events.append(Event("calibration_end", {"t": self.t, "windows": int(y.size)}))

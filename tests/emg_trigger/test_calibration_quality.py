@@ -59,6 +59,7 @@ def test_a_missed_prompt_is_asked_again_and_its_windows_are_not_trained_on():
     repeats = [e.data for e in events if e.kind == "calibration_repeat"]
     assert repeats == [{"t": repeats[0]["t"], "class": "extend", "rep": 1, "active": 0}]
     assert level.trained and "calibration_end" in [e.kind for e in events]
+    assert level.notice is None  # the repeat's notice goes once the prompt is done
     steps = [s for s in level._calib_steps if s[0] == "hold"]
     assert steps.count(("hold", 2, 1)) == 2 and len(steps) == 3 * 2 + 1
     # the missed attempt's windows (rest-like) are out of the extend class: what is kept
