@@ -1386,6 +1386,40 @@ class SessionStore:
                 "without its sample row"
             )
 
+    def _batch_table(self, session_id: int) -> tuple[list[str], Iterator[list[str]]]:
+        """Header and rows of ``batches.csv``: every sample of every recorded batch (the
+        signal at its own rate, e.g. every EMG sample), in order (docs/data-format.md)."""
+        layouts = self._layouts(session_id)
+        width = {
+            k: max((lay.width(k) for lay in layouts.values()), default=0)
+            for k in ("position", "velocity", "force", "emg")
+        }
+        extra: dict[str, None] = {}
+        for lay in layouts.values():
+            extra.update(dict.fromkeys(lay.extra))
+        header = ["tick", "t", "sample_t", "valid"]
+        for k in ("position", "velocity", "force", "emg"):
+            header += [f"{k}_{i}" for i in range(width[k])]
+        header += [f"extra_{n}" for n in extra]
+        tick_t = dict(
+            self.conn.execute("SELECT seq, t FROM samples WHERE session_id=?", (session_id,))
+        )
+
+        def rows() -> Iterator[list[str]]:
+            for seq, samples in self._iter_batches(session_id, layouts):
+                t = tick_t.get(seq)
+                for smp in samples:
+                    row = [str(seq), "" if t is None else repr(t), repr(smp.t)]
+                    row.append("1" if smp.valid else "0")
+                    for k in ("position", "velocity", "force", "emg"):
+                        arr = getattr(smp, k)
+                        vals = [] if arr is None else arr.tolist()
+                        row += [repr(v) for v in vals] + [""] * (width[k] - len(vals))
+                    row += ["" if n not in smp.extra else repr(smp.extra[n]) for n in extra]
+                    yield row
+
+        return header, rows()
+
     def _iter_batches(
         self, session_id: int, layouts: Mapping[int, Layout]
     ) -> Iterator[tuple[int, tuple[Sample, ...]]]:
@@ -1533,7 +1567,8 @@ class SessionStore:
     def export_csv(
         self, session_id: int, out_dir: str | os.PathLike[str], *, free_text: bool = False
     ) -> list[Path]:
-        """Write ``samples.csv``, ``events.csv``, ``param_changes.csv`` and ``session.json``.
+        """Write ``samples.csv``, ``events.csv``, ``param_changes.csv`` and ``session.json``,
+        and ``batches.csv`` for a session with sample batches (every EMG sample).
 
         Exports leave the lab: IP addresses other than loopback are replaced
         by ``[address]``, and free text that a setting allowed to be stored is
@@ -1634,11 +1669,21 @@ class SessionStore:
         def event_data(data: Any) -> Any:
             return data if free_text else privacy.strip_free_text(data)
 
+        has_batches = (
+            self.conn.execute(
+                "SELECT 1 FROM sample_batches WHERE session_id=? LIMIT 1", (session_id,)
+            ).fetchone()
+            is not None
+        )
         names_out = ("samples.csv", "events.csv", "param_changes.csv", "session.json")
+        if has_batches:
+            names_out += ("batches.csv",)
         finals = [out / name for name in names_out]
         tmps = [p.with_name(p.name + ".tmp") for p in finals]
         try:
             _write_csv(tmps[0], header, sample_rows())
+            if has_batches:
+                _write_csv(tmps[4], *self._batch_table(session_id))
             _write_csv(
                 tmps[1],
                 ["t", "kind", "data"],

@@ -144,3 +144,44 @@ def test_every_table_column_and_csv_group_is_documented(store: SessionStore) -> 
         "signal_<name>", "out_<name>",
     ):  # fmt: skip
         assert f"| `{col}` |" in csv_section, f"samples.csv column {col} is not documented"
+
+
+def test_batches_are_exported_sample_by_sample(store: SessionStore, tmp_path: Path) -> None:
+    """Every sample of every batch, at its own rate, with its tick; a session without
+    batches writes no batches.csv."""
+    from devices.base import SampleBatch, SampleBlock
+
+    sid = store.start_session(None, "batches", "sim", "training", 1, {})
+    rec = SessionRecorder(store, sid)
+    adapt = AdaptState((0.0,), (), (), ())
+    rng = np.random.default_rng(3)
+    blocks = []
+    for k in range(3):
+        emg = rng.normal(0.0, 20.0, (4, 8))
+        emg[1, 2] = np.nan if k == 1 else emg[1, 2]
+        blocks.append(SampleBlock.make((4 * k + 1 + np.arange(4)) / 1200.0, [0.0], [0.0],
+                                       [0.5], emg))  # fmt: skip
+    batches = [SampleBatch(block=blocks[0]), SampleBatch(), SampleBatch(blocks[1].samples()),
+               SampleBatch(block=blocks[2])]  # fmt: skip
+    for k, batch in enumerate(batches):
+        rec.record(k / 300, batch.latest, adapt, StepResult(Performance()), batch)
+    rec.close()
+    paths = store.export_csv(sid, tmp_path / "out")
+    assert [p.name for p in paths][-1] == "batches.csv"
+    header, rows = read_csv(tmp_path / "out" / "batches.csv")
+    assert header[:4] == ["tick", "t", "sample_t", "valid"]
+    assert header[4:] == ["position_0", "velocity_0", "force_0"] + [f"emg_{i}" for i in range(8)]
+    assert len(rows) == 12 and [r["tick"] for r in rows] == ["0"] * 4 + ["2"] * 4 + ["3"] * 4
+    expected = [s for b in blocks for s in b.samples()]
+    for row, s in zip(rows, expected, strict=True):
+        assert float(row["sample_t"]) == s.t and row["valid"] == ("1" if s.valid else "0")
+        got = np.array([float(row[f"emg_{i}"]) for i in range(8)])
+        np.testing.assert_array_equal(got, s.emg)
+        assert float(row["force_0"]) == 0.5
+    assert rows[5]["valid"] == "0" and rows[5]["emg_2"] == "nan"
+    # no batches: no file
+    sid2 = store.start_session(None, "plain", "sim", "training", 1, {})
+    rec2 = SessionRecorder(store, sid2)
+    rec2.record(0.0, Sample.make(0.0, [0.0], [0.0], [0.0]), adapt, StepResult(Performance()))
+    rec2.close()
+    assert "batches.csv" not in [p.name for p in store.export_csv(sid2, tmp_path / "plain")]
