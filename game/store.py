@@ -52,6 +52,8 @@ SQLITE_MAGIC = b"SQLite format 3\x00"
 SUBJECT_ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{1,31}")
 STATUSES = ("running", "complete", "aborted")  # sessions.status values
 _F64 = np.dtype("<f8")
+#: page size of a new session database, bytes (an existing file keeps its own)
+PAGE_SIZE = 8192
 
 
 class StoreError(Exception):
@@ -881,6 +883,11 @@ class SessionStore:
             self.schema_version = version
             return
         try:
+            if version == 0 and not tables:
+                # a new file: 8 KiB pages keep a tick's batch of EMG (10 samples of 8
+                # channels, ~1.2 KB) inside its b-tree page; with 4 KiB it spills to
+                # overflow pages and an insert costs 3x (bench/store.py)
+                conn.execute(f"PRAGMA page_size = {PAGE_SIZE:d}")
             mode = conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
             if str(mode).lower() != "wal":
                 log.warning("%s: journal mode is %s, not WAL", p, mode)

@@ -11,9 +11,10 @@ from adaptation.emg.classifiers import CLASSIFIERS
 from levels.params import param
 
 CONTROLLERS: tuple[str, ...] = ("adaptive", "pd")
-#: fixed-step rate of the game: rules, controller and the exoskeleton's control loop
-#: (the joints integrate 5 sub-steps per tick, 1.5 kHz; joint.py validates it)
-CONTROL_HZ = 300
+#: fixed-step rate of the game: rules, decoder, cues, adaptation and recording. The
+#: exoskeleton's joint controllers run their own loop at 600 Hz inside each tick (5 steps
+#: a tick, each 4 physics sub-steps: 2.4 kHz; model.py JOINT_HZ, joint.py validates it)
+CONTROL_HZ = 120
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,7 @@ class EmgTriggerConfig:
         min=200.0,
         max=2000.0,
         unit="Hz",
-        help="EMG sample rate (1200 Hz: 4 samples per 300 Hz tick, as g.tec amplifiers run)",
+        help="EMG sample rate (1200 Hz, as g.tec amplifiers run: 10 samples per 120 Hz tick)",
     )
     classifier: str = param("lda", choices=CLASSIFIERS, help="the decoder's classifier")
     vote_n: int = param(3, min=1, max=9, help="majority vote over this many 50 ms decisions")

@@ -49,7 +49,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from levels.emg_trigger import kernels
-from levels.emg_trigger.kernels import afsmc_step, fuzzy_weights
+from levels.emg_trigger.kernels import afsmc_step, fuzzy_weights, pd_step
 
 CONTROLLERS: tuple[str, ...] = ("adaptive", "pd")
 
@@ -62,6 +62,8 @@ class JointController(Protocol):
     def reset(self) -> None: ...
 
     def retune(self, **fields: Any) -> None: ...
+
+    def loop_args(self) -> tuple[Any, ...]: ...
 
     def command(
         self, q: float, dq: float, q_d: float, dq_d: float, ddq_d: float, dt: float
@@ -266,6 +268,13 @@ class AdaptiveFuzzySlidingMode:
             dt,
         )
 
+    def loop_args(self) -> tuple[Any, ...]:
+        """What :func:`levels.emg_trigger.kernels.joint_loop` runs this controller with."""
+        return (
+            kernels.KIND_AFSMC, self._c, self._cq, self._cd, self._theta_f, self._theta_g,
+            self._xi, self._out, _NO_PD,
+        )  # fmt: skip
+
     def state(self) -> dict[str, Any]:
         """Θ_f (rad/s²), Θ_g (rad/s² per N·m), δ̂ (rad/s²) and the last step's
         s, f̂, ĝ, u, u_r, saturated."""
@@ -302,38 +311,61 @@ class PdConfig:
 
 
 class PdController:
-    """The comparison controller."""
+    """The comparison controller (:func:`levels.emg_trigger.kernels.pd_step`)."""
 
     name = "pd"
 
     def __init__(self, config: PdConfig) -> None:
         self.config = config
+        self._pack()
         self.reset()
+
+    def _pack(self) -> None:
+        pd = np.zeros(kernels.PD_PARAMS)
+        pd[kernels.PD_KP], pd[kernels.PD_KD] = self.config.kp, self.config.kd
+        pd[kernels.PD_TLIM] = self.config.torque_limit
+        self._pd = pd
 
     def retune(self, **fields: Any) -> None:
         """Replace config fields (e.g. ``kp``, ``kd``)."""
         self.config = dataclasses.replace(self.config, **fields)
+        self._pack()
 
     def reset(self) -> None:
-        self._last: dict[str, float] = {"u": 0.0, "e": 0.0, "saturated": 0.0}
+        self._out = np.zeros(kernels.AFSMC_OUT)
 
     def command(
         self, q: float, dq: float, q_d: float, dq_d: float, ddq_d: float, dt: float
     ) -> float:
-        c = self.config
-        if not all(math.isfinite(v) for v in (q, dq, q_d, dq_d)):
-            self._last.update(u=0.0, saturated=1.0)
+        if not (
+            math.isfinite(q) and math.isfinite(dq) and math.isfinite(q_d) and math.isfinite(dq_d)
+        ):
+            self._out[kernels.O_U], self._out[kernels.O_SAT] = 0.0, 1.0
             return 0.0
-        e = q - q_d
-        u = -c.kp * e - c.kd * (dq - dq_d)
-        saturated = abs(u) > c.torque_limit
-        u = max(-c.torque_limit, min(c.torque_limit, u))
-        self._last = {"u": u, "e": e, "saturated": float(saturated)}
-        return u
+        return pd_step(self._pd, self._out, q, dq, q_d, dq_d)
+
+    def loop_args(self) -> tuple[Any, ...]:
+        """What :func:`levels.emg_trigger.kernels.joint_loop` runs this controller with."""
+        return (kernels.KIND_PD, _NO_AFSMC, _NO_GRID, _NO_GRID, _NO_GRID, _NO_GRID, _NO_GRID,
+                self._out, self._pd)  # fmt: skip
 
     def state(self) -> dict[str, Any]:
         """No adaptive parameters: empty Θ arrays, plus the last e, u."""
-        return {"theta_f": np.zeros(0), "theta_g": np.zeros(0), "delta": 0.0, **self._last}
+        o = self._out.tolist()
+        return {
+            "theta_f": np.zeros(0),
+            "theta_g": np.zeros(0),
+            "delta": 0.0,
+            "u": o[kernels.O_U],
+            "e": o[kernels.O_S],
+            "saturated": o[kernels.O_SAT],
+        }
+
+
+#: placeholders for the arrays of the controller kind ``joint_loop`` does not run
+_NO_PD = np.zeros(kernels.PD_PARAMS)
+_NO_AFSMC = np.zeros(kernels.AFSMC_PARAMS)
+_NO_GRID = np.zeros(1)
 
 
 # -- defaults per joint ------------------------------------------------------------
@@ -430,6 +462,11 @@ class CosineTrajectory:
         self._t0, self._dir = float(t), int(direction)
         self._a, self._w = float(self.amplitude), float(self.omega)
         return True
+
+    def params(self) -> np.ndarray:
+        """(start s, direction ±1 or 0 idle, A rad, ω rad/s) of the current movement, as
+        :func:`levels.emg_trigger.kernels.joint_loop` takes them."""
+        return np.array([self._t0, float(self._dir), self._a, self._w])
 
     def sample(self, t: float) -> tuple[float, float, float]:
         """(q_d rad, q̇_d rad/s, q̈_d rad/s²) at time ``t`` s."""

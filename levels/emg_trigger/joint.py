@@ -48,11 +48,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from levels.emg_trigger import kernels
-from levels.emg_trigger.kernels import joint_step
+from levels.emg_trigger.kernels import joint_loop, joint_step
 
 GRAVITY = 9.81  # m/s²
 
@@ -458,6 +459,41 @@ class HarmonicDriveJoint:
             raise FloatingPointError(f"{self.params.name}: joint state diverged")
         self._thm, self._wm, self._q, self._dq = st.tolist()
         return tau
+
+    def control_loop(
+        self,
+        controller: Any,
+        steps: int,
+        dt: float,
+        t0: float,
+        trajectory: np.ndarray,
+        tracking: np.ndarray,
+        off: bool = False,
+    ) -> float:
+        """``steps`` control steps of ``dt`` s (≤ the validated control period) from
+        time ``t0`` s, ``controller`` (its ``loop_args()``) tracking ``trajectory``
+        (``CosineTrajectory.params()``), each step holding its torque over the
+        sub-steps; ``off``: zero torque. Adds ((q − q_d)², 1) per step of a running
+        movement to ``tracking``. Returns the last applied torque (N·m).
+
+        One compiled call (:func:`levels.emg_trigger.kernels.joint_loop`): the same
+        as ``controller.command`` then :meth:`step` per control step."""
+        if not (dt > 0.0 and dt <= self.max_dt) or steps < 1:
+            raise ValueError(f"dt must be in (0, {self.max_dt:.6g}] s and steps >= 1")
+        kind, c, cq, cd, tf, tg, xi, out, pd = controller.loop_args()
+        if off:
+            kind = kernels.KIND_OFF
+        st = self._st
+        u = joint_loop(
+            steps, dt, self.substeps, t0, trajectory, self._p, self._amps, self._phases, st,
+            self.params.drive.torque_limit, kind, c, cq, cd, tf, tg, xi, out, pd, tracking,
+        )  # fmt: skip
+        if not math.isfinite(u):
+            raise FloatingPointError(f"{self.params.name}: joint state diverged")
+        self._thm, self._wm, self._q, self._dq = st.tolist()
+        self._applied = u
+        self._saturated = abs(u) >= self.params.drive.torque_limit
+        return u
 
     # -- read-out -------------------------------------------------------------
     @property

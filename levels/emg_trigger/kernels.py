@@ -301,3 +301,97 @@ def ring_check(
         spread[c] = hi - lo
         saturated[c] = count / n
     return (at + k) % n
+
+
+# -- one joint's control loop over a game tick (model.py "_control") -------------------
+
+#: controller kinds of ``joint_loop``
+KIND_AFSMC, KIND_PD, KIND_OFF = 0, 1, 2
+#: slots of the PD parameter vector: kp (N·m/rad), kd (N·m·s/rad), rated torque (N·m)
+PD_KP, PD_KD, PD_TLIM, PD_PARAMS = range(4)
+
+
+@njit(
+    "float64(float64[::1], float64[::1], float64, float64, float64, float64)",
+    cache=True,
+)
+def pd_step(pd: np.ndarray, out: np.ndarray, q: float, dq: float, q_d: float, dq_d: float) -> float:
+    """The comparison PD u = −kp e − kd ė, e = q − q_d, clipped to the rated torque;
+    ``out`` gets u, e (slot O_S) and whether it saturated."""
+    e = q - q_d
+    u = -pd[PD_KP] * e - pd[PD_KD] * (dq - dq_d)
+    lim = pd[PD_TLIM]
+    saturated = abs(u) > lim
+    u = max(-lim, min(lim, u))
+    out[O_U], out[O_S], out[O_SAT] = u, e, 1.0 if saturated else 0.0
+    return u
+
+
+@njit(
+    "float64(int64, float64, int64, float64, float64[::1], float64[::1], float64[::1],"
+    " float64[::1], float64[::1], float64, int64, float64[::1], float64[::1], float64[::1],"
+    " float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])",
+    cache=True,
+)
+def joint_loop(
+    n: int,
+    h: float,
+    substeps: int,
+    t0: float,
+    traj: np.ndarray,
+    p: np.ndarray,
+    amps: np.ndarray,
+    phases: np.ndarray,
+    st: np.ndarray,
+    torque_limit: float,
+    kind: int,
+    c: np.ndarray,
+    cq: np.ndarray,
+    cd: np.ndarray,
+    theta_f: np.ndarray,
+    theta_g: np.ndarray,
+    xi: np.ndarray,
+    out: np.ndarray,
+    pd: np.ndarray,
+    acc: np.ndarray,
+) -> float:
+    """``n`` control steps of ``h`` s from time ``t0`` s: the desired motion of ``traj``,
+    the controller (``kind``: AFSMC with ``c``..``out``, PD with ``pd``, or off: zero
+    torque), the torque saturated to ± ``torque_limit`` (NaN: 0), then ``substeps``
+    joint sub-steps (:func:`joint_step`). Returns the last torque applied (N·m), NaN
+    if the joint diverged (its state then stays where it was).
+
+    ``traj`` = (start s, direction ±1 or 0 idle, A rad, ω rad/s) of the cosine
+    movement q_d = d·A(1 − cos ωτ), τ = t − start ∈ [0, 2π/ω) (controller.py
+    ``CosineTrajectory``). While it runs, ``acc`` += ((q − q_d)², 1) per step.
+    """
+    start, direction, amp, w = traj[0], traj[1], traj[2], traj[3]
+    u = 0.0
+    for i in range(n):
+        t = t0 + i * h
+        q, dq = st[S_Q], st[S_DQ]
+        q_d = dq_d = ddq_d = 0.0
+        active = False
+        if direction != 0.0:
+            tau = t - start
+            if 0.0 <= tau < 2.0 * math.pi / w:
+                active = True
+                wt = w * tau
+                q_d = direction * amp * (1.0 - math.cos(wt))
+                dq_d = direction * amp * w * math.sin(wt)
+                ddq_d = direction * amp * w * w * math.cos(wt)
+        if kind == KIND_AFSMC:
+            u = afsmc_step(c, cq, cd, theta_f, theta_g, xi, out, q, dq, q_d, dq_d, ddq_d, h)
+        elif kind == KIND_PD:
+            u = pd_step(pd, out, q, dq, q_d, dq_d)
+        else:
+            u = 0.0
+        if not math.isfinite(u):
+            u = 0.0
+        u = max(-torque_limit, min(torque_limit, u))
+        if not joint_step(p, amps, phases, st, u, 0.0, h / substeps, substeps):
+            return math.nan
+        if active:
+            acc[0] += (q - q_d) ** 2
+            acc[1] += 1.0
+    return u

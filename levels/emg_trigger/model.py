@@ -77,7 +77,9 @@ from levels.emg_trigger.joint import JOINT_NAMES, ExoArm, SubjectArm
 from levels.emg_trigger.kernels import ring_check
 
 CLASS_NAMES = ("rest", "flex", "extend")
-JOINT_SUBSTEPS = 5  # 1.5 kHz physics: the stiffest drawn arm (1290 rad/s) keeps ω·dt < 0.9
+#: the exoskeleton's joint control loop, Hz: JOINT_HZ / CONTROL_HZ controller steps a tick
+JOINT_HZ = 600
+JOINT_SUBSTEPS = 4  # 2.4 kHz physics: the stiffest drawn arm (1290 rad/s) keeps ω·dt < 0.6
 FAULT_WINDOW_S = 0.2  # the span each channel check looks at, s
 LOST_AFTER_S = 0.2  # no valid sample for this long: the stream is lost, s
 RESUME_AFTER_S = 1.0  # good signal for this long ends a pause, s
@@ -90,7 +92,7 @@ MAX_REPEATS = 2  # times one calibration prompt is repeated before it is taken a
 TRACE_S = 1.0  # EMG traces in the snapshot, s
 TRACE_POINTS = 100
 PLOT_S = 4.0  # tracking plot span, s
-PLOT_EVERY = 10  # ticks between tracking plot points
+PLOT_EVERY = 4  # ticks between tracking plot points (30 Hz)
 CORRECT_POINTS = 10.0
 PENALTY = 5.0
 
@@ -122,7 +124,7 @@ class EmgTriggerLevel(Level):
         self.t = 0.0
         self.notice: str | None = None
         self.arm = ExoArm(
-            SubjectArm.draw(self.rng), substeps=JOINT_SUBSTEPS, min_control_hz=CONTROL_HZ
+            SubjectArm.draw(self.rng), substeps=JOINT_SUBSTEPS, min_control_hz=JOINT_HZ
         )
         self.arm.reset()
         self._gain = math.nan
@@ -179,8 +181,9 @@ class EmgTriggerLevel(Level):
         self._score = 0.0
         self._latencies: list[float] = []
         self._confusion = np.zeros((3, 3), dtype=np.int64)
-        self._track_sq = [0.0, 0.0]
-        self._track_n = 0
+        # tracking error over the running movements: Σ(q − q_d)² and the control steps
+        # counted, wrist then elbow (the joint loop adds to it)
+        self._track_acc = np.zeros(4)
         self._u = (0.0, 0.0)
         self._qd = 0.0
         self._plot: deque = deque(maxlen=int(PLOT_S * CONTROL_HZ / PLOT_EVERY))
@@ -765,28 +768,22 @@ class EmgTriggerLevel(Level):
         a = adapt.assistance
         if len(a) >= 2 and all(math.isfinite(v) for v in a[:2]):
             self._adapt_assist = (min(0.6, max(0.05, float(a[0]))), min(1.5, max(0.5, float(a[1]))))
-        q_d, dq_d, ddq_d = self.traj.sample(self.t)
-        self._qd = q_d
-        arm = self.arm
-        q, dq = arm.q, arm.dq
-        if self.paused:
-            u: tuple[float, float] = (0.0, 0.0)
-        else:
-            wrist, elbow = self.controllers
-            u = (
-                wrist.command(q[0], dq[0], q_d, dq_d, ddq_d, dt),
-                elbow.command(q[1], dq[1], q_d, dq_d, ddq_d, dt),
-            )
-        self._u = u
-        n = max(1, math.ceil(dt * CONTROL_HZ - 1e-9))  # a caller's longer tick: equal parts
-        for _ in range(n):
-            arm.step(u, dt / n)
-        if self.traj.active(self.t):
-            self._track_sq[0] += (q[0] - q_d) ** 2
-            self._track_sq[1] += (q[1] - q_d) ** 2
-            self._track_n += 1
+        # the exoskeleton's own joint loop: JOINT_HZ control steps over this tick, each
+        # integrating JOINT_SUBSTEPS physics sub-steps (a caller's longer tick: more steps)
+        arm, traj = self.arm, self.traj
+        n = max(1, math.ceil(dt * JOINT_HZ - 1e-9))
+        h = dt / n
+        q = arm.q
+        self._qd = traj.sample(self.t)[0]
         if self._tick % PLOT_EVERY == 0:
-            self._plot.append((self.t, q_d, q[0], q[1]))
+            self._plot.append((self.t, self._qd, q[0], q[1]))
+        params = traj.params()
+        acc = self._track_acc
+        (wrist, elbow), (j_wrist, j_elbow) = self.controllers, arm.joints
+        u0 = j_wrist.control_loop(wrist, n, h, self.t, params, acc[:2], off=self.paused)
+        u1 = j_elbow.control_loop(elbow, n, h, self.t, params, acc[2:], off=self.paused)
+        traj.sample(self.t + (n - 1) * h)  # the movement's own end, as the loop saw it
+        self._u = (u0, u1)
 
     def device_command(self) -> Command:
         if self.paused:
@@ -869,9 +866,9 @@ class EmgTriggerLevel(Level):
         return float(np.mean(rec)) if rec else math.nan
 
     def metrics(self) -> dict[str, Any]:
-        n = self._track_n
+        acc = self._track_acc.tolist()
         rmse = {
-            name: (math.sqrt(self._track_sq[i] / n) if n else math.nan)
+            name: (math.sqrt(acc[2 * i] / acc[2 * i + 1]) if acc[2 * i + 1] else math.nan)
             for i, name in enumerate(JOINT_NAMES)
         }
         lat = self._latencies

@@ -26,11 +26,11 @@ import probe_level  # noqa: E402
 
 from game import cli  # noqa: E402
 from game import store as store_mod  # noqa: E402
-from game.store import CorruptStoreError, SessionStore  # noqa: E402
+from game.store import PAGE_SIZE, CorruptStoreError, SessionStore  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 GAME = probe_level.NAME
-PAGE = 4096  # SQLite's default page size, which the store keeps
+PAGE = PAGE_SIZE  # the page size the store gives a new file
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -332,3 +332,20 @@ def test_a_damaged_file_with_a_leftover_wal_keeps_both_untouched(
         code, _, err = run(capsys, *argv, "--db", str(db))
         assert code == 2 and "damaged" in err, (argv, err)
         assert wal.exists() and (sha256(db), sha256(wal)) == before, argv
+
+
+def test_a_new_store_has_8_kib_pages_and_an_old_file_keeps_its_own(tmp_path: Path) -> None:
+    with SessionStore(tmp_path / "new.db") as store:
+        assert store.conn.execute("PRAGMA page_size").fetchone()[0] == PAGE_SIZE == 8192
+    old = tmp_path / "old.db"
+    with SessionStore(old):
+        pass
+    raw = sqlite3.connect(old)
+    raw.execute("PRAGMA journal_mode=DELETE")
+    raw.execute("PRAGMA page_size=4096")
+    raw.execute("VACUUM")  # the file as an older version wrote it
+    raw.close()
+    with SessionStore(old) as store:
+        assert store.conn.execute("PRAGMA page_size").fetchone()[0] == 4096
+        sid = store.start_session(None, "g", "sim", "training", 1, {})
+        assert store.get_session(sid)["status"] == "running"
