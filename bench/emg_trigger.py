@@ -54,7 +54,7 @@ from levels.emg_trigger.config import CONTROL_HZ, EmgTriggerConfig  # noqa: E402
 from levels.emg_trigger.controller import make_controller  # noqa: E402
 from levels.emg_trigger.device import EmgSimDevice  # noqa: E402
 from levels.emg_trigger.joint import ExoArm  # noqa: E402
-from levels.emg_trigger.model import EmgTriggerLevel  # noqa: E402
+from levels.emg_trigger.model import JOINT_HZ, JOINT_SUBSTEPS, EmgTriggerLevel  # noqa: E402
 from levels.emg_trigger.player import VirtualEmgPlayer  # noqa: E402
 
 DT = 1.0 / CONTROL_HZ
@@ -103,7 +103,11 @@ def realtime(seconds: float, seed: int) -> None:
         f"({wall / seconds * 1e3:.1f} ms per session second; target >= 60x)"
     )
     print(f"  baseline, joints + AFSMC at 600 Hz x 4 (before the game): {1e3 * base:.1f} ms/s")
-    print(f"  the game's joints + controller at {CONTROL_HZ} Hz x 5: {1e3 * ctl_cost:.1f} ms/s")
+    inner = JOINT_HZ // CONTROL_HZ
+    print(
+        f"  the game's joints + controller ({CONTROL_HZ} Hz ticks of {inner} steps at "
+        f"{JOINT_HZ} Hz x {JOINT_SUBSTEPS}): {1e3 * ctl_cost:.1f} ms/s"
+    )
     print(f"  the simulated EMG device at {cfg.emg_rate:g} Hz: {1e3 * dev_cost:.1f} ms/s")
 
 
@@ -139,7 +143,7 @@ def frames(n_frames: int, seed: int) -> None:
     gc.unfreeze()
     a, b = np.array(times) * 1e3, np.array(blank) * 1e3
     print(
-        f"frame (5 ticks + snapshot + draw, 1280x720): median {np.median(a):.2f} ms, "
+        f"frame ({per_frame} ticks + snapshot + draw, 1280x720): median {np.median(a):.2f} ms, "
         f"p99 {np.percentile(a, 99):.2f} ms (target <= 8 ms); clear-only frame: median "
         f"{np.median(b):.3f} ms, p99 {np.percentile(b, 99):.3f} ms"
     )

@@ -1,7 +1,8 @@
 """EMG trigger: sEMG-decoded intention triggers exoskeleton motion (docs/emg-trigger.md).
 
-Registers the level ``emg-trigger`` (300 Hz control: rules, decoder
-hand-over, controller; the joints integrate 5 sub-steps per tick). The pure
+Registers the level ``emg-trigger`` (120 Hz ticks: rules, decoder
+hand-over, cues, recording; inside each tick the exoskeleton's joint
+controllers run 5 steps of their own 600 Hz loop, each 4 physics sub-steps). The pure
 models: harmonic-drive joints (:mod:`levels.emg_trigger.joint`), controllers
 and the desired trajectory (:mod:`levels.emg_trigger.controller`), the level
 (:mod:`levels.emg_trigger.model`), the simulated EMG device

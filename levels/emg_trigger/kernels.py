@@ -1,9 +1,10 @@
 """Compiled inner loops of the emg-trigger exoskeleton (numba, docs/emg-trigger.md).
 
-The game ticks at 300 Hz and each tick integrates two harmonic-drive joints
-over 5 sub-steps and updates two 25-rule AFSMCs: about a thousand scalar
-operations that cost ~40 µs a tick in plain Python against a session budget of
-~55 µs (60× real time). These functions are the only implementation of those
+The exoskeleton's joint loop runs at 600 Hz (5 control steps inside each
+120 Hz game tick), each step integrating two harmonic-drive joints over 4
+sub-steps and updating two 25-rule AFSMCs: thousands of scalar operations a
+tick, ~100 µs in plain Python against a session budget of ~140 µs a tick
+(60× real time at 120 Hz). These functions are the only implementation of those
 loops; :mod:`levels.emg_trigger.joint` and :mod:`levels.emg_trigger.controller`
 pack their parameters into float arrays and call them. ``NUMBA_DISABLE_JIT=1``
 runs them as plain Python (same results, slower), which is how a debugger or a

@@ -29,9 +29,11 @@ outcome reported to the challenge-point law at the end of each cue is 1 −
 false trigger) for a rest cue.
 
 Exoskeleton: the two harmonic-drive joints (:class:`~levels.emg_trigger.joint.ExoArm`,
-the subject's arm drawn from the seed) are simulated here at the control
-rate with 5 sub-steps, tracked by the AFSMC or the PD controller
-(``controller``); the commanded torques go to the device too (a real
+the subject's arm drawn from the seed) are simulated here, tracked by the
+AFSMC or the PD controller (``controller``) in the exoskeleton's own control
+loop: JOINT_HZ = 600 Hz, 5 steps inside each 120 Hz tick, each integrating 4
+physics sub-steps (one compiled call per joint, ``HarmonicDriveJoint.control_loop``).
+The torques of each tick's last step go to the device too (a real
 exoskeleton) through the safety gate.
 
 Adaptation channels: ``difficulty = (level,)`` in [0, 1] (the generic
