@@ -202,3 +202,41 @@ def test_the_level_gives_the_same_session_from_blocks_as_from_their_samples():
         return out, level.metrics()
 
     assert session(True) == session(False)
+
+
+@pytest.mark.parametrize("kind", ["adaptive", "pd"])
+def test_the_joint_loop_is_controller_then_joint_step_per_control_step(kind):
+    """joint_loop == per step: the desired cosine motion, controller.command, the
+    torque saturated, joint.step; and the tracking sum over the running movement."""
+    from levels.emg_trigger.controller import CosineTrajectory
+
+    arm_a, arm_b = ExoArm(), ExoArm()
+    ctrl_a, ctrl_b = make_controller(kind, "elbow"), make_controller(kind, "elbow")
+    traj = CosineTrajectory(0.35, 2.0)
+    traj.start(1, 0.01)
+    acc = np.zeros(2)
+    ja, jb = arm_a.joints[1], arm_b.joints[1]
+    h, t0, n = 1 / 600, 0.0, 5
+    for tick in range(400):  # past the movement's end (π s)
+        t = t0 + tick * n * h
+        ja.control_loop(ctrl_a, n, h, t, traj.params(), acc)
+        for i in range(n):
+            q_d, dq_d, ddq_d = traj.sample(t + i * h)
+            u = ctrl_b.command(jb.q, jb.dq, q_d, dq_d, ddq_d, h)
+            jb.step(u, h)
+    assert ja.q == pytest.approx(jb.q, abs=1e-12) and ja.dq == pytest.approx(jb.dq, abs=1e-10)
+    assert acc[1] == pytest.approx(math.pi / h, abs=2)  # steps while it ran (2π/ω = π s)
+    assert 0.0 < acc[0] / acc[1] < 1e-4
+    if kind == "adaptive":
+        np.testing.assert_allclose(ctrl_a.theta_f, ctrl_b.theta_f, atol=1e-9)
+
+
+def test_the_joint_loop_off_gives_no_torque_and_a_diverging_joint_raises():
+    arm = ExoArm()
+    j = arm.joints[0]
+    ctrl = make_controller("adaptive", "wrist")
+    u = j.control_loop(ctrl, 5, 1 / 600, 0.0, np.array([0.0, 1.0, 0.3, 2.0]), np.zeros(2), off=True)
+    assert u == 0.0 and j.state().applied_torque == 0.0
+    j._st[:] = np.nan  # a state gone bad: the loop refuses it, the joint raises
+    with pytest.raises(FloatingPointError):
+        j.control_loop(ctrl, 5, 1 / 600, 0.0, np.array([0.0, 1.0, 0.3, 2.0]), np.zeros(2))
