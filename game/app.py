@@ -179,6 +179,7 @@ class App:
         if notice:
             self.notify(notice, 8.0)
         return mode, console
+
     # -- resources ---------------------------------------------------------
     @property
     def size(self) -> tuple[int, int]:
@@ -192,6 +193,47 @@ class App:
 
             font = self._fonts[px] = ui_font(px)
         return font
+
+    @property
+    def _size_keys(self) -> dict[int, int]:
+        """Ctrl + these keys make everything larger (+1), smaller (−1) or normal (0)."""
+        pg = self.pg
+        return {
+            pg.K_EQUALS: 1, pg.K_PLUS: 1, pg.K_KP_PLUS: 1,
+            pg.K_MINUS: -1, pg.K_KP_MINUS: -1,
+            pg.K_0: 0, pg.K_KP0: 0,
+        }  # fmt: skip
+
+    def step_ui_scale(self, step: int) -> float:
+        """Text and widget size one choice up (``step`` 1), down (−1) or back to normal
+        (0) among :data:`game.layout.SCALE_CHOICES`; applied at once (each screen lays
+        itself out again) and kept in the settings file. Returns the new factor."""
+        from game.layout import SCALE_CHOICES
+        from game.settings import SettingsError
+
+        factors = sorted(f for _, f in SCALE_CHOICES)
+        now = self.ui_scale_setting
+        if step > 0:  # the next choice above (a hand-set value between two counts too)
+            new = min((f for f in factors if f > now + 1e-9), default=factors[-1])
+        elif step < 0:
+            new = max((f for f in factors if f < now - 1e-9), default=factors[0])
+        else:
+            new = 1.0
+        label = next(name for name, f in SCALE_CHOICES if f == new)
+        settings = self.settings
+        settings.set("ui_scale", float(new))
+        try:
+            settings.save()
+            kept = ""
+        except (SettingsError, OSError) as exc:
+            kept = f" (not saved: {exc})"
+        self._resized()  # every screen lays itself out again at the new scale
+        scene = getattr(self.console, "scene", None)  # the therapist console's window
+        if scene is not None and scene.manager is not None:
+            scene._ensure_ui()
+        self.notices = [n for n in self.notices if not n.text.startswith("Text size:")]
+        self.notify(f"Text size: {label} ({round(new * 100)} %); Ctrl + / Ctrl − / Ctrl 0{kept}")
+        return new
 
     @property
     def ui_scale_setting(self) -> float:
@@ -317,6 +359,13 @@ class App:
                 continue
             if ev.type == pg.KEYDOWN and ev.key == pg.K_F11:
                 self.toggle_fullscreen()
+                continue
+            if (
+                ev.type == pg.KEYDOWN
+                and getattr(ev, "mod", 0) & pg.KMOD_CTRL
+                and ev.key in self._size_keys
+            ):
+                self.step_ui_scale(self._size_keys[ev.key])
                 continue
             if ev.type == pg.VIDEORESIZE:
                 self._on_window_size((ev.w, ev.h))

@@ -198,3 +198,50 @@ def test_hud_title_never_runs_into_the_score() -> None:
         assert title.right <= score.left - 8, width
         assert score.right <= clock.left - 8, width
         assert clock.right <= width
+
+
+def _ctrl(k: int):
+    return pygame.event.Event(pygame.KEYDOWN, key=k, mod=pygame.KMOD_LCTRL, unicode="", scancode=0)
+
+
+def test_ctrl_plus_minus_zero_change_the_text_size_live_and_keep_it(tmp_path) -> None:
+    from game.settings import UserSettings
+
+    app = make_app(tmp_path, size=(1280, 720))
+    try:
+        menu = app.stack.push(MainMenu())
+        frame(app)
+        assert menu.layout.scale == 1.0
+        seen = []
+        for k in (pygame.K_EQUALS, pygame.K_KP_PLUS, pygame.K_PLUS, pygame.K_MINUS, pygame.K_0):
+            frame(app, [_ctrl(k)])
+            frame(app)
+            seen.append((app.ui_scale_setting, menu.layout.scale))
+            assert_fits(menu, app.size)
+        # up to large, huge, huge again (the largest), down to large, back to normal
+        assert seen == [(1.25, 1.25), (1.5, 1.5), (1.5, 1.5), (1.25, 1.25), (1.0, 1.0)]
+        assert any("Text size: normal (100 %)" in n.text for n in app.notices)
+        saved = UserSettings.load(tmp_path / "settings.toml")
+        assert saved.get("ui_scale") == 1.0
+        frame(app, [_ctrl(pygame.K_MINUS)])
+        assert UserSettings.load(tmp_path / "settings.toml").get("ui_scale") == 0.85
+        # without Ctrl the keys are the scene's
+        frame(app, [pygame.event.Event(pygame.KEYDOWN, key=pygame.K_MINUS, mod=0, unicode="-",
+                                       scancode=0)])  # fmt: skip
+        assert app.ui_scale_setting == 0.85
+    finally:
+        app.close()
+
+
+def test_a_text_size_change_says_when_the_settings_file_cannot_be_written(tmp_path) -> None:
+    (tmp_path / "settings.toml").write_text("[app\nbroken", encoding="utf-8")
+    app = make_app(tmp_path, size=(900, 600))
+    try:
+        app.stack.push(MainMenu())
+        frame(app)
+        frame(app, [_ctrl(pygame.K_EQUALS)])
+        assert app.ui_scale_setting == 1.25  # applied for this run
+        assert any("not saved" in n.text for n in app.notices)
+        assert (tmp_path / "settings.toml").read_text(encoding="utf-8") == "[app\nbroken"
+    finally:
+        app.close()
