@@ -500,14 +500,30 @@ class App:
             self._draw_notices(surface)
 
     def _draw_notices(self, surface: Any) -> None:
-        font = self.font(26)
-        y = surface.get_height() - 12
+        """The notices, newest at the bottom right, in the UI's scale; a notice wider
+        than the window is wrapped at word boundaries, never cut."""
+        from game.layout import Layout
+
+        L = Layout.for_window(surface.get_size(), self.ui_scale_setting)
+        font = self.font(max(12, L.px(22)))
+        pad, gap = L.px(12), L.px(8)
+        width = surface.get_width() - 2 * pad - L.px(16)
+        y = surface.get_height() - pad
         for notice in reversed(self.notices):
-            img = font.render(notice.text, True, (255, 255, 255))
-            box = img.get_rect(bottomright=(surface.get_width() - 12, y))
-            self.pg.draw.rect(surface, (40, 40, 60), box.inflate(16, 10), border_radius=6)
-            surface.blit(img, box)
-            y = box.top - 16
+            lines = _wrap(notice.text, font, width)
+            imgs = [font.render(line, True, (255, 255, 255)) for line in lines]
+            w = max(img.get_width() for img in imgs)
+            h = sum(img.get_height() for img in imgs)
+            box = self.pg.Rect(0, 0, w, h)
+            box.bottomright = (surface.get_width() - pad, y)
+            self.pg.draw.rect(
+                surface, (40, 40, 60), box.inflate(L.px(16), L.px(10)), border_radius=L.px(6)
+            )
+            top = box.top
+            for img in imgs:
+                surface.blit(img, (box.right - img.get_width(), top))
+                top += img.get_height()
+            y = box.top - L.px(10) - gap
 
     def run(self, max_frames: int | None = None) -> None:
         """Run frames at ``frame_hz`` until the window closes or the stack empties.
@@ -592,3 +608,19 @@ def run_play(
     if report is not None and app.last_summary is not None:
         report(app.last_summary)  # the last session: "Play again" may have started more
     return 0
+
+
+def _wrap(text: str, font: Any, width: int) -> list[str]:
+    """``text`` in lines no wider than ``width`` px in ``font`` (a word longer than a
+    line gets a line of its own)."""
+    lines: list[str] = []
+    line = ""
+    for word in text.split():
+        candidate = f"{line} {word}" if line else word
+        if line and font.size(candidate)[0] > width:
+            lines.append(line)
+            line = word
+        else:
+            line = candidate
+    lines.append(line)
+    return lines

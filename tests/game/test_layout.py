@@ -245,3 +245,25 @@ def test_a_text_size_change_says_when_the_settings_file_cannot_be_written(tmp_pa
         assert (tmp_path / "settings.toml").read_text(encoding="utf-8") == "[app\nbroken"
     finally:
         app.close()
+
+
+def test_a_long_notice_wraps_inside_a_small_window(tmp_path) -> None:
+    from game.app import _wrap
+
+    app = make_app(tmp_path, size=(640, 360))
+    try:
+        text = "subject S01 has no EMG decoder yet: the session starts with calibration " * 3
+        font = app.font(18)
+        lines = _wrap(text, font, 300)
+        assert " ".join(lines) == " ".join(text.split())
+        assert len(lines) > 1 and all(font.size(line)[0] <= 300 for line in lines)
+        assert _wrap("averyveryverylongwordwithoutspaces", font, 20) == [
+            "averyveryverylongwordwithoutspaces"
+        ]
+        app.stack.push(MainMenu())
+        app.notify(text)
+        frame(app)  # drawn without error; the wrapped box stays on screen
+        surf = app.surface
+        assert surf.get_at((8, surf.get_height() - 30))[:3] != (40, 40, 60)  # left margin kept
+    finally:
+        app.close()
