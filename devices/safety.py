@@ -481,7 +481,11 @@ class SafetyLimits:
             batch = self._take_block(raw, now)
             if batch is not None:
                 return batch
-            raw = raw.samples()  # anything unusual: every sample on its own, below
+            try:
+                raw = raw.samples()  # anything unusual: every sample on its own, below
+            except Exception as exc:  # not a block at all (mismatched arrays): nothing of it
+                self._error("read", exc)
+                raw = []
         self._passed = _UNSEEN  # a reading passes once per batch, not across batches
         taken: list[Sample] = []
         flags: list[bool] = []  # stale right after the sample was taken
@@ -527,7 +531,12 @@ class SafetyLimits:
             # in_order: SampleBlock.make found every sample valid and the times increasing
             ok = (
                 block.in_order is True
+                and ts.shape == (n,)
+                and block.emg.ndim == 2
+                and block.emg.shape[0] == n
+                and block.valid.shape == (n,)
                 and not ts.flags.writeable
+                and not block.emg.flags.writeable
                 and not block.position.flags.writeable
                 and not block.velocity.flags.writeable
                 and not block.force.flags.writeable

@@ -165,3 +165,26 @@ def test_a_recorded_block_is_the_same_bytes_as_its_samples_and_replays_them(tmp_
     )
     assert as_blocks[0] == as_samples[0] and as_blocks[1] == as_samples[1]
     assert as_blocks[2] == [[(s.t, s.valid, s.emg.tolist()) for s in b] for b in blocks]
+
+
+def test_a_hostile_block_is_refused_without_stopping_the_gate():
+    """Arrays that do not match, a writable EMG array, a block that claims to be in order
+    but is not: never the fast path; what cannot be read at all is dropped and counted."""
+    dev = BlockDevice()
+    gate, clock = opened(dev)
+    good = _block([0.01, 0.02], np.ones((2, CH)))
+    mismatched = SampleBlock(good.times, good.position, good.velocity, good.force,
+                             np.ones((3, CH)), good.valid, True)  # fmt: skip
+    dev.pending = mismatched
+    clock.advance(0.01)
+    batch = gate.read_batch()
+    assert len(batch) == 0 and gate.counters["device_errors"] == 1
+    writable = np.ones((2, CH))
+    liar = SampleBlock(np.array([0.03, 0.03]), good.position, good.velocity, good.force,
+                       writable, good.valid, True)  # fmt: skip
+    dev.pending = liar
+    clock.advance(0.01)
+    batch = gate.read_batch()
+    assert batch.block is None  # checked sample by sample: the repeated time is not fresh
+    assert [s.t for s in batch] == [0.03, 0.03]
+    assert gate.counters["fresh_samples"] == 1
