@@ -84,8 +84,6 @@ from devices.base import (
 _INF = math.inf
 # continuous fields: one clamp event per episode (set points log each new value)
 _FORCE_FIELDS = frozenset(("force", "force_rate"))
-#: no reading has passed the checks yet in this read (see SafetyLimits._take)
-_UNSEEN: tuple[object, object, object] = (object(), object(), object())
 
 COUNTER_NAMES: tuple[str, ...] = (
     "reads",
@@ -307,7 +305,6 @@ class SafetyLimits:
         self._last_t = -_INF
         self._latest: Sample | None = None
         self._raw: object = None  # the backend's last sample object (identity check)
-        self._passed: tuple[object, object, object] = _UNSEEN  # arrays a sample passed with
         self._stale = False
         self._ever_fresh = False
         self._resume_at: float | None = None  # start of the current resume ramp
@@ -438,7 +435,6 @@ class SafetyLimits:
             self._started = now
         if s is not None and s is not self._raw:
             self._raw = s
-            self._passed = _UNSEEN
             self._take(s, now)
         if not self._stale:
             self._check_timeout(now)
@@ -486,7 +482,6 @@ class SafetyLimits:
             except Exception as exc:  # not a block at all (mismatched arrays): nothing of it
                 self._error("read", exc)
                 raw = []
-        self._passed = _UNSEEN  # a reading passes once per batch, not across batches
         taken: list[Sample] = []
         flags: list[bool] = []  # stale right after the sample was taken
         for s in raw:
@@ -540,21 +535,9 @@ class SafetyLimits:
                 and not block.position.flags.writeable
                 and not block.velocity.flags.writeable
                 and not block.force.flags.writeable
-                and block.position.size == self._n
-                and math.isfinite(
-                    sum(block.position.tolist())
-                    + sum(block.velocity.tolist())
-                    + sum(block.force.tolist())
-                )
                 and float(ts[0]) > self._last_t
+                and self._reading_ok(block.position, block.velocity, block.force)
             )
-            if ok and self._check_reading:
-                force = block.force.tolist()
-                mr = self._max_reading
-                if mr is not None:
-                    ok = max(map(abs, force)) <= mr
-                else:
-                    ok = all(abs(f) <= m for f, m in zip(force, self._reading_dof, strict=True))
         except (AttributeError, TypeError, ValueError):
             return None
         if not ok or self._stale:
@@ -562,11 +545,7 @@ class SafetyLimits:
         last = float(ts[-1])
         if not math.isfinite(last):
             return None
-        self._invalid_run = False
-        self._last_t = last
-        self._last_fresh_now = now
-        self.counters["fresh_samples"] += n
-        self._ever_fresh = True
+        self._fresh(last, now, n)
         batch = SampleBatch(block=block)
         self._latest = self._raw = batch.latest
         self._check_timeout(now)
@@ -578,42 +557,31 @@ class SafetyLimits:
             return SampleBatch(out, out[-1])
         return batch
 
+    def _reading_ok(self, position: Any, velocity: Any, force: Any) -> bool:
+        """A reading of the device's DOF count, finite, its force within the sensor range."""
+        ok = position.size == self._n and math.isfinite(
+            sum(position.tolist()) + sum(velocity.tolist()) + sum(force.tolist())
+        )
+        if ok and self._check_reading:
+            mr = self._max_reading
+            if mr is not None:
+                return max(map(abs, force.tolist())) <= mr
+            return all(abs(f) <= m for f, m in zip(force.tolist(), self._reading_dof, strict=True))
+        return ok
+
+    def _fresh(self, t: float, now: float, count: int) -> None:
+        """``count`` valid samples up to device time ``t`` s arrived: feed the watchdog."""
+        self._invalid_run = False
+        self._last_t = t
+        self._last_fresh_now = now
+        self.counters["fresh_samples"] += count
+        self._ever_fresh = True
+
     def _take(self, s: Any, now: float) -> None:
         """Check one new sample from the backend; sets ``_latest`` and feeds the watchdog."""
         self._latest = s
         try:
-            if (
-                s.position is self._passed[0]
-                and s.velocity is self._passed[1]
-                and s.force is self._passed[2]
-            ):
-                # the reading the previous sample of this batch passed with (read-only arrays
-                # shared by a block, Sample.emg_block): only the time stamp is new
-                ok = math.isfinite(s.t)
-            else:
-                ok = s.position.size == self._n and math.isfinite(
-                    s.t
-                    + sum(s.position.tolist())
-                    + sum(s.velocity.tolist())
-                    + sum(s.force.tolist())
-                )
-                if ok and self._check_reading:
-                    mr = self._max_reading
-                    if mr is not None:
-                        ok = max(map(abs, s.force.tolist())) <= mr
-                    else:
-                        ok = all(
-                            abs(f) <= m
-                            for f, m in zip(s.force.tolist(), self._reading_dof, strict=True)
-                        )
-                if (
-                    ok
-                    and type(s) is Sample
-                    and not s.position.flags.writeable
-                    and not s.velocity.flags.writeable
-                    and not s.force.flags.writeable
-                ):
-                    self._passed = (s.position, s.velocity, s.force)
+            ok = math.isfinite(s.t) and self._reading_ok(s.position, s.velocity, s.force)
         except (AttributeError, TypeError, ValueError):
             ok = False
         valid = getattr(s, "valid", False) is True
@@ -629,15 +597,11 @@ class SafetyLimits:
                 t = float(t) if isinstance(t, (int, float)) and math.isfinite(t) else None
                 self._events.append(("invalid_sample", {"t": t, "now": now}))
         elif s.t > self._last_t:
-            self._invalid_run = False
-            self._last_t = s.t
-            self._last_fresh_now = now
-            self.counters["fresh_samples"] += 1
+            self._fresh(s.t, now, 1)
             if self._stale and self._dev.status is not DeviceStatus.LOST:
                 self._stale = False
                 self._resume_at = now
                 self._events.append(("device_ok", {"t": s.t, "ramp_s": self._ramp_s}))
-            self._ever_fresh = True
 
     def _update_ramp(self, now: float) -> None:
         if self._ramp_s <= 0.0:
