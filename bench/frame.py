@@ -1,7 +1,7 @@
 """Frame times at 1280x720 under the SDL dummy driver: per level, and the app shell's overhead.
 
-Per registered level (a :class:`~game.play_scene.PlayScene` in a real
-:class:`~game.app.App`, virtual player, nothing recorded) it prints the median
+Per registered level (a :class:`~game.ui.screens.play.PlayScene` in a real
+:class:`~game.ui.app.App`, virtual player, nothing recorded) it prints the median
 and p99 of
 
 - ``draw``: the level view plus the HUD (what the level costs to draw);
@@ -56,8 +56,8 @@ def stats(ms: list[float]) -> tuple[float, float]:
 
 def make_app() -> Any:
     from devices.input_hub import InputHub
-    from game.app import App
-    from game.loop import ManualClock
+    from game.runtime.loop import ManualClock
+    from game.ui.app import App
 
     return App(clock=ManualClock(), input_hub=InputHub(), console="off")  # the game alone
 
@@ -65,8 +65,8 @@ def make_app() -> Any:
 def bench_level(name: str, n_frames: int) -> dict[str, float]:
     import pygame
 
-    from game.play_scene import PlayScene
-    from game.session import SessionOptions, build_session
+    from game.runtime.session import SessionOptions, build_session
+    from game.ui.screens.play import PlayScene
     from levels.base import get
 
     spec = get(name)
@@ -140,8 +140,8 @@ def bench_shell(n_frames: int) -> dict[str, float]:
     """The app shell with a HUD-only scene against a bare fill + flip, interleaved."""
     import pygame
 
-    from game.hud import Hud
-    from game.scenes import Scene
+    from game.ui.hud import Hud
+    from game.ui.scenes import Scene
 
     class HudOnly(Scene):
         name = "hud-only"

@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 from adaptation.engine import AdaptationEngine, Performance  # noqa: E402
 from adaptation.state import AdaptState, ChannelSpecs  # noqa: E402
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample  # noqa: E402
-from game.session import SessionOptions, build_session, run_session  # noqa: E402
+from game.runtime.session import SessionOptions, build_session, run_session  # noqa: E402
 from levels import base as levels_base  # noqa: E402
 from levels.base import NO_INPUT, InputState, Level, LevelSpec, StepResult  # noqa: E402
 
@@ -233,7 +233,7 @@ def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
 def run_private(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
     """The private runner games used to keep (mirror-square's ``sim.py``, now deleted).
 
-    Its loop, kept here as the yardstick of the one :class:`~game.session.Session`:
+    Its loop, kept here as the yardstick of the one :class:`~game.runtime.session.Session`:
     player -> simulated device -> :class:`~devices.safety.SafetyLimits` read ->
     level step -> safety command -> adaptation engine, on a manual clock, with
     no pause/stale handling, scripts, events or recorder; the level's metrics
@@ -241,7 +241,7 @@ def run_private(game: str, seconds: float, seed: int) -> tuple[float, float, int
     """
     from devices.clock import ManualClock
     from devices.safety import SafetyLimits
-    from game.session import SessionSeeds
+    from game.runtime.session import SessionSeeds
 
     spec = levels_base.get(game)
     config = spec.default_config()
@@ -291,7 +291,7 @@ def run_private(game: str, seconds: float, seed: int) -> tuple[float, float, int
 
 def run_session_cpu(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
     """(CPU s, session s, ticks) of an unrecorded Session with the virtual player."""
-    from game.session import headless_session
+    from game.runtime.session import headless_session
 
     session = headless_session(game, seed=seed, seconds=seconds, player={})
     t0 = CPU()

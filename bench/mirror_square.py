@@ -8,7 +8,7 @@ loop of the same tick count, so figures compare across machines):
 
 - µs (process CPU time) per tick of model + device + players (the level's own share), and of
   the whole lean loop (plus safety wrapper and adaptation engine);
-- the real-time factor of a full ``game.session`` headless run (recording
+- the real-time factor of a full ``game.runtime.session`` headless run (recording
   to a temporary store); target ≥ 60×;
 - the cost of one damping decision (features, normalization, BLS step,
   interpolation) per 1 s window; target ≤ 1 ms;
@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from devices.base import unwrap  # noqa: E402
-from game.session import headless_session, run_session  # noqa: E402
+from game.runtime.session import headless_session, run_session  # noqa: E402
 from levels.base import NO_INPUT  # noqa: E402
 from levels.mirror_square.config import MirrorSquareConfig  # noqa: E402
 
@@ -97,7 +97,7 @@ def lean_tick_us(seconds: float, condition: str = "bls") -> float:
 
 
 def session_realtime(seconds: float, condition: str = "bls") -> tuple[float, float]:
-    from game.session import SessionOptions, run_headless
+    from game.runtime.session import SessionOptions, run_headless
 
     with tempfile.TemporaryDirectory() as tmp:
         summary = run_headless(
@@ -166,7 +166,7 @@ class _Trial:
 
 
 def run_trial(cfg, *, player: dict, seed: int, laws=None) -> _Trial:
-    """One mirror-square session through the one Session (game.session)."""
+    """One mirror-square session through the one Session (game.runtime.session)."""
     session = headless_session("mirror-square", cfg, player=player, seed=seed, laws=laws)
     run_session(session)
     return _Trial(session.level.metrics())
@@ -402,7 +402,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"session, unrecorded: {lean:.1f} µs/tick ({lean / base:.0f}x baseline)")
     rt, us = session_realtime(args.seconds)
     print(
-        f"game.session headless with recording: {rt:.0f}x real time, {us:.1f} µs/tick "
+        f"game.runtime.session headless with recording: {rt:.0f}x real time, {us:.1f} µs/tick "
         "(target >= 60x)"
     )
     print(f"one damping decision (BLS): {decision_ms():.3f} ms (target <= 1 ms)")

@@ -10,7 +10,7 @@ Prints each figure beside a baseline measured in the same run:
 - view frame time at 1280×720, median and p99 (target p99 ≤ 8 ms), beside a
   frame that only clears the screen and draws the 2D HUD; once without
   freezing and once as the app runs now, ``gc.collect()`` then
-  ``gc.freeze()`` once the session is built (game/play_scene.py; without it a
+  ``gc.freeze()`` once the session is built (game/ui/screens/play.py; without it a
   gen-2 collection of the whole heap lands in about 1 % of frames);
 - one active-constraint update (eq. 2–3 with the grasp filter and the frame
   changes; target ≤ 50 µs), beside the bare eq. 2–3 function of
@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from adaptation.aan import active_constraint  # noqa: E402
-from game.session import SessionOptions, build_session  # noqa: E402
+from game.runtime.session import SessionOptions, build_session  # noqa: E402
 from levels.ring_wire.constraint import ActiveConstraint  # noqa: E402
 from levels.ring_wire.geometry import default_wire, frame_along, ideal_pose  # noqa: E402
 

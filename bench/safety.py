@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample, as_vector  # noqa: E402
 from devices.safety import SafetyLimits  # noqa: E402
-from game.loop import ManualClock  # noqa: E402
+from game.runtime.loop import ManualClock  # noqa: E402
 
 
 class TickDevice:

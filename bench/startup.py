@@ -32,8 +32,8 @@ MARK = "FIRST-FRAME"
 CHILD = f"""
 import os, runpy, sys
 sys.path.insert(0, {str(ROOT)!r})
-import game.app
-_step = game.app.App.step_frame
+import game.ui.app
+_step = game.ui.app.App.step_frame
 def step_frame(self, *args, **kwargs):
     info = _step(self, *args, **kwargs)
     if not getattr(self, "_bench_reported", False):
@@ -41,7 +41,7 @@ def step_frame(self, *args, **kwargs):
         print({MARK!r}, flush=True)
         self.running = False
     return info
-game.app.App.step_frame = step_frame
+game.ui.app.App.step_frame = step_frame
 sys.argv = ["main.py", "--db", sys.argv[1]]
 runpy.run_path({str(ROOT / "main.py")!r}, run_name="__main__")
 """

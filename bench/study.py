@@ -5,7 +5,7 @@
 
 Prints, from one run:
 - the plain loop: the same subjects' sessions run one after another in this
-  process with ``game.study.run_subject`` (the baseline);
+  process with ``game.study.runner.run_subject`` (the baseline);
 - the runner with 1 worker and with 2 (a LocalCluster each): wall time,
   speed-up over 1 worker and efficiency (speed-up / workers, target >= 0.8);
 - the runner's overhead per subject against the plain loop (target <= 5 %),
@@ -30,8 +30,8 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from game.study import StudyDB, execute, plan_tasks, run_subject  # noqa: E402
-from game.study_spec import parse_spec, spec_key  # noqa: E402
+from game.study.runner import StudyDB, execute, plan_tasks, run_subject  # noqa: E402
+from game.study.spec import parse_spec, spec_key  # noqa: E402
 
 SPEC = """
 [study]

@@ -1,7 +1,7 @@
 """Video export speed: a recorded 60 s session rendered at 1280x720, 30 fps.
 
 Per game it records a 60 s session (virtual player), then times
-``game.video.render_video`` on it (replay through the Session, the game's
+``game.reports.video.render_video`` on it (replay through the Session, the game's
 view, the adaptation-trace panel, opencv's ``VideoWriter``), against two
 baselines measured in the same run:
 
@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 
 def record(db: Path, game: str, seconds: float) -> int:
-    from game.session import SessionOptions, build_session, run_session
+    from game.runtime.session import SessionOptions, build_session, run_session
     from game.store import SessionStore
 
     with SessionStore(db) as store:
@@ -48,9 +48,9 @@ def record(db: Path, game: str, seconds: float) -> int:
 
 def replay_only(db: Path, session_id: int) -> float:
     from devices.input import NO_INPUT
-    from game.session import build_session
+    from game.reports.video import replay_options
+    from game.runtime.session import build_session
     from game.store import SessionStore
-    from game.video import replay_options
 
     with SessionStore(db) as store:
         row = store.get_session(session_id)
@@ -78,7 +78,7 @@ def encode_only(path: Path, frames: int, size: tuple[int, int], fps: int) -> flo
 
 
 def main() -> int:
-    from game.video import render_video
+    from game.reports.video import render_video
     from levels.base import registered
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -3,7 +3,7 @@
 Nothing inside an update reads the wall clock: time comes from a clock that
 is passed in (the watchdog of :class:`devices.safety.SafetyLimits`, the
 session). It lives here, below ``game/``, so that devices and levels can name
-it without importing the app shell; ``game.loop`` re-exports both names and
+it without importing the app shell; ``game.runtime.loop`` re-exports both names and
 adds the real clock and the fixed-step loop.
 """
 

@@ -38,7 +38,7 @@ INPUT_SOURCES: tuple[str, ...] = ("keyboard", "mouse", "gamepad")
 LEGACY_INPUT_DEVICES: tuple[str, ...] = INPUT_SOURCES
 
 DEFAULT_UDP_PORT = 50500
-#: the rendered frame rate the session runs its ticks in bursts of (game.session.FRAME_HZ)
+#: the rendered frame rate the session runs its ticks in bursts of (game.runtime.session.FRAME_HZ)
 DEFAULT_FRAME_HZ = 60
 
 

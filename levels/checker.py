@@ -34,7 +34,7 @@ GAME`` prints them, one per line. The checks (``Problem.check`` names):
   skipped.
 
 The checker steps a level with its own small harness (:func:`_tick`), in the
-session's order (docs/ARCHITECTURE.md, "One tick"; ``game.session.Session.tick``)
+session's order (docs/ARCHITECTURE.md, "One tick"; ``game.runtime.session.Session.tick``)
 but without adaptation laws, script, pauses or recorder: constant initial
 adaptation channels. Like the session it drives the device only when the
 innermost device is :class:`~devices.base.Drivable`, and a level with
@@ -132,7 +132,7 @@ class RecordedTick(Protocol):
 
 
 class SessionRunner(Protocol):
-    """Runs real headless sessions for the replay check (``game.checking`` implements it)."""
+    """Runs real headless sessions for the replay check (``game.runtime.checking`` has one)."""
 
     def record_and_replay(
         self, spec: LevelSpec, *, seed: int, seconds: float, directory: Path
@@ -970,7 +970,7 @@ def _check_view(parts: _Parts) -> list[Problem]:
 def _session_framed(
     parts: _Parts, level: Level, paused: str | None, t: float, left_s: float = 1.0
 ) -> dict[str, Any]:
-    """The level snapshot as ``game.session.Session.snapshot`` frames it for the view.
+    """The level snapshot as ``game.runtime.session.Session.snapshot`` frames it for the view.
 
     The session adds ``adapt``, ``drivers``, ``t`` (session time, s),
     ``paused``, ``score``, ``assistance_scale`` and, for a session with an

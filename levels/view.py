@@ -1,6 +1,6 @@
 """The drawing kit every game view shares: palettes, the font, cached text, sounds.
 
-This is the lower half of the app's theme (``game/theme.py`` builds on it):
+This is the lower half of the app's theme (``game/ui/theme.py`` builds on it):
 views live in ``levels/`` and may not import ``game/``, so what they need of
 the theme is here, and the app hands the chosen :class:`Palette` to a view
 through :meth:`ViewKit.set_palette` (a view without one uses

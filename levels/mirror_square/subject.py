@@ -6,7 +6,7 @@ and the ``mirror_square_bls_sweeps/`` training data of every sweep so far),
 and its path is kept in the subject state under :data:`SUBJECT_MODEL_KEY`.
 
 The sweep session that trains a subject's model runs through the session
-(``python -m game.mirror_square_runs sweep --subject S01``): this module
+(``python -m game.programs.mirror_square sweep --subject S01``): this module
 never imports ``game/``; ``store`` is anything with the session store's
 ``path``, ``get_subject_state`` and ``set_subject_state``.
 :func:`config_for_subject` turns a config into one that uses the subject's

@@ -17,7 +17,7 @@ import probe_level
 import pytest
 
 from game import cli
-from game.checking import SessionRunner, check_game
+from game.runtime.checking import SessionRunner, check_game
 from levels import base as levels_base
 from levels.checker import CHECKS, Problem, check_level
 

@@ -21,7 +21,7 @@ import pytest
 
 from adaptation.engine import Performance
 from devices.base import Command, Sample
-from game.session import SessionOptions, build_session, jsonable, run_session
+from game.runtime.session import SessionOptions, build_session, jsonable, run_session
 from game.store import SessionStore
 from levels import base as levels_base
 from levels.base import NO_INPUT, InputState, StepResult
@@ -283,7 +283,7 @@ def test_models_never_import_pygame() -> None:
             "from levels import base",
             "for init in sorted(pathlib.Path(base.__file__).parent.glob('*/__init__.py')):",
             "    importlib.import_module(f'levels.{init.parent.name}')",
-            "from game.session import SessionOptions, build_session",
+            "from game.runtime.session import SessionOptions, build_session",
             "for name, spec in sorted(base.registered().items()):",
             "    player = 'virtual' if spec.make_player else None",
             "    s = build_session(SessionOptions(game=name, seed=1, seconds=0.2, record=False,",

@@ -119,7 +119,7 @@ def test_every_layer_has_modules_to_check() -> None:
     ("source", "module", "expect"),
     [
         ("from game.store import SessionStore", "devices.replay", "imports game.store"),
-        ("def f():\n    import game.session\n", "levels.x.y", "imports game.session"),
+        ("def f():\n    import game.runtime.session\n", "levels.x.y", "imports game.runtime"),
         ("from levels.base import InputState", "devices.input_hub", "imports levels.base"),
         ("from devices.base import Sample", "adaptation.law", "imports devices.base"),
         ("from .. import session", "game.x", ""),  # game may import game

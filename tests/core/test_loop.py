@@ -4,7 +4,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from game.loop import FixedStepLoop, ManualClock, RateError, validate_rates
+from game.runtime.loop import FixedStepLoop, ManualClock, RateError, validate_rates
 
 
 def test_rates_must_divide() -> None:

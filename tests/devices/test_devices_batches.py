@@ -23,7 +23,7 @@ from devices.base import Batched, DeviceProfile, DeviceStatus, Sample, SampleBat
 from devices.replay import Recording, ReplayDevice
 from devices.safety import SafetyLimits
 from devices.udp import UDPDevice, encode_sample
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 EMG_CHANNELS = 8
 

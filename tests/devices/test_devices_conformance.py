@@ -31,7 +31,7 @@ from devices.registry import InputDrivenDevice
 from devices.replay import ReplayDevice
 from devices.safety import SafetyLimits
 from devices.udp import UDPDevice, encode_sample
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 from levels.base import registered
 
 DT = 0.01

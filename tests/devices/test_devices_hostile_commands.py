@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 from devices.base import Command, DeviceProfile
 from devices.safety import SafetyLimits
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 DT = 1.0 / 300.0
 PROFILE = DeviceProfile(

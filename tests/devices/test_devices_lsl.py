@@ -12,7 +12,7 @@ from devtest_helpers import wait_for
 from devices.base import Command, DeviceProfile, DeviceStatus
 from devices.lsl import LSLDevice, check_fields, lsl_to_sample
 from devices.safety import SafetyLimits
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 PROFILE = DeviceProfile(n_dof=2, stale_after_s=0.1)
 

@@ -25,7 +25,7 @@ import devices.lsl as lsl_module
 from devices.base import DeviceProfile
 from devices.lsl import LOOPBACK_CONFIG, LSLDevice, configure_network
 from devices.safety import SafetyLimits
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 ROOT = Path(__file__).resolve().parents[2]
 PROFILE = DeviceProfile(n_dof=1, stale_after_s=0.1)

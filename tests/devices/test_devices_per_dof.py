@@ -21,7 +21,7 @@ from devices.base import (
     as_vector,
 )
 from devices.safety import SafetyLimits, check_profile, safe_command
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 DT = 0.01
 TOOL = DeviceProfile.six_dof(

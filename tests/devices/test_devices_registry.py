@@ -32,7 +32,7 @@ from devices.registry import (
 from devices.replay import Recording, ReplayDevice
 from devices.safety import SafetyLimits
 from devices.udp import UDPDevice
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 
 @dataclass(frozen=True)
@@ -124,7 +124,7 @@ def test_udp_queue_defaults_to_the_ticks_of_one_frame() -> None:
 
 
 def test_udp_default_frame_rate_is_the_sessions() -> None:
-    session = pytest.importorskip("game.session")
+    session = pytest.importorskip("game.runtime.session")
     from devices.registry import DEFAULT_FRAME_HZ
 
     assert session.FRAME_HZ == DEFAULT_FRAME_HZ

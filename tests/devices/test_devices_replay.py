@@ -9,7 +9,7 @@ from devtest_helpers import make_samples
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample
 from devices.replay import ReplayDevice
 from devices.safety import SafetyLimits
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 DT = 1.0 / 240.0
 

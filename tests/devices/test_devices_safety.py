@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample
 from devices.safety import SafetyLimits, check_profile, safe_command
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 DT = 1.0 / 600.0
 

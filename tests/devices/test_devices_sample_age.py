@@ -28,7 +28,7 @@ from devtest_helpers import PointMassDevice
 from devices.base import Command, DeviceProfile
 from devices.safety import FRESH_PERIODS, SafetyLimits
 from devices.udp import UDPDevice
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 ROOT = Path(__file__).resolve().parents[2]
 PROFILE = DeviceProfile(

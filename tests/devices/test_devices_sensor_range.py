@@ -10,7 +10,7 @@ from devtest_helpers import PointMassDevice
 
 from devices.base import Command, DeviceProfile, Sample
 from devices.safety import SafetyLimits
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 DT = 0.01
 

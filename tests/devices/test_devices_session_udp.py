@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 
 from devices.udp import decode_command, encode_sample
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
-pytest.importorskip("game.session")
+pytest.importorskip("game.runtime.session")
 # imported by name: tests/levels can shadow the levels package under pytest, so
 # levels/__init__.py may not have registered the games (see test_devices_conformance)
 pytest.importorskip("levels.mirror_square")
 
-from game.session import STALE_MESSAGE, SessionOptions, build_session  # noqa: E402
+from game.runtime.session import STALE_MESSAGE, SessionOptions, build_session  # noqa: E402
 from levels.base import NO_INPUT  # noqa: E402
 
 

@@ -28,7 +28,7 @@ from devices.udp import (
     encode_sample,
     seq_newer,
 )
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 PROFILE = DeviceProfile(
     n_dof=2, max_force=3.0, max_force_rate=1e6, damping_range=(0.0, 1.0), safe_damping=0.2,

@@ -17,7 +17,7 @@ from devices.base import Command, DeviceProfile
 from devices.registry import DeviceOptionError, device_entry
 from devices.safety import SafetyLimits
 from devices.udp import RESYNC_AFTER, UDPDevice, check_host, encode_sample
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 
 PROFILE = DeviceProfile(
     n_dof=2, max_force=3.0, max_force_rate=1e6, damping_range=(0.0, 1.0), safe_damping=0.2,

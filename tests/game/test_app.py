@@ -11,8 +11,8 @@ import pygame
 import pytest
 from test_app_gui_support import FRAME, RecordingHub, frame, key, make_app
 
-from game.loop import RateError
-from game.scenes import Scene
+from game.runtime.loop import RateError
+from game.ui.scenes import Scene
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -206,8 +206,10 @@ def test_run_loops_until_quit(app) -> None:
 def test_nothing_opens_a_display_or_font_at_import() -> None:
     code = (
         "import json, pygame\n"
-        "import game.app, game.scenes, game.menu, game.settings_menu, game.overlays\n"
-        "import game.results, game.hud, game.play_scene, game.cli, game.session\n"
+        "import game.ui.app, game.ui.scenes, game.ui.hud, game.cli, game.runtime.session\n"
+        "import game.ui.screens.main_menu, game.ui.screens.settings_menu\n"
+        "import game.ui.screens.overlays\n"
+        "import game.ui.screens.results, game.ui.screens.play\n"
         "import levels.tunnels.view, levels.mirror_square.view\n"
         "print(json.dumps([pygame.display.get_init(), pygame.font.get_init(),\n"
         "                  pygame.display.get_surface() is None]))\n"
@@ -226,8 +228,8 @@ def test_nothing_opens_a_display_or_font_at_import() -> None:
 def test_run_play_refuses_bad_options_before_opening_a_window(tmp_path) -> None:
     from test_app_gui_support import PROBE, probe_spec
 
-    from game.app import run_play
-    from game.session import SessionError, SessionOptions
+    from game.runtime.session import SessionError, SessionOptions
+    from game.ui.app import run_play
 
     probe_spec()
     options = SessionOptions(game=PROBE, protocol="nonsense", db=tmp_path / "s.db")
@@ -239,8 +241,8 @@ def test_run_play_refuses_bad_options_before_opening_a_window(tmp_path) -> None:
 def test_run_menu_opens_the_menu_and_quits_on_window_close(tmp_path, monkeypatch) -> None:
     import argparse
 
-    import game.app as app_module
-    from game.menu import MainMenu
+    import game.ui.app as app_module
+    from game.ui.screens.main_menu import MainMenu
 
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
     seen = []
@@ -264,9 +266,9 @@ def test_the_app_runs_the_same_session_as_a_headless_run(tmp_path) -> None:
     from test_app_gui_support import PROBE, probe_spec
 
     from devices.input_hub import InputHub
-    from game.play_scene import PlayScene
-    from game.session import SessionOptions, build_session
+    from game.runtime.session import SessionOptions, build_session
     from game.store import SessionStore
+    from game.ui.screens.play import PlayScene
     from levels.base import NO_INPUT
 
     probe_spec()
@@ -315,7 +317,7 @@ class Stamped(Counter):
 @pytest.mark.parametrize("paced", [True, False])
 def test_run_spreads_the_steps_of_a_paced_scene_over_the_frame(tmp_path, paced) -> None:
     """Real hardware (paced_steps): one step per 1/240 s, not a burst of 4 per 1/60 s frame."""
-    from game.loop import ManualClock
+    from game.runtime.loop import ManualClock
 
     clock = ManualClock()
     app = make_app(tmp_path, clock=clock, sleep=clock.advance)
@@ -333,7 +335,7 @@ def test_run_spreads_the_steps_of_a_paced_scene_over_the_frame(tmp_path, paced) 
 
 def test_paced_steps_do_not_catch_up_a_slow_scene_start(tmp_path) -> None:
     """A paced game pushed in a frame that took 10 ms starts from then, not 10 ms behind."""
-    from game.loop import ManualClock
+    from game.runtime.loop import ManualClock
 
     clock = ManualClock()
     app = make_app(tmp_path, clock=clock, sleep=clock.advance)

@@ -1,6 +1,6 @@
 """Helpers for the app/menu/overlay tests (plus tests of the small helpers themselves).
 
-Drives the real :class:`game.app.App` under ``SDL_VIDEODRIVER=dummy`` with a
+Drives the real :class:`game.ui.app.App` under ``SDL_VIDEODRIVER=dummy`` with a
 manual clock and synthetic pygame events. UI events that pygame_gui posts to
 the pygame queue are delivered on the next frame, as in the real loop.
 """
@@ -54,8 +54,8 @@ class RecordingHub:
 
 
 def make_app(tmp_path: Path, hub: Any | None = None, **kwargs: Any) -> Any:
-    from game.app import App
-    from game.loop import ManualClock
+    from game.runtime.loop import ManualClock
+    from game.ui.app import App
 
     kwargs.setdefault("clock", ManualClock())
     kwargs.setdefault("console", "overlay")  # F2 opens the overlay; console tests ask for a window
@@ -146,7 +146,7 @@ def app(tmp_path: Path):
 
 
 def test_frame_stats_nearest_rank_percentiles() -> None:
-    from game.app import FrameStats
+    from game.ui.app import FrameStats
 
     stats = FrameStats(n=100)
     assert math.isnan(stats.median)
@@ -161,7 +161,7 @@ def test_frame_stats_nearest_rank_percentiles() -> None:
 
 
 def test_hud_formats() -> None:
-    from game.hud import format_clock, format_score
+    from game.ui.hud import format_clock, format_score
 
     assert format_clock(0) == "0:00"
     assert format_clock(61.9) == "1:01"

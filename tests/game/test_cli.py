@@ -191,7 +191,7 @@ def test_human_summary_and_store_commands(
 
 
 def test_no_command_opens_the_menu(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    import game.app
+    import game.ui.app
 
     seen = {}
 
@@ -199,7 +199,7 @@ def test_no_command_opens_the_menu(monkeypatch: pytest.MonkeyPatch, tmp_path: Pa
         seen["db"] = args.db  # type: ignore[attr-defined]
         return 0
 
-    monkeypatch.setattr(game.app, "run_menu", fake_menu)
+    monkeypatch.setattr(game.ui.app, "run_menu", fake_menu)
     assert cli.main(["--db", str(tmp_path / "s.db")]) == 0
     assert seen["db"] == tmp_path / "s.db"
 
@@ -207,8 +207,8 @@ def test_no_command_opens_the_menu(monkeypatch: pytest.MonkeyPatch, tmp_path: Pa
 def test_windowed_play_goes_to_the_app(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import game.app
-    from game.settings import UserSettings
+    import game.ui.app
+    from game.runtime.settings import UserSettings
     from levels import base as levels_base
 
     settings_file = tmp_path / "settings.toml"
@@ -217,12 +217,12 @@ def test_windowed_play_goes_to_the_app(
     saved.set_game_values(levels_base.get(GAME), {"damping": "7", "amplitude": "0.1"})
     saved.save()
     calls: list = []
-    monkeypatch.setattr(game.app, "run_play", lambda options, **_kw: calls.append(options) or 0)
+    monkeypatch.setattr(game.ui.app, "run_play", lambda options, **_kw: calls.append(options) or 0)
     assert cli.main(["play", GAME, "--seed", "3", "--player", "virtual", "--set", "damping=4"]) == 0
     o = calls[-1]
     assert (o.game, o.seed, o.player, o.overrides) == (GAME, 3, "virtual", {"damping": "4"})
     assert o.saved_values == {"damping": 7.0, "amplitude": 0.1}
-    from game.session import load_config
+    from game.runtime.session import load_config
 
     config = load_config(levels_base.get(GAME), o)
     assert (config.damping, config.amplitude) == (4.0, 0.1)  # --set wins over saved settings
@@ -303,7 +303,7 @@ def test_main_py_headless_json_end_to_end(tmp_path: Path) -> None:
 def test_windowed_json_prints_the_summary_after_the_window_closes(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import game.app
+    import game.ui.app
 
     monkeypatch.setenv("MOTORTRAIN_SETTINGS", str(tmp_path / "settings.toml"))
     summary = {k: 1 for k in cli.JSON_KEYS} | {
@@ -316,7 +316,7 @@ def test_windowed_json_prints_the_summary_after_the_window_closes(
         report(summary)
         return 0
 
-    monkeypatch.setattr(game.app, "run_play", fake_play)
+    monkeypatch.setattr(game.ui.app, "run_play", fake_play)
     code, out, err = run(capsys, "play", GAME, "--json", "--db", str(tmp_path / "s.db"))
     assert code == 0, err
     assert json.loads(out) == {k: 1 for k in cli.JSON_KEYS} | {
@@ -336,7 +336,7 @@ def test_subjects_add_and_list_pseudonymous_codes(
 def test_a_device_that_cannot_open_names_itself_exit_1(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import game.session as session_mod
+    import game.runtime.session as session_mod
 
     class Busy:
         stale = False
@@ -384,14 +384,14 @@ def test_windowed_build_errors_are_one_line_exit_2(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The windowed path reports a session that cannot be built like --headless does."""
-    import game.app
+    import game.ui.app
 
     monkeypatch.setenv("MOTORTRAIN_SETTINGS", str(tmp_path / "settings.toml"))
 
     def failing_play(options: object, report: object = None, **_kw: object) -> int:
         raise KeyError("unknown thing 'x'; valid things: a, b")
 
-    monkeypatch.setattr(game.app, "run_play", failing_play)
+    monkeypatch.setattr(game.ui.app, "run_play", failing_play)
     for extra in ([], ["--json"]):
         code, out, err = run(capsys, "play", GAME, *extra, "--db", str(tmp_path / "s.db"))
         assert (code, out) == (2, "")

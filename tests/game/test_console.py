@@ -18,7 +18,8 @@ from test_app_gui_support import (
 )
 
 from adaptation.state import AdaptState, ChannelSpec, ChannelSpecs
-from game.console import (
+from game.runtime.session import SessionOptions
+from game.ui.screens.console import (
     ConsoleScene,
     TrendRecorder,
     nice_limits,
@@ -26,9 +27,8 @@ from game.console import (
     parse_console_mode,
     polyline,
 )
-from game.overlays import TherapistOverlay
-from game.play_scene import PlayScene
-from game.session import SessionOptions
+from game.ui.screens.overlays import TherapistOverlay
+from game.ui.screens.play import PlayScene
 
 
 # -- pure parts ------------------------------------------------------------------------
@@ -301,12 +301,12 @@ def test_console_off_has_no_therapist_ui(tmp_path) -> None:
 
 
 def test_cli_passes_console_to_the_app(monkeypatch, tmp_path) -> None:
-    import game.app
+    import game.ui.app
     from game import cli
 
     seen = {}
     monkeypatch.setattr(
-        game.app, "run_menu", lambda args: seen.setdefault("menu", args.console) and 0
+        game.ui.app, "run_menu", lambda args: seen.setdefault("menu", args.console) and 0
     )
     assert cli.main(["--console", "off", "--db", str(tmp_path / "s.db")]) == 0
     assert seen["menu"] == "off"

@@ -13,8 +13,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
 import probe_level  # noqa: E402
 
 from game import cli  # noqa: E402
-from game.settings import UserSettings  # noqa: E402
-from game.textfiles import MAX_TEXT_BYTES, TextFileError, parse_toml, read_text_file  # noqa: E402
+from game.runtime.settings import UserSettings  # noqa: E402
+from game.runtime.textfiles import MAX_TEXT_BYTES, TextFileError, parse_toml, read_text_file  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 GAME = probe_level.NAME

@@ -1,5 +1,5 @@
 """Every screen fits at 640×360, 900×600 and 1280×720: no widget outside the window,
-no label too small for its text, no help text cut off (game.layout.layout_problems)."""
+no label too small for its text, no help text cut off (game.ui.layout.layout_problems)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import pygame
 import pytest
 from test_app_gui_support import frame, frames, make_app
 
-from game.layout import Layout, fit_text, layout_problems, scaled_theme, ui_scale
-from game.menu import MainMenu
-from game.results import HistoryScene, ResultsScene
-from game.session import SessionOptions
-from game.settings_menu import SettingsMenu
+from game.runtime.session import SessionOptions
+from game.ui.layout import Layout, fit_text, layout_problems, scaled_theme, ui_scale
+from game.ui.screens.main_menu import MainMenu
+from game.ui.screens.results import HistoryScene, ResultsScene
+from game.ui.screens.settings_menu import SettingsMenu
 from levels.base import registered
 
 SIZES = [(640, 360), (900, 600), (1280, 720)]
@@ -180,7 +180,7 @@ def test_console_window_fits(tmp_path, game) -> None:
 
 
 def test_hud_title_never_runs_into_the_score() -> None:
-    from game.hud import Hud
+    from game.ui.hud import Hud
 
     pygame.font.init()
     for width in (320, 380, 640, 900):
@@ -205,7 +205,7 @@ def _ctrl(k: int):
 
 
 def test_ctrl_plus_minus_zero_change_the_text_size_live_and_keep_it(tmp_path) -> None:
-    from game.settings import UserSettings
+    from game.runtime.settings import UserSettings
 
     app = make_app(tmp_path, size=(1280, 720))
     try:
@@ -248,7 +248,7 @@ def test_a_text_size_change_says_when_the_settings_file_cannot_be_written(tmp_pa
 
 
 def test_a_long_notice_wraps_inside_a_small_window(tmp_path) -> None:
-    from game.app import _wrap
+    from game.ui.app import _wrap
 
     app = make_app(tmp_path, size=(640, 360))
     try:

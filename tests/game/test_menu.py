@@ -16,10 +16,10 @@ from test_app_gui_support import (
     type_into,
 )
 
-from game.menu import MainMenu, MenuError, parse_device_options, validate_subject_id
-from game.play_scene import PlayScene
-from game.settings_menu import SettingsMenu
 from game.store import SessionStore
+from game.ui.screens.main_menu import MainMenu, MenuError, parse_device_options, validate_subject_id
+from game.ui.screens.play import PlayScene
+from game.ui.screens.settings_menu import SettingsMenu
 from levels.base import registered
 
 # a label too small for its text is a layout bug: the text is cut off on screen
@@ -287,7 +287,7 @@ def test_replay_without_a_session_option_is_refused(app) -> None:  # noqa: F811
 def test_choice_parameters_use_a_drop_down(app) -> None:  # noqa: F811
     import dataclasses
 
-    from game.settings_menu import ChoiceField
+    from game.ui.screens.settings_menu import ChoiceField
     from levels.base import LevelSpec
     from levels.params import param
 

@@ -19,9 +19,9 @@ from test_app_gui_support import (
 )
 
 from adaptation.state import ChannelSpec
-from game.overlays import PauseOverlay, TherapistOverlay, describe_channel, parse_values
-from game.play_scene import PlayScene
-from game.session import STALE_MESSAGE, SessionOptions
+from game.runtime.session import STALE_MESSAGE, SessionOptions
+from game.ui.screens.overlays import PauseOverlay, TherapistOverlay, describe_channel, parse_values
+from game.ui.screens.play import PlayScene
 from levels.base import registered
 
 # a label too small for its text is a layout bug: the text is cut off on screen
@@ -300,7 +300,7 @@ def test_gamepad_plugged_and_lost_mid_session_never_crashes(tmp_path) -> None:
 
 
 def test_gamepad_lost_mid_run_pauses_with_a_message_and_resumes(app, play) -> None:
-    from game.play_scene import GAMEPAD_LOST
+    from game.ui.screens.play import GAMEPAD_LOST
 
     frames(app, 2)
     app.input_hub.pending.append(("gamepad_lost", {"name": "pad 0"}))
@@ -353,8 +353,8 @@ def test_message_colour_follows_success_after_a_refusal(app, play) -> None:
 @pytest.mark.parametrize("game", sorted(registered()))
 def test_every_real_game_plays_in_the_app_with_overlays(tmp_path, game) -> None:
     """Menu -> game -> therapist overlay (pin each channel at its value) -> pause -> results."""
-    from game.menu import MainMenu
-    from game.results import ResultsScene
+    from game.ui.screens.main_menu import MainMenu
+    from game.ui.screens.results import ResultsScene
 
     app = make_app(tmp_path)
     try:
@@ -401,7 +401,7 @@ def test_every_real_game_plays_in_the_app_with_overlays(tmp_path, game) -> None:
 
 
 def test_hud_bar_sits_above_the_level_view(app, play) -> None:
-    from game.hud import HUD_BG
+    from game.ui.hud import HUD_BG
 
     frame(app)
     bar = play.hud.bar_height

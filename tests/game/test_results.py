@@ -6,18 +6,18 @@ import pygame
 import pytest
 from test_app_gui_support import PROBE, click, frame, frames, make_app, probe_spec
 
-from game.menu import MainMenu
-from game.play_scene import PlayScene
-from game.progress import Point
-from game.results import (
+from game.programs.progress import Point
+from game.runtime.session import SessionOptions
+from game.store import SessionStore
+from game.ui.screens.main_menu import MainMenu
+from game.ui.screens.play import PlayScene
+from game.ui.screens.results import (
     ResultsScene,
     draw_series_chart,
     format_duration,
     format_metric,
     key_metrics,
 )
-from game.session import SessionOptions
-from game.store import SessionStore
 
 # a label too small for its text is a layout bug: the text is cut off on screen
 pytestmark = pytest.mark.filterwarnings("error:Label Rect is too small")
@@ -198,7 +198,7 @@ def test_session_ending_under_the_therapist_overlay_reaches_results(app) -> None
 
 # -- history screen -----------------------------------------------------------------
 def test_history_lists_sessions_charts_and_exports(app, tmp_path) -> None:
-    from game.results import HistoryScene
+    from game.ui.screens.results import HistoryScene
 
     start_play(app)
     first = run_until_results(app)
@@ -232,7 +232,7 @@ def test_history_lists_sessions_charts_and_exports(app, tmp_path) -> None:
 
 
 def test_history_game_filter(app) -> None:
-    from game.results import HistoryScene, session_line
+    from game.ui.screens.results import HistoryScene, session_line
 
     start_play(app)
     run_until_results(app)
@@ -269,7 +269,7 @@ def test_history_game_filter(app) -> None:
     ],
 )
 def test_nice_axis_range(lo, hi, expected) -> None:
-    from game.results import nice_range
+    from game.ui.screens.results import nice_range
 
     got = nice_range(lo, hi)
     assert got == pytest.approx(expected)
@@ -310,7 +310,7 @@ def test_no_comparison_for_a_single_condition(app) -> None:
 
 def test_play_again_and_the_menu_go_through_app_start_session(app, monkeypatch) -> None:
     """One way into a game: the results screen and the menu both call App.start_session."""
-    from game.menu import MainMenu
+    from game.ui.screens.main_menu import MainMenu
 
     calls = []
     real = app.start_session
@@ -333,7 +333,7 @@ def test_play_again_and_the_menu_go_through_app_start_session(app, monkeypatch) 
 
 
 def test_a_game_whose_view_fails_is_not_started(app, monkeypatch) -> None:
-    from game.app import SessionStartError
+    from game.ui.app import SessionStartError
 
     spec = probe_spec()
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from game.scenes import Scene, SceneStack
+from game.ui.scenes import Scene, SceneStack
 
 
 class Probe(Scene):

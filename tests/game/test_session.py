@@ -10,7 +10,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
 import probe_level  # noqa: E402
 
-from game.session import (  # noqa: E402
+from game.runtime.session import (  # noqa: E402
     STALE_MESSAGE,
     SessionError,
     SessionOptions,
@@ -240,7 +240,7 @@ def test_bad_options_are_refused(tmp_path: Path) -> None:
 
 
 def test_exception_in_a_run_marks_the_session_aborted(tmp_path: Path, monkeypatch) -> None:
-    from game.session import run_session
+    from game.runtime.session import run_session
 
     db = tmp_path / "s.db"
     s = build_session(opts(db, seconds=1.0, player="virtual"))
@@ -326,7 +326,7 @@ class _HardwareLike:
 
 
 def test_real_hardware_headless_follows_the_wall_clock(monkeypatch) -> None:
-    import game.session as session_mod
+    import game.runtime.session as session_mod
 
     clock = _FakeWallClock()
     monkeypatch.setattr(session_mod, "_make_device", lambda *a: _HardwareLike(clock))
@@ -355,7 +355,7 @@ def test_snapshot_carries_adaptation_and_pause_state() -> None:
 
 
 def test_a_device_that_cannot_open_records_nothing(tmp_path: Path, monkeypatch) -> None:
-    import game.session as session_mod
+    import game.runtime.session as session_mod
 
     class Broken(probe_level.ProbeDevice):
         def open(self) -> None:
@@ -375,7 +375,7 @@ def test_a_device_that_cannot_open_records_nothing(tmp_path: Path, monkeypatch) 
 def test_rendered_frames_can_be_exported(tmp_path: Path) -> None:
     import pygame
 
-    from game.session import run_session
+    from game.runtime.session import run_session
 
     frames: list[int] = []
 
@@ -393,7 +393,7 @@ def test_rendered_frames_can_be_exported(tmp_path: Path) -> None:
 
 def test_real_hardware_headless_reads_one_fresh_sample_per_tick(monkeypatch) -> None:
     """Ticks are spread at the control rate, so a 240 Hz device is seen at 240 Hz, not 60 Hz."""
-    import game.session as session_mod
+    import game.runtime.session as session_mod
 
     clock = _FakeWallClock()
     device = _HardwareLike(clock)

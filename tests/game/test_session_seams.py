@@ -30,7 +30,7 @@ from devices.base import (
 )
 from devices.clock import ManualClock
 from devices.safety import SafetyLimits
-from game.session import (
+from game.runtime.session import (
     Session,
     SessionError,
     SessionOptions,
@@ -502,9 +502,9 @@ def test_input_option_and_the_legacy_device_names() -> None:
 
 @given(st.text(alphabet="aS0-_ ;é9", max_size=36))
 def test_menu_and_store_apply_one_subject_id_rule(text: str) -> None:
-    from game.menu import MenuError
-    from game.menu import validate_subject_id as menu_rule
     from game.store import validate_subject_id as store_rule
+    from game.ui.screens.main_menu import MenuError
+    from game.ui.screens.main_menu import validate_subject_id as menu_rule
 
     try:
         store_ok = store_rule(text.strip()) == text.strip()

@@ -11,8 +11,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
 import probe_level  # noqa: E402
 
-from game.session import SessionOptions, build_session  # noqa: E402
-from game.settings import (  # noqa: E402
+from game.runtime.session import SessionOptions, build_session  # noqa: E402
+from game.runtime.settings import (  # noqa: E402
     SettingsError,
     UserSettings,
     dumps_toml,

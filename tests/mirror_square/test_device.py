@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from devices.base import Command, DeviceStatus
 from devices.safety import SafetyLimits
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 from levels.mirror_square.device import MirrorHandlesDevice, default_profile
 
 DT = 1.0 / 240

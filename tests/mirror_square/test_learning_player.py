@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from ms_runs import run_trial
 
-from game.session import SessionOptions, run_headless
+from game.runtime.session import SessionOptions, run_headless
 from game.store import SessionStore
 from levels.human.impairment import Impairment
 from levels.mirror_square.config import MirrorSquareConfig

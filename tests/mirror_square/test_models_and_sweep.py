@@ -210,7 +210,7 @@ def test_subject_model_lives_under_the_store_and_is_found_via_subject_state(
 
 
 def test_recorded_pretrain_sweep_registers_the_subject_model(tmp_path: Path) -> None:
-    from game.mirror_square_runs import run_pretrain_sweep
+    from game.programs.mirror_square import run_pretrain_sweep
     from game.store import SessionStore
 
     db = tmp_path / "sessions.db"
@@ -238,7 +238,7 @@ def test_recorded_pretrain_sweep_registers_the_subject_model(tmp_path: Path) -> 
 
 def test_main_play_uses_the_subjects_model_and_reports_a_fallback(tmp_path: Path) -> None:
     """`main.py play mirror-square --subject ID` goes through LevelSpec.subject_config."""
-    from game.session import SessionOptions, build_session
+    from game.runtime.session import SessionOptions, build_session
     from game.store import SessionStore
 
     db = tmp_path / "sessions.db"
@@ -283,11 +283,12 @@ def test_main_play_uses_the_subjects_model_and_reports_a_fallback(tmp_path: Path
 
 def test_the_default_model_is_the_one_the_shipped_script_makes() -> None:
     """The asset's metadata matches the script's pairs, sweep and BLS shape (no silent drift)."""
-    from game import mirror_square_runs as tdm
+    from game.programs import mirror_square as tdm
     from levels.mirror_square.training import BLS_SHAPE
 
     meta = load_bundle(DEFAULT_MODEL).meta
-    assert meta["script"] == tdm.TRAIN_SCRIPT == "python -m game.mirror_square_runs train-default"
+    script = "python -m game.programs.mirror_square train-default"
+    assert meta["script"] == tdm.TRAIN_SCRIPT == script
     pairs = [(d["impairment"], d["healthy_damping"]) for d in meta["trained_on"]]
     assert pairs == [(i, k) for i in tdm.IMPAIRMENTS for k in tdm.HEALTHY_DAMPINGS]
     cfg = MirrorSquareConfig()

@@ -7,7 +7,7 @@ import math
 import pytest
 from test_model import REQUIRED  # the issue's required metric keys, written once
 
-from game.session import SessionOptions, build_session, run_headless
+from game.runtime.session import SessionOptions, build_session, run_headless
 from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.model import MirrorSquareLevel
 from levels.mirror_square.view import MirrorSquareView, comparison_rows, draw_comparison
@@ -188,9 +188,9 @@ def test_the_play_scene_hands_the_level_where_the_view_is_drawn(tmp_path) -> Non
     resize too (the HUD bar sits above the view, so a full-window map would be off)."""
     import pygame
 
-    from game.app import App
-    from game.loop import ManualClock
-    from game.play_scene import PlayScene
+    from game.runtime.loop import ManualClock
+    from game.ui.app import App
+    from game.ui.screens.play import PlayScene
     from levels.base import InputState
 
     app = App(

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from game.study import flat_metric, plan_tasks
-from game.study_report import run_statistic
-from game.study_spec import load_spec
+from game.study.report import run_statistic
+from game.study.runner import flat_metric, plan_tasks
+from game.study.spec import load_spec
 
 SPEC = Path(__file__).resolve().parents[2] / "assets" / "studies" / "mirror_square.toml"
 CONDITIONS = ("unassisted", "fixed-step", "bls")

@@ -164,7 +164,7 @@ REQUIRED_METRICS = (
 
 
 def test_session_metrics_and_group_option() -> None:
-    from game.session import SessionOptions, build_session, run_session
+    from game.runtime.session import SessionOptions, build_session, run_session
     from levels.params import ParameterError
 
     opts = SessionOptions(

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from game.session import SessionOptions, build_session
+from game.runtime.session import SessionOptions, build_session
 from levels.human.learning import LearnerParams
 from levels.ring_wire.player import TRIAL_S, VirtualRingPlayer, make_player
 

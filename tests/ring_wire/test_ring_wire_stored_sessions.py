@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from game.session import SessionOptions, run_headless
+from game.runtime.session import SessionOptions, run_headless
 from game.store import SessionStore
 from levels.ring_wire.laws import stored_session_index
 

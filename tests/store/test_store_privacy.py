@@ -36,7 +36,7 @@ def private_dirs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.setenv("MOTORTRAIN_DATA_DIR", str(data))
     monkeypatch.setenv("MOTORTRAIN_SETTINGS", str(tmp_path / "settings.toml"))
     monkeypatch.delenv("MOTORTRAIN_STORE_FREE_TEXT", raising=False)
-    from game import privacy
+    from game.store import privacy
 
     privacy._install_ids.clear()
     return data
@@ -122,7 +122,7 @@ def test_no_absolute_paths_are_stored_only_file_names_and_hashes(
 
 
 def test_paths_inside_messages_are_cut_to_the_file_name() -> None:
-    from game.privacy import file_reference, scrub_paths
+    from game.store.privacy import file_reference, scrub_paths
 
     data = {
         "error": "cannot read '/home/jane.doe/lab/x.toml': no such file",
@@ -159,7 +159,7 @@ def export_events(capsys: pytest.CaptureFixture[str], db: Path, sid: int, out: P
 def test_typed_pause_reasons_are_not_stored_by_default(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    from game.privacy import FREE_TEXT_PLACEHOLDER
+    from game.store.privacy import FREE_TEXT_PLACEHOLDER
 
     db = tmp_path / "sessions.db"
     sid = play(capsys, db, "--script", str(write_script(tmp_path / "s.toml")))
@@ -184,7 +184,7 @@ def test_a_setting_allows_free_text_and_exports_still_strip_it(
     monkeypatch: pytest.MonkeyPatch,
     how: str,
 ) -> None:
-    from game.privacy import FREE_TEXT_PLACEHOLDER
+    from game.store.privacy import FREE_TEXT_PLACEHOLDER
 
     if how == "environment":
         monkeypatch.setenv("MOTORTRAIN_STORE_FREE_TEXT", "1")
@@ -237,7 +237,7 @@ def test_exports_hold_no_robot_addresses(
 def test_the_writer_is_a_random_install_id_not_the_host_name(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, private_dirs: Path
 ) -> None:
-    from game import privacy
+    from game.store import privacy
 
     db = tmp_path / "sessions.db"
     play(capsys, db)
@@ -261,7 +261,7 @@ def test_the_writer_is_a_random_install_id_not_the_host_name(
 
 
 def test_two_installs_get_different_ids(tmp_path: Path) -> None:
-    from game import privacy
+    from game.store import privacy
 
     a, b = privacy.install_id(tmp_path / "a"), privacy.install_id(tmp_path / "b")
     assert a != b
@@ -349,7 +349,7 @@ def test_nothing_personal_leaves_with_an_export(
 
 
 def test_data_format_documents_what_leaves_the_lab() -> None:
-    from game import privacy
+    from game.store import privacy
 
     doc = (ROOT / "docs" / "data-format.md").read_text(encoding="utf-8")
     section = doc.split("## What leaves the lab", 1)[1].split("\n## ", 1)[0]

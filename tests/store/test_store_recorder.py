@@ -16,7 +16,7 @@ from storetest_helpers import check_tick, tick_row
 from adaptation.engine import ParamChange, Performance
 from adaptation.state import AdaptState
 from devices.base import Sample
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 from game.store import (
     CorruptStoreError,
     Layout,

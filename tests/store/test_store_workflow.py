@@ -50,7 +50,7 @@ def test_presets_keep_every_version(tmp_path: Path) -> None:
 
 
 def test_subject_presets_are_validated_and_drop_defaults(tmp_path: Path) -> None:
-    from game.presets import save_subject_preset, subject_values
+    from game.programs.presets import save_subject_preset, subject_values
     from levels.base import registered
     from levels.params import ParameterError
 

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from game.cli import main
-from game.study import plan_tasks, run_study, subject_seed
-from game.study_report import holm, run_statistic
-from game.study_spec import StudySpecError, load_spec, parse_spec
+from game.study.report import holm, run_statistic
+from game.study.runner import plan_tasks, run_study, subject_seed
+from game.study.spec import StudySpecError, load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((ROOT / "assets" / "studies").glob("*.toml"))
@@ -195,7 +195,7 @@ def test_resume_after_a_kill_skips_finished_subjects_and_ends_the_same(tmp_path)
     marks.mkdir()
 
     def counting(task):  # runs in the worker process: leave a mark per subject run
-        from game.study import run_subject
+        from game.study.runner import run_subject
 
         (marks / task.key.replace("/", "-")).touch()
         return run_subject(task)

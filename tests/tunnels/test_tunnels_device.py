@@ -9,7 +9,7 @@ import pytest
 
 from devices.base import Command, DeviceStatus, SimulatedDevice
 from devices.safety import SafetyLimits
-from game.loop import ManualClock
+from game.runtime.loop import ManualClock
 from levels.tunnels.device import PROFILE, FingerExoParams, FingerExoSim
 
 DT = 1.0 / 600.0

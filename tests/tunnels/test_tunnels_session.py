@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from game.session import SessionOptions, build_session, run_headless
+from game.runtime.session import SessionOptions, build_session, run_headless
 from game.store import SessionStore
 from levels import base as levels_base
 

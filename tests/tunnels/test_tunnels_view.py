@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from game.session import SessionOptions, build_session
+from game.runtime.session import SessionOptions, build_session
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from game.hud import Hud, format_countdown, short_title
+from game.ui.hud import Hud, format_countdown, short_title
 
 SIZES = ((640, 360), (900, 600), (1280, 720))
 LONG_TITLE = "Tunnels and coins (finger torque tracking)"
@@ -20,7 +20,7 @@ def pg():
 
 
 def make_hud(size):
-    from game.theme import ui_font
+    from game.ui.theme import ui_font
 
     px = max(20, round(size[1] * 30 / 720))  # as the play scene sizes it
     return Hud(ui_font(px), ui_font(round(px * 1.5)))

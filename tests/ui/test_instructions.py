@@ -7,7 +7,7 @@ from pathlib import Path
 import pygame
 import pytest
 
-from game.instructions import COUNTDOWN_S, GO_S, InstructionsScene, wrap
+from game.ui.screens.instructions import COUNTDOWN_S, GO_S, InstructionsScene, wrap
 from levels.view import Sounds
 
 FRAME = 1.0 / 60.0
@@ -129,8 +129,8 @@ def test_each_games_page_fits_the_window_and_animates(size, game) -> None:
 # -- in the play scene ------------------------------------------------------------
 def make_app(tmp_path: Path):
     from devices.input_hub import InputHub
-    from game.app import App
-    from game.loop import ManualClock
+    from game.runtime.loop import ManualClock
+    from game.ui.app import App
 
     app = App(
         clock=ManualClock(),
@@ -143,8 +143,8 @@ def make_app(tmp_path: Path):
 
 
 def test_a_person_starting_a_game_gets_the_page_then_3_2_1_before_the_session_runs(tmp_path):
-    from game.play_scene import PlayScene
-    from game.session import SessionOptions
+    from game.runtime.session import SessionOptions
+    from game.ui.screens.play import PlayScene
 
     app = make_app(tmp_path)
     try:
@@ -174,7 +174,7 @@ def test_a_person_starting_a_game_gets_the_page_then_3_2_1_before_the_session_ru
 
 
 def test_a_virtual_player_starts_at_once(tmp_path):
-    from game.session import SessionOptions
+    from game.runtime.session import SessionOptions
 
     app = make_app(tmp_path)
     try:
@@ -189,8 +189,8 @@ def test_a_virtual_player_starts_at_once(tmp_path):
 
 
 def test_high_contrast_setting_reaches_the_view_and_the_hud(tmp_path):
-    from game.session import SessionOptions
-    from game.theme import HIGH_CONTRAST
+    from game.runtime.session import SessionOptions
+    from game.ui.theme import HIGH_CONTRAST
 
     (tmp_path / "settings.toml").write_text("[app]\nhigh_contrast = true\n", encoding="utf-8")
     app = make_app(tmp_path)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from game.theme import (
+from game.ui.theme import (
     HIGH_CONTRAST,
     STANDARD,
     contrast_ratio,
@@ -79,7 +79,7 @@ def test_the_palette_follows_the_high_contrast_setting(settings, want) -> None:
 
 
 def test_high_contrast_is_a_known_user_setting(tmp_path: Path) -> None:
-    from game.settings import SettingsError, UserSettings
+    from game.runtime.settings import SettingsError, UserSettings
 
     path = tmp_path / "settings.toml"
     path.write_text("[app]\nhigh_contrast = true\n", encoding="utf-8")
@@ -100,7 +100,7 @@ def test_one_font_family_for_game_and_menus() -> None:
 
     import pygame_gui
 
-    from game.theme import THEME_JSON, font_path, ui_font
+    from game.ui.theme import THEME_JSON, font_path, ui_font
 
     path = font_path()
     assert path is not None and path.name == "NotoSans-Regular.ttf"

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from game.progress import measures, metric_rows, sweep_problem
-from game.session import SessionOptions, build_session, run_session
+from game.programs.progress import measures, metric_rows, sweep_problem
+from game.runtime.session import SessionOptions, build_session, run_session
 from levels.base import registered
 from levels.params import ParameterError, apply_overrides
 

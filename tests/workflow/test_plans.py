@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from game import plans
-from game.plans import DONE, INTERRUPTED, PENDING, PlanError, plan_from_dict
+from game.programs import plans
+from game.programs.plans import DONE, INTERRUPTED, PENDING, PlanError, plan_from_dict
 from game.store import SessionStore
 
 ROOT = Path(__file__).resolve().parents[2]

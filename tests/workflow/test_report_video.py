@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 from workflow_support import record
 
-from game.plans import load_plan
-from game.progress import chart_measures
-from game.report import write_report
+from game.programs.plans import load_plan
+from game.programs.progress import chart_measures
+from game.reports.pdf import write_report
 from game.store import SessionStore
 from levels.base import registered
 
@@ -86,7 +86,7 @@ def test_report_command_writes_the_file(history: Path, tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("game", "traces"), [("mirror-square", True), ("tunnels", False)])
 def test_video_frames_and_size_read_back(db: Path, tmp_path: Path, game: str, traces: bool):
-    from game.video import render_video
+    from game.reports.video import render_video
 
     summary = record(db, game, seconds=1.5, seed=5)
     out = tmp_path / f"{game}.mp4"
@@ -105,7 +105,7 @@ def test_video_frames_and_size_read_back(db: Path, tmp_path: Path, game: str, tr
 
 
 def test_video_refuses_an_unknown_type_and_session(db: Path, tmp_path: Path) -> None:
-    from game.video import VideoError, render_video
+    from game.reports.video import VideoError, render_video
 
     summary = record(db, "mirror-square", seconds=0.5)
     with pytest.raises(VideoError, match="unknown video type"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import datetime as dt
 import math
 
-from game.progress import (
+from game.programs.progress import (
     ABORTED,
     CALIBRATION,
     COMPLETE,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from game.session import SessionOptions, build_session, run_session
+from game.runtime.session import SessionOptions, build_session, run_session
 
 
 def record(db: Path, game: str, subject: str | None = "S01", seconds: float = 2.0, **kw):

@@ -1,0 +1,401 @@
+"""Scenes and the scene stack (a pushdown automaton, Nystrom's "State" pattern).
+
+A :class:`Scene` is one screen of the app: the main menu, a running game, the
+pause overlay, the results screen. The :class:`SceneStack` holds them; only
+the top scene receives input, and the fixed-step loop steps the top scene
+(plus the scenes below it for as long as a scene says ``passes_update``, as
+the live therapist overlay does). Drawing starts at the highest opaque scene
+and goes up, so a game keeps drawing under an overlay.
+
+The stack itself is plain Python and testable without a display. pygame and
+pygame_gui are imported only inside :class:`GuiScene` methods (the base of
+the menus, overlays and results), never at import time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from game.ui.layout import Layout, scaled_theme
+
+if TYPE_CHECKING:
+    from game.ui.app import App
+
+
+class Scene:
+    """One screen. Subclasses override the hooks they need.
+
+    Attributes:
+        control_hz: rate of :meth:`fixed_update` in Hz, an integer multiple of
+            the frame rate; None: this scene has no fixed-step logic (menus,
+            overlays), only the per-frame :meth:`update`.
+        overlay: True when the scene below stays visible (drawn first).
+        passes_update: True when the scenes below keep being stepped while
+            this one is on top (a live overlay); False freezes them.
+        app: the owning :class:`~game.ui.app.App`, set by the stack on push.
+    """
+
+    control_hz: int | None = None
+    overlay: bool = False
+    passes_update: bool = False
+    name: str = "scene"
+
+    def __init__(self) -> None:
+        self.app: App | None = None
+        self.stack: SceneStack | None = None
+
+    # -- lifecycle ---------------------------------------------------------
+    def enter(self) -> None:
+        """Called when pushed (or when it replaces another scene)."""
+
+    def exit(self) -> None:
+        """Called when popped or replaced; release UI elements and resources."""
+
+    def pause(self) -> None:
+        """Called when another scene is pushed on top of this one."""
+
+    def resume(self) -> None:
+        """Called when the scene on top of this one was popped."""
+
+    # -- per frame / per step --------------------------------------------
+    def handle(self, events: Sequence[Any]) -> None:
+        """Input events of this frame (only the top scene gets them)."""
+
+    def fixed_update(self, dt: float) -> None:
+        """One fixed step of ``dt`` s (= 1/control_hz)."""
+
+    def update(self, frame_dt: float) -> None:
+        """Once per frame for the top scene (GUI animation), ``frame_dt`` in s."""
+
+    def draw(self, surface: Any, alpha: float) -> None:
+        """Draw the scene; ``alpha`` in [0, 1] interpolates between the last two steps."""
+
+    def resize(self, size: tuple[int, int]) -> None:
+        """The window changed to ``size`` pixels (width, height)."""
+
+
+class SceneStack:
+    """A stack of scenes; the last element is the top."""
+
+    def __init__(self, app: App | None = None) -> None:
+        self.app = app
+        self._scenes: list[Scene] = []
+        #: bumped on every push/pop/replace (the app uses it to spot a slow scene change)
+        self.version = 0
+
+    def __len__(self) -> int:
+        return len(self._scenes)
+
+    def __iter__(self):
+        return iter(self._scenes)
+
+    def __contains__(self, scene: object) -> bool:
+        return scene in self._scenes
+
+    @property
+    def top(self) -> Scene | None:
+        return self._scenes[-1] if self._scenes else None
+
+    @property
+    def scenes(self) -> tuple[Scene, ...]:
+        return tuple(self._scenes)
+
+    def push(self, scene: Scene) -> Scene:
+        if scene in self._scenes:
+            raise ValueError(f"scene {scene.name!r} is already on the stack")
+        below = self.top
+        if below is not None:
+            below.pause()
+        return self._enter(scene)
+
+    def _enter(self, scene: Scene) -> Scene:
+        scene.app = self.app
+        scene.stack = self
+        self._scenes.append(scene)
+        self.version += 1
+        scene.enter()
+        return scene
+
+    def pop(self) -> Scene:
+        if not self._scenes:
+            raise IndexError("pop from an empty scene stack")
+        scene = self._scenes.pop()
+        self.version += 1
+        scene.exit()
+        below = self.top
+        if below is not None:
+            below.resume()
+        return scene
+
+    def pop_to(self, scene: Scene) -> None:
+        """Pop every scene above ``scene`` (which stays)."""
+        if scene not in self._scenes:
+            raise ValueError(f"scene {scene.name!r} is not on the stack")
+        while self.top is not scene:
+            self.pop()
+
+    def replace(self, scene: Scene) -> Scene:
+        """Swap the top scene for ``scene`` (the scene below is not resumed)."""
+        if scene in self._scenes:
+            raise ValueError(f"scene {scene.name!r} is already on the stack")
+        if self._scenes:
+            self._scenes.pop().exit()
+        return self._enter(scene)
+
+    def clear(self) -> None:
+        while self._scenes:
+            self.version += 1
+            self._scenes.pop().exit()
+
+    def reset(self, scene: Scene) -> Scene:
+        """Empty the stack and push ``scene`` (e.g. back to the main menu)."""
+        self.clear()
+        return self.push(scene)
+
+    # -- what runs this frame --------------------------------------------
+    def updating(self) -> list[Scene]:
+        """Scenes stepped this frame, bottom first: the top and those it lets through."""
+        out: list[Scene] = []
+        for scene in reversed(self._scenes):
+            out.append(scene)
+            if not scene.passes_update:
+                break
+        out.reverse()
+        return out
+
+    def stepped(self) -> list[Scene]:
+        """Scenes of :meth:`updating` that have fixed-step logic (``control_hz`` set)."""
+        return [s for s in self.updating() if s.control_hz is not None]
+
+    def control_hz(self) -> int | None:
+        """The fixed-step rate of this frame: the stepped scenes must agree."""
+        rates = {s.control_hz for s in self.stepped()}
+        if len(rates) > 1:
+            raise ValueError(f"stepped scenes disagree on the control rate: {sorted(rates)}")
+        return rates.pop() if rates else None
+
+    def visible(self) -> list[Scene]:
+        """Scenes drawn this frame, bottom first: from the highest opaque scene up."""
+        out: list[Scene] = []
+        for scene in reversed(self._scenes):
+            out.append(scene)
+            if not scene.overlay:
+                break
+        out.reverse()
+        return out
+
+    def handle(self, events: Iterable[Any]) -> None:
+        top = self.top
+        if top is not None:
+            top.handle(list(events))
+
+
+THEME_PATH = Path(__file__).with_name("theme.json")
+_BASE_THEME: dict[str, Any] | None = None
+
+
+def base_theme() -> dict[str, Any]:
+    """The app's pygame_gui theme (``theme.json``) at scale 1, read once."""
+    global _BASE_THEME
+    if _BASE_THEME is None:
+        import json
+
+        _BASE_THEME = json.loads(THEME_PATH.read_text()) if THEME_PATH.exists() else {}
+    return _BASE_THEME
+
+
+class GuiScene(Scene):
+    """A scene whose widgets are pygame_gui elements in its own ``UIManager``.
+
+    Subclasses build their elements in :meth:`build` (called on enter and
+    after every resize) and react to events in :meth:`on_event`, which gets
+    every event the UI did not consume (including pygame_gui's own
+    ``UI_BUTTON_PRESSED`` and friends).
+    """
+
+    background: tuple[int, int, int] | None = (24, 26, 34)
+    #: keep the built UI when popped, so that pushing the scene again is instant
+    keep_ui: bool = False
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.manager: Any = None
+        self._ui_size: tuple[int, int] | None = None
+        self._ui_scale: float | None = None
+        #: lengths for the current window (``layout.px(v)``), set before :meth:`build`
+        self.layout: Layout = Layout((1280, 720), 1.0)
+        #: the scene's widgets by name; ``el["message"]`` (a MessageArea) shows :meth:`say`
+        self.el: dict[str, Any] = {}
+        self.message = ""
+        self.message_is_error = False
+
+    def say(self, text: str, *, error: bool = False) -> None:
+        """Show ``text`` in the scene's message area (red when ``error``), now or once built."""
+        self.message, self.message_is_error = text, error
+        area = self.el.get("message")
+        if area is not None:
+            area.show(text, error)
+
+    def prepare(self, app: App) -> None:
+        """Build the UI before the first push (pygame_gui elements take tens of ms)."""
+        self.app = app
+        self._ensure_ui()
+
+    def _ensure_ui(self) -> bool:
+        """Create or resize the UI for the window; True when it was (re)built."""
+        import pygame
+        import pygame_gui
+
+        assert self.app is not None, "push the scene onto an app's stack"
+        size = self.ui_size()
+        layout = Layout.for_window(size, self.app.ui_scale_setting)
+        if self.manager is not None and self._ui_size == size and self._ui_scale == layout.scale:
+            return False
+        self.layout = layout
+        if self.manager is None or self._ui_scale != layout.scale:
+            if self.manager is not None:
+                self.manager.clear_and_reset()
+            # the theme's fonts follow the UI scale: a new manager per scale
+            self.manager = pygame_gui.UIManager(size, scaled_theme(base_theme(), layout.scale))
+            manager = self.manager
+
+            def mouse_here() -> None:
+                # pygame.mouse.get_pos() is relative to the window under the mouse: only
+                # this scene's own window may hover its widgets
+                manager.mouse_position = (
+                    manager.calculate_scaled_mouse_position(pygame.mouse.get_pos())
+                    if self.mouse_is_here()
+                    else (-(10**6), -(10**6))
+                )
+
+            manager._update_mouse_position = mouse_here
+        else:
+            self.manager.set_window_resolution(size)
+            self.manager.clear_and_reset()
+        self._ui_size = size
+        self._ui_scale = layout.scale
+        self.build()
+        return True
+
+    def mouse_is_here(self) -> bool:
+        """True while the mouse is over this scene's window (the app's main window)."""
+        return getattr(self.app, "mouse_window", None) is None
+
+    def ui_size(self) -> tuple[int, int]:
+        """The size of the surface this scene's UI lives on (the app window by default)."""
+        assert self.app is not None
+        return self.app.size
+
+    def text_width(self, text: str, object_id: str | None = None, kind: str = "label") -> int:
+        """Width in px of ``text`` in the theme font of a ``kind`` widget with ``object_id``."""
+        ids = ([object_id] if object_id else []) + [kind]
+        font = self.manager.get_theme().get_font(ids)
+        return int(font.get_rect(text).width) if text else 0
+
+    def text_box_height(self, html: str, width: int, object_id: str | None = None) -> int:
+        """Height in px a wrapped ``UITextBox`` of ``width`` needs to show ``html`` whole."""
+        import pygame
+        from pygame_gui.elements import UITextBox
+
+        box = UITextBox(html, pygame.Rect(-10000, 0, width, -1), self.manager, object_id=object_id)
+        height = int(box.rect.height)
+        box.kill()
+        return height
+
+    def line_height(self, object_id: str | None = None, kind: str = "label") -> int:
+        ids = ([object_id] if object_id else []) + [kind]
+        return int(self.manager.get_theme().get_font(ids).get_rect("Ag").height)
+
+    def enter(self) -> None:
+        if not self._ensure_ui():
+            self.reenter()
+
+    def reenter(self) -> None:
+        """Pushed again with its kept UI (``keep_ui``): bring the widgets up to date."""
+
+    def exit(self) -> None:
+        if self.manager is None:
+            return
+        if self.keep_ui:
+            self.manager.set_focus_set(None)  # no text field keeps the keyboard
+        else:
+            self.manager.clear_and_reset()
+            self.manager = None
+            self._ui_size = None
+
+    def build(self) -> None:
+        """Create the scene's UI elements for the current window size."""
+
+    def rebuild(self) -> None:
+        self.manager.clear_and_reset()
+        self.build()
+
+    def resize(self, size: tuple[int, int]) -> None:
+        if self.manager is not None:
+            self._ensure_ui()
+
+    def handle(self, events: Sequence[Any]) -> None:
+        for ev in events:
+            if self.manager is None or self.stack is None or self.stack.top is not self:
+                return  # an event before this one closed or covered the scene
+            if not self.manager.process_events(ev):
+                self.on_event(ev)
+
+    def on_event(self, event: Any) -> None:
+        """An event the UI did not consume."""
+
+    def update(self, frame_dt: float) -> None:
+        self.manager.update(frame_dt)
+
+    def draw(self, surface: Any, alpha: float) -> None:
+        if self.background is not None and not self.overlay:
+            surface.fill(self.background)
+        self.draw_content(surface, alpha)
+        self.manager.draw_ui(surface)
+
+    def draw_content(self, surface: Any, alpha: float) -> None:
+        """Drawing under the widgets (charts, dimming); nothing by default."""
+
+    def text_focused(self) -> bool:
+        """True while a text entry of this scene has keyboard focus."""
+        import pygame_gui
+
+        focus = self.manager.get_focus_set() if self.manager is not None else None
+        return bool(focus) and any(
+            isinstance(el, pygame_gui.elements.UITextEntryLine) for el in focus
+        )
+
+
+def escape_html(text: str) -> str:
+    """Escape text for pygame_gui's HTML-like text boxes."""
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
+class MessageArea:
+    """A wrapped status line (green) or error (red) in a pygame_gui text box."""
+
+    def __init__(
+        self, rect: Any, manager: Any, container: Any = None, text: str = "", error: bool = False
+    ) -> None:
+        from pygame_gui.elements import UITextBox
+
+        self.text = text
+        self.error = error
+        self.box = UITextBox(
+            escape_html(text) or " ",
+            rect,
+            manager,
+            container=container,
+            object_id="#error" if error else "#message",
+        )
+
+    def show(self, text: str, error: bool = False) -> None:
+        if text == self.text and error == self.error:
+            return
+        colour_changed = error != self.error
+        self.text, self.error = text, error
+        if colour_changed:  # the theme colour is taken when the text is laid out
+            self.box.change_object_id("#error" if error else "#message")
+        self.box.set_text(escape_html(text) or " ")

@@ -1,0 +1,203 @@
+"""Today's plan of a subject (menu "Plan"): the steps of the day, run one after another.
+
+The scene lists the active plan's steps of the current plan day with their
+status (``game/programs/plans.py``), starts the next step that is not done (an
+interrupted one again), and after each step's results counts the step's rest
+down before it starts the next one by itself; Esc or "Back" leaves the plan.
+Without a plan it offers the shipped plans to assign.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from game.ui.hud import format_clock
+from game.ui.scenes import GuiScene, MessageArea
+
+
+class PlanScene(GuiScene):
+    """Args:
+    subject: the pseudonymous subject ID.
+    rest_s: a rest to count down before the next step starts (s; 0: none).
+    choice: the menu choice to return to (its player and device are used).
+    """
+
+    name = "plan"
+
+    def __init__(self, subject: str, *, rest_s: float = 0.0, choice: Any = None) -> None:
+        super().__init__()
+        self.subject = subject
+        self.rest_left = max(0.0, float(rest_s))
+        self.choice = choice
+        self.state: Any = None
+        self.error: str | None = None
+
+    def enter(self) -> None:
+        self.load()
+        super().enter()
+
+    def load(self) -> None:
+        from game.programs.plans import PlanError, progress
+
+        try:
+            self.state = progress(self.app.store, self.subject)
+            self.error = None
+        except (PlanError, Exception) as exc:  # a damaged plan row must not close the menu
+            self.state, self.error = None, f"Plan unavailable: {exc}"
+
+    def lines(self) -> list[str]:
+        """What the screen lists: the plan, today's steps with status, adherence."""
+        s = self.state
+        if s is None:
+            return ["No plan yet: choose one of the shipped plans and assign it."]
+        a = s.adherence()
+        out = [s.plan.title]
+        today = s.today()
+        if not today:
+            out.append("The plan is finished.")
+        else:
+            day = today[0].step.day
+            when = s.scheduled_date(day)
+            out.append(
+                f"Today: plan day {day} of {s.plan.days}" + (f" (scheduled {when})" if when else "")
+            )  # noqa: E501
+            for st in today:
+                rest = f", rest {format_clock(st.step.rest_s)}" if st.step.rest_s else ""
+                dur = f", {format_clock(st.step.duration_s)}" if st.step.duration_s else ""
+                out.append(f"  {st.index + 1}. {st.step.title()}{dur}{rest}: {st.status}")
+        out.append(
+            f"{a['steps_done']} of {a['steps']} steps done, {a['days_done']} of {a['days']} days"
+        )  # noqa: E501
+        return out
+
+    def build(self) -> None:
+        import pygame
+        from pygame_gui.elements import UIButton, UIDropDownMenu, UILabel, UITextBox
+
+        from game.programs.plans import shipped_plans
+        from game.ui.scenes import escape_html
+
+        m = self.manager
+        w, h = self.app.size
+        el: dict[str, Any] = {}
+        self.el = el
+        title_h = 50 if h >= 480 else 48
+        el["title"] = UILabel(pygame.Rect(0, 8, w, title_h), f"Plan · {self.subject}", m,
+                              object_id="#title")  # fmt: skip
+        x0 = max(12, min(40, w // 32))
+        bh = 48 if h >= 480 else 34
+        by = h - bh - 10
+        msg_h = 44 if h >= 480 else 30
+        y0 = 8 + title_h + 6
+        names = list(shipped_plans()) or ["(none)"]
+        half = min(420, (w - 2 * x0) // 2)
+        el["plans"] = UIDropDownMenu(names, names[0], pygame.Rect(x0, y0, half, 34), m)
+        el["assign"] = UIButton(pygame.Rect(x0 + half + 8, y0, min(220, w - 2 * x0 - half - 8), 34),
+                                "Assign this plan", m)  # fmt: skip
+        body = pygame.Rect(x0, y0 + 42, w - 2 * x0, by - msg_h - 12 - (y0 + 42))
+        html = "<br>".join(escape_html(line) for line in self.lines())
+        el["steps"] = UITextBox(html, body, m)
+        el["message"] = MessageArea(
+            pygame.Rect(x0, by - msg_h - 6, w - 2 * x0, msg_h), m,
+            text=self.error or self.message, error=bool(self.error) or self.message_is_error,
+        )  # fmt: skip
+        bw = min(260, (w - 2 * x0 - 8) // 2)
+        el["start"] = UIButton(pygame.Rect(x0, by, bw, bh), self._start_text(), m,
+                               object_id="#primary")  # fmt: skip
+        if self.state is None or self.state.finished:
+            el["start"].disable()
+        el["back"] = UIButton(pygame.Rect(w - x0 - bw, by, bw, bh), "Back (Esc)", m)
+
+    def _start_text(self) -> str:
+        return (
+            f"Start now (rest {format_clock(self.rest_left)})"
+            if self.rest_left > 0
+            else "Start next step"
+        )  # noqa: E501
+
+    def update(self, frame_dt: float) -> None:
+        super().update(frame_dt)
+        if self.rest_left > 0:
+            before = int(self.rest_left)
+            self.rest_left = max(0.0, self.rest_left - frame_dt)
+            if self.rest_left == 0:
+                self.start_next()
+            elif int(self.rest_left) != before and "start" in self.el:
+                self.el["start"].set_text(self._start_text())
+
+    def on_event(self, event: Any) -> None:
+        import pygame
+        import pygame_gui
+
+        if event.type == pygame.KEYDOWN and event.key == pygame.K_ESCAPE:
+            self.back()
+        elif event.type == pygame_gui.UI_BUTTON_PRESSED:
+            if event.ui_element is self.el.get("start"):
+                self.start_next()
+            elif event.ui_element is self.el.get("assign"):
+                self.assign(self.el["plans"].selected_option[0]
+                            if isinstance(self.el["plans"].selected_option, tuple)
+                            else self.el["plans"].selected_option)  # fmt: skip
+            elif event.ui_element is self.el.get("back"):
+                self.back()
+
+    def back(self) -> None:
+        from game.ui.screens.main_menu import MainMenu
+
+        self.rest_left = 0.0
+        if len(self.stack) > 1:
+            self.stack.pop()
+        else:
+            self.stack.replace(MainMenu(choice=self.choice))
+
+    def assign(self, name: str) -> bool:
+        from game.programs.plans import PlanError, load_plan
+
+        try:
+            plan = load_plan(name)
+            self.app.store.assign_plan(self.subject, plan.name, plan.to_dict())
+        except (PlanError, OSError, ValueError) as exc:
+            self.say(f"Not assigned: {exc}", error=True)
+            return False
+        self.load()
+        self.message, self.message_is_error = f"Assigned {plan.title}.", False
+        self.rebuild()
+        return True
+
+    def start_next(self) -> bool:
+        """Start the next step not done; its results lead back here for the next one."""
+        from game.programs.plans import step_options
+        from game.programs.presets import as_overrides, subject_values
+        from game.runtime.session import build_session
+        from game.store import StoreError
+        from game.ui.app import SessionStartError
+
+        self.rest_left = 0.0
+        self.load()
+        nxt = None if self.state is None else self.state.next_step()
+        if nxt is None:
+            self.say("Nothing to start: the plan is finished.", error=True)
+            return False
+        choice = self.choice
+        player = "virtual" if choice is not None and choice.player == "virtual" else None
+        try:
+            from levels.base import get
+
+            preset = as_overrides(subject_values(self.app.store, self.subject, get(nxt.step.game)))
+            options = step_options(nxt.step, self.subject, db=self.app.db_path, player=player,
+                                   base_overrides=preset)  # fmt: skip
+            session = build_session(options, clock=self.app.clock)
+            self.app.store.start_plan_step(self.state.assignment_id, nxt.index, session.session_id)
+            self.app.start_session(options, session=session, choice=choice)
+        except (SessionStartError, KeyError, ValueError, OSError, StoreError) as exc:
+            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            self.say(f"Cannot start step {nxt.index + 1}: {msg}", error=True)
+            return False
+        subject, rest = self.subject, nxt.step.rest_s
+
+        def after(results: Any) -> None:
+            ok = results.summary.get("status") == "complete"
+            results.stack.replace(PlanScene(subject, rest_s=rest if ok else 0.0, choice=choice))
+
+        self.app.stack.top.plan_next = after  # the play scene hands it to its results
+        return True
