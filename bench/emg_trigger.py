@@ -48,7 +48,7 @@ from adaptation.emg.pipeline import EmgPipeline, PipelineConfig  # noqa: E402
 from adaptation.emg.windows import sliding_windows  # noqa: E402
 from adaptation.state import AdaptState  # noqa: E402
 from devices.base import SampleBatch  # noqa: E402
-from game.runtime.session import headless_session  # noqa: E402
+from game.runtime.build import headless_session  # noqa: E402
 from levels.base import NO_INPUT  # noqa: E402
 from levels.emg_trigger.config import CONTROL_HZ, EmgTriggerConfig  # noqa: E402
 from levels.emg_trigger.controller import make_controller  # noqa: E402

@@ -65,7 +65,8 @@ def make_app() -> Any:
 def bench_level(name: str, n_frames: int) -> dict[str, float]:
     import pygame
 
-    from game.runtime.session import SessionOptions, build_session
+    from game.runtime.build import build_session
+    from game.runtime.options import SessionOptions
     from game.ui.screens.play import PlayScene
     from levels.base import get
 

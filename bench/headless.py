@@ -42,7 +42,8 @@ import numpy as np  # noqa: E402
 from adaptation.engine import AdaptationEngine, Performance  # noqa: E402
 from adaptation.state import AdaptState, ChannelSpecs  # noqa: E402
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample  # noqa: E402
-from game.runtime.session import SessionOptions, build_session, run_session  # noqa: E402
+from game.runtime.build import build_session, run_session  # noqa: E402
+from game.runtime.options import SessionOptions  # noqa: E402
 from levels import base as levels_base  # noqa: E402
 from levels.base import NO_INPUT, InputState, Level, LevelSpec, StepResult  # noqa: E402
 
@@ -241,7 +242,7 @@ def run_private(game: str, seconds: float, seed: int) -> tuple[float, float, int
     """
     from devices.clock import ManualClock
     from devices.safety import SafetyLimits
-    from game.runtime.session import SessionSeeds
+    from game.runtime.options import SessionSeeds
 
     spec = levels_base.get(game)
     config = spec.default_config()
@@ -291,7 +292,7 @@ def run_private(game: str, seconds: float, seed: int) -> tuple[float, float, int
 
 def run_session_cpu(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
     """(CPU s, session s, ticks) of an unrecorded Session with the virtual player."""
-    from game.runtime.session import headless_session
+    from game.runtime.build import headless_session
 
     session = headless_session(game, seed=seed, seconds=seconds, player={})
     t0 = CPU()

@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from devices.base import unwrap  # noqa: E402
-from game.runtime.session import headless_session, run_session  # noqa: E402
+from game.runtime.build import headless_session, run_session  # noqa: E402
 from levels.base import NO_INPUT  # noqa: E402
 from levels.mirror_square.config import MirrorSquareConfig  # noqa: E402
 
@@ -97,7 +97,8 @@ def lean_tick_us(seconds: float, condition: str = "bls") -> float:
 
 
 def session_realtime(seconds: float, condition: str = "bls") -> tuple[float, float]:
-    from game.runtime.session import SessionOptions, run_headless
+    from game.runtime.build import run_headless
+    from game.runtime.options import SessionOptions
 
     with tempfile.TemporaryDirectory() as tmp:
         summary = run_headless(

@@ -40,7 +40,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from adaptation.aan import active_constraint  # noqa: E402
-from game.runtime.session import SessionOptions, build_session  # noqa: E402
+from game.runtime.build import build_session  # noqa: E402
+from game.runtime.options import SessionOptions  # noqa: E402
 from levels.ring_wire.constraint import ActiveConstraint  # noqa: E402
 from levels.ring_wire.geometry import default_wire, frame_along, ideal_pose  # noqa: E402
 

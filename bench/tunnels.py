@@ -185,7 +185,8 @@ def study_errors(seconds: float, seeds: int) -> None:
 def training_trace(skill: float, seconds: float, seed: int, overrides=None) -> dict:
     """One headless training session (the game's own Session, no recording): the channels
     sampled once per 2 s of session time, and the summary metrics."""
-    from game.runtime.session import SessionOptions, build_session
+    from game.runtime.build import build_session
+    from game.runtime.options import SessionOptions
 
     options = SessionOptions(
         game="tunnels",
@@ -262,7 +263,8 @@ def study_traces(seconds: float, out: Path | None) -> None:
 def study_evaluation(seeds: int, overrides=None) -> None:
     """Post-training evaluation (players after 15 min of practice, P6): scores, trials
     ended by the cap, presented gains."""
-    from game.runtime.session import SessionOptions, build_session, run_session
+    from game.runtime.build import build_session, run_session
+    from game.runtime.options import SessionOptions
 
     cfg = SPEC.default_config()
     ov = dict(overrides or {})

@@ -35,7 +35,8 @@ sys.path.insert(0, str(ROOT))
 
 
 def record(db: Path, game: str, seconds: float) -> int:
-    from game.runtime.session import SessionOptions, build_session, run_session
+    from game.runtime.build import build_session, run_session
+    from game.runtime.options import SessionOptions
     from game.store import SessionStore
 
     with SessionStore(db) as store:
@@ -49,7 +50,7 @@ def record(db: Path, game: str, seconds: float) -> int:
 def replay_only(db: Path, session_id: int) -> float:
     from devices.input import NO_INPUT
     from game.reports.video import replay_options
-    from game.runtime.session import build_session
+    from game.runtime.build import build_session
     from game.store import SessionStore
 
     with SessionStore(db) as store:

@@ -273,6 +273,12 @@ def registered(include_test_only: bool = False) -> dict[str, LevelSpec]:
     return {n: s for n, s in _REGISTRY.items() if include_test_only or not s.test_only}
 
 
+def find(name: object) -> LevelSpec | None:
+    """The spec named ``name`` (test-only levels too), or None for a game no longer installed
+    (a stored session of a removed game still lists and exports)."""
+    return registered(include_test_only=True).get(str(name))
+
+
 def get(name: str) -> LevelSpec:
     """The spec named ``name``; the error lists the valid names."""
     levels = registered(include_test_only=True)

@@ -64,6 +64,11 @@ class Palette:
     trace_old: RGB  # the older part of a trace
     hud_bg: RGB  # the HUD bar
     banner_bg: RGB  # behind a warning banner
+    grid: RGB  # chart grid lines and plot frames
+    emphasis: RGB  # the headline value of a table
+    highlight: RGB  # the ring around the current session in a chart, a time cursor
+    #: chart lines, one per series, in this order (Okabe–Ito in the standard palette)
+    series: tuple[RGB, ...] = ()
 
 
 #: Okabe–Ito based: blue #0072B2 / sky blue #56B4E9 / vermillion #D55E00 / yellow #F0E442
@@ -84,6 +89,18 @@ STANDARD = Palette(
     trace_old=(44, 70, 100),
     hud_bg=(28, 30, 40),
     banner_bg=(150, 60, 10),
+    grid=(55, 60, 78),
+    emphasis=(250, 220, 120),
+    highlight=(250, 250, 250),
+    series=(
+        (86, 180, 233),
+        (230, 159, 0),
+        (0, 158, 115),
+        (204, 121, 167),
+        (240, 228, 66),
+        (213, 94, 0),
+        (0, 114, 178),
+    ),
 )
 
 #: black, white and yellow, thick differences for low vision
@@ -104,6 +121,17 @@ HIGH_CONTRAST = Palette(
     trace_old=(110, 110, 110),
     hud_bg=(0, 0, 0),
     banner_bg=(120, 0, 90),
+    grid=(110, 110, 110),
+    emphasis=(255, 255, 0),
+    highlight=(255, 255, 255),
+    series=(
+        (0, 255, 255),
+        (255, 255, 0),
+        (255, 110, 220),
+        (255, 170, 0),
+        (255, 255, 255),
+        (120, 255, 120),
+    ),
 )
 
 PALETTES: dict[str, Palette] = {p.name: p for p in (STANDARD, HIGH_CONTRAST)}
@@ -135,7 +163,7 @@ def contrast_ratio(a: RGB, b: RGB) -> float:
 
 
 def palette_colours(p: Palette) -> dict[str, RGB]:
-    return {f.name: getattr(p, f.name) for f in fields(p) if f.name != "name"}
+    return {f.name: getattr(p, f.name) for f in fields(p) if f.name not in ("name", "series")}
 
 
 def with_colours(p: Palette, **colours: RGB) -> Palette:
@@ -263,3 +291,19 @@ class ViewKit:
         if palette != self.palette:
             self.palette = palette
             self.version += 1
+
+
+def fit_text(font: Any, text: str, width: int, ellipsis: str = "…") -> str:
+    """``text`` cut to ``width`` px in ``font`` (pygame font: ``size(text)``), with an ellipsis."""
+    if width <= 0:
+        return ""
+    if font.size(text)[0] <= width:
+        return text
+    lo, hi = 0, len(text)
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if font.size(text[:mid].rstrip() + ellipsis)[0] <= width:
+            lo = mid
+        else:
+            hi = mid - 1
+    return text[:lo].rstrip() + ellipsis if lo else ""

@@ -27,6 +27,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from game.runtime.settings import CONSOLE_MODES
+
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
@@ -90,7 +92,6 @@ def _session_id(text: str) -> int:
     return v
 
 
-CONSOLE_CHOICES = ("window", "overlay", "off")
 CONSOLE_HELP = (
     "therapist console: window (a second window, default where the video driver has one), "
     "overlay (a side panel on F2) or off"
@@ -105,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--db", type=Path, help="session database (default: per-user data dir)")
     p.add_argument("--fullscreen", action="store_true", help="start the menu in fullscreen")
-    p.add_argument("--console", choices=CONSOLE_CHOICES, default=None, help=CONSOLE_HELP)
+    p.add_argument("--console", choices=CONSOLE_MODES, default=None, help=CONSOLE_HELP)
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     play = sub.add_parser("play", help="play one session", description="Play one session.")
@@ -166,7 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--no-record", action="store_true", help="do not write to the database")
     play.add_argument(
         "--console",
-        choices=CONSOLE_CHOICES,
+        choices=CONSOLE_MODES,
         default=argparse.SUPPRESS,
         help=CONSOLE_HELP,
     )
@@ -321,7 +322,7 @@ def _scale(text: str) -> float:
 
 def _split_pairs(pairs: Sequence[str]) -> dict[str, str]:
     """``--set NAME=VALUE`` arguments -> ``{NAME: VALUE}`` (the one key=value rule)."""
-    from game.runtime.session import parse_pair
+    from game.runtime.options import parse_pair
 
     try:
         return dict(parse_pair(pair, "--set") for pair in pairs)
@@ -336,8 +337,8 @@ def _device_names() -> tuple[str, ...]:
 
 
 def _play_options(args: argparse.Namespace) -> Any:
-    from game.runtime.session import INPUT_SOURCES as LEGACY_INPUT_DEVICES
-    from game.runtime.session import SessionOptions, parse_input, parse_options, parse_player
+    from devices.registry import INPUT_SOURCES as LEGACY_INPUT_DEVICES
+    from game.runtime.options import SessionOptions, parse_input, parse_options, parse_player
     from levels import base as levels_base
 
     try:
@@ -485,7 +486,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
         if summaries:
             _print_summary(summaries[-1], True)
         return code
-    from game.runtime.session import build_session, run_session
+    from game.runtime.build import build_session, run_session
 
     options.saved_values = {**options.saved_values, **_preset_values(args)}
     try:
@@ -705,7 +706,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         else:
             print("the plan is finished")
         return EXIT_OK
-    from game.runtime.session import parse_player
+    from game.runtime.options import parse_player
     from game.store import default_db_path
 
     parse_player(args.player)
@@ -874,8 +875,8 @@ def _usage_errors() -> tuple[type[BaseException], ...]:
     """Errors that mean "bad argument": refused parameters, files, options."""
     from devices.registry import DeviceOptionError
     from game.programs.plans import PlanError
+    from game.runtime.options import SessionError
     from game.runtime.script import ScriptError
-    from game.runtime.session import SessionError
     from game.runtime.settings import SettingsError
     from game.store import CorruptStoreError, SubjectIdError
     from game.study.spec import StudySpecError

@@ -31,13 +31,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from game.runtime.session import (
-    SessionOptions,
-    headless_session,
-    parse_pair,
-    run_headless,
-    run_session,
-)
+from game.runtime.build import headless_session, run_headless, run_session
+from game.runtime.options import SessionOptions, parse_pair
 from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.subject import (
     SUBJECT_MODEL_KEY,

@@ -35,6 +35,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from game.runtime.settings import override_text
+
 PLANS_DIR = Path(__file__).resolve().parents[2] / "assets" / "plans"
 
 DONE, INTERRUPTED, RUNNING, PENDING = "done", "interrupted", "running", "pending"
@@ -345,9 +347,9 @@ def step_options(
     ``base_overrides`` (the subject's preset, as ``--set`` strings) go under the
     step's own values: the plan decides its conditions and durations.
     """
-    from game.runtime.session import SessionOptions
+    from game.runtime.options import SessionOptions
 
-    overrides = {**dict(base_overrides or {}), **{k: _raw(v) for k, v in step.set.items()}}
+    overrides = {**dict(base_overrides or {}), **{k: override_text(v) for k, v in step.set.items()}}
     return SessionOptions(
         game=step.game,
         device=device,
@@ -359,12 +361,6 @@ def step_options(
         player=player,
         seconds=step.duration_s,
     )
-
-
-def _raw(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return str(value)
 
 
 def run_today(
@@ -386,7 +382,7 @@ def run_today(
     ``rest(seconds)`` is called between steps (headless: None, no waiting).
     ``seed`` seeds step k with ``seed + k``.
     """
-    from game.runtime.session import build_session, run_session
+    from game.runtime.build import build_session, run_session
     from game.store import SessionStore
 
     summaries: list[dict[str, Any]] = []
@@ -400,7 +396,7 @@ def run_today(
         for s in state.steps:
             if s.status == DONE or (not all_days and s.step.day != day):
                 continue
-            preset = {k: _raw(v) for k, v in store.preset(subject, s.step.game).items()}
+            preset = {k: override_text(v) for k, v in store.preset(subject, s.step.game).items()}
             options = step_options(
                 s.step,
                 subject,

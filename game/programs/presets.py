@@ -46,37 +46,6 @@ def save_subject_preset(
 
 def as_overrides(values: Mapping[str, Any]) -> dict[str, str]:
     """Parsed values as ``--set`` strings (booleans as true/false)."""
-    return {
-        k: ("true" if v is True else "false" if v is False else str(v)) for k, v in values.items()
-    }
+    from game.runtime.settings import override_text
 
-
-def save_menu_changes(menu: Any, changes: Mapping[str, str]) -> bool:
-    """The settings menu's Save for a chosen subject: the changes go into the subject's
-    preset (a new version), all or nothing; the menu shows what happened."""
-    from game.runtime.settings import SettingsError
-    from game.store import StoreError
-    from game.ui.screens.settings_menu import show_value
-    from levels.params import ParameterError
-
-    try:
-        version = save_subject_preset(
-            menu.app.store, menu.subject, menu.spec, changes, source="settings menu"
-        )
-    except (ParameterError, SettingsError) as exc:
-        bad = next((n for n in changes if n in str(exc)), None)
-        if bad is not None:
-            menu.entries[bad].set_text(show_value(menu.values[bad]))
-        menu.say(f"Not saved: {exc}", error=True)
-        return False
-    except (StoreError, OSError) as exc:
-        menu.say(f"Not saved: {exc}", error=True)
-        return False
-    menu._load_values()  # the computer's values with the new preset over them
-    for name in menu.rows:
-        menu.entries[name].set_text(show_value(menu.values[name]))
-    menu.say(
-        f"Saved {len(changes)} change(s) for {menu.subject} in {menu.spec.title} "
-        f"(preset version {version})."
-    )
-    return True
+    return {k: override_text(v) for k, v in values.items()}

@@ -38,20 +38,16 @@ from game.programs.progress import (
     session_kind,
     trend,
 )
+from levels.base import find
+from levels.view import STANDARD
 
 A4 = (8.27, 11.69)  # inches
-#: Okabe-Ito colours (colour-blind safe), as matplotlib hex
-COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442")
+#: the palette's series colours (colour-blind safe), as matplotlib hex
+COLOURS = tuple("#{:02x}{:02x}{:02x}".format(*rgb) for rgb in STANDARD.series)
 ROWS_PER_PAGE = 34
 CHARTS_PER_PAGE = 6
 #: samples kept per trace: enough for a printed figure, cheap to draw
 TRACE_POINTS = 1500
-
-
-def _spec(game: str) -> Any:
-    from levels.base import registered
-
-    return registered(include_test_only=True).get(game)
 
 
 def _text_page(pdf: Any, title: str, lines: Sequence[str], *, mono: bool = False) -> None:
@@ -139,7 +135,7 @@ def _progress_pages(pdf: Any, subject: str, game: str, rows: Sequence[Mapping[st
     import matplotlib.dates as mdates
     import matplotlib.pyplot as plt
 
-    spec = _spec(game)
+    spec = find(game)
     names = chart_measures(spec, rows)
     pages = 0
     for chunk in _chunks(names, CHARTS_PER_PAGE):
@@ -208,7 +204,7 @@ def adaptation_trace(store: Any, session_id: int, points: int = TRACE_POINTS) ->
     every = max(1, n // points)
     t: list[float] = []
     values: dict[str, list[float]] = {}
-    spec = _spec(str(rows["game"]))
+    spec = find(str(rows["game"]))
     config = rows.get("config") or {}
     labels = _channel_labels(spec, config.get("params", {}) if isinstance(config, dict) else {})
     for rec in store.iter_records(session_id):
@@ -243,7 +239,7 @@ def _channel_labels(spec: Any, config: Mapping[str, Any]) -> dict[str, tuple[str
 def _trace_pages(pdf: Any, store: Any, game: str, rows: Sequence[Mapping[str, Any]]) -> int:
     import matplotlib.pyplot as plt
 
-    spec = _spec(game)
+    spec = find(game)
     latest: dict[str, Mapping[str, Any]] = {}
     for row in rows:
         if row.get("status") == "complete" and int(row.get("n_samples") or 0) > 0:
@@ -311,7 +307,7 @@ def write_report(store: Any, subject: str, out: str | os.PathLike[str]) -> int:
                 pages += 1
             for game in games:
                 rows = [r for r in sessions if r["game"] == game]
-                table = _session_table(rows, _spec(game))
+                table = _session_table(rows, find(game))
                 for i, chunk in enumerate(_chunks(table, ROWS_PER_PAGE)):
                     title = f"Sessions of {subject} in {game}" + (" (cont.)" if i else "")
                     _text_page(pdf, title, chunk, mono=True)

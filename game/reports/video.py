@@ -22,30 +22,21 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from game.runtime.settings import override_text
+from levels.view import STANDARD, fit_text
+
 CODECS = {".mp4": "mp4v", ".m4v": "mp4v", ".avi": "MJPG", ".mov": "mp4v"}
-TRACE_COLOURS = (
-    (86, 180, 233),
-    (230, 159, 0),
-    (0, 158, 115),
-    (204, 121, 167),
-    (240, 228, 66),
-    (213, 94, 0),
-)
+TRACE_COLOURS = STANDARD.series
+PALETTE = STANDARD
 
 
 class VideoError(ValueError):
     """A video that cannot be made (unknown session, codec, size): one line."""
 
 
-def _raw(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return str(value)
-
-
 def replay_options(session_row: Mapping[str, Any], db: str | os.PathLike[str]) -> Any:
     """Options that play a stored session back with its own parameters and seed."""
-    from game.runtime.session import SessionOptions
+    from game.runtime.options import SessionOptions
 
     config = session_row.get("config") or {}
     params = config.get("params", {}) if isinstance(config, Mapping) else {}
@@ -57,7 +48,9 @@ def replay_options(session_row: Mapping[str, Any], db: str | os.PathLike[str]) -
         protocol=str(session_row.get("protocol") or "training"),
         seed=session_row.get("seed"),
         db=db,
-        overrides={k: _raw(v) for k, v in params.items() if not isinstance(v, (dict, list))},
+        overrides={
+            k: override_text(v) for k, v in params.items() if not isinstance(v, (dict, list))
+        },
         seconds=config.get("seconds") if isinstance(config, Mapping) else None,
         record=False,
     )
@@ -78,13 +71,13 @@ def trace_panel(
 
     w, h = size
     surf = pygame.Surface(size)
-    surf.fill((22, 24, 32))
-    pygame.draw.line(surf, (70, 76, 96), (0, 0), (w, 0))
+    surf.fill(PALETTE.bg)
+    pygame.draw.line(surf, PALETTE.line, (0, 0), (w, 0))
     t = list(trace.get("t") or [])
     channels: dict[str, Sequence[float]] = dict(trace.get("channels") or {})
     legend_w = min(300, w // 3)
     plot = pygame.Rect(legend_w + 8, 8, w - legend_w - 20, h - 16)
-    pygame.draw.rect(surf, (45, 49, 64), plot, 1)
+    pygame.draw.rect(surf, PALETTE.grid, plot, 1)
     span = duration_s if duration_s > 0 else (t[-1] if t else 1.0)
     line_h = font.get_linesize()
     for i, (name, values) in enumerate(channels.items()):
@@ -109,11 +102,10 @@ def trace_panel(
             pygame.draw.lines(surf, colour, False, pts, 2)
         y = 6 + i * line_h
         if y + line_h < h:
-            while len(text) > 4 and font.size(text)[0] > legend_w:
-                text = text[:-2] + "…" if not text.endswith("…") else text[:-2] + "…"
+            text = fit_text(font, text, legend_w)
             surf.blit(font.render(text, True, colour), (8, y))
     if not channels:
-        msg = font.render("no adaptation channels recorded", True, (200, 200, 210))
+        msg = font.render("no adaptation channels recorded", True, PALETTE.dim)
         surf.blit(msg, msg.get_rect(center=plot.center))
     return surf, plot
 
@@ -175,7 +167,7 @@ def render_video(
 
     from devices.input import NO_INPUT
     from game.reports.pdf import adaptation_trace
-    from game.runtime.session import build_session
+    from game.runtime.build import build_session
     from game.store import SessionStore
 
     out = Path(out)
@@ -230,7 +222,7 @@ def render_video(
                 x = plot.x + round(min(session.t / duration, 1.0) * plot.width) if duration else 0
                 pygame.draw.line(
                     canvas,
-                    (250, 250, 250),
+                    PALETTE.highlight,
                     (x, h - panel_h + plot.y),
                     (x, h - panel_h + plot.bottom),
                 )

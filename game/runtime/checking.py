@@ -13,7 +13,8 @@ import contextlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from game.runtime.session import SessionOptions, build_session, run_session
+from game.runtime.build import build_session, run_session
+from game.runtime.options import SessionOptions
 from game.store import Record, SessionStore
 from levels import base as levels_base
 from levels.base import LevelSpec

@@ -60,11 +60,19 @@ APP_KEYS: dict[str, type] = {
     "store_free_text": bool,
     # UI size factor over the window's own scale (game.ui.layout.SETTING_RANGE)
     "ui_scale": float,
-    # therapist console: window, overlay or off (game.ui.screens.console.CONSOLE_MODES)
+    # therapist console: window, overlay or off (CONSOLE_MODES)
     "console": str,
 }
 #: ``1`` or ``0`` overrides ``app.store_free_text``
 FREE_TEXT_ENV = "MOTORTRAIN_STORE_FREE_TEXT"
+
+
+def override_text(value: Any) -> str:
+    """A parsed parameter value as the exact ``--set NAME=VALUE`` text that gives it back
+    (booleans as ``true``/``false``; numbers in full, never rounded)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
 
 
 class SettingsError(ValueError):
@@ -301,3 +309,18 @@ def store_free_text_allowed() -> bool:
         return env.strip().lower() in ("1", "true", "yes", "on")
     settings = UserSettings.load()
     return settings.error is None and settings.get("store_free_text", False) is True
+
+
+CONSOLE_MODES = ("window", "overlay", "off")
+
+
+def parse_console_mode(text: str | None) -> str | None:
+    """``window``, ``overlay`` or ``off`` (any case); None or ``auto`` -> None; else ValueError."""
+    if text is None:
+        return None
+    mode = text.strip().lower()
+    if mode in ("", "auto"):
+        return None
+    if mode not in CONSOLE_MODES:
+        raise ValueError(f"--console must be one of {', '.join(CONSOLE_MODES)}, got {text!r}")
+    return mode

@@ -145,7 +145,8 @@ def run_subject(task: SubjectTask) -> list[dict[str, Any]]:
     """
     from threadpoolctl import threadpool_limits
 
-    from game.runtime.session import SessionOptions, run_headless
+    from game.runtime.build import run_headless
+    from game.runtime.options import SessionOptions
     from game.store import SessionStore
 
     rows: list[dict[str, Any]] = []

@@ -14,59 +14,29 @@ frame at a time with :meth:`App.step_frame` under ``SDL_VIDEODRIVER=dummy``.
 from __future__ import annotations
 
 import time
-from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from game.runtime.build import build_session
 from game.runtime.loop import Clock, FixedStepLoop, RealClock, validate_rates
+from game.runtime.options import SessionOptions
+from game.runtime.session import Session
+from game.runtime.settings import SettingsError, UserSettings, parse_console_mode
+from game.store import SessionStore, default_db_path
+from game.ui.choice import MenuChoice, PlanReturn
+from game.ui.frame_stats import FrameStats
+from game.ui.layout import SCALE_CHOICES, Layout
+from game.ui.navigation import Navigator
 from game.ui.scenes import SceneStack
+from game.ui.theme import ui_font
 
-if TYPE_CHECKING:
-    from game.runtime.session import SessionOptions
+__all__ = ["App", "FrameInfo", "FrameStats", "Notice", "run_menu", "run_play"]
 
 DEFAULT_SIZE = (1280, 720)
 MIN_SIZE = (640, 360)
 TITLE = "motortrain"
-
-
-class FrameStats:
-    """Rolling frame-work times (ms) with median and p99 over the last ``n`` frames."""
-
-    def __init__(self, n: int = 600) -> None:
-        self._ms: deque[float] = deque(maxlen=n)
-        self.frames = 0
-
-    def add(self, ms: float) -> None:
-        self._ms.append(ms)
-        self.frames += 1
-
-    def __len__(self) -> int:
-        return len(self._ms)
-
-    def percentile(self, q: float) -> float:
-        """The ``q``-th percentile (0..100, nearest rank) in ms; NaN before any frame."""
-        if not self._ms:
-            return float("nan")
-        data = sorted(self._ms)
-        k = min(len(data) - 1, max(0, round(q / 100.0 * (len(data) - 1))))
-        return data[k]
-
-    @property
-    def median(self) -> float:
-        return self.percentile(50.0)
-
-    @property
-    def p99(self) -> float:
-        return self.percentile(99.0)
-
-    def summary(self) -> dict[str, float]:
-        return {"median": self.median, "p99": self.p99, "frames": float(self.frames)}
-
-
-class SessionStartError(RuntimeError):
-    """A built session could not be shown (its game's view failed); the message says why."""
 
 
 @dataclass(frozen=True)
@@ -136,7 +106,7 @@ class App:
         self.clock: Clock = clock or RealClock()
         self.db_path = Path(db) if db is not None else None
         self.settings_path = Path(settings_path) if settings_path is not None else None
-        self._settings: Any | None = None
+        self._settings: UserSettings | None = None
         self._windowed_size = (max(size[0], MIN_SIZE[0]), max(size[1], MIN_SIZE[1]))
         self.fullscreen = False
         self.surface = pygame.display.set_mode(self._windowed_size, pygame.RESIZABLE)
@@ -148,6 +118,8 @@ class App:
             input_hub = InputHub()
         self.input_hub = input_hub
         self.stack = SceneStack(self)
+        #: builds and shows every screen (:mod:`game.ui.navigation`)
+        self.nav = Navigator(self)
         self.loop: FixedStepLoop | None = None
         self.stats = FrameStats()
         self.running = True
@@ -155,7 +127,7 @@ class App:
         #: the summary of the last session finished in this app (see PlayScene)
         self.last_summary: dict[str, Any] | None = None
         self._fonts: dict[int, Any] = {}
-        self._store: Any | None = None
+        self._store: SessionStore | None = None
         self._last: float | None = None
         self._stack_changed = False
         self._timer: Callable[[], float] = time.perf_counter
@@ -165,8 +137,6 @@ class App:
         self.console_mode, self.console = self._open_console(console)
 
     def _open_console(self, asked: str | None) -> tuple[str, Any]:
-        from game.ui.screens.console import open_console, parse_console_mode
-
         if asked is None:
             saved = self.settings.get("console")
             try:
@@ -175,7 +145,7 @@ class App:
                 asked = None
         else:
             asked = parse_console_mode(asked)
-        mode, console, notice = open_console(self, asked)
+        mode, console, notice = self.nav.open_console(asked)
         if notice:
             self.notify(notice, 8.0)
         return mode, console
@@ -189,8 +159,6 @@ class App:
         """The app's font (the menus' family) as wide as pygame's default at ``px``, cached."""
         font = self._fonts.get(px)
         if font is None:
-            from game.ui.theme import ui_font
-
             font = self._fonts[px] = ui_font(px)
         return font
 
@@ -208,9 +176,6 @@ class App:
         """Text and widget size one choice up (``step`` 1), down (−1) or back to normal
         (0) among :data:`game.ui.layout.SCALE_CHOICES`; applied at once (each screen lays
         itself out again) and kept in the settings file. Returns the new factor."""
-        from game.runtime.settings import SettingsError
-        from game.ui.layout import SCALE_CHOICES
-
         factors = sorted(f for _, f in SCALE_CHOICES)
         now = self.ui_scale_setting
         if step > 0:  # the next choice above (a hand-set value between two counts too)
@@ -242,21 +207,17 @@ class App:
         return float(value) if isinstance(value, int | float) else 1.0
 
     @property
-    def store(self) -> Any:
+    def store(self) -> SessionStore:
         """The shared :class:`~game.store.SessionStore`, opened on first use."""
         if self._store is None:
-            from game.store import SessionStore, default_db_path
-
             path = self.db_path if self.db_path is not None else default_db_path()
             self._store = SessionStore(Path(path))
         return self._store
 
     @property
-    def settings(self) -> Any:
+    def settings(self) -> UserSettings:
         """The per-user :class:`~game.runtime.settings.UserSettings`, loaded on first use."""
         if self._settings is None:
-            from game.runtime.settings import UserSettings
-
             self._settings = UserSettings.load(self.settings_path)
         return self._settings
 
@@ -267,32 +228,16 @@ class App:
             self._store = None
 
     def start_session(
-        self, options: SessionOptions, *, session: Any | None = None, choice: Any = None
-    ) -> Any:
-        """Switch to the play scene of a session; the one way into a game.
-
-        Builds the session from ``options`` on the app's clock unless
-        ``session`` (already built) is given, makes the game's view, and
-        replaces the top scene (the menu, the results screen) by the play
-        scene; ``choice`` is the menu choice the results screen returns to.
-        Raises what :func:`~game.runtime.session.build_session` raises, or
-        :class:`SessionStartError` when the game's view cannot be made (the
-        session is then finished as aborted). Returns the session.
-        """
-        from game.runtime.session import build_session
-        from game.ui.screens.play import PlayScene
-
-        if session is None:
-            session = build_session(options, clock=self.clock)
-        try:
-            view = session.spec.make_view(session.config)
-        except Exception as exc:  # a broken game package must not take the menu down
-            session.finish("aborted")
-            raise SessionStartError(f"{session.spec.title}: {exc}") from exc
-        self.stack.replace(
-            PlayScene(options, session=session, view=view, choice=choice, instructions=True)
-        )
-        return session
+        self,
+        options: SessionOptions,
+        *,
+        session: Session | None = None,
+        choice: MenuChoice | None = None,
+        plan_next: PlanReturn | None = None,
+    ) -> Session:
+        """Switch to the play scene of a session; the one way into a game (every screen
+        comes through here). See :meth:`game.ui.navigation.Navigator.play`."""
+        return self.nav.play(options, session=session, choice=choice, plan_next=plan_next)
 
     def inputs(self) -> Any:
         """The device-independent :class:`~levels.base.InputState` of this instant."""
@@ -502,8 +447,6 @@ class App:
     def _draw_notices(self, surface: Any) -> None:
         """The notices, newest at the bottom right, in the UI's scale; a notice wider
         than the window is wrapped at word boundaries, never cut."""
-        from game.ui.layout import Layout
-
         L = Layout.for_window(surface.get_size(), self.ui_scale_setting)
         font = self.font(max(12, L.px(22)))
         pad, gap = L.px(12), L.px(8)
@@ -568,8 +511,6 @@ def _describe_input_event(kind: str, data: dict[str, Any]) -> str:
 # -- CLI entry points ---------------------------------------------------------
 def run_menu(args: Any) -> int:
     """``python main.py``: open the window with the main menu. Returns the exit code."""
-    from game.ui.screens.main_menu import MainMenu
-
     app = App(
         db=getattr(args, "db", None),
         fullscreen=bool(getattr(args, "fullscreen", False)),
@@ -577,7 +518,7 @@ def run_menu(args: Any) -> int:
     )
     if not app.fullscreen and app.settings.get("fullscreen") is True:
         app.toggle_fullscreen()
-    app.stack.push(MainMenu())
+    app.nav.main_menu()
     app.run()
     return 0
 
@@ -594,8 +535,6 @@ def run_play(
     the summary of the last session played (``play --json``) once the window
     has closed.
     """
-    from game.runtime.session import build_session
-
     clock = RealClock()
     session = build_session(options, clock=clock)
     try:

@@ -20,34 +20,16 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from game.ui.format import format_clock, format_countdown, format_score
 from levels.view import STANDARD, Palette
+
+__all__ = ["Hud", "format_clock", "format_countdown", "format_score", "short_title"]
 
 HUD_FG = STANDARD.text
 HUD_DIM = STANDARD.dim
 HUD_BG = STANDARD.hud_bg
 WARN_BG = (*STANDARD.banner_bg, 225)
 GAP = 20  # px between HUD items at 720 px
-
-
-def format_clock(seconds: float) -> str:
-    """``m:ss`` for a time in s, rounded down (negative and NaN show as 0:00)."""
-    if not math.isfinite(seconds) or seconds < 0:
-        seconds = 0.0
-    m, s = divmod(int(seconds), 60)
-    return f"{m}:{s:02d}"
-
-
-def format_countdown(seconds: float) -> str:
-    """``m:ss`` for a time left in s, rounded up (a full minute shows as 1:00, not 0:59)."""
-    if not math.isfinite(seconds) or seconds < 0:
-        seconds = 0.0
-    return format_clock(float(math.ceil(seconds - 1e-9)))
-
-
-def format_score(score: float) -> str:
-    if not math.isfinite(score):
-        return "–"
-    return f"{score:.0f}" if abs(score) >= 100 or float(score).is_integer() else f"{score:.1f}"
 
 
 def short_title(title: str) -> str:

@@ -22,6 +22,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from levels.view import fit_text
+
+__all__ = ["Layout", "fit_text", "layout_problems", "scaled_theme", "ui_scale"]
+
 DESIGN_SIZE = (1280, 720)
 #: below this the default font is no longer readable (15 px hint text -> 11 px)
 MIN_SCALE = 0.75
@@ -206,17 +210,3 @@ def _describe(el: Any) -> str:
     return str(ids[-1]) if ids else ""
 
 
-def fit_text(font: Any, text: str, width: int, ellipsis: str = "…") -> str:
-    """``text`` cut to ``width`` px in ``font`` (pygame font: ``size(text)``), with an ellipsis."""
-    if width <= 0:
-        return ""
-    if font.size(text)[0] <= width:
-        return text
-    lo, hi = 0, len(text)
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        if font.size(text[:mid].rstrip() + ellipsis)[0] <= width:
-            lo = mid
-        else:
-            hi = mid - 1
-    return text[:lo].rstrip() + ellipsis if lo else ""

@@ -10,18 +10,121 @@ and goes up, so a game keeps drawing under an overlay.
 The stack itself is plain Python and testable without a display. pygame and
 pygame_gui are imported only inside :class:`GuiScene` methods (the base of
 the menus, overlays and results), never at import time.
+
+Screens never import each other or the app. A scene reaches the app through
+:class:`Host` (``scene.app``, implemented by :class:`game.ui.app.App`) and asks
+:class:`Navigation` (``app.nav``, implemented by
+:class:`game.ui.navigation.Navigator`, the only code that constructs screens) to
+go somewhere: the main menu, a game, its results, a subject's history or plan.
+What travels between screens is plain data (:mod:`game.ui.choice`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
+from devices.clock import Clock
+from game.runtime.loop import FixedStepLoop
+from game.runtime.options import SessionOptions
+from game.runtime.session import Session
+from game.runtime.settings import UserSettings
+from game.store import SessionStore
+from game.ui.choice import MenuChoice, PlanReturn
+from game.ui.frame_stats import FrameStats
 from game.ui.layout import Layout, scaled_theme
+from levels.base import LevelSpec
 
-if TYPE_CHECKING:
-    from game.ui.app import App
+
+class Navigation(Protocol):
+    """Where a screen can go. Each call builds the screen and shows it."""
+
+    def main_menu(self, choice: MenuChoice | None = None) -> None:
+        """Back to the main menu (in place of the current screen)."""
+
+    def play(
+        self,
+        options: SessionOptions,
+        *,
+        session: Session | None = None,
+        choice: MenuChoice | None = None,
+        plan_next: PlanReturn | None = None,
+    ) -> Session:
+        """Start a game (built from ``options`` unless ``session`` is given) in place of
+        the current screen; raises what the build raises or ``SessionStartError``."""
+        ...
+
+    def results(
+        self,
+        summary: Mapping[str, Any],
+        *,
+        options: SessionOptions | None = None,
+        choice: MenuChoice | None = None,
+        plan_next: PlanReturn | None = None,
+    ) -> None:
+        """The results of a finished session, in place of the current screen."""
+
+    def plan(self, subject: str, *, choice: MenuChoice | None = None, rest_s: float = 0.0,
+             replace: bool = False) -> None:  # fmt: skip
+        """A subject's plan of the day: pushed over the menu, or in place of the current
+        screen (``replace``, after a plan step's results)."""
+
+    def history(self, subject: str, game: str | None = None) -> None:
+        """A subject's history, pushed over the current screen."""
+
+    def settings(self, spec: LevelSpec, subject: str | None = None) -> None:
+        """A game's settings (or a subject's preset), pushed over the current screen."""
+
+    def pause(self, play: Scene) -> Scene:
+        """A pause overlay for the running game ``play`` (the game keeps it for reuse)."""
+        ...
+
+    def therapist(self, play: Scene) -> Scene:
+        """A therapist's side panel for ``play`` (the game keeps it for reuse)."""
+        ...
+
+
+class Host(Protocol):
+    """The app as a screen sees it."""
+
+    db_path: Path | None
+    clock: Clock
+    input_hub: Any
+    console: Any
+    console_mode: str
+    stats: FrameStats
+    loop: FixedStepLoop | None
+    running: bool
+    last_summary: dict[str, Any] | None
+    mouse_window: Any
+    nav: Navigation
+    stack: SceneStack
+
+    @property
+    def size(self) -> tuple[int, int]: ...
+
+    @property
+    def store(self) -> SessionStore: ...
+
+    @property
+    def settings(self) -> UserSettings: ...
+
+    @property
+    def ui_scale_setting(self) -> float: ...
+
+    def font(self, px: int) -> Any: ...
+
+    def notify(self, text: str, seconds: float = 4.0) -> None: ...
+
+    def start_session(
+        self,
+        options: SessionOptions,
+        *,
+        session: Session | None = None,
+        choice: MenuChoice | None = None,
+        plan_next: PlanReturn | None = None,
+    ) -> Session: ...
 
 
 class Scene:
@@ -34,7 +137,7 @@ class Scene:
         overlay: True when the scene below stays visible (drawn first).
         passes_update: True when the scenes below keep being stepped while
             this one is on top (a live overlay); False freezes them.
-        app: the owning :class:`~game.ui.app.App`, set by the stack on push.
+        app: the owning :class:`Host`, set by the stack on push.
     """
 
     control_hz: int | None = None
@@ -43,7 +146,7 @@ class Scene:
     name: str = "scene"
 
     def __init__(self) -> None:
-        self.app: App | None = None
+        self.app: Host | None = None
         self.stack: SceneStack | None = None
 
     # -- lifecycle ---------------------------------------------------------
@@ -79,7 +182,7 @@ class Scene:
 class SceneStack:
     """A stack of scenes; the last element is the top."""
 
-    def __init__(self, app: App | None = None) -> None:
+    def __init__(self, app: Host | None = None) -> None:
         self.app = app
         self._scenes: list[Scene] = []
         #: bumped on every push/pop/replace (the app uses it to spot a slow scene change)
@@ -238,7 +341,7 @@ class GuiScene(Scene):
         if area is not None:
             area.show(text, error)
 
-    def prepare(self, app: App) -> None:
+    def prepare(self, app: Host) -> None:
         """Build the UI before the first push (pygame_gui elements take tens of ms)."""
         self.app = app
         self._ensure_ui()

@@ -21,7 +21,8 @@ import pytest
 
 from adaptation.engine import Performance
 from devices.base import Command, Sample
-from game.runtime.session import SessionOptions, build_session, jsonable, run_session
+from game.runtime.build import build_session, run_session
+from game.runtime.options import SessionOptions, jsonable
 from game.store import SessionStore
 from levels import base as levels_base
 from levels.base import NO_INPUT, InputState, StepResult

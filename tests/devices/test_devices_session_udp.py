@@ -21,7 +21,9 @@ pytest.importorskip("game.runtime.session")
 # levels/__init__.py may not have registered the games (see test_devices_conformance)
 pytest.importorskip("levels.mirror_square")
 
-from game.runtime.session import STALE_MESSAGE, SessionOptions, build_session  # noqa: E402
+from game.runtime.build import build_session
+from game.runtime.options import SessionOptions
+from game.runtime.session import STALE_MESSAGE
 from levels.base import NO_INPUT  # noqa: E402
 
 

@@ -208,7 +208,7 @@ def test_nothing_opens_a_display_or_font_at_import() -> None:
         "import json, pygame\n"
         "import game.ui.app, game.ui.scenes, game.ui.hud, game.cli, game.runtime.session\n"
         "import game.ui.screens.main_menu, game.ui.screens.settings_menu\n"
-        "import game.ui.screens.overlays\n"
+        "import game.ui.screens.pause, game.ui.screens.therapist, game.ui.navigation\n"
         "import game.ui.screens.results, game.ui.screens.play\n"
         "import levels.tunnels.view, levels.mirror_square.view\n"
         "print(json.dumps([pygame.display.get_init(), pygame.font.get_init(),\n"
@@ -228,7 +228,7 @@ def test_nothing_opens_a_display_or_font_at_import() -> None:
 def test_run_play_refuses_bad_options_before_opening_a_window(tmp_path) -> None:
     from test_app_gui_support import PROBE, probe_spec
 
-    from game.runtime.session import SessionError, SessionOptions
+    from game.runtime.options import SessionError, SessionOptions
     from game.ui.app import run_play
 
     probe_spec()
@@ -266,7 +266,8 @@ def test_the_app_runs_the_same_session_as_a_headless_run(tmp_path) -> None:
     from test_app_gui_support import PROBE, probe_spec
 
     from devices.input_hub import InputHub
-    from game.runtime.session import SessionOptions, build_session
+    from game.runtime.build import build_session
+    from game.runtime.options import SessionOptions
     from game.store import SessionStore
     from game.ui.screens.play import PlayScene
     from levels.base import NO_INPUT

@@ -146,7 +146,7 @@ def app(tmp_path: Path):
 
 
 def test_frame_stats_nearest_rank_percentiles() -> None:
-    from game.ui.app import FrameStats
+    from game.ui.frame_stats import FrameStats
 
     stats = FrameStats(n=100)
     assert math.isnan(stats.median)
@@ -161,7 +161,7 @@ def test_frame_stats_nearest_rank_percentiles() -> None:
 
 
 def test_hud_formats() -> None:
-    from game.ui.hud import format_clock, format_score
+    from game.ui.format import format_clock, format_score
 
     assert format_clock(0) == "0:00"
     assert format_clock(61.9) == "1:01"

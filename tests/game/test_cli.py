@@ -222,7 +222,7 @@ def test_windowed_play_goes_to_the_app(
     o = calls[-1]
     assert (o.game, o.seed, o.player, o.overrides) == (GAME, 3, "virtual", {"damping": "4"})
     assert o.saved_values == {"damping": 7.0, "amplitude": 0.1}
-    from game.runtime.session import load_config
+    from game.runtime.build import load_config
 
     config = load_config(levels_base.get(GAME), o)
     assert (config.damping, config.amplitude) == (4.0, 0.1)  # --set wins over saved settings
@@ -336,7 +336,7 @@ def test_subjects_add_and_list_pseudonymous_codes(
 def test_a_device_that_cannot_open_names_itself_exit_1(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import game.runtime.session as session_mod
+    import game.runtime.build as session_mod
 
     class Busy:
         stale = False

@@ -18,17 +18,12 @@ from test_app_gui_support import (
 )
 
 from adaptation.state import AdaptState, ChannelSpec, ChannelSpecs
-from game.runtime.session import SessionOptions
-from game.ui.screens.console import (
-    ConsoleScene,
-    TrendRecorder,
-    nice_limits,
-    open_console,
-    parse_console_mode,
-    polyline,
-)
-from game.ui.screens.overlays import TherapistOverlay
+from game.runtime.options import SessionOptions
+from game.runtime.settings import parse_console_mode
+from game.ui.charts import nice_limits, polyline
+from game.ui.screens.console import ConsoleScene, TrendRecorder, open_console
 from game.ui.screens.play import PlayScene
+from game.ui.screens.therapist import TherapistOverlay
 
 
 # -- pure parts ------------------------------------------------------------------------

@@ -9,10 +9,11 @@ import pygame
 import pytest
 from test_app_gui_support import frame, frames, make_app
 
-from game.runtime.session import SessionOptions
+from game.runtime.options import SessionOptions
 from game.ui.layout import Layout, fit_text, layout_problems, scaled_theme, ui_scale
+from game.ui.screens.history import HistoryScene
 from game.ui.screens.main_menu import MainMenu
-from game.ui.screens.results import HistoryScene, ResultsScene
+from game.ui.screens.results import ResultsScene
 from game.ui.screens.settings_menu import SettingsMenu
 from levels.base import registered
 

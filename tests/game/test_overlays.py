@@ -19,9 +19,12 @@ from test_app_gui_support import (
 )
 
 from adaptation.state import ChannelSpec
-from game.runtime.session import STALE_MESSAGE, SessionOptions
-from game.ui.screens.overlays import PauseOverlay, TherapistOverlay, describe_channel, parse_values
+from game.runtime.options import SessionOptions
+from game.runtime.session import STALE_MESSAGE
+from game.ui.screens.pause import PauseOverlay
 from game.ui.screens.play import PlayScene
+from game.ui.screens.therapist import TherapistOverlay
+from game.ui.therapist_controls import describe_channel, parse_values
 from levels.base import registered
 
 # a label too small for its text is a layout bug: the text is cut off on screen

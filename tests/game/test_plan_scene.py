@@ -6,10 +6,11 @@ import pytest
 from test_app_gui_support import PROBE, click, frame, frames, make_app, probe_spec
 
 from game.programs.plans import DONE, PENDING, plan_from_dict, progress
+from game.ui.screens.history import HistoryScene
 from game.ui.screens.main_menu import MainMenu
 from game.ui.screens.plan import PlanScene
 from game.ui.screens.play import PlayScene
-from game.ui.screens.results import HistoryScene, ResultsScene
+from game.ui.screens.results import ResultsScene
 
 pytestmark = pytest.mark.filterwarnings("error:Label Rect is too small")
 
@@ -95,7 +96,7 @@ def test_history_writes_the_report_and_replays_a_selected_session(app, tmp_path)
     pytest.importorskip("matplotlib")
     probe_spec()
     app.store.add_subject("S01")
-    from game.runtime.session import SessionOptions
+    from game.runtime.options import SessionOptions
 
     options = SessionOptions(game=PROBE, subject="S01", db=app.db_path, seed=3,
                              overrides={"session_s": "0.5", "trial_s": "0.25"})  # fmt: skip

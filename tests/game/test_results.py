@@ -7,17 +7,13 @@ import pytest
 from test_app_gui_support import PROBE, click, frame, frames, make_app, probe_spec
 
 from game.programs.progress import Point
-from game.runtime.session import SessionOptions
+from game.runtime.options import SessionOptions
 from game.store import SessionStore
+from game.ui.charts import draw_series_chart
+from game.ui.format import format_duration, key_metrics
 from game.ui.screens.main_menu import MainMenu
 from game.ui.screens.play import PlayScene
-from game.ui.screens.results import (
-    ResultsScene,
-    draw_series_chart,
-    format_duration,
-    format_metric,
-    key_metrics,
-)
+from game.ui.screens.results import ResultsScene, format_metric
 
 # a label too small for its text is a layout bug: the text is cut off on screen
 pytestmark = pytest.mark.filterwarnings("error:Label Rect is too small")
@@ -198,7 +194,7 @@ def test_session_ending_under_the_therapist_overlay_reaches_results(app) -> None
 
 # -- history screen -----------------------------------------------------------------
 def test_history_lists_sessions_charts_and_exports(app, tmp_path) -> None:
-    from game.ui.screens.results import HistoryScene
+    from game.ui.screens.history import HistoryScene
 
     start_play(app)
     first = run_until_results(app)
@@ -232,7 +228,8 @@ def test_history_lists_sessions_charts_and_exports(app, tmp_path) -> None:
 
 
 def test_history_game_filter(app) -> None:
-    from game.ui.screens.results import HistoryScene, session_line
+    from game.ui.format import session_line
+    from game.ui.screens.history import HistoryScene
 
     start_play(app)
     run_until_results(app)
@@ -269,7 +266,7 @@ def test_history_game_filter(app) -> None:
     ],
 )
 def test_nice_axis_range(lo, hi, expected) -> None:
-    from game.ui.screens.results import nice_range
+    from game.ui.charts import nice_range
 
     got = nice_range(lo, hi)
     assert got == pytest.approx(expected)
@@ -333,7 +330,7 @@ def test_play_again_and_the_menu_go_through_app_start_session(app, monkeypatch) 
 
 
 def test_a_game_whose_view_fails_is_not_started(app, monkeypatch) -> None:
-    from game.ui.app import SessionStartError
+    from game.runtime.build import SessionStartError
 
     spec = probe_spec()
 

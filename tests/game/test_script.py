@@ -10,8 +10,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
 import probe_level  # noqa: E402
 
+from game.runtime.build import build_session, run_headless
+from game.runtime.options import SessionOptions
 from game.runtime.script import ScriptCursor, ScriptError, load_script, parse_script  # noqa: E402
-from game.runtime.session import SessionOptions, build_session, run_headless  # noqa: E402
 from game.store import SessionStore  # noqa: E402
 from levels import base as levels_base  # noqa: E402
 from levels.base import NO_INPUT, InputState  # noqa: E402

@@ -10,14 +10,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
 import probe_level  # noqa: E402
 
-from game.runtime.session import (  # noqa: E402
-    STALE_MESSAGE,
-    SessionError,
-    SessionOptions,
-    build_session,
-    parse_player,
-    run_headless,
-)
+from game.runtime.build import build_session, run_headless
+from game.runtime.options import SessionError, SessionOptions, parse_player
+from game.runtime.session import STALE_MESSAGE
 from game.store import SessionStore  # noqa: E402
 from levels.base import NO_INPUT  # noqa: E402
 from levels.params import ParameterError  # noqa: E402
@@ -240,7 +235,7 @@ def test_bad_options_are_refused(tmp_path: Path) -> None:
 
 
 def test_exception_in_a_run_marks_the_session_aborted(tmp_path: Path, monkeypatch) -> None:
-    from game.runtime.session import run_session
+    from game.runtime.build import run_session
 
     db = tmp_path / "s.db"
     s = build_session(opts(db, seconds=1.0, player="virtual"))
@@ -326,7 +321,7 @@ class _HardwareLike:
 
 
 def test_real_hardware_headless_follows_the_wall_clock(monkeypatch) -> None:
-    import game.runtime.session as session_mod
+    import game.runtime.build as session_mod
 
     clock = _FakeWallClock()
     monkeypatch.setattr(session_mod, "_make_device", lambda *a: _HardwareLike(clock))
@@ -355,7 +350,7 @@ def test_snapshot_carries_adaptation_and_pause_state() -> None:
 
 
 def test_a_device_that_cannot_open_records_nothing(tmp_path: Path, monkeypatch) -> None:
-    import game.runtime.session as session_mod
+    import game.runtime.build as session_mod
 
     class Broken(probe_level.ProbeDevice):
         def open(self) -> None:
@@ -375,7 +370,7 @@ def test_a_device_that_cannot_open_records_nothing(tmp_path: Path, monkeypatch) 
 def test_rendered_frames_can_be_exported(tmp_path: Path) -> None:
     import pygame
 
-    from game.runtime.session import run_session
+    from game.runtime.build import run_session
 
     frames: list[int] = []
 
@@ -393,7 +388,7 @@ def test_rendered_frames_can_be_exported(tmp_path: Path) -> None:
 
 def test_real_hardware_headless_reads_one_fresh_sample_per_tick(monkeypatch) -> None:
     """Ticks are spread at the control rate, so a 240 Hz device is seen at 240 Hz, not 60 Hz."""
-    import game.runtime.session as session_mod
+    import game.runtime.build as session_mod
 
     clock = _FakeWallClock()
     device = _HardwareLike(clock)

@@ -20,7 +20,8 @@ from adaptation.engine import Performance
 from adaptation.state import AdaptState, ChannelSpecs
 from devices.base import Command, DeviceProfile, DeviceStatus, Sample, SampleBatch
 from devices.replay import Recording, ReplayDevice
-from game.runtime.session import SessionOptions, build_session, run_session
+from game.runtime.build import build_session, run_session
+from game.runtime.options import SessionOptions
 from game.store import MIGRATIONS, SessionStore
 from levels import base as levels_base
 from levels.base import InputState, Level, LevelSpec, StepResult

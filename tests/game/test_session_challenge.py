@@ -12,7 +12,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
 import probe_level  # noqa: E402
 
 from adaptation.challenge import ChallengePointLaw  # noqa: E402
-from game.runtime.session import SessionOptions, build_session  # noqa: E402
+from game.runtime.build import build_session
+from game.runtime.options import SessionOptions
 from game.store import SessionStore  # noqa: E402
 from levels.base import register, registered  # noqa: E402
 from levels.params import ParameterError  # noqa: E402

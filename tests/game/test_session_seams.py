@@ -30,15 +30,9 @@ from devices.base import (
 )
 from devices.clock import ManualClock
 from devices.safety import SafetyLimits
-from game.runtime.session import (
-    Session,
-    SessionError,
-    SessionOptions,
-    build_session,
-    headless_session,
-    parse_input,
-    run_session,
-)
+from game.runtime.build import build_session, headless_session, run_session
+from game.runtime.options import SessionError, SessionOptions, parse_input
+from game.runtime.session import Session
 from game.store import SessionStore
 from levels import base as levels_base
 from levels.base import NO_INPUT, InputState, Level, LevelSpec, StepResult

@@ -11,7 +11,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "conformance"))
 import probe_level  # noqa: E402
 
-from game.runtime.session import SessionOptions, build_session  # noqa: E402
+from game.runtime.build import build_session
+from game.runtime.options import SessionOptions
 from game.runtime.settings import (  # noqa: E402
     SettingsError,
     UserSettings,

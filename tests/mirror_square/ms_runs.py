@@ -6,7 +6,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from game.runtime.session import Session, headless_session, run_session
+from game.runtime.build import headless_session, run_session
+from game.runtime.session import Session
 from levels.mirror_square.config import MirrorSquareConfig
 
 

@@ -85,7 +85,7 @@ def test_adjustment_delay_bls_vs_fixed_step(capsys: pytest.CaptureFixture[str]) 
 
 def test_every_damping_change_goes_through_the_safety_wrapper() -> None:
     from devices.base import unwrap
-    from game.runtime.session import headless_session
+    from game.runtime.build import headless_session
 
     cfg = MirrorSquareConfig(condition="bls", duration_s=SECONDS)
     session = headless_session("mirror-square", cfg, player=PAIR, seed=3)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from ms_runs import run_trial
 
-from game.runtime.session import SessionOptions, run_headless
+from game.runtime.build import run_headless
+from game.runtime.options import SessionOptions
 from game.store import SessionStore
 from levels.human.impairment import Impairment
 from levels.mirror_square.config import MirrorSquareConfig

@@ -238,7 +238,8 @@ def test_recorded_pretrain_sweep_registers_the_subject_model(tmp_path: Path) -> 
 
 def test_main_play_uses_the_subjects_model_and_reports_a_fallback(tmp_path: Path) -> None:
     """`main.py play mirror-square --subject ID` goes through LevelSpec.subject_config."""
-    from game.runtime.session import SessionOptions, build_session
+    from game.runtime.build import build_session
+    from game.runtime.options import SessionOptions
     from game.store import SessionStore
 
     db = tmp_path / "sessions.db"

@@ -7,7 +7,8 @@ import math
 import pytest
 from test_model import REQUIRED  # the required metric keys, written once
 
-from game.runtime.session import SessionOptions, build_session, run_headless
+from game.runtime.build import build_session, run_headless
+from game.runtime.options import SessionOptions
 from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.model import MirrorSquareLevel
 from levels.mirror_square.view import MirrorSquareView, comparison_rows, draw_comparison

@@ -164,7 +164,8 @@ REQUIRED_METRICS = (
 
 
 def test_session_metrics_and_group_option() -> None:
-    from game.runtime.session import SessionOptions, build_session, run_session
+    from game.runtime.build import build_session, run_session
+    from game.runtime.options import SessionOptions
     from levels.params import ParameterError
 
     opts = SessionOptions(

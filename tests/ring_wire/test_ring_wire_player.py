@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from game.runtime.session import SessionOptions, build_session
+from game.runtime.build import build_session
+from game.runtime.options import SessionOptions
 from levels.human.learning import LearnerParams
 from levels.ring_wire.player import TRIAL_S, VirtualRingPlayer, make_player
 

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from game.runtime.session import SessionOptions, run_headless
+from game.runtime.build import run_headless
+from game.runtime.options import SessionOptions
 from game.store import SessionStore
 from levels.ring_wire.laws import stored_session_index
 

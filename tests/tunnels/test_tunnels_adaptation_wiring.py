@@ -173,7 +173,8 @@ def test_a_trained_player_is_pushed_into_augmentation_not_locked_in_guidance(con
     """Issue 12.1: with e0 at a trained player's typical window error, a trained virtual
     player's gain takes both signs and stays near zero, and its cursor neither stays
     fully visible nor fades out; an intermediate player is held in error augmentation."""
-    from game.runtime.session import SessionOptions, build_session
+    from game.runtime.build import build_session
+    from game.runtime.options import SessionOptions
 
     def trace(skill):
         opts = SessionOptions(
@@ -202,7 +203,8 @@ def test_evaluation_trials_end_at_a_wall_not_at_the_cap(config):
     """Issue 12.2: the cap (trial_max_s) is a safety net. A trained player after 15 min of
     practice loses an evaluation trial to a wall (the tunnel is at its narrowest after
     (w0 − w_min)/n = 65 s), long before the cap; its outcome is survival / trial_max_s."""
-    from game.runtime.session import SessionOptions, build_session, run_session
+    from game.runtime.build import build_session, run_session
+    from game.runtime.options import SessionOptions
 
     opts = SessionOptions(
         game="tunnels",

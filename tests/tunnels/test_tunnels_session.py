@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from game.runtime.session import SessionOptions, build_session, run_headless
+from game.runtime.build import build_session, run_headless
+from game.runtime.options import SessionOptions
 from game.store import SessionStore
 from levels import base as levels_base
 

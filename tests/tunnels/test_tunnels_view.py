@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from game.runtime.session import SessionOptions, build_session
+from game.runtime.build import build_session
+from game.runtime.options import SessionOptions
 
 
 @pytest.fixture(scope="module")

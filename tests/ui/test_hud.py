@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from game.ui.hud import Hud, format_countdown, short_title
+from game.ui.format import format_countdown
+from game.ui.hud import Hud, short_title
 
 SIZES = ((640, 360), (900, 600), (1280, 720))
 LONG_TITLE = "Tunnels and coins (finger torque tracking)"

@@ -7,7 +7,7 @@ from pathlib import Path
 import pygame
 import pytest
 
-from game.ui.screens.instructions import COUNTDOWN_S, GO_S, InstructionsScene, wrap
+from game.ui.instructions import COUNTDOWN_S, GO_S, InstructionsScene, wrap
 from levels.view import Sounds
 
 FRAME = 1.0 / 60.0
@@ -143,7 +143,7 @@ def make_app(tmp_path: Path):
 
 
 def test_a_person_starting_a_game_gets_the_page_then_3_2_1_before_the_session_runs(tmp_path):
-    from game.runtime.session import SessionOptions
+    from game.runtime.options import SessionOptions
     from game.ui.screens.play import PlayScene
 
     app = make_app(tmp_path)
@@ -174,7 +174,7 @@ def test_a_person_starting_a_game_gets_the_page_then_3_2_1_before_the_session_ru
 
 
 def test_a_virtual_player_starts_at_once(tmp_path):
-    from game.runtime.session import SessionOptions
+    from game.runtime.options import SessionOptions
 
     app = make_app(tmp_path)
     try:
@@ -189,7 +189,7 @@ def test_a_virtual_player_starts_at_once(tmp_path):
 
 
 def test_high_contrast_setting_reaches_the_view_and_the_hud(tmp_path):
-    from game.runtime.session import SessionOptions
+    from game.runtime.options import SessionOptions
     from game.ui.theme import HIGH_CONTRAST
 
     (tmp_path / "settings.toml").write_text("[app]\nhigh_contrast = true\n", encoding="utf-8")

@@ -10,7 +10,8 @@ import pygame
 import pytest
 from ui_support import draw_recording, overlaps
 
-from game.runtime.session import SessionOptions, build_session
+from game.runtime.build import build_session
+from game.runtime.options import SessionOptions
 from levels.view import SOUND_FILES, Sounds
 
 SIZES = ((640, 360), (900, 600), (1280, 720))

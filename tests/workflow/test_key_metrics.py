@@ -7,7 +7,8 @@ import math
 import pytest
 
 from game.programs.progress import measures, metric_rows, sweep_problem
-from game.runtime.session import SessionOptions, build_session, run_session
+from game.runtime.build import build_session, run_session
+from game.runtime.options import SessionOptions
 from levels.base import registered
 from levels.params import ParameterError, apply_overrides
 

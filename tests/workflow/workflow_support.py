@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from game.runtime.session import SessionOptions, build_session, run_session
+from game.runtime.build import build_session, run_session
+from game.runtime.options import SessionOptions
 
 
 def record(db: Path, game: str, subject: str | None = "S01", seconds: float = 2.0, **kw):

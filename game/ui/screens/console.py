@@ -4,7 +4,7 @@
 window) opens a :class:`ConsoleWindow` through pygame-ce's multi-window API
 (``pygame.Window``, its surface from ``get_surface()``, ``flip()``); the
 subject's screen keeps the game alone. ``overlay`` puts the same controls in a
-side panel of the game window (:class:`~game.ui.screens.overlays.TherapistOverlay`),
+side panel of the game window (:class:`~game.ui.screens.therapist.TherapistOverlay`),
 ``off`` has none. :func:`open_console` decides by trying to create the window
 and falling back to the overlay when the driver refuses.
 
@@ -30,32 +30,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from adaptation.state import CHANNELS
+from game.runtime.settings import CONSOLE_MODES, parse_console_mode
+from game.ui.charts import nice_limits, polyline
 from game.ui.scenes import MessageArea
-from game.ui.screens.overlays import CHANNEL_TITLES, TherapistControls
+from game.ui.therapist_controls import CHANNEL_TITLES, TherapistControls
+from levels.view import STANDARD, Palette
 
-CONSOLE_MODES = ("window", "overlay", "off")
+__all__ = ["CONSOLE_MODES", "parse_console_mode"]  # the setting's rule, shown by this screen
+
 CONSOLE_SIZE = (1280, 800)
-#: trend colours, one per element of a series group (colour-blind-safe: Okabe-Ito)
-SERIES_COLOURS = (
-    (86, 180, 233),
-    (230, 159, 0),
-    (0, 158, 115),
-    (240, 228, 66),
-    (204, 121, 167),
-    (213, 94, 0),
-)
-
-
-def parse_console_mode(text: str | None) -> str | None:
-    """``window``, ``overlay`` or ``off`` (any case); None or ``auto`` -> None; else ValueError."""
-    if text is None:
-        return None
-    mode = text.strip().lower()
-    if mode in ("", "auto"):
-        return None
-    if mode not in CONSOLE_MODES:
-        raise ValueError(f"--console must be one of {', '.join(CONSOLE_MODES)}, got {text!r}")
-    return mode
 
 
 # -- trends (plain Python; no pygame) -----------------------------------------------
@@ -188,44 +171,6 @@ class TrendRecorder:
         return [(name, list(g.values())) for name, g in self.groups.items()]
 
 
-def nice_limits(lo: float, hi: float) -> tuple[float, float]:
-    """Axis limits around [lo, hi] with a margin; a flat line gets a ±0.5 (or ±5 %) band."""
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        return 0.0, 1.0
-    if hi - lo < 1e-12:
-        pad = max(abs(hi) * 0.05, 0.5)
-        return lo - pad, hi + pad
-    pad = (hi - lo) * 0.08
-    return lo - pad, hi + pad
-
-
-def polyline(
-    t: Sequence[float],
-    v: Sequence[float],
-    rect: tuple[int, int, int, int],
-    t_range: tuple[float, float],
-    v_range: tuple[float, float],
-) -> list[tuple[int, int]]:
-    """Pixel points of (t, v) in ``rect`` (x, y, w, h); NaN values are left out.
-
-    At most one point per pixel column is kept (the last one), so a plot costs
-    ``O(width)`` lines whatever the sampling rate.
-    """
-    x0, y0, w, h = rect
-    t0, t1 = t_range
-    lo, hi = v_range
-    span_t = (t1 - t0) or 1.0
-    span_v = (hi - lo) or 1.0
-    cols: dict[int, tuple[int, int]] = {}
-    for tt, vv in zip(t, v, strict=True):
-        if not math.isfinite(vv) or tt < t0:
-            continue
-        x = x0 + round((tt - t0) / span_t * (w - 1))
-        y = y0 + h - 1 - round((min(max(vv, lo), hi) - lo) / span_v * (h - 1))
-        cols[x] = (x, y)
-    return [cols[k] for k in sorted(cols)]
-
-
 # -- the console scene and window ----------------------------------------------------
 class ConsoleScene(TherapistControls):
     """The console's UI: controls on the left, trend plots on the right.
@@ -235,7 +180,8 @@ class ConsoleScene(TherapistControls):
     """
 
     name = "console"
-    background = (20, 22, 30)
+    background = STANDARD.bg
+    palette: Palette = STANDARD
 
     def __init__(self, window: ConsoleWindow) -> None:
         super().__init__(None)
@@ -369,8 +315,9 @@ class ConsoleScene(TherapistControls):
 
         L = self.layout
         px = max(12, L.px(16))
-        fg, dim = (225, 228, 238), (150, 155, 172)
-        pygame.draw.rect(surface, (30, 33, 44), cell, border_radius=4)
+        pal = self.palette
+        fg, dim = pal.text, pal.dim
+        pygame.draw.rect(surface, pal.panel, cell, border_radius=4)
         unit = next((s.unit for s in series if s.unit), "")
         title = f"{name} ({unit})" if unit else name
         surface.blit(self._render(title, px, fg), (cell.x + 6, cell.y + 3))
@@ -380,17 +327,17 @@ class ConsoleScene(TherapistControls):
         plot = pygame.Rect(cell.x + 6, cell.y + th + 6, cell.width - 12, cell.height - 2 * th - 12)
         if plot.width < 10 or plot.height < 10:
             return
-        pygame.draw.rect(surface, (55, 60, 78), plot, 1)
+        pygame.draw.rect(surface, pal.grid, plot, 1)
         surface.blit(self._render(f"{hi:.3g}", px, dim), (plot.x + 3, plot.y + 2))
         low_img = self._render(f"{lo:.3g}", px, dim)
         surface.blit(low_img, (plot.x + 3, plot.bottom - low_img.get_height() - 2))
         if lo < 0 < hi:  # the zero line: where guidance turns into error augmentation
             y0 = plot.bottom - 1 - round((0 - lo) / (hi - lo) * (plot.height - 1))
-            pygame.draw.line(surface, (80, 86, 106), (plot.x, y0), (plot.right - 1, y0))
+            pygame.draw.line(surface, pal.line, (plot.x, y0), (plot.right - 1, y0))
         x = cell.x + 6
         y_leg = plot.bottom + 3
         for k, s in enumerate(series):
-            colour = SERIES_COLOURS[k % len(SERIES_COLOURS)]
+            colour = pal.series[k % len(pal.series)]
             pts = polyline(s.t, s.v, tuple(plot), t_range, (lo, hi))
             if len(pts) > 1:
                 pygame.draw.lines(surface, colour, False, pts, 2)

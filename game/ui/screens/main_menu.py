@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
+from game.ui.choice import MenuChoice
+from game.ui.format import session_line
 from game.ui.scenes import GuiScene, MessageArea, escape_html
+
+__all__ = ["MainMenu", "MenuChoice", "MenuError", "validate_subject_id"]
 
 NO_SUBJECT = "(no subjects yet)"
 #: who plays: the person at the device, or the game's virtual player (demos, checks)
@@ -47,7 +50,7 @@ def parse_device_options(text: str) -> dict[str, str]:
 
     The CLI's ``key=value`` rule (:func:`game.runtime.session.parse_options`).
     """
-    from game.runtime.session import parse_options
+    from game.runtime.options import parse_options
 
     try:
         return parse_options(text, "device option")
@@ -65,19 +68,6 @@ def _subject_ids(rows: Any) -> list[str]:
         else:
             ids.append(str(row[0] if isinstance(row, tuple) else row))
     return ids
-
-
-@dataclass
-class MenuChoice:
-    """The menu's current selection (kept across rebuilds and resizes)."""
-
-    subject: str | None = None
-    game: str | None = None
-    device: str = "sim"
-    device_options: str = ""
-    protocol: str = "training"
-    player: str = "human"
-    overrides: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
 class MainMenu(GuiScene):
@@ -469,8 +459,6 @@ class MainMenu(GuiScene):
 
     def last_session_text(self) -> str:
         """``Last session of S01: #4 ...`` for the chosen subject (a blank when none)."""
-        from game.ui.screens.results import session_line
-
         sid = self.choice.subject
         if sid is None:
             return " "
@@ -537,7 +525,7 @@ class MainMenu(GuiScene):
 
     def session_options(self) -> Any:
         """The :class:`~game.runtime.session.SessionOptions` for the current choice."""
-        from game.runtime.session import SessionOptions
+        from game.runtime.options import SessionOptions
 
         c = self.choice
         if c.game is None:
@@ -557,7 +545,7 @@ class MainMenu(GuiScene):
 
     def saved_overrides(self, game: str) -> dict[str, str]:
         """The game's parameters saved by the settings menu, as ``--set`` strings."""
-        from game.runtime.settings import SettingsError
+        from game.runtime.settings import SettingsError, override_text
 
         spec = self.games[game]
         try:
@@ -568,7 +556,7 @@ class MainMenu(GuiScene):
                 values.update(subject_values(self.app.store, self.choice.subject, spec))
         except (SettingsError, ValueError) as exc:
             raise MenuError(f"saved settings of {spec.title} are invalid: {exc}") from None
-        return {k: _raw(v) for k, v in values.items()}
+        return {k: override_text(v) for k, v in values.items()}
 
     def remember_choice(self) -> None:
         """Keep subject/game/device/protocol in the user settings for next time."""
@@ -586,8 +574,8 @@ class MainMenu(GuiScene):
 
     def start(self) -> bool:
         """Build the session and switch to the game; on error stay and say why."""
+        from game.runtime.build import SessionStartError
         from game.store import StoreError
-        from game.ui.app import SessionStartError
 
         try:
             options = self.session_options()
@@ -603,29 +591,23 @@ class MainMenu(GuiScene):
         return True
 
     def open_history(self) -> None:
-        from game.ui.screens.results import HistoryScene
-
         if self.choice.subject is None:
             self.say("Choose a subject to see their history.", error=True)
             return
-        self.stack.push(HistoryScene(self.choice.subject, self.choice.game))
+        self.app.nav.history(self.choice.subject, self.choice.game)
 
     def open_plan(self) -> None:
-        from game.ui.screens.plan import PlanScene
-
         if self.choice.subject is None:
             self.say("Choose a subject to see their plan.", error=True)
             return
-        self.stack.push(PlanScene(self.choice.subject, choice=self.choice))
+        self.app.nav.plan(self.choice.subject, choice=self.choice)
 
     def open_settings(self) -> None:
-        from game.ui.screens.settings_menu import SettingsMenu
-
         spec = self.games.get(self.choice.game or "")
         if spec is None:
             self.say("No game to configure yet.", error=True)
             return
-        self.stack.push(SettingsMenu(spec, subject=self.choice.subject))
+        self.app.nav.settings(spec, subject=self.choice.subject)
 
 
 def _option_id(dropdown: Any) -> str:
@@ -633,7 +615,3 @@ def _option_id(dropdown: Any) -> str:
     return opt[1] if isinstance(opt, tuple) else opt
 
 
-def _raw(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return str(value)

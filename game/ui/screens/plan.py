@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from game.ui.hud import format_clock
+from game.ui.choice import MenuChoice, PlanReturn
+from game.ui.format import format_clock
 from game.ui.scenes import GuiScene, MessageArea
 
 
@@ -24,7 +25,9 @@ class PlanScene(GuiScene):
 
     name = "plan"
 
-    def __init__(self, subject: str, *, rest_s: float = 0.0, choice: Any = None) -> None:
+    def __init__(
+        self, subject: str, *, rest_s: float = 0.0, choice: MenuChoice | None = None
+    ) -> None:
         super().__init__()
         self.subject = subject
         self.rest_left = max(0.0, float(rest_s))
@@ -142,13 +145,11 @@ class PlanScene(GuiScene):
                 self.back()
 
     def back(self) -> None:
-        from game.ui.screens.main_menu import MainMenu
-
         self.rest_left = 0.0
         if len(self.stack) > 1:
             self.stack.pop()
         else:
-            self.stack.replace(MainMenu(choice=self.choice))
+            self.app.nav.main_menu(self.choice)
 
     def assign(self, name: str) -> bool:
         from game.programs.plans import PlanError, load_plan
@@ -168,9 +169,8 @@ class PlanScene(GuiScene):
         """Start the next step not done; its results lead back here for the next one."""
         from game.programs.plans import step_options
         from game.programs.presets import as_overrides, subject_values
-        from game.runtime.session import build_session
+        from game.runtime.build import SessionStartError, build_session
         from game.store import StoreError
-        from game.ui.app import SessionStartError
 
         self.rest_left = 0.0
         self.load()
@@ -188,16 +188,14 @@ class PlanScene(GuiScene):
                                    base_overrides=preset)  # fmt: skip
             session = build_session(options, clock=self.app.clock)
             self.app.store.start_plan_step(self.state.assignment_id, nxt.index, session.session_id)
-            self.app.start_session(options, session=session, choice=choice)
+            self.app.start_session(
+                options,
+                session=session,
+                choice=choice,
+                plan_next=PlanReturn(self.subject, nxt.step.rest_s, choice),
+            )
         except (SessionStartError, KeyError, ValueError, OSError, StoreError) as exc:
             msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
             self.say(f"Cannot start step {nxt.index + 1}: {msg}", error=True)
             return False
-        subject, rest = self.subject, nxt.step.rest_s
-
-        def after(results: Any) -> None:
-            ok = results.summary.get("status") == "complete"
-            results.stack.replace(PlanScene(subject, rest_s=rest if ok else 0.0, choice=choice))
-
-        self.app.stack.top.plan_next = after  # the play scene hands it to its results
         return True

@@ -17,6 +17,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from game.runtime.options import SessionOptions
+from game.runtime.session import Session
+from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.hud import Hud
 from game.ui.scenes import Scene
 
@@ -27,10 +30,12 @@ class PlayScene(Scene):
     """Play one session.
 
     Args:
-        options: the :class:`~game.runtime.session.SessionOptions` (kept for "play again").
+        options: the :class:`~game.runtime.options.SessionOptions` (kept for "play again").
         session: an already built session; None builds it from ``options`` on enter.
         view: the level view; None makes it from the session's spec on enter.
         choice: the menu's selection, handed back to the menu afterwards.
+        instructions: show the instruction page and the 3-2-1 first (when a person plays).
+        plan_next: for a step of a plan, where its results lead (the plan screen).
     """
 
     name = "play"
@@ -38,17 +43,19 @@ class PlayScene(Scene):
 
     def __init__(
         self,
-        options: Any,
+        options: SessionOptions,
         *,
-        session: Any | None = None,
+        session: Session | None = None,
         view: Any = None,
-        choice: Any = None,
+        choice: MenuChoice | None = None,
         instructions: bool = False,
+        plan_next: PlanReturn | None = None,
     ) -> None:
         super().__init__()
         self.options = options
         self.session = session
         self.choice = choice
+        self.plan_next = plan_next
         self.view: Any = view
         self.hud: Hud | None = None
         self.summary: dict[str, Any] | None = None
@@ -60,7 +67,7 @@ class PlayScene(Scene):
         self._overlays: tuple[Any, Any] | None = None
         self._view_cache: tuple[Any, Any] | None = None
         #: show the instruction screen and 3-2-1 first (when a person plays; see
-        #: game.ui.screens.instructions)
+        #: game.ui.instructions)
         self.instructions = instructions
         self.intro: Any = None
         self.palette: Any = None
@@ -69,7 +76,7 @@ class PlayScene(Scene):
     def enter(self) -> None:
         assert self.app is not None
         if self.session is None:
-            from game.runtime.session import build_session
+            from game.runtime.build import build_session
 
             self.session = build_session(self.options, clock=self.app.clock)
         self.control_hz = int(self.session.spec.control_hz)
@@ -79,7 +86,7 @@ class PlayScene(Scene):
             except BaseException:
                 self._finish("aborted")
                 raise
-        from game.ui.screens.instructions import InstructionsScene, seen_before, wants_instructions
+        from game.ui.instructions import InstructionsScene, seen_before, wants_instructions
         from game.ui.theme import apply_palette, palette_for
 
         self.palette = palette_for(self._settings())
@@ -202,9 +209,7 @@ class PlayScene(Scene):
     def overlays(self) -> tuple[Any, Any]:
         """The pause and therapist overlays of this game, made once and kept."""
         if self._overlays is None:
-            from game.ui.screens.overlays import PauseOverlay, TherapistOverlay
-
-            self._overlays = (PauseOverlay(self), TherapistOverlay(self))
+            self._overlays = (self.app.nav.pause(self), self.app.nav.therapist(self))
         return self._overlays
 
     def open_pause(self) -> Any:
@@ -280,19 +285,15 @@ class PlayScene(Scene):
         """Finish the session and show the results (pops any overlay first)."""
         if self.summary is not None:
             return
-        from game.ui.screens.results import ResultsScene
-
         self._finish(status)
         kit = getattr(self.view, "kit", None)
         if status == "complete" and kit is not None:
             kit.sounds.play("end")
         if self.stack.top is not self:
             self.stack.pop_to(self)
-        plan_next = getattr(self, "plan_next", None)  # set by the plan screen for a plan step
-        results = ResultsScene(
-            self.summary, options=self.options, choice=self.choice, plan_next=plan_next
+        self.app.nav.results(
+            self.summary, options=self.options, choice=self.choice, plan_next=self.plan_next
         )
-        self.stack.replace(results)
 
     # -- drawing ---------------------------------------------------------------
     def _surfaces(self, surface: Any) -> tuple[Any, Any]:

@@ -13,17 +13,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from game.ui.format import show_value
 from game.ui.scenes import GuiScene, MessageArea
 
 ROW_H = 62
-
-
-def show_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return f"{value:g}"
-    return str(value)
 
 
 class ChoiceField:
@@ -253,9 +246,7 @@ class SettingsMenu(GuiScene):
             self.say("Nothing changed.")
             return True
         if self.subject is not None:
-            from game.programs.presets import save_menu_changes
-
-            return save_menu_changes(self, changes)
+            return self.save_preset(changes)
         settings = self.app.settings
         before = {k: dict(v) for k, v in settings.games.items()}
         try:
@@ -276,6 +267,36 @@ class SettingsMenu(GuiScene):
             self.values[name] = getattr(config, name)
             self.entries[name].set_text(show_value(self.values[name]))
         self.say(f"Saved {len(changes)} change(s) for {self.spec.title}.")
+        return True
+
+    def save_preset(self, changes: dict[str, str]) -> bool:
+        """Save for a chosen subject: the changes go into the subject's preset (a new
+        version), all or nothing; the menu shows what happened."""
+        from game.programs.presets import save_subject_preset
+        from game.runtime.settings import SettingsError
+        from game.store import StoreError
+        from levels.params import ParameterError
+
+        try:
+            version = save_subject_preset(
+                self.app.store, self.subject, self.spec, changes, source="settings menu"
+            )
+        except (ParameterError, SettingsError) as exc:
+            bad = next((n for n in changes if n in str(exc)), None)
+            if bad is not None:
+                self.entries[bad].set_text(show_value(self.values[bad]))
+            self.say(f"Not saved: {exc}", error=True)
+            return False
+        except (StoreError, OSError) as exc:
+            self.say(f"Not saved: {exc}", error=True)
+            return False
+        self._load_values()  # the computer's values with the new preset over them
+        for name in self.rows:
+            self.entries[name].set_text(show_value(self.values[name]))
+        self.say(
+            f"Saved {len(changes)} change(s) for {self.subject} in {self.spec.title} "
+            f"(preset version {version})."
+        )
         return True
 
     def defaults(self) -> None:

@@ -1,15 +1,13 @@
-"""Overlays pushed over a running game: the pause overlay and the therapist overlay.
+"""The therapist's controls, shared by the F2 side panel and the console window.
 
-- :class:`PauseOverlay` (Esc) freezes the game (it is not stepped, the device
-  gets the safe command) and offers Resume, the therapist overlay and End
-  session.
-- :class:`TherapistOverlay` (F2) lets the game run underneath and shows the
-  live :class:`~adaptation.state.AdaptState` with the labels and units of the
-  level's :class:`~adaptation.state.ChannelSpecs` (negative assistance is
-  labelled error augmentation). Any channel can be pinned to typed values or
-  to its current value, and unpinned; any ``live`` level parameter can be
-  edited. Bad values are refused with the session's message; the old value
-  stays.
+:class:`TherapistControls` shows the live :class:`~adaptation.state.AdaptState`
+with the labels and units of the level's :class:`~adaptation.state.ChannelSpecs`
+(negative assistance is labelled error augmentation). Any channel can be
+pinned to typed values or to its current value, and unpinned; any ``live``
+level parameter can be edited. Bad values are refused with the session's
+message; the old value stays. The screens that place these controls are
+``game/ui/screens/therapist.py`` (a panel beside the game) and
+``game/ui/screens/console.py`` (a second window).
 """
 
 from __future__ import annotations
@@ -19,8 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from adaptation.state import CHANNELS, ChannelSpec
-from game.ui.layout import Layout
-from game.ui.scenes import GuiScene, MessageArea
+from game.ui.scenes import GuiScene
 
 CHANNEL_TITLES = {
     "difficulty": "Difficulty",
@@ -94,140 +91,6 @@ def parse_values(text: str, channel: str, spec: ChannelSpec) -> tuple[float, ...
     except ValueError:
         raise ValueError(f"{channel}: {text!r} is not a list of numbers") from None
 
-
-class _OverlayBase(GuiScene):
-    overlay = True
-    dim = (0, 0, 0, 120)
-
-    def __init__(self, play: Any) -> None:
-        super().__init__()
-        self.play = play
-        self._dim_surface: Any = None
-
-    @property
-    def session(self) -> Any:
-        return self.play.session
-
-    def draw_content(self, surface: Any, alpha: float) -> None:
-        if self.dim is None:
-            return
-        import pygame
-
-        dim = self._dim_surface
-        if dim is None or dim.get_size() != surface.get_size():
-            dim = self._dim_surface = pygame.Surface(surface.get_size(), pygame.SRCALPHA)
-            dim.fill(self.dim)
-        surface.blit(dim, (0, 0))
-
-
-class PauseOverlay(_OverlayBase):
-    """Esc: the game is frozen until Resume (Esc again) or End session."""
-
-    name = "pause"
-    passes_update = False
-    hides_banner = True
-    keep_ui = True
-
-    def __init__(self, play: Any) -> None:
-        super().__init__(play)
-        self.ending = False
-        self._shown_reason: tuple[str, str] = ("", "")
-
-    def enter(self) -> None:
-        self.ending = False
-        self.session.pause("Paused")
-        super().enter()
-
-    def exit(self) -> None:
-        if not self.ending and self.play.summary is None:
-            self.session.resume()
-        super().exit()
-
-    def build(self) -> None:
-        import pygame
-        from pygame_gui.elements import UIButton, UILabel, UIPanel
-
-        m = self.manager
-        L = self.layout
-        w, h = L.size
-        row_h, gap = L.row_h + L.px(8), L.px(12)
-        title_h = self.line_height("#title") + L.px(8)
-        reason_h = self.line_height() + L.px(8)
-        ph = min(h - 2 * L.margin, L.px(16) + title_h + reason_h + 3 * row_h + 3 * gap + L.px(16))
-        pw = min(w - 2 * L.margin, L.px(440))
-        rect = pygame.Rect((w - pw) // 2, (h - ph) // 2, pw, ph)
-        panel = UIPanel(rect, manager=m, object_id="#overlay_panel")
-        iw = panel.get_container().get_size()[0]
-        el = {"panel": panel}
-        y = L.px(12)
-        el["title"] = UILabel(
-            pygame.Rect(0, y, iw, title_h), "Paused", m, panel, object_id="#title"
-        )
-        y += title_h
-        text, oid = self._reason()
-        pad = L.px(20)
-        el["reason"] = UILabel(
-            pygame.Rect(pad, y, iw - 2 * pad, reason_h), text, m, panel, object_id=oid
-        )
-        self._shown_reason = (text, oid)
-        y += reason_h + gap
-        bx, bw = L.px(36), iw - 2 * L.px(36)
-        el["resume"] = UIButton(
-            pygame.Rect(bx, y, bw, row_h), "Resume (Esc)", m, panel, object_id="#primary"
-        )
-        y += row_h + gap
-        el["therapist"] = UIButton(pygame.Rect(bx, y, bw, row_h), "Therapist (F2)", m, panel)
-        if getattr(self.app, "console_mode", "overlay") == "off":
-            el["therapist"].disable()
-        y += row_h + gap
-        el["end"] = UIButton(
-            pygame.Rect(bx, y, bw, row_h), "End session", m, panel, object_id="#danger"
-        )
-        self.el = el
-
-    def on_event(self, event: Any) -> None:
-        import pygame
-        import pygame_gui
-
-        if event.type == pygame.KEYDOWN:
-            if event.key == pygame.K_ESCAPE:
-                self.resume_game()
-            elif event.key == pygame.K_F2:
-                self.open_therapist()
-        elif event.type == pygame_gui.UI_BUTTON_PRESSED:
-            if event.ui_element is self.el.get("resume"):
-                self.resume_game()
-            elif event.ui_element is self.el.get("therapist"):
-                self.open_therapist()
-            elif event.ui_element is self.el.get("end"):
-                self.end_session()
-
-    def _reason(self) -> tuple[str, str]:
-        """The line under the title: a device problem (red) or the safe-state note."""
-        reason = self.session.paused
-        if reason not in (None, "Paused"):
-            return str(reason), "#error"
-        return "The device holds its safe state.", "#hint"
-
-    def update(self, frame_dt: float) -> None:
-        label = self.el.get("reason")
-        want = self._reason()
-        if label is not None and want != self._shown_reason:
-            self._shown_reason = want
-            label.change_object_id(want[1])
-            label.set_text(want[0])
-        super().update(frame_dt)
-
-    def resume_game(self) -> None:
-        if self.stack.top is self:
-            self.stack.pop()
-
-    def open_therapist(self) -> Any:
-        return self.play.open_therapist()
-
-    def end_session(self) -> None:
-        self.ending = True
-        self.play.end("aborted")
 
 
 class TherapistControls(GuiScene):
@@ -494,153 +357,6 @@ class _JoinedText:
     @property
     def text(self) -> str:
         return ", ".join(label.text for label in self.labels)
-
-
-class TherapistOverlay(TherapistControls):
-    """F2 with ``--console overlay``: the controls in a side panel beside the game.
-
-    The game keeps running and is laid out in the rest of the window
-    (:meth:`reserved_width`), so the panel never hides the play area; the
-    panel collapses to a narrow strip (Hide) and expands again.
-    """
-
-    name = "therapist"
-    overlay = True
-    passes_update = True  # the game keeps running under it
-    keep_ui = True
-
-    def __init__(self, play: Any) -> None:
-        super().__init__(play)
-        self.collapsed = False
-
-    def reenter(self) -> None:
-        self._since_refresh = 0.0
-        self.say("")
-        for row in self.rows.values():
-            row["entry"].set_text("")
-        self.refresh()
-
-    def panel_width(self, size: tuple[int, int]) -> int:
-        """Width of the panel in a window of ``size`` px (the strip when collapsed)."""
-        L = self.layout if self._ui_size == size else Layout.for_window(size, self._setting())
-        if self.collapsed:
-            return L.px(44)
-        return max(L.px(340), min(L.px(480), round(size[0] * 0.36)))
-
-    def _setting(self) -> float:
-        return self.app.ui_scale_setting if self.app is not None else 1.0
-
-    def reserved_width(self, size: tuple[int, int]) -> int:
-        """Pixels at the right of the window that the game leaves to this panel."""
-        return self.panel_width(size)
-
-    def build(self) -> None:
-        import pygame
-        from pygame_gui.elements import UIButton, UILabel, UIPanel, UIScrollingContainer
-
-        m = self.manager
-        L = self.layout
-        w, h = L.size
-        pw = self.panel_width((w, h))
-        rect = pygame.Rect(w - pw, 0, pw, h)
-        panel = UIPanel(rect, manager=m, object_id="#overlay_panel")
-        el: dict[str, Any] = {"panel": panel}
-        self.el = el
-        pad, gap, row_h = L.px(6), L.gap, L.row_h
-        if self.collapsed:
-            el["expand"] = UIButton(
-                pygame.Rect(2, pad, pw - 10, L.px(80)),
-                "<",
-                m,
-                panel,
-                tool_tip_text="Show the therapist panel (F2 closes it)",
-            )
-            self.rows = {}
-            return
-        iw = panel.get_container().get_size()[0]  # inside the panel's border
-        close_w = self.text_width("Close (F2)", kind="button") + L.px(20)
-        hide_w = self.text_width("Hide", kind="button") + L.px(20)
-        el["close"] = UIButton(
-            pygame.Rect(iw - close_w - pad, pad, close_w, row_h), "Close (F2)", m, panel
-        )
-        el["collapse"] = UIButton(
-            pygame.Rect(iw - close_w - hide_w - pad - gap, pad, hide_w, row_h),
-            "Hide",
-            m,
-            panel,
-            tool_tip_text="Collapse the panel to a strip; the game gets the width back",
-        )
-        title_w = iw - close_w - hide_w - 2 * pad - 2 * gap
-        el["title"] = UILabel(
-            pygame.Rect(pad, pad, title_w, row_h), "Therapist", m, panel, object_id="#heading"
-        )
-        line_h = self.line_height("#hint") + L.px(4)
-        bottom_h = 2 * line_h + self.line_height() * 2 + L.px(12)
-        top = pad + row_h + gap
-        scroll_h = h - top - bottom_h - pad
-        scroll = UIScrollingContainer(
-            pygame.Rect(0, top, iw, scroll_h), m, container=panel, allow_scroll_x=False
-        )
-        el["scroll"] = scroll
-        cw = iw - pad - 24  # room for the vertical scroll bar (20 px at any scale)
-        y = self.build_controls(scroll, pad, 0, cw)
-        scroll.set_scrollable_area_dimensions((iw - L.px(20), max(y + 10, 10)))
-        y = h - bottom_h
-        msg_h = self.line_height() * 2 + L.px(8)
-        el["message"] = MessageArea(
-            pygame.Rect(pad, y, iw - 2 * pad, msg_h),
-            m,
-            panel,
-            text=self.message,
-            error=self.message_is_error,
-        )
-        y += msg_h
-        el["perf"] = UILabel(
-            pygame.Rect(pad, y, iw - 2 * pad, line_h), " ", m, panel, object_id="#hint"
-        )
-        el["frames"] = UILabel(
-            pygame.Rect(pad, y + line_h, iw - 2 * pad, line_h), " ", m, panel, object_id="#hint"
-        )
-        self.refresh()
-
-    def draw_content(self, surface: Any, alpha: float) -> None:
-        # the game leaves this strip to the panel: clear it (the panel is translucent)
-        w, h = surface.get_size()
-        pw = self.panel_width((w, h))
-        surface.fill(self.panel_background, (w - pw, 0, pw, h))
-
-    panel_background = (27, 29, 38)
-
-    def set_collapsed(self, collapsed: bool) -> None:
-        """Collapse the panel to a strip (True) or expand it; the game is laid out again."""
-        if collapsed == self.collapsed:
-            return
-        self.collapsed = collapsed
-        if self.manager is not None:
-            self.rebuild()
-
-    def on_event(self, event: Any) -> None:
-        import pygame
-        import pygame_gui
-
-        if event.type == pygame.KEYDOWN and event.key in (pygame.K_F2, pygame.K_ESCAPE):
-            self.close()
-            return
-        if event.type == pygame_gui.UI_BUTTON_PRESSED:
-            if event.ui_element is self.el.get("close"):
-                self.close()
-                return
-            if event.ui_element is self.el.get("collapse"):
-                self.set_collapsed(True)
-                return
-            if event.ui_element is self.el.get("expand"):
-                self.set_collapsed(False)
-                return
-        self.control_event(event)
-
-    def close(self) -> None:
-        if self.stack.top is self:
-            self.stack.pop()
 
 
 def _clean(exc: BaseException) -> str:
