@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from game.runtime.settings import override_text
+from game.runtime.settings import open_store, override_text
 
 PLANS_DIR = Path(__file__).resolve().parents[2] / "assets" / "plans"
 
@@ -383,10 +383,9 @@ def run_today(
     ``seed`` seeds step k with ``seed + k``.
     """
     from game.runtime.build import build_session, run_session
-    from game.store import SessionStore
 
     summaries: list[dict[str, Any]] = []
-    with SessionStore(db) as store:  # opening marks crashed attempts aborted
+    with open_store(db) as store:  # opening marks crashed attempts aborted
         state = progress(store, subject)
         if state is None:
             raise PlanError(f"subject {subject} has no plan; assign one with 'plan assign'")

@@ -16,7 +16,6 @@ import os
 import sys
 import time
 from collections.abc import Callable, Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -241,9 +240,9 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
 
     store = None
     if options.record or (options.subject is not None and player_opts is not None):
-        from game.store import SessionStore, default_db_path
+        from game.runtime.settings import open_store
 
-        store = SessionStore(Path(options.db) if options.db is not None else default_db_path())
+        store = open_store(options.db)
     safety = None
     session_id = None
     try:

@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from game.runtime.textfiles import TextFileError, parse_toml, read_text_file
+from game.store import SessionStore, default_db_path
 from levels.params import ParameterError, apply_overrides
 
 APP_NAME = "motortrain"
@@ -309,6 +310,13 @@ def store_free_text_allowed() -> bool:
         return env.strip().lower() in ("1", "true", "yes", "on")
     settings = UserSettings.load()
     return settings.error is None and settings.get("store_free_text", False) is True
+
+
+def open_store(path: str | os.PathLike[str] | None = None, **options: Any) -> SessionStore:
+    """The session store at ``path`` (None: the default location) with the lab's free-text
+    policy (:func:`store_free_text_allowed`); ``options`` as :class:`SessionStore`'s."""
+    options.setdefault("keep_free_text", store_free_text_allowed())
+    return SessionStore(Path(path) if path is not None else default_db_path(), **options)
 
 
 CONSOLE_MODES = ("window", "overlay", "off")

@@ -23,8 +23,8 @@ from game.runtime.build import build_session
 from game.runtime.loop import Clock, FixedStepLoop, RealClock, validate_rates
 from game.runtime.options import SessionOptions
 from game.runtime.session import Session
-from game.runtime.settings import SettingsError, UserSettings, parse_console_mode
-from game.store import SessionStore, default_db_path
+from game.runtime.settings import SettingsError, UserSettings, open_store, parse_console_mode
+from game.store import SessionStore
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.frame_stats import FrameStats
 from game.ui.layout import SCALE_CHOICES, Layout
@@ -210,8 +210,7 @@ class App:
     def store(self) -> SessionStore:
         """The shared :class:`~game.store.SessionStore`, opened on first use."""
         if self._store is None:
-            path = self.db_path if self.db_path is not None else default_db_path()
-            self._store = SessionStore(Path(path))
+            self._store = open_store(self.db_path)
         return self._store
 
     @property

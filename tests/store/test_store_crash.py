@@ -17,7 +17,8 @@ import pytest
 from storetest_helpers import check_tick
 
 from game import store as store_mod
-from game.store import SessionStore, writer_alive
+from game.store import SessionStore
+from game.store.liveness import writer_alive
 
 WRITER = Path(__file__).with_name("crash_writer.py")
 ROOT = Path(__file__).resolve().parents[2]
@@ -199,13 +200,13 @@ def test_unreaped_writer_counts_as_gone(tmp_path: Path) -> None:
 
 
 def test_writer_liveness_rules() -> None:
-    me = store_mod._writer_identity()
+    me = store_mod.liveness.writer_identity()
     assert writer_alive(json.dumps(me))
     assert not writer_alive(json.dumps({**me, "host": me["host"] + "-elsewhere"}))
     # the machine is a random install identifier, not its name or a hash of it
     assert me["host"].startswith("install:") and socket.gethostname() not in me["host"]
-    assert me["host"] != store_mod._legacy_host_token()
-    assert writer_alive(json.dumps({**me, "host": store_mod._legacy_host_token()}))  # older
+    assert me["host"] != store_mod.liveness.legacy_host_token()
+    assert writer_alive(json.dumps({**me, "host": store_mod.liveness.legacy_host_token()}))  # older
     assert writer_alive(json.dumps({**me, "host": socket.gethostname()}))  # oldest files
     assert not writer_alive(json.dumps({**me, "pid": 0}))
     assert not writer_alive("not json") and not writer_alive(None) and not writer_alive("{}")

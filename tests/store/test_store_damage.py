@@ -162,7 +162,7 @@ def test_large_files_get_the_quick_check_and_db_check_the_full_one(
     code, _, err = run(capsys, "sessions", "--db", str(db))
     assert code == 2 and "integrity_check" in err
     # "large": the quick check passes, the listing works read-only
-    monkeypatch.setattr(store_mod, "FULL_CHECK_MAX_BYTES", 0)
+    monkeypatch.setattr(store_mod.schema, "FULL_CHECK_MAX_BYTES", 0)
     with SessionStore(db, read_only=True) as store:
         assert len(store.list_sessions()) == 1
     code, _, err = run(capsys, "db", "check", "--db", str(db))

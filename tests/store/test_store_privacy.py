@@ -247,7 +247,7 @@ def test_the_writer_is_a_random_install_id_not_the_host_name(
     text = dump(db)
     assert f"install:{first}" in text
     host = socket.gethostname()
-    assert store_mod._legacy_host_token() not in text
+    assert store_mod.liveness.legacy_host_token() not in text
     assert json.dumps(host) not in text
     # created once: another process (a cleared cache) reads the same identifier
     privacy._install_ids.clear()

@@ -148,7 +148,7 @@ def test_failed_migration_rolls_back(tmp_path: Path, monkeypatch: pytest.MonkeyP
     migrate(conn, target=1)
     conn.close()
     broken = (*store_mod.MIGRATIONS[1], "THIS IS NOT SQL")
-    monkeypatch.setattr(store_mod, "MIGRATIONS", (store_mod.MIGRATIONS[0], broken))
+    monkeypatch.setattr(store_mod.schema, "MIGRATIONS", (store_mod.MIGRATIONS[0], broken))
     with pytest.raises(StoreError):
         SessionStore(db)
     raw = sqlite3.connect(db)

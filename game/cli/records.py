@@ -1,0 +1,290 @@
+"""Commands on the session database: ``db``, ``sessions``, ``export``, ``report``, ``plan``,
+``preset`` and ``subjects``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from game.cli.parser import EXIT_FAILED, EXIT_OK, UsageError, frame_size, one_line, split_pairs
+
+
+def open_db(args: argparse.Namespace, read_only: bool | None = False) -> Any:
+    """The ``--db`` store; ``read_only=None`` opens a file that cannot be written read-only."""
+    from game.runtime.settings import open_store
+
+    return open_store(args.db, read_only=read_only)
+
+
+def cmd_db(args: argparse.Namespace) -> int:
+    """``db check``: the full ``PRAGMA integrity_check``, without writing to the file."""
+    from game.store import SessionStore, default_db_path
+
+    path = args.db if args.db is not None else default_db_path()
+    if not Path(path).is_file():
+        raise UsageError(f"no session database at {path}")
+    store = SessionStore(path, read_only=True, check="full")  # damaged: CorruptStoreError
+    try:
+        n_sessions = len(store.list_sessions())
+        schema = store.schema_version
+    finally:
+        store.close()
+    print(f"{path}: ok (schema {schema}, {n_sessions} sessions, {Path(path).stat().st_size} bytes)")
+    return EXIT_OK
+
+
+def cmd_sessions(args: argparse.Namespace) -> int:
+    if args.subject is not None:
+        from game.store import check_subject_id_syntax
+
+        try:
+            check_subject_id_syntax(args.subject)
+        except ValueError as exc:
+            raise UsageError(f"--subject: {one_line(exc)}") from None
+    store = open_db(args, read_only=None)
+    try:
+        rows = store.list_sessions(args.subject)
+    finally:
+        store.close()
+    if args.json:
+        print(json.dumps(rows, default=str))
+        return EXIT_OK
+    if not rows:
+        who = f" for subject {args.subject}" if args.subject else ""
+        print(f"no sessions{who}")
+        return EXIT_OK
+    from game.programs.progress import format_local
+
+    cols = ("id", "subject", "game", "device", "protocol", "status", "started", "dur s", "score")
+    table = [cols]
+    for r in rows:
+        score = r.get("score")
+        dur = r.get("duration_s")
+        table.append(
+            (
+                str(r.get("id")),
+                str(r.get("subject_id") or "-"),
+                str(r.get("game")),
+                str(r.get("device")),
+                str(r.get("protocol")),
+                str(r.get("status")),
+                format_local(r.get("started_at"), "%Y-%m-%d %H:%M:%S")
+                or str(r.get("started_at") or "")[:19],
+                "-" if dur is None else f"{dur:.1f}",
+                "-" if score is None else f"{score:.1f}",
+            )
+        )
+    widths = [max(len(row[i]) for row in table) for i in range(len(cols))]
+    for row in table:
+        print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    if args.out is None and args.video is None:
+        raise UsageError("export needs --out DIR (CSV files) or --video FILE.mp4")
+    if args.out is not None:
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out: {out} is a file; give a directory (it is created if missing)")
+    size = frame_size(args.size)
+    if not 1 <= args.fps <= 120:
+        raise UsageError(f"--fps must be in [1, 120], got {args.fps}")
+    store = open_db(args, read_only=None)
+    try:
+        try:
+            store.get_session(args.session_id)
+        except KeyError:
+            raise UsageError(f"no session {args.session_id} in {store.path}") from None
+        paths = (
+            store.export_csv(args.session_id, args.out, free_text=args.with_free_text)
+            if args.out is not None
+            else []
+        )
+        db_path = store.path
+    finally:
+        store.close()
+    for path in paths:
+        print(path)
+    if args.video is not None:
+        from game.reports.video import VideoError, render_video
+
+        try:
+            info = render_video(
+                db_path,
+                args.session_id,
+                args.video,
+                size=size,
+                fps=args.fps,
+                traces=not args.no_traces,
+            )
+        except VideoError as exc:
+            raise UsageError(one_line(exc)) from None
+        print(
+            f"{info['path']}: {info['frames']} frames, {info['size'][0]}x{info['size'][1]} "
+            f"at {info['fps']} fps, {info['duration_s']:.1f} s of session "
+            f"rendered in {info['wall_s']:.1f} s"
+        )
+    return EXIT_OK
+
+
+def _subject_arg(subject: str) -> str:
+    from game.store import validate_subject_id
+
+    try:
+        return validate_subject_id(subject)
+    except ValueError as exc:
+        raise UsageError(f"--subject: {one_line(exc)}") from None
+
+
+def _known_subject(store: Any, subject: str) -> None:
+    if not store.has_subject(subject):
+        raise UsageError(f"unknown subject {subject!r}; add it with 'subjects add {subject}'")
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from game.reports.pdf import write_report
+
+    subject = args.subject if _is_stored(args, args.subject) else _subject_arg(args.subject)
+    out = args.out if args.out is not None else Path(f"report-{subject}.pdf")
+    if out.exists() and out.is_dir():
+        raise UsageError(f"--out: {out} is a directory; give a file name such as report.pdf")
+    store = open_db(args)
+    try:
+        _known_subject(store, subject)
+        pages = write_report(store, subject, out)
+    finally:
+        store.close()
+    print(f"{out}: report of {subject}, {pages} pages")
+    return EXIT_OK
+
+
+def _is_stored(args: argparse.Namespace, subject: str) -> bool:
+    """An ID already in the database is used as stored (older, looser ID rules)."""
+    store = open_db(args)
+    try:
+        return isinstance(subject, str) and store.has_subject(subject)
+    finally:
+        store.close()
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from game.programs import plans
+
+    if args.action == "list":
+        for name, path in plans.shipped_plans().items():
+            plan = plans.load_plan(path)
+            print(f"{name}: {plan.title} ({len(plan.steps)} steps over {plan.days} days)")
+        return EXIT_OK
+    subject = args.subject if _is_stored(args, args.subject) else _subject_arg(args.subject)
+    if args.action == "assign":
+        plan = plans.load_plan(args.plan)
+        store = open_db(args)
+        try:
+            store.assign_plan(subject, plan.name, plan.to_dict())
+            state = plans.progress(store, subject)
+        finally:
+            store.close()
+        assert state is not None
+        print("\n".join(plans.describe(state)))
+        return EXIT_OK
+    if args.action == "show":
+        store = open_db(args)
+        try:
+            _known_subject(store, subject)
+            state = plans.progress(store, subject)
+        finally:
+            store.close()
+        if state is None:
+            print(f"subject {subject} has no plan")
+            return EXIT_OK
+        print("\n".join(plans.describe(state)))
+        today = state.today()
+        if today:
+            print(f"today (plan day {today[0].step.day}):")
+            for s in today:
+                print(f"  {s.index + 1}. {s.step.title()}: {s.status}")
+        else:
+            print("the plan is finished")
+        return EXIT_OK
+    from game.runtime.options import parse_player
+    from game.store import default_db_path
+
+    parse_player(args.player)
+    db = args.db if args.db is not None else default_db_path()
+
+    def said(step: Any, summary: dict[str, Any]) -> None:
+        print(
+            f"step {step.index + 1} ({step.step.title()}): session {summary.get('session_id')} "
+            f"{summary.get('status')}, score {float(summary.get('score') or 0.0):.1f}",
+            flush=True,
+        )
+
+    summaries = plans.run_today(
+        db, subject, player=args.player, seed=args.seed, all_days=args.all_days, on_step=said
+    )
+    if not summaries:
+        print("nothing to run: the plan is finished")
+    return EXIT_OK if all(s.get("status") == "complete" for s in summaries) else EXIT_FAILED
+
+
+def cmd_preset(args: argparse.Namespace) -> int:
+    from levels import base as levels_base
+
+    try:
+        spec = levels_base.get(args.game)
+    except KeyError as exc:
+        raise UsageError(str(exc.args[0])) from None
+    subject = args.subject if _is_stored(args, args.subject) else _subject_arg(args.subject)
+    store = open_db(args)
+    try:
+        if args.action == "set":
+            from game.programs.presets import save_subject_preset
+
+            changes = split_pairs(args.values)
+            version = save_subject_preset(store, subject, spec, changes, source="cli")
+            print(f"preset of {subject} in {spec.name}: version {version}")
+        history = store.preset_history(subject, spec.name)
+    finally:
+        store.close()
+    if not history:
+        print(f"no preset of {subject} in {spec.name}: the game's defaults apply")
+        return EXIT_OK
+    from game.programs.progress import format_local
+
+    for h in history:
+        changed = ", ".join(f"{k}: {a!r} -> {b!r}" for k, (a, b) in h["changed"].items())
+        print(f"v{h['seq']}  {format_local(h['changed_at'])}  {h['source']}  {changed or '-'}")
+    print("current: " + (", ".join(f"{k}={v}" for k, v in history[-1]["values"].items()) or "-"))
+    return EXIT_OK
+
+
+def cmd_subjects(args: argparse.Namespace) -> int:
+    from game.store import check_subject_id_syntax, validate_subject_id
+
+    if args.action == "add":
+        try:
+            check_subject_id_syntax(args.subject_id)
+        except ValueError as exc:
+            raise UsageError(one_line(exc)) from None
+    store = open_db(args, read_only=False if args.action == "add" else None)
+    try:
+        if args.action == "add":
+            if store.has_subject(args.subject_id):  # maybe stored under an older, looser rule
+                print(f"subject {args.subject_id} already exists")
+                return EXIT_OK
+            try:
+                validate_subject_id(args.subject_id)  # the one rule: not a name, not a date
+            except ValueError as exc:
+                raise UsageError(one_line(exc)) from None
+            store.add_subject(args.subject_id)
+            print(f"subject {args.subject_id} added")
+        else:
+            for subject in store.list_subjects():
+                print(subject)
+    finally:
+        store.close()
+    return EXIT_OK
