@@ -185,6 +185,6 @@ class TunnelsConfig:
                 f"width_min ({self.width_min:g} N·m) must not exceed width0 ({self.width0:g} N·m)"
             )
         if self.demo_path:
-            from levels.tunnels.learning import load_demonstration
+            from levels.tunnels.demonstration import load_demonstration
 
             load_demonstration(Path(self.demo_path))  # DemonstrationError names file and line
