@@ -8,11 +8,20 @@ One repetition (``phase``):
 3. ``handover``: the left tool grasps it too; when the right lets go the
    left carries it;
 4. ``carry_left``: to the end marker, where the repetition ends;
-5. ``return``: the left tool lets go; the ring is put back at the start (by
-   the device, like an attendant) and the next repetition begins; after
-   repetition ``break_after`` a ``break`` of ``break_s`` comes first.
+5. ``return``: the left tool lets go; the ring is put back at the start (as
+   an attendant would) and the next repetition begins; after repetition
+   ``break_after`` a ``break`` of ``break_s`` comes first.
 
 A ring that falls off the wire during a repetition voids it (it is redone).
+
+The world is the level's: each tick it reads both tools' poses, velocities
+and jaw closures from the device's sample (the 14-DOF layout of
+:mod:`levels.ring_wire.device`, from the simulated tools or any real pair)
+and moves the ring, the grasps and the hand-over itself
+(:class:`~levels.ring_wire.ring.RingPhysics`, pybullet opened on the first
+good sample). Nothing of the ring comes from the device. The ring stays
+where it is while the level is not stepped (a pause, a stale device) or
+the tool poses cannot be trusted.
 
 Guidance: while a tool carries the ring the active constraint (eq. 2–3,
 :mod:`levels.ring_wire.constraint`) pulls that tool towards the pose that
@@ -26,8 +35,9 @@ the mean of the three normalised measures, reported to the laws as the
 repetition's ``trial_outcome``. A repetition that times out scores the worst
 time (its ``completion_time_s`` is still the time it took).
 
-Effort (``human_effort``): the hand model of :mod:`levels.ring_wire.device`
-turns each hand's intended pose into force and torque on its tool. The
+Effort (``human_effort``, simulated device only): the hand model of
+:mod:`levels.ring_wire.hand` turns each hand's intended pose into force and
+torque on its tool. The
 virtual player gives intended hand poses (14 values, NaN: not played);
 otherwise the human inputs move the active hand (module ``INPUT_HELP``).
 """
@@ -47,12 +57,7 @@ from devices.base import Command, Sample
 from levels.base import Event, InputState, Level, StepResult
 from levels.ring_wire.config import RingWireConfig
 from levels.ring_wire.constraint import ActiveConstraint, desired_tool_pose
-from levels.ring_wire.device import (
-    N_DOF,
-    N_TOOL_DOF,
-    START_POSITIONS,
-    HandModel,
-)
+from levels.ring_wire.device import N_DOF, N_TOOL_DOF, START_POSITIONS
 from levels.ring_wire.geometry import (
     IDENTITY,
     Quat,
@@ -62,8 +67,11 @@ from levels.ring_wire.geometry import (
     ideal_pose,
     quat_mul,
     quat_normalize,
+    quat_to_rotvec_tuple,
     rotvec_to_quat,
 )
+from levels.ring_wire.hand import HandModel
+from levels.ring_wire.ring import RingPhysics
 
 NAN = float("nan")
 START_MARKER_S = 0.02  # m of wire from the right end
@@ -128,6 +136,8 @@ class RingWireLevel(Level):
         self.s_start = START_MARKER_S
         self.s_end = self.wire.length - END_MARKER_GAP_S
         self.s_middle = self.wire.length / 2.0
+        #: the ring, the wire and the jaws (pybullet, opened on the first good sample)
+        self.ring = RingPhysics(self.wire)
         self.hand_model = HandModel(config.hand_k, config.hand_b, config.hand_kr, config.hand_br)
         self.bounds = SteadyHandBounds(
             translation_rmse=(config.trans_best_mm, config.trans_worst_mm),
@@ -149,6 +159,8 @@ class RingWireLevel(Level):
     # -- set-up -------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
         self.rng = np.random.default_rng(seed)
+        # a new session gets a new pybullet world (opened on its first good sample)
+        self.ring.close()
         self.t = 0.0
         self.dt = 1.0 / 480.0
         self.phase = "approach"
@@ -174,12 +186,13 @@ class RingWireLevel(Level):
         self.felt = [(0.0,) * 6, (0.0,) * 6]  # assistance wrench applied per tool
         self.ring_p: Vec3 = (0.0, 0.0, 0.0)
         self.ring_q: Quat = IDENTITY
+        self.ring_rv: Vec3 = (0.0, 0.0, 0.0)  # ring_q as a rotation vector, rad
         self.distance = NAN
         self.contact = False
         self.held = [False, False]
         self.carrier = -1
         self.ring_resets = 0
-        self._resets_seen: float | None = None
+        self._new_reset = False
         self.ideal = None
         self.desired: tuple[Vec3, Quat] | None = None
         self.trans_err_mm = NAN
@@ -219,7 +232,7 @@ class RingWireLevel(Level):
         o["s_middle"] = self.s_middle
         o["s_end"] = self.s_end
         o["repetition"] = self.rep_index
-        o["ring_radius"] = 0.006
+        o["ring_radius"] = self.ring.world.ring_radius
         return o
 
     def _move_active_hand(self, inputs: InputState) -> None:
@@ -318,6 +331,7 @@ class RingWireLevel(Level):
 
     # -- the step -----------------------------------------------------------------
     def _read(self, sample: Sample) -> None:
+        """Both tools' pose, velocity, closure and the applied wrench from ``sample``."""
         pos = sample.position.tolist()
         vel = sample.velocity.tolist()
         frc = sample.force.tolist()
@@ -329,20 +343,28 @@ class RingWireLevel(Level):
             self.tool_v[k] = (vel[o], vel[o + 1], vel[o + 2])
             self.tool_w[k] = (vel[o + 3], vel[o + 4], vel[o + 5])
             self.felt[k] = tuple(frc[o : o + 6])
-        x = sample.extra
-        self.ring_p = (x.get("ring_x", NAN), x.get("ring_y", NAN), x.get("ring_z", NAN))
-        self.ring_q = rotvec_to_quat(
-            (x.get("ring_rx", 0.0), x.get("ring_ry", 0.0), x.get("ring_rz", 0.0))
-        )
-        self.distance = float(x.get("ring_wire_distance", NAN))
-        self.contact = x.get("contact", 0.0) > 0.5
-        self.held = [x.get("held_right", 0.0) > 0.5, x.get("held_left", 0.0) > 0.5]
-        self.carrier = int(x.get("carrier", 0.0)) - 1
-        resets = float(x.get("ring_resets", 0.0))
-        if self._resets_seen is None:
-            self._resets_seen = resets
-        self._new_reset = resets != self._resets_seen
-        self._resets_seen = resets
+
+    def _move_ring(self, dt: float) -> None:
+        """One tick of the ring's physics on the tools just read (:mod:`levels.ring_wire.ring`)."""
+        ring = self.ring
+        if not ring.is_open:
+            ring.start(self.tool_p, self.tool_q)
+        ring.update(self.tool_p, self.tool_q, self.tool_v, self.tool_w, self.tool_g, dt)
+        self.ring_p = ring.ring_p
+        # the orientation as the recording holds it (a rotation vector) and back: the
+        # same quaternion, in the hemisphere w >= 0, for the rules, the view and a replay
+        self.ring_rv = rv = quat_to_rotvec_tuple(ring.ring_q)
+        self.ring_q = rotvec_to_quat(rv)
+        self.distance = ring.distance
+        self.contact = ring.distance <= 0.0
+        self.held = [ring.holding[0], ring.holding[1]]
+        self.carrier = ring.carrier
+        self._new_reset = ring.ring_resets != self.ring_resets
+        self.ring_resets = ring.ring_resets
+
+    def close(self) -> None:
+        """Free the pybullet world (a later step opens a new one)."""
+        self.ring.close()
 
     def step(
         self, sample: Sample | None, inputs: InputState, adapt: AdaptState, dt: float
@@ -360,7 +382,11 @@ class RingWireLevel(Level):
             self._cmd = _ZERO_CMD
             return StepResult(Performance(valid=False), tuple(events), done=self._done)
         self._read(sample)
-        bad = self._invalid_pose()
+        bad = self._invalid_tools()
+        if bad is None:
+            self._move_ring(dt)
+            if not all(math.isfinite(v) for v in (*self.ring_p, *self.ring_q)):
+                bad = "ring pose is not a number"
         if bad != self.invalid:
             self.invalid = bad
             events.append(Event("invalid_pose" if bad else "valid_pose", {"reason": bad or ""}))
@@ -387,6 +413,7 @@ class RingWireLevel(Level):
         )
         f, tau = self.constraint.force, self.constraint.torque
         carried = self.carrier >= 0
+        rp, rv = self.ring_p, self.ring_rv
         outputs = {
             # errors exist only while a tool carries the ring: 0 otherwise, see "carried"
             "carried": 1.0 if carried else 0.0,
@@ -396,19 +423,31 @@ class RingWireLevel(Level):
             "alpha": self.alpha,
             "assist_force_n": math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]),
             "assist_torque_nm": math.sqrt(tau[0] * tau[0] + tau[1] * tau[1] + tau[2] * tau[2]),
+            # the ring as the level moved it (tool space: m, rotation vector in rad)
+            "ring_x": rp[0],
+            "ring_y": rp[1],
+            "ring_z": rp[2],
+            "ring_rx": rv[0],
+            "ring_ry": rv[1],
+            "ring_rz": rv[2],
+            "contact": 1.0 if self.contact else 0.0,
+            "held_right": 1.0 if self.held[0] else 0.0,
+            "held_left": 1.0 if self.held[1] else 0.0,
+            "carrier": float(self.carrier + 1),
+            "ring_resets": float(self.ring_resets),
         }
         return StepResult(perf, tuple(events), outputs, done=self._done)
 
-    def _invalid_pose(self) -> str | None:
-        """Why this tick's poses cannot be used (non-finite, out of the workspace), or None."""
+    def _invalid_tools(self) -> str | None:
+        """Why this tick's tool readings cannot be used (non-finite, out of the workspace),
+        or None. The ring does not move on such a reading."""
         for k, name in ((0, "right"), (1, "left")):
             p = self.tool_p[k]
-            if not all(math.isfinite(v) for v in (*p, *self.tool_q[k])):
+            state = (*p, *self.tool_q[k], *self.tool_v[k], *self.tool_w[k], self.tool_g[k])
+            if not all(math.isfinite(v) for v in state):
                 return f"{name} tool pose is not a number"
             if max(abs(p[0]), abs(p[1]), abs(p[2])) > WORKSPACE_M:
                 return f"{name} tool is out of the workspace: bring it back"
-        if not all(math.isfinite(v) for v in (*self.ring_p, *self.ring_q)):
-            return "ring pose is not a number"
         return None
 
     def _guide(self, dt: float) -> None:
@@ -626,5 +665,5 @@ class RingWireLevel(Level):
             "group": self.cfg.group,
             "protocol": self.protocol,
             "voided_repetitions": self.voided,
-            "ring_resets": int(self._resets_seen or 0),
+            "ring_resets": self.ring_resets,
         }

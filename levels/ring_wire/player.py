@@ -3,7 +3,7 @@
 The player plays both hands. Each tick it returns the intended pose of each
 hand, ``[x, y, z, rx, ry, rz, grip]`` per hand (hand space, m; rotation
 vector, rad; grip in [0, 1]), which the level's hand model turns into force
-on the tools (:mod:`levels.ring_wire.device`).
+on the tools (:mod:`levels.ring_wire.hand`).
 
 Plan (what an ideal player would do, from ``observation()``):
 
@@ -62,7 +62,7 @@ import numpy as np
 
 from levels.human.impairment import Impairment
 from levels.human.learning import LearnerParams, MotorLearner
-from levels.ring_wire.device import MOTION_SCALE, N_DOF, START_POSITIONS
+from levels.ring_wire.device import N_DOF, START_POSITIONS
 from levels.ring_wire.geometry import (
     IDENTITY,
     Quat,
@@ -78,6 +78,7 @@ from levels.ring_wire.geometry import (
     quat_to_rotvec_tuple,
     rotvec_to_quat,
 )
+from levels.ring_wire.hand import MOTION_SCALE
 
 V_SLOW = 0.0025  # m/s along the wire (tool space) at skill 0
 V_FAST = 0.008  # m/s at skill 1

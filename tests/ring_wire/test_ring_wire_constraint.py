@@ -117,7 +117,7 @@ def test_desired_tool_pose_keeps_the_grasp() -> None:
 
 # -- stability at the game's loop rate ----------------------------------------------
 
-MASS, INERTIA = 0.1, 1e-4  # the simulated tool (levels.ring_wire.world)
+MASS, INERTIA = 0.1, 1e-4  # the simulated tool (levels.ring_wire.device)
 
 
 def test_code_gains_stable_printed_table_unstable_at_480_hz() -> None:

@@ -26,7 +26,8 @@ NO_ASSIST = AdaptState(assistance=(0.0,))
 
 
 class Rig:
-    """Level + device, with tools placed by hand (no hand model) for exact set-ups."""
+    """Level + simulated tools placed by hand (no hand model) for exact set-ups; the level
+    moves the ring from the tool poses it reads."""
 
     def __init__(self, config: RingWireConfig | None = None) -> None:
         self.config = config or RingWireConfig()
@@ -52,7 +53,7 @@ class Rig:
                 self.outcomes.append(r.perf.trial_outcome)
 
     def jaw_on_ring(self, k: int) -> None:
-        rp = self.dev.ring_p
+        rp = self.level.ring.ring_p  # the ring as the level moves it
         if k == 0:
             self.dev.tools[0].p = (rp[0], rp[1] - 0.006, rp[2])
         else:  # opposite the right jaw across the ring
@@ -61,21 +62,21 @@ class Rig:
 
     def ring_to(self, s: float, offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         """Move the carrying tool so that the ring sits at arc length s (+ offset, m)."""
-        dev = self.dev
-        k = dev.carrier
-        p_off, q_off = dev._offsets[k]
-        wire = dev.wire
-        axis = quat_axes(dev.ring_q)[2]
+        ring = self.level.ring
+        k = ring.carrier
+        p_off, q_off = ring.offsets[k]
+        wire = ring.wire
+        axis = quat_axes(ring.ring_q)[2]
         t = wire.tangent_tuple(s)
         if sum(a * b for a, b in zip(axis, t, strict=True)) < 0:
             t = tuple(-v for v in t)
-        q_ring = quat_mul(align_quat(axis, t), dev.ring_q)
+        q_ring = quat_mul(align_quat(axis, t), ring.ring_q)
         c = wire.point_tuple(s)
         p_ring = tuple(c[i] + offset[i] for i in range(3))
         q_tool = quat_mul(q_ring, quat_conj(q_off))
         r = quat_rotate(q_tool, p_off)
-        dev.tools[k].q = q_tool
-        dev.tools[k].p = tuple(p_ring[i] - r[i] for i in range(3))
+        self.dev.tools[k].q = q_tool
+        self.dev.tools[k].p = tuple(p_ring[i] - r[i] for i in range(3))
 
 
 @pytest.fixture
@@ -83,6 +84,7 @@ def rig():
     r = Rig()
     yield r
     r.dev.close()
+    r.level.close()
 
 
 def _grasp_right_and_start(rig: Rig) -> None:
@@ -226,6 +228,7 @@ def test_break_after_repetition_and_session_end() -> None:
             assert len(m[key]) == 2
     finally:
         rig.dev.close()
+        rig.level.close()
 
 
 def test_performance_uses_table_ii_corrected() -> None:
