@@ -26,7 +26,8 @@ INPUT_HELP: tuple[str, ...] = (
     "keyboard: W/A/S/D or arrows move, Q/E depth, I/K J/L U/O turn the wrist, "
     "Space closes the jaws, Tab switches hands",
     "virtual player: --player virtual:skill=0.3,noise_mm=1.5,delay_s=0.12,rest_h=4",
-    "real device (after the platform seams): two 6-DOF poses in, two wrenches out (UDP v2)",
+    "real device: two tools' poses and jaw closures in ([x, y, z, rx, ry, rz, grasp] each, "
+    "14 DOF), a wrench per tool out; the level moves the ring itself",
 )
 
 
