@@ -21,13 +21,17 @@ rigidly with its tool and the simulation is not stepped for it. Ring–wire
 distance and contact come from ``getClosestPoints`` between the ring and the
 wire (surface distance, m; ≤ 0 is contact).
 
-pybullet is imported in :meth:`World.open`, not at module import.
+pybullet is imported in :meth:`World.open`, not at module import. A world
+that is garbage-collected while open disconnects its pybullet client, so an
+owner that never calls :meth:`World.close` does not leak one.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Sequence
+import weakref
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -44,6 +48,11 @@ def _xyzw(q: Sequence[float]) -> tuple[float, float, float, float]:
 
 def _wxyz(q: Sequence[float]) -> Quat:
     return (q[3], q[0], q[1], q[2])
+
+
+def _disconnect(pb: Any, cid: int) -> None:
+    with contextlib.suppress(Exception):  # already gone (e.g. at interpreter exit)
+        pb.disconnect(physicsClientId=cid)
 
 
 def capsule_chain(wire: Wire, bend_step: float = 0.004) -> list[tuple[Vec3, Vec3]]:
@@ -105,6 +114,7 @@ class World:
         self.contact_margin = float(contact_margin)
         self._pb: Any = None
         self._cid = -1
+        self._disconnect: Callable[[], Any] | None = None
         self.wire_id = self.ring_id = -1
         self.wire_ids: list[int] = []
         self._wire_boxes: list[tuple[tuple[float, ...], tuple[float, ...]]] = []
@@ -122,6 +132,8 @@ class World:
         self._pb = pb
         self._cid = pb.connect(pb.DIRECT)
         c = self._cid
+        # disconnects on close(), or when the world is collected while open
+        self._disconnect = weakref.finalize(self, _disconnect, pb, c)
         pb.setGravity(0.0, -9.81, 0.0, physicsClientId=c)
         pb.setPhysicsEngineParameter(numSolverIterations=20, physicsClientId=c)
         self._build_wire(pb, c)
@@ -141,9 +153,11 @@ class World:
     def close(self) -> None:
         if self._pb is not None:
             try:
-                self._pb.disconnect(physicsClientId=self._cid)
+                if self._disconnect is not None:
+                    self._disconnect()
             finally:
                 self._pb = None
+                self._disconnect = None
 
     def _build_wire(self, pb: Any, c: int) -> None:
         """Static compound bodies of at most 16 capsules each (the 3.2.x child limit).

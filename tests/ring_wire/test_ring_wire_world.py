@@ -69,6 +69,27 @@ def test_wire_capsules_are_per_link_and_follow_the_wire() -> None:
         world.close()
 
 
+def test_a_world_frees_its_pybullet_client_when_closed_or_collected() -> None:
+    import gc
+
+    import pybullet as pb
+
+    world = World(default_wire())
+    world.open()
+    cid = world._cid
+    assert pb.isConnected(physicsClientId=cid)
+    world.close()
+    world.close()  # twice is harmless
+    assert not pb.isConnected(physicsClientId=cid)
+    # a level's world is never closed by the session: dropping it must free the client
+    world = World(default_wire())
+    world.open()
+    cid = world._cid
+    del world
+    gc.collect()
+    assert not pb.isConnected(physicsClientId=cid)
+
+
 class Tools:
     """Both tools' state as a device would report it, moved by hand (right then left)."""
 
