@@ -17,7 +17,9 @@ import pytest
 from devices.base import Command, Drivable, Sample
 from devices.clock import ManualClock
 from devices.safety import SafetyLimits
-from game.session import Session, SessionOptions, make_engine
+from game.runtime.build import make_engine
+from game.runtime.options import SessionOptions
+from game.runtime.session import Session
 from levels import base as levels_base
 from levels.ring_wire.device import N_DOF, N_TOOL_DOF, RingWireDevice
 from levels.ring_wire.geometry import rotvec_to_quat
