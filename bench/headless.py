@@ -30,150 +30,22 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
-from collections.abc import Mapping  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from adaptation.engine import AdaptationEngine, Performance  # noqa: E402
-from adaptation.state import AdaptState, ChannelSpecs  # noqa: E402
-from devices.base import Command, DeviceProfile, DeviceStatus, Sample  # noqa: E402
+from adaptation.engine import AdaptationEngine  # noqa: E402
 from game.runtime.build import build_session, run_session  # noqa: E402
 from game.runtime.options import SessionOptions  # noqa: E402
 from levels import base as levels_base  # noqa: E402
-from levels.base import NO_INPUT, InputState, Level, LevelSpec, StepResult  # noqa: E402
+from levels.base import NO_INPUT  # noqa: E402
+from tests.support.stubs import noop_spec  # noqa: E402
 
 TARGET_RTF = 60.0
 #: CPU time of this process, for the private-runner comparison
 CPU = time.process_time
-
-
-@dataclass(frozen=True)
-class NoopConfig:
-    pass
-
-
-class NoopDevice:
-    """A 1-DOF device that only counts time: one fresh sample per advance."""
-
-    name = "noop"
-
-    def __init__(self, config: NoopConfig) -> None:
-        self.profile = DeviceProfile(n_dof=1)
-        self.t = 0.0
-        self._z = np.zeros(1)
-        self._z.setflags(write=False)
-        self._latest: Sample | None = None
-
-    def open(self) -> None:
-        self.t = 0.0
-
-    def close(self) -> None:
-        pass
-
-    @property
-    def status(self) -> DeviceStatus:
-        return DeviceStatus.OK
-
-    def drive(self, effort: np.ndarray) -> None:
-        pass
-
-    def command(self, cmd: Command) -> None:
-        pass
-
-    def advance(self, dt: float) -> None:
-        self.t += dt
-        z = self._z
-        self._latest = Sample(self.t, z, z, z)
-
-    def read(self) -> Sample | None:
-        return self._latest
-
-
-_PERF = Performance()
-_RESULT = StepResult(_PERF)
-_SAFE = Command.safe()
-_EFFORT = np.zeros(1)
-
-
-class NoopLevel(Level):
-    name = "bench-noop"
-
-    def __init__(self, config: NoopConfig, protocol: str = "training") -> None:
-        pass
-
-    def reset(self, seed: int | None = None) -> None:
-        pass
-
-    def step(
-        self, sample: Sample | None, inputs: InputState, adapt: AdaptState, dt: float
-    ) -> StepResult:
-        return _RESULT
-
-    def device_command(self) -> Command:
-        return _SAFE
-
-    def human_effort(self, inputs: InputState, player: np.ndarray | None) -> np.ndarray:
-        return _EFFORT
-
-    def observation(self) -> Mapping[str, Any]:
-        return {}
-
-    def snapshot(self) -> dict[str, Any]:
-        return {}
-
-    def metrics(self) -> dict[str, Any]:
-        return {}
-
-    @property
-    def score(self) -> float:
-        return 0.0
-
-
-class NoopPlayer:
-    def __init__(self, config: NoopConfig, options: Mapping[str, str]) -> None:
-        pass
-
-    def reset(self, rng: np.random.Generator) -> None:
-        pass
-
-    def act(self, observation: Mapping[str, Any], dt: float) -> np.ndarray:
-        return _EFFORT
-
-
-class NoopView:
-    def __init__(self, config: NoopConfig) -> None:
-        pass
-
-    def draw(self, surface: Any, snapshot: Mapping[str, Any], alpha: float) -> None:
-        pass
-
-
-def noop_spec(control_hz: int) -> LevelSpec:
-    """A test-only level that does nothing, at ``control_hz``."""
-    name = f"bench-noop-{control_hz}"
-    existing = levels_base.registered(include_test_only=True).get(name)
-    if existing is not None:
-        return existing
-    return levels_base.register(
-        LevelSpec(
-            name=name,
-            title="no-op baseline",
-            config_cls=NoopConfig,
-            make_model=NoopLevel,
-            make_view=NoopView,
-            make_device=NoopDevice,
-            channel_specs=lambda c: ChannelSpecs(),
-            make_laws=lambda c, p, r: {},
-            make_player=NoopPlayer,
-            control_hz=control_hz,
-            test_only=True,
-        )
-    )
 
 
 def run_full(game: str, seconds: float, db: Path | None, seed: int) -> tuple[float, float, int]:

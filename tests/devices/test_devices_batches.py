@@ -197,7 +197,7 @@ def test_replay_batches_cover_any_rate_pair(rate_hz: float, tick_hz: float) -> N
 
 
 def test_a_stored_recording_replays_every_sample(tmp_path: Path) -> None:
-    store_mod = pytest.importorskip("game.store")
+    import game.store as store_mod
     from levels.base import StepResult
 
     store = store_mod.SessionStore(tmp_path / "sessions.db")

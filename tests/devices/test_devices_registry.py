@@ -124,10 +124,10 @@ def test_udp_queue_defaults_to_the_ticks_of_one_frame() -> None:
 
 
 def test_udp_default_frame_rate_is_the_sessions() -> None:
-    session = pytest.importorskip("game.runtime.session")
     from devices.registry import DEFAULT_FRAME_HZ
+    from game.runtime.options import FRAME_HZ
 
-    assert session.FRAME_HZ == DEFAULT_FRAME_HZ
+    assert FRAME_HZ == DEFAULT_FRAME_HZ
 
 
 @pytest.mark.parametrize("name", ["udp", "lsl"])
@@ -162,7 +162,7 @@ def test_lsl_from_options() -> None:
 
 
 def _store_context(db: Path) -> DeviceContext:
-    store_mod = pytest.importorskip("game.store")
+    import game.store as store_mod
     return DeviceContext(load_recording=store_mod.recording_loader(db))
 
 
@@ -177,7 +177,7 @@ def test_replay_needs_a_session_and_a_database(tmp_path: Path) -> None:
 
 
 def test_replay_plays_a_recorded_session(tmp_path: Path) -> None:
-    store_mod = pytest.importorskip("game.store")
+    import game.store as store_mod
     from levels.base import StepResult
 
     db = tmp_path / "sessions.db"

@@ -11,17 +11,12 @@ import socket
 import time
 
 import numpy as np
-import pytest
 
+# imported by name: levels/__init__.py registers the games only when imported itself
+import levels.mirror_square  # noqa: E402, F401
 from devices.udp import decode_command, encode_sample
-from game.runtime.loop import ManualClock
-
-pytest.importorskip("game.runtime.session")
-# imported by name: tests/levels can shadow the levels package under pytest, so
-# levels/__init__.py may not have registered the games (see test_devices_conformance)
-pytest.importorskip("levels.mirror_square")
-
 from game.runtime.build import build_session
+from game.runtime.loop import ManualClock
 from game.runtime.options import SessionOptions
 from game.runtime.session import STALE_MESSAGE
 from levels.base import NO_INPUT  # noqa: E402

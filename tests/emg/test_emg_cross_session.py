@@ -10,19 +10,18 @@ fast, every second training window is used (a fixed, seeded subsample).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from adaptation.emg.evaluate import balanced_accuracy, confusion_matrix
 from adaptation.emg.pipeline import EmgPipeline, PipelineConfig
 from devices.emg_files import read_session_dir
+from tests.support import shared_data
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "emg-myo-wrist"
+DATA = shared_data.data_set(shared_data.EMG)
 PARTICIPANTS = ("12345", "21547", "45612")
 
-pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason="shared EMG data not present")
+pytestmark = shared_data.needs(shared_data.EMG)
 
 
 def _session(pid: str, s: int):

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from devices.emg_files import EmgFileError, read_recording, read_session_dir
+from tests.support import shared_data
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "emg-myo-wrist"
+DATA = shared_data.data_set(shared_data.EMG)
 
 
 def _write(path: Path, text: str) -> Path:
@@ -67,7 +68,7 @@ def test_missing_folder_and_files(tmp_path):
         read_session_dir(tmp_path)
 
 
-@pytest.mark.skipif(not DATA.is_dir(), reason="shared EMG data not present")
+@shared_data.needs(shared_data.EMG)
 def test_reads_the_shared_data():
     recs = read_session_dir(DATA / "12345-1")
     assert len(recs) == 3

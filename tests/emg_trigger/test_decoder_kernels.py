@@ -15,8 +15,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -29,8 +27,9 @@ from adaptation.emg.filters import EmgFilter, FilterSpec, design_sos
 from adaptation.emg.pipeline import EmgPipeline, PipelineConfig
 from adaptation.emg.windows import StreamingWindows, sliding_windows
 from devices.emg_files import read_session_dir
+from tests.support import shared_data
 
-DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "emg-myo-wrist"
+DATA = shared_data.data_set(shared_data.EMG)
 PARTICIPANTS = ("12345", "21547", "45612")
 RATES = (200.0, 500.0, 1000.0, 1200.0, 2000.0)
 TD_NAMES = ("mav", "rms", "wl", "zc", "ssc", "wamp", "logmav", "logrms", "logwl")
@@ -315,7 +314,7 @@ def test_streaming_equals_offline_on_random_splits(rate, feature_set, seed):
     assert _stream_equals_offline(pipe, x, rng) > 0
 
 
-@pytest.mark.skipif(not DATA.is_dir(), reason="shared EMG data not present")
+@shared_data.needs(shared_data.EMG)
 @pytest.mark.parametrize("pid", PARTICIPANTS)
 def test_streaming_equals_offline_on_the_shared_recordings(pid):
     """Train the default pipeline on sessions 1-2; stream every session-3 file

@@ -93,7 +93,6 @@ def test_no_plan_offers_the_shipped_ones(app) -> None:
 
 
 def test_history_writes_the_report_and_replays_a_selected_session(app, tmp_path) -> None:
-    pytest.importorskip("matplotlib")
     probe_spec()
     app.store.add_subject("S01")
     from game.runtime.options import SessionOptions

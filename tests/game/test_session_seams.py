@@ -21,7 +21,6 @@ from adaptation.state import AdaptState, ChannelSpec, ChannelSpecs
 from devices.base import (
     Command,
     DeviceProfile,
-    DeviceStatus,
     Drivable,
     HasCounters,
     Sample,
@@ -36,6 +35,7 @@ from game.runtime.session import Session
 from game.store import SessionStore
 from levels import base as levels_base
 from levels.base import NO_INPUT, InputState, Level, LevelSpec, StepResult
+from tests.support.stubs import StubDevice
 
 # -- a test-only game: repetitions with given outcomes, assistance by AAN --------
 
@@ -53,38 +53,10 @@ class RepsConfig:
     outcomes: str = param("0.5", help="comma-separated outcome of each repetition")
 
 
-class RailDevice:
+class RailDevice(StubDevice):
     """A 1-DOF simulated device: one fresh sample per ``advance``."""
 
     name = "rail"
-
-    def __init__(self, config: Any = None) -> None:
-        self.profile = DeviceProfile(n_dof=1)
-        self.t = 0.0
-        self._latest: Sample | None = None
-
-    def open(self) -> None:
-        self.t = 0.0
-
-    def close(self) -> None:
-        pass
-
-    @property
-    def status(self) -> DeviceStatus:
-        return DeviceStatus.OK
-
-    def drive(self, effort: np.ndarray) -> None:
-        pass
-
-    def command(self, cmd: Command) -> None:
-        pass
-
-    def advance(self, dt: float) -> None:
-        self.t += dt
-        self._latest = Sample.make(self.t, [self.t], [0.0], [0.0])
-
-    def read(self) -> Sample | None:
-        return self._latest
 
 
 class RepsLevel(Level):

@@ -112,7 +112,8 @@ def test_results_figure_data_is_this_session_and_the_profile_across_sessions() -
 
 
 def test_results_figures_draw_alpha_dotted_over_the_performance_line() -> None:
-    pygame = pytest.importorskip("pygame")
+    import pygame
+
     from levels.ring_wire.view import RingWireView
 
     pygame.font.init()

@@ -10,8 +10,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import pytest
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import soak_suite  # noqa: E402
@@ -23,7 +21,6 @@ def test_udp_fuzz_10k_datagrams_are_all_accounted_for_and_nothing_unsafe_is_sent
 
 
 def test_three_sigkilled_recordings_stay_intact_and_are_marked_aborted(tmp_path: Path) -> None:
-    pytest.importorskip("levels.mirror_square")
     item = soak_suite.sigkill_sessions(3, folder=tmp_path)
     assert item.passed, item.figure
 

@@ -187,10 +187,15 @@ def test_db_check_of_a_sound_file(capsys: pytest.CaptureFixture[str], tmp_path: 
 
 
 def _other_user_prefix() -> list[str]:
-    """A command prefix that runs the CLI as a user the file modes apply to.
+    """A command prefix that runs the CLI with file modes applied to it.
 
-    Root ignores file modes, so as root the CLI runs as 'nobody' through
-    ``setpriv`` (skipped where that is not possible).
+    Root ignores file modes through its DAC capabilities, so as root the CLI
+    runs as root without CAP_DAC_OVERRIDE and CAP_DAC_READ_SEARCH (``setpriv``):
+    a 0444 file and a 0555 directory then refuse it as they refuse any user,
+    while the clone stays readable even in a directory only its owner may
+    enter (a 0700 checkout); the test gives the database to another user, so
+    that root is refused as anyone else would be. Skipped where that cannot be
+    arranged, saying why.
     """
     if os.name != "posix":
         pytest.skip("file modes are POSIX")
@@ -199,13 +204,18 @@ def _other_user_prefix() -> list[str]:
     setpriv = shutil.which("setpriv")
     if setpriv is None:
         pytest.skip("running as root without setpriv: file modes cannot be tested")
-    prefix = [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups"]
-    probe = subprocess.run(
-        [*prefix, sys.executable, "-c", "import os; print(os.geteuid())"],
-        capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
-    if probe.returncode != 0 or probe.stdout.strip() != "65534":
-        pytest.skip(f"cannot run the CLI as another user here: {probe.stderr.strip()}")
+    drop = "-dac_override,-dac_read_search"
+    prefix = [setpriv, f"--bounding-set={drop}", f"--inh-caps={drop}", "--"]
+    with tempfile.TemporaryDirectory() as tmp:
+        locked = Path(tmp) / "locked"
+        locked.write_text("")
+        locked.chmod(0o444)
+        probe = subprocess.run(
+            [*prefix, sys.executable, "-c", f"open({str(locked)!r}, 'a')"],
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+    if "PermissionError" not in probe.stderr:
+        pytest.skip(f"cannot drop root's file-mode override here: {probe.stderr.strip()}")
     return prefix
 
 
@@ -247,6 +257,9 @@ def test_read_only_database_still_lists_and_exports(
         data.chmod(0o555)
     before = sha256(db)
     user = _other_user_prefix()
+    if user:  # root without the override: the file and folder belong to someone else
+        for path in (db, data):
+            os.chown(path, 65534, 65534)
     listing = _cli(user, ["sessions", "--json", "--db", str(db)])
     assert listing.returncode == 0, listing.stderr
     rows = json.loads(listing.stdout)

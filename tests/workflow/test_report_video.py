@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
+import pypdf  # the test extra: reads the report back
 import pytest
 from workflow_support import record
 
@@ -15,9 +17,6 @@ from game.programs.progress import chart_measures
 from game.reports.pdf import write_report
 from game.store import SessionStore
 from levels.base import registered
-
-pypdf = pytest.importorskip("pypdf", reason="pypdf (test extra) reads the report back")
-cv2 = pytest.importorskip("cv2")
 
 ROOT = Path(__file__).resolve().parents[2]
 
