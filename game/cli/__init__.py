@@ -15,6 +15,11 @@ Commands::
 Exit codes: 0 success, 1 the run failed (e.g. the database cannot be opened;
 ``check``: the game has problems), 2 bad arguments or a damaged database (a
 one-line message on stderr), 130 interrupted.
+
+The grammar is :mod:`~game.cli.parser`; the commands are in
+:mod:`~game.cli.play`, :mod:`~game.cli.records` (the session database) and
+:mod:`~game.cli.tools` (check, study, emg); :func:`main` dispatches and turns
+every refused input into one line.
 """
 
 from __future__ import annotations
