@@ -144,8 +144,8 @@ def _recorded_rows(tmp_path, name, batches):
             "SELECT seq, part, n, layout, times, valid, data FROM sample_batches ORDER BY seq"
         ).fetchall()
         layouts = store.conn.execute("SELECT spec FROM layouts ORDER BY id").fetchall()
-        replayed = [[(s.t, s.valid, s.emg.tolist()) for s in b] for _, b in store._iter_batches(
-            sid, store._layouts(sid)
+        replayed = [[(s.t, s.valid, s.emg.tolist()) for s in b] for _, b in store.iter_batches(
+            sid, store.layouts(sid)
         )]  # fmt: skip
     return rows, layouts, replayed
 
