@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import enum
 import math
+import struct
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import pairwise
@@ -57,10 +59,35 @@ def _reading(values: object) -> np.ndarray:
         and values.dtype == np.float64
         and values.ndim == 1
         and not values.flags.writeable
-        and values.flags.owndata
+        and (values.flags.owndata or type(values.base) is bytes)
     ):
         return values
     return _frozen(values)
+
+
+_PACKERS: dict[int, Any] = {}
+
+
+def immutable(values: Sequence[float]) -> np.ndarray:
+    """A float64 vector of ``values`` (Python floats) over immutable memory.
+
+    The array is a view of a ``bytes`` object, so nobody can make it writeable
+    again (``arr.flags.writeable = True`` raises ValueError), unlike an array
+    that owns its memory. What the safety gate hands to a device is built this
+    way: a checked value cannot change after the check.
+    """
+    n = len(values)
+    pack = _PACKERS.get(n)
+    if pack is None:
+        pack = struct.Struct(f"<{n}d").pack
+        if n <= 64:
+            _PACKERS[n] = pack
+    return np.frombuffer(pack(*values), dtype=np.float64)
+
+
+def receive_clock() -> float:
+    """The clock of :attr:`Sample.rx`: ``time.monotonic()``, s."""
+    return time.monotonic()
 
 
 _ALL_VALID: dict[int, np.ndarray] = {}
@@ -103,6 +130,12 @@ class Sample:
         emg: optional raw EMG channels (device units, e.g. signed 8-bit Myo).
         extra: optional named scalar channels (e.g. motor angle), SI units.
         valid: False when the device flagged the reading or a value was NaN/inf.
+        rx: when the reading reached this machine, s on :func:`receive_clock`
+            (a backend of real hardware stamps it in its device thread, from the
+            kernel's receive time where it has one); None for a reading that was
+            not received (a simulation, a replay). Not device time: the safety
+            gate ages a sample from ``rx`` (devices/safety.py) and ignores it
+            when comparing samples (:meth:`equals`).
     """
 
     t: float
@@ -112,6 +145,7 @@ class Sample:
     emg: Vector | None = None
     extra: dict[str, float] = field(default_factory=dict)
     valid: bool = True
+    rx: float | None = None
 
     @classmethod
     def make(
@@ -123,11 +157,13 @@ class Sample:
         emg: object | None = None,
         extra: dict[str, float] | None = None,
         valid: bool = True,
+        rx: float | None = None,
     ) -> Sample:
         """Build a sample, converting to arrays and flagging non-finite values.
 
         This runs every control tick, so the finiteness check is one sum: any
-        NaN, inf or overflow makes the sum non-finite.
+        NaN, inf or overflow makes the sum non-finite. ``rx``: the receive time
+        (:attr:`rx`), s.
         """
         pos = _frozen(position)
         vel = _frozen(velocity)
@@ -145,7 +181,7 @@ class Sample:
             total += _total(em)
         finite = math.isfinite(total) and math.isfinite(t)
         extra = extra if extra is not None else {}
-        return cls(float(t), pos, vel, frc, em, extra, valid and finite)
+        return cls(float(t), pos, vel, frc, em, extra, valid and finite, rx)
 
     @classmethod
     def emg_block(
@@ -399,6 +435,9 @@ class DeviceProfile:
             the safety wrapper marks such samples invalid (inf: no check).
         dof_kinds: per DOF ``"translational"`` (N, m) or ``"rotational"``
             (N·m, rad); empty: not declared (units "N or N·m").
+        emg_channels: EMG channels per sample the device delivers (the 8 of a
+            Myo armband); None: not declared. An EMG source of another channel
+            count is refused (the LSL inlet checks the stream against it).
     """
 
     n_dof: int
@@ -413,6 +452,7 @@ class DeviceProfile:
     resume_ramp_s: float = 1.0
     max_reading: Limit = math.inf
     dof_kinds: tuple[str, ...] = ()
+    emg_channels: int | None = None
 
     def __post_init__(self) -> None:
         for name in (*_LIMITS, *_RANGES, "safe_damping", "dof_kinds"):
@@ -445,6 +485,14 @@ class DeviceProfile:
         ):
             raise ValueError(
                 f"dof_kinds needs {n} entries out of {DOF_KINDS}, got {self.dof_kinds}"
+            )
+        if self.emg_channels is not None and not (
+            isinstance(self.emg_channels, (int, np.integer))
+            and not isinstance(self.emg_channels, bool)
+            and 1 <= self.emg_channels <= 1024
+        ):
+            raise ValueError(
+                f"emg_channels must be an integer in [1, 1024], got {self.emg_channels!r}"
             )
 
     @classmethod
@@ -590,6 +638,29 @@ class HasCounters(Protocol):
     """A device that counts what happened (packets, drops, errors) by name."""
 
     counters: Mapping[str, int]
+
+
+@runtime_checkable
+class HasEvents(Protocol):
+    """A backend with events of its own for the session (a pinned peer, a restart).
+
+    ``drain_events`` returns ``(kind, data)`` pairs since the last call, oldest
+    first, and never blocks; ``data`` is plain JSON-able values. The safety gate
+    hands them on with its own (:meth:`devices.safety.SafetyLimits.drain_events`).
+    """
+
+    def drain_events(self) -> list[tuple[str, dict]]: ...
+
+
+@runtime_checkable
+class Stamped(Protocol):
+    """A backend whose samples carry :attr:`Sample.rx` on a clock of its own.
+
+    ``receive_clock()`` is that clock now, s (default :func:`receive_clock`); the
+    safety gate ages the newest sample as ``receive_clock() - sample.rx``.
+    """
+
+    def receive_clock(self) -> float: ...
 
 
 @runtime_checkable

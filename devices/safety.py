@@ -25,19 +25,43 @@ Every command to a device passes :class:`SafetyLimits`. It
   period is ``control_period_s``, by default the backend's own
   ``control_period_s`` attribute (the UDP device has one); without it only
   the watchdog runs. At 300 Hz, 3 periods are 10 ms, against 100–200 ms of
-  ``stale_after_s``.
+  ``stale_after_s``. A sample's age counts from when it *reached the
+  machine* (``Sample.rx``, stamped by the backend's device thread, on the
+  backend's receive clock) when it carries one, and from when the gate took
+  it otherwise; the larger of the two counts. So a sample that waited in a
+  backend's queue is as old as it really is;
+- before the first fresh sample the device is *waiting*, not stale: commands
+  are safe, and once ``stale_after_s`` has passed since the gate was first
+  used (first read or command) :attr:`SafetyLimits.stale` turns True (the
+  session pauses; event ``device_waiting``) without counting a stale episode.
+  The first fresh sample ends the wait (``device_ok`` with ``ramp_s`` 0):
+  there was no assistance to ramp back to;
 
 The safe command has no force, no target and no stiffness; it keeps
 ``profile.safe_damping`` on every DOF when the profile sets one. A command
 with no field set (``Command.safe()``) is sent as the safe command at once.
+Every array the gate hands over (the checked command's fields, the safe
+command's damping) is a view of immutable memory
+(:func:`devices.base.immutable`): nobody can make it writeable again, so
+neither a checked force nor the shared safe command can change after the fact.
 
 Events (``drain_events()``): ``device_stale``, ``device_ok``, ``clamp``
 (``field``, ``requested``, ``sent``, ``now``), ``clamp_end`` (``field``,
 ``commands``: how many commands the episode clamped, ``now``),
-``invalid_command``, ``invalid_sample`` and ``sample_gap`` (``since_s``,
-``periods``, ``now``; emitted when they start),
+``invalid_command`` and ``sample_gap`` (``since_s``, ``periods``, ``now``;
+emitted when they start), ``invalid_sample`` (``t``, ``now``) and
+``invalid_sample_end`` (``count``: invalid samples in the spell, ``since_s``,
+``now``): invalid samples (NaN, a sensor fault, the device's flag) form one
+*spell* until :data:`SPELL_QUIET_S` pass without one, so a stream with NaN in
+every other sample is one event pair, not one event per NaN run;
 ``device_error`` (a backend call raised; once per run of failures of that
-call, ``where`` = ``read``, ``command`` or ``close``). ``counters`` counts every occurrence.
+call, ``where`` = ``read``, ``command``, ``close`` or ``events``);
+``device_waiting`` (above). A backend with events of its own
+(:class:`~devices.base.HasEvents`: the UDP device's ``peer_pinned``,
+``robot_restart``, ``time_backward``) has them handed on by
+:meth:`SafetyLimits.drain_events`, before the gate's own. ``counters`` counts
+every occurrence, and carries the backend's counters too (as ``device.<name>``),
+so the session's summary has both.
 
 Clamp logging: a *clamp episode* of a field runs from the first command whose
 field had to be altered to the first one that passes unaltered or lacks the
@@ -75,9 +99,14 @@ from devices.base import (
     Device,
     DeviceProfile,
     DeviceStatus,
+    HasCounters,
+    HasEvents,
     Sample,
     SampleBatch,
     SampleBlock,
+    Stamped,
+    immutable,
+    receive_clock,
     unwrap,
 )
 
@@ -104,6 +133,8 @@ COUNTER_NAMES: tuple[str, ...] = (
 )
 #: a command is computed from a sample at most this many control periods old
 FRESH_PERIODS = 3
+#: a spell of invalid samples ends after this long without one, s (gate clock)
+SPELL_QUIET_S = 1.0
 
 
 def check_profile(profile: DeviceProfile, device_profile: DeviceProfile) -> None:
@@ -149,21 +180,13 @@ def safe_command(profile: DeviceProfile) -> Command:
     """The safe command of a profile: nothing but ``safe_damping`` (if set) on every DOF."""
     if profile.safe_damping is None:
         return Command.safe()
-    damping = np.array(profile.per_dof("safe_damping"), dtype=np.float64)
-    damping.flags.writeable = False
-    return Command(damping=damping)
+    return Command(damping=immutable(profile.per_dof("safe_damping")))
 
 
 def _uniform(values: tuple[float, ...]) -> float | None:
     """The common value when every DOF has the same one (the fast path), else None."""
     first = values[0]
     return first if all(v == first for v in values) else None
-
-
-def _frozen(values: list[float]) -> np.ndarray:
-    arr = np.array(values, dtype=np.float64)
-    arr.flags.writeable = False
-    return arr
 
 
 _F64 = np.dtype(np.float64)
@@ -288,7 +311,12 @@ class SafetyLimits:
         )
         self._fresh_periods = fresh_periods
         self._safe = safe_command(p)
-        self.counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
+        self._counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
+        inner = unwrap(device)
+        self._inner_counters = inner if isinstance(inner, HasCounters) else None
+        self._inner_events = inner.drain_events if isinstance(inner, HasEvents) else None
+        # the clock of the backend's receive stamps (Sample.rx)
+        self._rx_now = inner.receive_clock if isinstance(inner, Stamped) else receive_clock
         # the last array the gate sent per field, with its values (see _owned)
         self._sent_arrays: dict[str, tuple[list[float], np.ndarray]] = {}
         self._events: list[tuple[str, dict]] = []
@@ -300,8 +328,12 @@ class SafetyLimits:
 
     # ------------------------------------------------------------------ state
     def _reset_watchdog(self, now: float | None) -> None:
-        self._started: float | None = now  # watchdog start (open or first use)
+        self._started: float | None = now  # open (or first use): the force-rate limit's start
+        self._first_use: float | None = None  # first read or command: the wait for data
+        self._waiting = False  # no sample yet for stale_after_s since the first use
+        self._seen = False  # a sample came (valid or not)
         self._last_fresh_now: float | None = None
+        self._fresh_rx: float | None = None  # receive stamp of the newest fresh sample
         self._last_t = -_INF
         self._latest: Sample | None = None
         self._raw: object = None  # the backend's last sample object (identity check)
@@ -311,7 +343,7 @@ class SafetyLimits:
         self._scale = 1.0
         self._prev_force: list[float] = [0.0] * self._n
         self._prev_cmd_now: float | None = None
-        self._invalid_run = False
+        self._spell: list[float] | None = None  # invalid samples: [count, first, last now]
         self._bad_cmd_run = False
         self._gap = False  # the newest sample is too old to compute a command from
 
@@ -336,8 +368,25 @@ class SafetyLimits:
 
     @property
     def stale(self) -> bool:
-        """True while the watchdog holds the device in the safe state."""
-        return self._stale
+        """True while the watchdog holds the device in the safe state: stale, or
+        still waiting for its first sample ``stale_after_s`` after the first use."""
+        return self._stale or self._waiting
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """A snapshot of the gate's counters (:data:`COUNTER_NAMES`) and, when the
+        backend counts too (:class:`~devices.base.HasCounters`), the backend's as
+        ``device.<name>`` (e.g. ``device.backward_time`` of the UDP device)."""
+        out = dict(self._counters)
+        inner = self._inner_counters
+        if inner is not None:
+            try:
+                theirs = dict(inner.counters)
+            except Exception:  # a backend's odd counters never break the summary
+                theirs = {}
+            for name, value in theirs.items():
+                out[f"device.{name}"] = value
+        return out
 
     @property
     def assistance_scale(self) -> float:
@@ -356,8 +405,20 @@ class SafetyLimits:
         return DeviceStatus.OK
 
     def drain_events(self) -> list[tuple[str, dict]]:
-        """Events since the last call, oldest first, as ``(kind, data)``."""
+        """Events since the last call as ``(kind, data)``: the backend's own
+        (:class:`~devices.base.HasEvents`) first, then the gate's, each oldest first."""
         events, self._events = self._events, []
+        pull = self._inner_events
+        if pull is not None:
+            try:
+                theirs = pull()
+            except Exception as exc:
+                self._error("events", exc)
+                events.extend(self._events)
+                self._events = []
+                return events
+            if theirs:
+                return [*theirs, *events]
         return events
 
     # -------------------------------------------------------------- lifecycle
@@ -369,7 +430,11 @@ class SafetyLimits:
         self._reset_watchdog(self._clock.now())
 
     def close(self) -> None:
-        """Send the safe command once, then close the backend (idempotent)."""
+        """Send the safe command once, then close the backend (idempotent).
+
+        An open spell of invalid samples is closed (``invalid_sample_end``)."""
+        if self._spell is not None:
+            self._end_spell(self._clock.now())
         if self._opened:
             self._opened = False
             try:
@@ -382,7 +447,7 @@ class SafetyLimits:
             self._error("close", exc)
 
     def _error(self, where: str, exc: BaseException) -> None:
-        self.counters["device_errors"] += 1
+        self._counters["device_errors"] += 1
         # one event per run of failures of one call (a dead backend raises every tick)
         if where not in self._failing:
             self._failing.add(where)
@@ -391,10 +456,11 @@ class SafetyLimits:
     # ------------------------------------------------------------- watchdog
     def _go_stale(self, now: float, reason: str) -> None:
         self._stale = True
+        self._waiting = False
         self._scale = 0.0
         self._resume_at = None
         self._prev_force = [0.0] * self._n
-        self.counters["stale_episodes"] += 1
+        self._counters["stale_episodes"] += 1
         last = self._last_fresh_now
         self._events.append(
             (
@@ -408,10 +474,26 @@ class SafetyLimits:
         )
 
     def _check_timeout(self, now: float) -> None:
-        ref = self._last_fresh_now if self._last_fresh_now is not None else self._started
-        if ref is not None and now - ref > self._stale_after:
-            self._go_stale(now, "timeout" if self._ever_fresh else "no data")
-            return
+        last = self._last_fresh_now
+        if last is not None:
+            if now - last > self._stale_after:
+                self._go_stale(now, "timeout")
+                return
+        else:
+            first = self._first_use
+            if first is None:
+                self._first_use = first = now
+            if now - first <= self._stale_after:
+                pass
+            elif self._seen:  # samples came, but not one of them valid
+                self._go_stale(now, "no valid data")
+                return
+            elif not self._waiting:
+                # no sample yet: the session waits (paused), but nothing went stale
+                self._waiting = True
+                self._events.append(
+                    ("device_waiting", {"since_s": now - first, "stale_after_s": self._stale_after})
+                )
         if self._dev.status is DeviceStatus.LOST:
             self._go_stale(now, "lost")
 
@@ -421,7 +503,7 @@ class SafetyLimits:
         Returns None before the first sample; while stale, the last sample
         with ``valid=False`` so that the level treats the data as missing.
         """
-        self.counters["reads"] += 1
+        self._counters["reads"] += 1
         try:
             s = self._dev.read()
         except Exception as exc:
@@ -456,7 +538,7 @@ class SafetyLimits:
         when it is new (an empty batch otherwise). ``batch.latest`` is what
         :meth:`read` would have returned.
         """
-        self.counters["reads"] += 1
+        self._counters["reads"] += 1
         dev = self._dev
         try:
             if self._batched:
@@ -540,12 +622,12 @@ class SafetyLimits:
             )
         except (AttributeError, TypeError, ValueError):
             return None
-        if not ok or self._stale:
+        if not ok or self._stale or self._waiting:
             return None
         last = float(ts[-1])
         if not math.isfinite(last):
             return None
-        self._fresh(last, now, n)
+        self._fresh(last, now, n, None)
         batch = SampleBatch(block=block)
         self._latest = self._raw = batch.latest
         self._check_timeout(now)
@@ -569,17 +651,31 @@ class SafetyLimits:
             return all(abs(f) <= m for f, m in zip(force.tolist(), self._reading_dof, strict=True))
         return ok
 
-    def _fresh(self, t: float, now: float, count: int) -> None:
-        """``count`` valid samples up to device time ``t`` s arrived: feed the watchdog."""
-        self._invalid_run = False
+    def _fresh(self, t: float, now: float, count: int, rx: Any) -> None:
+        """``count`` valid samples up to device time ``t`` s arrived (the newest
+        received at ``rx``, the backend's receive clock, or None): feed the watchdog."""
         self._last_t = t
         self._last_fresh_now = now
-        self.counters["fresh_samples"] += count
+        if rx is not None and not (type(rx) is float and rx == rx):
+            rx = -_INF  # a stamp that is not a time: as old as can be (never fresh force)
+        self._fresh_rx = rx
+        self._counters["fresh_samples"] += count
         self._ever_fresh = True
+        spell = self._spell
+        if spell is not None and now - spell[2] >= SPELL_QUIET_S:
+            self._end_spell(now)
+
+    def _end_spell(self, now: float) -> None:
+        spell = self._spell
+        assert spell is not None
+        self._spell = None
+        data = {"count": int(spell[0]), "since_s": spell[2] - spell[1], "now": now}
+        self._events.append(("invalid_sample_end", data))
 
     def _take(self, s: Any, now: float) -> None:
         """Check one new sample from the backend; sets ``_latest`` and feeds the watchdog."""
         self._latest = s
+        self._seen = True
         try:
             ok = math.isfinite(s.t) and self._reading_ok(s.position, s.velocity, s.force)
         except (AttributeError, TypeError, ValueError):
@@ -590,14 +686,21 @@ class SafetyLimits:
                 self._latest = None  # not a sample at all
             elif valid:  # flagged valid but is not: the level must not use it
                 self._latest = replace(s, valid=False)
-            self.counters["invalid_samples"] += 1
-            if not self._invalid_run:
-                self._invalid_run = True
+            self._counters["invalid_samples"] += 1
+            spell = self._spell
+            if spell is None:  # a new spell of invalid samples: one event until it ends
+                self._spell = [1, now, now]
                 t = getattr(s, "t", None)
                 t = float(t) if isinstance(t, (int, float)) and math.isfinite(t) else None
                 self._events.append(("invalid_sample", {"t": t, "now": now}))
+            else:
+                spell[0] += 1
+                spell[2] = now
         elif s.t > self._last_t:
-            self._fresh(s.t, now, 1)
+            self._fresh(s.t, now, 1, getattr(s, "rx", None))
+            if self._waiting:  # the first sample: nothing to ramp back to
+                self._waiting = False
+                self._events.append(("device_ok", {"t": s.t, "ramp_s": 0.0}))
             if self._stale and self._dev.status is not DeviceStatus.LOST:
                 self._stale = False
                 self._resume_at = now
@@ -622,7 +725,7 @@ class SafetyLimits:
         last = self._sent_arrays.get(field_name)
         if last is not None and last[0] == values:
             return last[1]
-        arr = _frozen(values)
+        arr = immutable(values)
         self._sent_arrays[field_name] = (values, arr)
         return arr
 
@@ -637,13 +740,13 @@ class SafetyLimits:
         return cmd
 
     def _send_safe(self, now: float) -> Command:
-        self.counters["safe_commands"] += 1
+        self._counters["safe_commands"] += 1
         self._prev_force = [0.0] * self._n
         self._prev_cmd_now = now
         return self._send(self._safe)
 
     def _bad_command(self, now: float, counter: str, detail: str) -> Command:
-        self.counters[counter] += 1
+        self._counters[counter] += 1
         if not self._bad_cmd_run:
             self._bad_cmd_run = True
             self._events.append(("invalid_command", {"reason": detail, "now": now}))
@@ -652,7 +755,7 @@ class SafetyLimits:
     def _clamped(
         self, field_name: str, requested: list[float], sent: list[float], now: float
     ) -> None:
-        self.counters["clamped_" + field_name] += 1
+        self._counters["clamped_" + field_name] += 1
         episode = self._clamping.get(field_name)
         if episode is None:
             self._clamping[field_name] = [1, requested]
@@ -688,7 +791,7 @@ class SafetyLimits:
             )
 
     def _command(self, cmd: Command) -> Command:
-        self.counters["commands"] += 1
+        self._counters["commands"] += 1
         now = self._clock.now()
         if self._started is None:
             self._started = now
@@ -699,10 +802,15 @@ class SafetyLimits:
         max_age = self._max_age
         if max_age is not None:
             age = now - self._last_fresh_now
+            rx = self._fresh_rx
+            if rx is not None:  # its age since it reached the machine, if that is more
+                wire = self._rx_now() - rx
+                if wire > age:
+                    age = wire
             if age >= max_age:
                 # the robot stopped streaming a few periods ago: no force from a frozen
                 # sample, long before the watchdog's stale timeout
-                self.counters["gap_safe_commands"] += 1
+                self._counters["gap_safe_commands"] += 1
                 if not self._gap:
                     self._gap = True
                     periods = age / self.control_period_s
@@ -744,7 +852,7 @@ class SafetyLimits:
                 return self._bad_command(
                     now, "bad_shape_commands", "fields must be 1-D sequences of real numbers"
                 )
-            self.counters["commands"] -= 1
+            self._counters["commands"] -= 1
             return self._command(normalised)
         self._bad_cmd_run = False
         if force is None and position is None and damping is None and stiffness is None:

@@ -3,49 +3,98 @@
 A device thread owns the socket. It keeps the latest ``queue`` samples
 (for :meth:`UDPDevice.read`) and a bounded backlog of every accepted sample
 (for :meth:`UDPDevice.read_batch`: every sample once, in order),
-counts malformed and out-of-order packets (never raising on them), and sends
-one command per period at the device rate: the next queued one, or the
-latest again as a heartbeat when the game sent nothing new. The game thread
-only swaps references and appends to bounded deques (``read`` pops the next
-sample, ``command`` queues the next command), so it never blocks on I/O.
+counts malformed, repeated, out-of-order and backward packets (never raising
+on them), and sends one command per period at the device rate: the next
+queued one, or the latest again as a heartbeat when the game sent nothing
+new. The game thread only swaps references and appends to bounded deques
+(``read`` pops the next sample, ``command`` queues the next command), so it
+never blocks on I/O.
 
 The socket is bound in :meth:`UDPDevice.open` only, to 127.0.0.1 unless a
-host is given.
+host is given; a host that is not loopback needs ``robot=`` or a ``key``
+(else the constructor refuses it).
+
+Sample age on the wire: every sample is stamped with its receive time
+(``Sample.rx``, :func:`devices.base.receive_clock`), from the kernel's
+receive time stamp where the socket has one (``SO_TIMESTAMPNS``), so a
+device thread that woke late does not make a sample look younger than it
+is. Right before it sends a command with force, position or stiffness the
+thread checks two ages against :attr:`UDPDevice.wire_limit_s` (3 control
+periods less a quarter period): that of the robot's newest valid sample and
+that of the sample the game had read when it issued the command. If either
+is older, it sends the safe command instead (counter ``age_safe``). And when
+the sample behind the last command it sent reaches that age before the next
+send slot, it sends the safe command at once (counter ``age_stops``),
+whether or not the game thread has noticed. So no command with force reaches
+the robot more than 3 control periods after the robot's last sample,
+however late the game thread runs (docs/protocols.md has the figures measured
+at a robot's socket).
 
 Peer pinning: samples are accepted from one address and port only, the
 robot's: ``robot=(host, port)`` when given, else the sender of the first
-well-formed sample after :meth:`UDPDevice.open` (logged). Datagrams from
-anyone else are counted (``foreign``) and dropped before they are decoded,
-so a spoofed packet cannot redirect commands and a flood from another port
-cannot displace the robot's samples. Commands go to the pinned peer only.
+well-formed sample after :meth:`UDPDevice.open` (logged, and reported once
+as the event ``peer_pinned``). Datagrams from anyone else are counted
+(``foreign``) and dropped before they are decoded, so a spoofed packet
+cannot redirect commands and a flood from another port cannot displace the
+robot's samples. Commands go to the pinned peer only.
 
-Timestamp jumps: a sample whose time runs ahead of the last accepted one by
-more than twice the wall time elapsed since plus :data:`T_JUMP_SLACK_S` is
-malformed (reason ``timestamp_jump``), so one datagram with ``t = 1e300``
-cannot make every later sample look old. :data:`RESYNC_AFTER` such samples
-in a row mean the robot's clock really stepped: the device re-bases it
-(counter ``resyncs``) so that sample time keeps increasing.
+Authentication: with a ``key`` (a shared secret, :func:`load_key`) every
+packet in both directions carries an HMAC-SHA256 tag; a packet without a
+valid tag is malformed (``unauthenticated``, ``tag``), so a packet spoofed
+from the robot's own address is refused.
+
+Which samples are new (:class:`SampleOrder`): a sample is accepted when its
+sequence number is newer than the last accepted one and its time later.
+An identical sequence number is never new (``duplicates``: a robot that
+freezes its datagram gets no fresh sample, hence the safe command, and keeps
+getting it), an older one is ``out_of_order``, a newer one with a time not
+later than the last is ``backward_time`` (time only moves forward), one whose
+time runs ahead of the last accepted by more than twice the wall time since
+plus :data:`T_JUMP_SLACK_S` is malformed (``timestamp_jump``). A robot that
+restarted (sequence numbers counting again from below
+:data:`RESTART_SEQ_MAX`) or whose clock stepped forward is followed only
+after :data:`RESTART_RUN` such packets in a row that look like a live robot:
+each one's sequence number 1 to :data:`RESTART_MAX_STEP` after the last, its
+time later, and the robot's time over the run advancing no more than twice
+the receive time (plus two control periods), so a burst of replayed datagrams
+never passes. Its time is then mapped to continue the session's by the
+receive time elapsed since the last accepted sample (counter ``resyncs``,
+event ``robot_restart``): nothing is invented.
 """
 
 from __future__ import annotations
 
 import collections
 import errno
+import hmac
 import ipaddress
 import logging
 import math
+import os
 import select
 import socket
+import stat
 import struct
+import sys
 import threading
 import time
 import zlib
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from devices.base import Command, DeviceProfile, DeviceStatus, Sample, pose_from_wire, pose_to_wire
-from devices.safety import safe_command
+from devices.base import (
+    Command,
+    DeviceProfile,
+    DeviceStatus,
+    Sample,
+    immutable,
+    pose_from_wire,
+    pose_to_wire,
+)
+from devices.safety import FRESH_PERIODS, safe_command
 
 VERSION = 2  # the newest protocol version; every version in VERSIONS is accepted
 VERSIONS = (1, 2)
@@ -61,17 +110,92 @@ SAMPLE_VALID = 0x01
 # position block goes out as 7 values x, y, z, qw, qx, qy, qz (unit quaternion)
 SAMPLE_POSE = 0x02
 COMMAND_POSE = 0x10
+#: sample flags bit 2 / command field-mask bit 5: an HMAC-SHA256 tag follows the values
+SAMPLE_AUTH = 0x04
+COMMAND_AUTH = 0x20
+TAG_SIZE = 32
 POSE_DOF = 6
 FIELD_BITS = (("force", 0x01), ("position", 0x02), ("damping", 0x04), ("stiffness", 0x08))
-MAX_PACKET = HEADER.size + 8 * (3 * MAX_DOF + 1 + MAX_EMG) + CRC.size
+MAX_PACKET = HEADER.size + 8 * (3 * MAX_DOF + 1 + MAX_EMG) + TAG_SIZE + CRC.size
 # a pose quaternion further than this from unit norm is a sender bug, not rounding
 QUAT_NORM_TOL = 1e-3
-# this many consecutive "older" packets mean the peer restarted its sequence
-RESYNC_AFTER = 16
+#: a restart (or a clock step) is followed after this many consistent packets in a row
+RESTART_RUN = 8
+#: a restarted robot numbers its packets from below this
+RESTART_SEQ_MAX = 1024
+#: within a restart run, each sequence number is 1 to this many after the last
+RESTART_MAX_STEP = 16
 # a sample may run ahead of the last one by twice the wall time since, plus this, s
 T_JUMP_SLACK_S = 0.25
+#: the device thread's age limit is FRESH_PERIODS control periods less this many
+WIRE_MARGIN_PERIODS = 0.25
+#: a spell of backward or repeated packets ends after this long without one, s
+SPELL_QUIET_S = 1.0
+#: a key file holds at least this many bytes of secret (as hexadecimal text)
+KEY_MIN_BYTES = 16
+KEY_FILE_MAX = 4096
+# the kernel's receive time stamp of a datagram (Linux; CLOCK_REALTIME)
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else None)
+TIMESPEC = struct.Struct("@ll")
 
 log = logging.getLogger(__name__)
+
+
+def load_key(path: str | os.PathLike[str]) -> bytes:
+    """The shared secret of a key file: hexadecimal text (whitespace ignored).
+
+    Raises:
+        ValueError: one line naming the problem: not a regular file, larger
+            than 4 KiB, readable or writable by group or others (POSIX; fix
+            with ``chmod 600``), not hexadecimal, or shorter than
+            :data:`KEY_MIN_BYTES` bytes (32 hex digits).
+    """
+    p = Path(path)
+    try:
+        info = p.stat()
+    except OSError as exc:
+        raise ValueError(f"key file {p.name!r} cannot be read: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ValueError(f"key file {p.name!r} is not a regular file")
+    if info.st_size > KEY_FILE_MAX:
+        raise ValueError(f"key file {p.name!r} is larger than {KEY_FILE_MAX} bytes")
+    if os.name == "posix" and info.st_mode & 0o077:
+        raise ValueError(f"key file {p.name!r} is open to group or others (chmod 600 it)")
+    try:
+        with open(p, "rb") as f:
+            raw = f.read(KEY_FILE_MAX + 1)
+    except OSError as exc:
+        raise ValueError(f"key file {p.name!r} cannot be read: {exc.strerror or exc}") from None
+    text = b"".join(raw.split())
+    try:
+        key = bytes.fromhex(text.decode("ascii"))
+    except (UnicodeDecodeError, ValueError):
+        raise ValueError(f"key file {p.name!r} must hold the key as hexadecimal text") from None
+    if len(key) < KEY_MIN_BYTES:
+        raise ValueError(
+            f"key file {p.name!r} holds {len(key)} bytes; at least {KEY_MIN_BYTES} are needed "
+            f"({2 * KEY_MIN_BYTES} hex digits)"
+        )
+    return key
+
+
+def _check_key(key: bytes | None) -> bytes | None:
+    if key is None:
+        return None
+    if not isinstance(key, bytes) or len(key) < KEY_MIN_BYTES:
+        raise ValueError(f"a key needs at least {KEY_MIN_BYTES} bytes")
+    return key
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and the addresses 127.0.0.0/8 (a name that merely
+    resolves to loopback is not taken for one)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.IPv4Address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def check_host(host: str, what: str = "host") -> str:
@@ -135,6 +259,30 @@ def _check_crc(data: bytes) -> None:
         raise PacketError("crc")
 
 
+def _tag(key: bytes, body: bytes) -> bytes:
+    """HMAC-SHA256 of the header and values (every byte before the tag)."""
+    return hmac.digest(key, body, "sha256")
+
+
+def _check_tag(data: bytes, end: int, tagged: bool, key: bytes | None) -> None:
+    """Check the tag at ``data[end : end + 32]`` (``end``: the byte after the values)."""
+    if key is None:
+        if tagged:
+            raise PacketError("unexpected_tag", "an authenticated packet, but no key is set")
+        return
+    if not tagged:
+        raise PacketError("unauthenticated")
+    if not hmac.compare_digest(_tag(key, data[:end]), data[end : end + TAG_SIZE]):
+        raise PacketError("tag")
+
+
+def _seal(body: bytes, key: bytes | None) -> bytes:
+    """``body`` (header and values) with its tag (when keyed) and CRC32 appended."""
+    if key is not None:
+        body += _tag(key, body)
+    return body + CRC.pack(zlib.crc32(body))
+
+
 def _header(data: bytes, magic: bytes) -> tuple[int, int, int, int, int, float]:
     """Check CRC, magic and version; return (version, flags, n_dof, n_emg/reserved, seq, t)."""
     _check_crc(data)
@@ -174,12 +322,14 @@ def encode_sample(
     valid: bool = True,
     version: int = 1,
     pose: bool = False,
+    key: bytes | None = None,
 ) -> bytes:
     """Pack one robot sample (robot → game). Arrays go out as little-endian float64.
 
     ``pose=True`` (version 2, 6 DOF): ``position`` is x, y, z (m) and a
     rotation vector (rad), sent as x, y, z and a unit quaternion (w, x, y, z);
     ``velocity`` the twist (m/s, rad/s); ``force`` the wrench (N, N·m).
+    ``key``: sign it (flag bit 2 and an HMAC-SHA256 tag before the CRC).
     """
     pos = np.asarray(position, dtype=np.float64).reshape(-1)
     n = pos.size
@@ -189,36 +339,45 @@ def encode_sample(
     if not 1 <= n <= MAX_DOF or vel.size != n or frc.size != n or em.size > MAX_EMG:
         raise ValueError("bad sample shape for the UDP protocol")
     _check_version(version, pose, n)
+    key = _check_key(key)
     flags = (SAMPLE_VALID if valid else 0) | (SAMPLE_POSE if pose else 0)
+    flags |= SAMPLE_AUTH if key is not None else 0
     if pose:
         pos = pose_to_wire(pos) if np.isfinite(pos).all() else np.full(7, np.nan)
     body = HEADER.pack(SAMPLE_MAGIC, version, flags, n, em.size, seq & 0xFFFFFFFF, float(t))
     values = np.concatenate([pos, vel, frc, em]).astype("<f8").tobytes()
-    payload = body + values
-    return payload + CRC.pack(zlib.crc32(payload))
+    return _seal(body + values, key)
 
 
-def decode_sample(data: bytes, n_dof: int | None = None) -> SamplePacket:
-    """Unpack a robot sample; raises :class:`PacketError` for anything malformed."""
+def decode_sample(data: bytes, n_dof: int | None = None, key: bytes | None = None) -> SamplePacket:
+    """Unpack a robot sample; raises :class:`PacketError` for anything malformed.
+
+    With ``key`` the packet must carry a valid tag (``unauthenticated``,
+    ``tag``); without one a tagged packet is refused (``unexpected_tag``).
+    The arrays are read-only views of the packet's immutable bytes.
+    """
+    if type(data) is not bytes:
+        data = bytes(data)  # the arrays are views of it: it must be immutable
     version, flags, n, n_emg, seq, t = _header(data, SAMPLE_MAGIC)
     if not math.isfinite(t):
         raise PacketError("timestamp", repr(t))
     if not 1 <= n <= MAX_DOF or n_emg > MAX_EMG or (n_dof is not None and n != n_dof):
         raise PacketError("n_dof", f"n_dof={n} n_emg={n_emg}")
-    known = SAMPLE_VALID | (SAMPLE_POSE if version >= 2 else 0)
+    known = SAMPLE_VALID | SAMPLE_AUTH | (SAMPLE_POSE if version >= 2 else 0)
     if flags & ~known:
         raise PacketError("flags", f"{flags:#x} in version {version}")
     pose = bool(flags & SAMPLE_POSE)
     if pose and n != POSE_DOF:
         raise PacketError("n_dof", f"a pose sample has {POSE_DOF} DOF, got {n}")
+    tagged = bool(flags & SAMPLE_AUTH)
     n_pos = n + 1 if pose else n
     count = n_pos + 2 * n + n_emg
-    if len(data) != HEADER.size + 8 * count + CRC.size:
+    end = HEADER.size + 8 * count
+    if len(data) != end + (TAG_SIZE if tagged else 0) + CRC.size:
         raise PacketError("size", f"{len(data)} bytes for n_dof={n} n_emg={n_emg}")
-    vals = np.frombuffer(data, dtype="<f8", count=count, offset=HEADER.size).copy()
-    position = _wire_quat(vals[:n_pos]) if pose else vals[:n]
-    position.flags.writeable = False
-    vals.flags.writeable = False
+    _check_tag(data, end, tagged, key)
+    vals = np.frombuffer(data, dtype="<f8", count=count, offset=HEADER.size)
+    position = immutable(_wire_quat(vals[:n_pos]).tolist()) if pose else vals[:n]
     return SamplePacket(
         seq=seq,
         t=t,
@@ -233,15 +392,23 @@ def decode_sample(data: bytes, n_dof: int | None = None) -> SamplePacket:
 
 
 def encode_command(
-    seq: int, t: float, cmd: Command, n_dof: int, version: int = 1, pose: bool = False
+    seq: int,
+    t: float,
+    cmd: Command,
+    n_dof: int,
+    version: int = 1,
+    pose: bool = False,
+    key: bytes | None = None,
 ) -> bytes:
     """Pack one command (game → robot). No field set means the safe command.
 
     ``pose=True`` (version 2, 6 DOF): the position target is a pose (x, y, z,
     rotation vector) sent as x, y, z and a unit quaternion; force is a wrench.
+    ``key``: sign it (mask bit 5 and an HMAC-SHA256 tag before the CRC).
     """
     _check_version(version, pose, n_dof)
-    fields = COMMAND_POSE if pose else 0
+    key = _check_key(key)
+    fields = (COMMAND_POSE if pose else 0) | (COMMAND_AUTH if key is not None else 0)
     parts = []
     for name, bit in FIELD_BITS:
         v = getattr(cmd, name)
@@ -253,40 +420,46 @@ def encode_command(
                 v = pose_to_wire(v)  # ValueError for a non-finite pose: the caller sends safe
             parts.append(np.asarray(v, dtype="<f8").tobytes())
     body = HEADER.pack(COMMAND_MAGIC, version, fields, n_dof, 0, seq & 0xFFFFFFFF, float(t))
-    payload = body + b"".join(parts)
-    return payload + CRC.pack(zlib.crc32(payload))
+    return _seal(body + b"".join(parts), key)
 
 
-def decode_command(data: bytes) -> tuple[int, float, Command]:
+def decode_command(data: bytes, key: bytes | None = None) -> tuple[int, float, Command]:
     """Unpack a command packet (the robot side; used by tests and fake robots).
 
     A version-2 pose command's position target comes back as 6 values (x, y, z,
     rotation vector); :func:`decode_command_info` also says which version and form.
+    ``key``: as for :func:`decode_sample`.
     """
-    seq, t, cmd, _version, _pose = decode_command_info(data)
+    seq, t, cmd, _version, _pose = decode_command_info(data, key)
     return seq, t, cmd
 
 
-def decode_command_info(data: bytes) -> tuple[int, float, Command, int, bool]:
+def decode_command_info(
+    data: bytes, key: bytes | None = None
+) -> tuple[int, float, Command, int, bool]:
     """:func:`decode_command` plus the packet's protocol version and pose flag."""
+    if type(data) is not bytes:
+        data = bytes(data)
     version, fields, n, _reserved, seq, t = _header(data, COMMAND_MAGIC)
-    known = 0x0F | (COMMAND_POSE if version >= 2 else 0)
+    known = 0x0F | COMMAND_AUTH | (COMMAND_POSE if version >= 2 else 0)
     if not 1 <= n <= MAX_DOF or fields & ~known:
         raise PacketError("n_dof", f"n_dof={n} fields={fields:#x}")
     pose = bool(fields & COMMAND_POSE)
     if pose and n != POSE_DOF:
         raise PacketError("n_dof", f"a pose command has {POSE_DOF} DOF, got {n}")
+    tagged = bool(fields & COMMAND_AUTH)
     present = [name for name, bit in FIELD_BITS if fields & bit]
     widths = [n + 1 if (pose and name == "position") else n for name in present]
-    if len(data) != HEADER.size + 8 * sum(widths) + CRC.size:
+    end = HEADER.size + 8 * sum(widths)
+    if len(data) != end + (TAG_SIZE if tagged else 0) + CRC.size:
         raise PacketError("size", f"{len(data)} bytes")
+    _check_tag(data, end, tagged, key)
     out = {}
     offset = HEADER.size
     for name, width in zip(present, widths, strict=True):
-        arr = np.frombuffer(data, dtype="<f8", count=width, offset=offset).copy()
+        arr = np.frombuffer(data, dtype="<f8", count=width, offset=offset)
         if width != n:
-            arr = _wire_quat(arr)
-        arr.flags.writeable = False
+            arr = immutable(_wire_quat(arr).tolist())
         out[name] = arr
         offset += 8 * width
     return seq, t, Command(**out), version, pose
@@ -310,6 +483,146 @@ def seq_newer(seq: int, last: int) -> bool:
     return 0 < diff < 0x80000000
 
 
+class _Spells:
+    """Runs of one kind of rejected packet (``kind``): one event when a spell starts
+    and one (``kind + "_end"``, with ``count``) after :data:`SPELL_QUIET_S` without one."""
+
+    def __init__(self, kind: str, events: collections.deque) -> None:
+        self.kind = kind
+        self.events = events
+        self.spell: list[float] | None = None  # [count, first rx, last rx]
+
+    def hit(self, rx: float, data: dict[str, Any]) -> None:
+        spell = self.spell
+        if spell is None:
+            self.spell = [1, rx, rx]
+            self.events.append((self.kind, data))
+        else:
+            spell[0] += 1
+            spell[2] = rx
+
+    def check(self, now: float) -> None:
+        spell = self.spell
+        if spell is not None and now - spell[2] >= SPELL_QUIET_S:
+            self.spell = None
+            data = {"count": int(spell[0]), "since_s": spell[2] - spell[1]}
+            self.events.append((self.kind + "_end", data))
+
+
+class SampleOrder:
+    """Which of a robot's samples are new, and their session time (module docstring).
+
+    Args:
+        counters: where to count rejections (``duplicates``, ``out_of_order``,
+            ``backward_time``, ``malformed``, ``resyncs``); the keys must exist.
+        reasons: malformed reasons (``timestamp_jump``) by name.
+        events: a deque for ``robot_restart``, ``time_backward`` (and ``_end``)
+            and ``sample_repeated`` (and ``_end``) events.
+        control_period_s: the game's control period, s (the pacing slack of a
+            restart run is two of them).
+
+    :meth:`admit` takes a packet's sequence number, the robot's timestamp and
+    the receive time (s, any monotonic clock) and returns the sample's time
+    (the robot's, plus a fixed offset after a restart or a clock step), or
+    None when the sample is not new. Pure bookkeeping: no I/O, no clock.
+    """
+
+    def __init__(
+        self,
+        counters: dict[str, int],
+        reasons: dict[str, int],
+        events: collections.deque,
+        control_period_s: float,
+    ) -> None:
+        self.counters = counters
+        self.reasons = reasons
+        self.events = events
+        self.slack_s = 2.0 * control_period_s
+        self.last_seq: int | None = None
+        self.last_t = -math.inf  # session time of the last accepted sample, s
+        self.last_rx = -math.inf
+        self.offset = 0.0  # session time = robot time + offset
+        self.run: list[tuple[int, float, float]] = []  # (seq, robot t, rx) of a re-base run
+        self.backward = _Spells("time_backward", events)
+        self.repeated = _Spells("sample_repeated", events)
+
+    def admit(self, seq: int, t: float, rx: float) -> float | None:
+        last_seq = self.last_seq
+        if last_seq is None:  # the first sample: its time as it is
+            self._accept(seq, t, rx)
+            return t
+        mapped = t + self.offset
+        if seq == last_seq:
+            verdict = "duplicates"  # the same packet again (a frozen robot, a replay)
+        elif not seq_newer(seq, last_seq):
+            verdict = "out_of_order"
+        elif mapped <= self.last_t:
+            verdict = "backward_time"
+        elif mapped - self.last_t > 2.0 * (rx - self.last_rx) + T_JUMP_SLACK_S:
+            verdict = "timestamp_jump"
+        else:
+            self.run.clear()  # the robot's stream goes on: no restart is under way
+            self._accept(seq, mapped, rx)
+            return mapped
+        if self._rebase_run(seq, t, rx, verdict):
+            # a live robot restarted or stepped its clock: continue our time by the
+            # receive time since the last accepted sample (never by a guess)
+            gap = rx - self.last_rx
+            mapped = self.last_t + gap if gap > 0 else math.nextafter(self.last_t, math.inf)
+            self.offset = mapped - t
+            self.run.clear()
+            self.counters["resyncs"] += 1
+            self.events.append(("robot_restart", {"seq": seq, "gap_s": max(gap, 0.0)}))
+            self._accept(seq, mapped, rx)
+            return mapped
+        if verdict == "timestamp_jump":
+            self.counters["malformed"] += 1
+            self.reasons["timestamp_jump"] = self.reasons.get("timestamp_jump", 0) + 1
+        else:
+            self.counters[verdict] += 1
+            if verdict == "backward_time":
+                self.backward.hit(rx, {"seq": seq, "by_s": self.last_t - mapped})
+            elif verdict == "duplicates":
+                self.repeated.hit(rx, {"seq": seq})
+        return None
+
+    def check_spells(self, now: float) -> None:
+        """End the spells of backward and repeated packets that have been quiet long enough."""
+        self.backward.check(now)
+        self.repeated.check(now)
+
+    def _accept(self, seq: int, t: float, rx: float) -> None:
+        self.last_seq = seq
+        self.last_t = t
+        self.last_rx = rx
+
+    def _rebase_run(self, seq: int, t: float, rx: float, verdict: str) -> bool:
+        """Extend (or start) the run of packets that may be a restart or a clock
+        step; True when its last :data:`RESTART_RUN` packets look like a live robot."""
+        run = self.run
+        if run:
+            pseq, pt, _ = run[-1]
+            step = (seq - pseq) & 0xFFFFFFFF
+            if 1 <= step <= RESTART_MAX_STEP and t > pt:
+                run.append((seq, t, rx))
+                if len(run) > RESTART_RUN:
+                    del run[0]
+                if len(run) < RESTART_RUN:
+                    return False
+                t_span = run[-1][1] - run[0][1]
+                rx_span = run[-1][2] - run[0][2]
+                # a burst of old datagrams spans far more robot time than receive time
+                return rx_span > 0.0 and t_span <= 2.0 * rx_span + self.slack_s
+        if verdict == "timestamp_jump" or (verdict != "duplicates" and seq < RESTART_SEQ_MAX):
+            run[:] = [(seq, t, rx)]
+        return False
+
+
+def _active(cmd: Command) -> bool:
+    """A command that asks for something: force, a position target or stiffness."""
+    return cmd.force is not None or cmd.position is not None or cmd.stiffness is not None
+
+
 class UDPDevice:
     """A robot that streams samples over UDP and takes commands back.
 
@@ -317,7 +630,9 @@ class UDPDevice:
         profile: the robot's hard limits (usually the level's simulated
             device profile, which models this robot); ``n_dof`` must match
             the packets.
-        host: local address to bind, loopback by default.
+        host: local address to bind, loopback by default. Any other address
+            needs ``robot`` or ``key`` (ValueError otherwise): on a network,
+            "whoever sends first" must not be the robot.
         port: local port; 0 picks a free one (see ``local_address``).
         robot: (host, port) of the robot: samples are accepted only from it
             and commands go to it; default: the sender of the first
@@ -340,7 +655,11 @@ class UDPDevice:
             oldest go first (counter ``dropped``).
         control_hz: the game's control rate, Hz; default ``rate_hz``. It
             sets ``control_period_s``, from which the safety gate's
-            sample-age check counts its 3 periods (devices/safety.py).
+            sample-age check counts its 3 periods (devices/safety.py), and
+            :attr:`wire_limit_s`.
+        key: the shared secret (>= 16 bytes, :func:`load_key`): every packet
+            both ways carries an HMAC-SHA256 tag, and untagged or badly
+            tagged samples are malformed. None: no authentication.
 
     Game watchdog: when the game has not called :meth:`command` for more
     than ``profile.stale_after_s`` (wall clock; a hung or stalled game loop),
@@ -348,7 +667,9 @@ class UDPDevice:
     the heartbeat never keeps a force alive on the robot for a game that
     stopped (counter ``game_silent``, once per silent spell). When commands
     come back, force and stiffness ramp up from zero over
-    ``profile.resume_ramp_s`` (wall clock), as after a stale device.
+    ``profile.resume_ramp_s`` (wall clock), as after a stale device. The
+    sample-age check on the wire (module docstring) stops force far sooner:
+    3 control periods after the sample the last command was computed from.
     """
 
     def __init__(
@@ -363,6 +684,7 @@ class UDPDevice:
         version: int | None = None,
         backlog: int = 4096,
         control_hz: float | None = None,
+        key: bytes | None = None,
     ) -> None:
         if not rate_hz > 0:
             raise ValueError("rate_hz must be > 0")
@@ -381,6 +703,12 @@ class UDPDevice:
             check_host(robot[0], "robot host")
             if not 1 <= int(robot[1]) <= 65535:
                 raise ValueError(f"robot port {robot[1]} outside [1, 65535]")
+        self._key = _check_key(key)
+        if robot is None and self._key is None and not is_loopback(host):
+            raise ValueError(
+                f"binding {host} (not loopback) needs robot=HOST:PORT or key=FILE: "
+                "otherwise whoever sends first on the network is taken for the robot"
+            )
         #: the command packets' protocol version; None: answer in the robot's (1 until it sends)
         self.version = version
         # the form of the robot's latest accepted sample: commands answer in it
@@ -394,20 +722,30 @@ class UDPDevice:
         self.rate_hz = float(rate_hz)
         #: the game's control period, s (the safety gate's sample-age unit)
         self.control_period_s = 1.0 / float(rate_hz if control_hz is None else control_hz)
+        #: the device thread sends force, position or stiffness only while the robot's
+        #: newest valid sample and the game's basis sample are younger than this, s
+        self.wire_limit_s = (FRESH_PERIODS - WIRE_MARGIN_PERIODS) * self.control_period_s
         self.counters: dict[str, int] = {
             "packets": 0,
             "accepted": 0,
             "malformed": 0,
             "out_of_order": 0,
+            "duplicates": 0,
+            "backward_time": 0,
             "resyncs": 0,
             "sent": 0,
             "send_errors": 0,
             "game_silent": 0,
+            "age_safe": 0,
+            "age_stops": 0,
+            "skipped": 0,
             "dropped": 0,
             "foreign": 0,
         }
         self.malformed_reasons: dict[str, int] = {}
+        self._events: collections.deque[tuple[str, dict]] = collections.deque(maxlen=1024)
         self._sock: socket.socket | None = None
+        self._kernel_stamps = False
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._latest: Sample | None = None
@@ -417,10 +755,14 @@ class UDPDevice:
         # every accepted sample for read_batch(), oldest first (a signal window)
         self._backlog: collections.deque[Sample] = collections.deque(maxlen=int(backlog))
         self._batching = False  # read_batch() called: a full backlog now means lost samples
-        self._cmd: Command = Command.safe()  # the latest command (the heartbeat)
+        # the latest command and the receive time of the sample the game had read when it
+        # issued it (None: none), swapped as one reference: the heartbeat
+        self._cmd: tuple[Command, float | None] = (Command.safe(), None)
         self._cmd_count = 0  # command() calls: the thread sees the game is alive
         # commands not sent yet, oldest first (appended by command(), popped by the thread)
-        self._cmds: collections.deque[Command] = collections.deque(maxlen=self.queue)
+        self._cmds: collections.deque[tuple[Command, float | None]] = collections.deque(
+            maxlen=self.queue
+        )
         self._status = DeviceStatus.CLOSED
         self._peer: tuple[str, int] | None = None
         #: how the peer was chosen: "robot option" or "first sender" (None before)
@@ -438,9 +780,30 @@ class UDPDevice:
         return self._peer
 
     @property
+    def authenticated(self) -> bool:
+        """True when packets carry HMAC-SHA256 tags (a key was given)."""
+        return self._key is not None
+
+    @property
     def local_address(self) -> tuple[str, int] | None:
         """(host, port) actually bound, once open."""
         return self._sock.getsockname()[:2] if self._sock is not None else None
+
+    def receive_clock(self) -> float:
+        """The clock of the samples' ``rx`` stamps, s (:func:`devices.base.receive_clock`)."""
+        return time.monotonic()
+
+    def drain_events(self) -> list[tuple[str, dict]]:
+        """The device's events since the last call, oldest first: ``peer_pinned``
+        (``source``, ``port``, ``message``; once, for a first sender),
+        ``robot_restart`` (``seq``, ``gap_s``), ``time_backward`` (``seq``,
+        ``by_s``) and ``time_backward_end`` (``count``, ``since_s``),
+        ``sample_repeated`` (``seq``) and ``sample_repeated_end`` (``count``, ``since_s``)."""
+        events = self._events
+        if not events:
+            return []
+        pop = events.popleft
+        return [pop() for _ in range(len(events))]  # popleft is atomic; the thread may append
 
     def open(self) -> None:
         """Bind the socket and start the device thread.
@@ -466,6 +829,13 @@ class UDPDevice:
             sock.close()
             raise
         sock.setblocking(False)
+        self._kernel_stamps = False
+        if SO_TIMESTAMPNS is not None and hasattr(sock, "recvmsg"):
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+                self._kernel_stamps = True
+            except OSError:  # no kernel stamps here: the thread stamps on receipt
+                pass
         self._sock = sock
         self._stop.clear()
         self._latest = None
@@ -473,7 +843,8 @@ class UDPDevice:
         self._backlog.clear()
         self._batching = False
         self._cmds.clear()
-        self._cmd = Command.safe()
+        self._cmd = (Command.safe(), None)
+        self._events.clear()
         self._peer = peer
         self.peer_source = None if peer is None else "robot option"
         if peer is not None:
@@ -504,13 +875,20 @@ class UDPDevice:
         return out
 
     def command(self, cmd: Command) -> None:
-        """Queue ``cmd`` for the device thread; a passive command pre-empts the queue."""
-        self._cmd = cmd  # set first: the thread falls back to it when the queue is empty
+        """Queue ``cmd`` for the device thread; a passive command pre-empts the queue.
+
+        The command is computed from the sample the game read last: its receive
+        time goes with it, and the thread never sends force, a target or stiffness
+        once that sample is :attr:`wire_limit_s` old.
+        """
+        latest = self._latest
+        entry = (cmd, None if latest is None else latest.rx)
+        self._cmd = entry  # set first: the thread falls back to it when the queue is empty
         self._cmd_count += 1
         if cmd.force is None and cmd.position is None and cmd.stiffness is None:
             self._cmds.clear()  # going passive must not wait behind queued forces
         else:
-            self._cmds.append(cmd)
+            self._cmds.append(entry)
 
     def close(self) -> None:
         """Stop the thread (it sends one last safe command) and free the socket."""
@@ -525,19 +903,39 @@ class UDPDevice:
         self._status = DeviceStatus.CLOSED
 
     # -------------------------------------------------------------- thread
+    def _receive(self, sock: socket.socket) -> tuple[bytes, Any, float]:
+        """One datagram, its sender and its receive time (s, monotonic): the kernel's
+        stamp when there is one (never later than now), else now."""
+        if self._kernel_stamps:
+            data, anc, _flags, addr = sock.recvmsg(MAX_PACKET + 1, 64)
+            now = time.monotonic()
+            rx = now
+            for level, kind, raw in anc:
+                if (
+                    level == socket.SOL_SOCKET
+                    and kind == SO_TIMESTAMPNS
+                    and len(raw) >= TIMESPEC.size
+                ):
+                    sec, nsec = TIMESPEC.unpack_from(raw)
+                    stamp = sec + nsec * 1e-9 - (time.time() - now)  # realtime -> monotonic
+                    if stamp < rx:
+                        rx = stamp
+            return data, addr, rx
+        data, addr = sock.recvfrom(MAX_PACKET + 1)
+        return data, addr, time.monotonic()
+
     def _run(self) -> None:
         sock = self._sock
         assert sock is not None
         n = self.profile.n_dof
         period = 1.0 / self.rate_hz
         stale_after = self.profile.stale_after_s
-        last_seq: int | None = None
-        older_run = 0
-        t_offset = 0.0
-        last_t = -float("inf")
-        last_rx: float | None = None
-        jump_run = 0  # consecutive samples rejected for a timestamp jump
-        jump_slack = T_JUMP_SLACK_S
+        limit = self.wire_limit_s
+        key = self._key
+        counters = self.counters
+        order = SampleOrder(counters, self.malformed_reasons, self._events, self.control_period_s)
+        fresh_rx: float | None = None  # receive time of the newest valid sample
+        last_rx: float | None = None  # receive time of the newest accepted sample
         send_seq = 0
         next_send = time.monotonic()
         safe = safe_command(self.profile)
@@ -546,63 +944,42 @@ class UDPDevice:
         silent = False
         ramp_s = self.profile.resume_ramp_s
         resume_at: float | None = None  # end of the last silent spell (ramp start)
+        live_until: float | None = None  # the last command sent was active: safe from then
         try:
             while not self._stop.is_set():
-                timeout = max(0.0, next_send - time.monotonic())
+                wake = next_send if live_until is None else min(next_send, live_until)
+                timeout = max(0.0, wake - time.monotonic())
                 ready, _, _ = select.select([sock], [], [], timeout)
                 if ready:
                     for _ in range(256):  # drain what has queued up, keep the newest
                         try:
-                            data, addr = sock.recvfrom(MAX_PACKET + 1)
+                            data, addr, rx = self._receive(sock)
                         except (BlockingIOError, InterruptedError):
                             break
                         except ConnectionRefusedError:
                             continue  # ICMP from a peer that went away; the watchdog handles it
-                        self.counters["packets"] += 1
+                        counters["packets"] += 1
                         pinned = self._peer
                         if pinned is not None and addr != pinned:
-                            self.counters["foreign"] += 1  # not the robot: never decoded
+                            counters["foreign"] += 1  # not the robot: never decoded
                             continue
                         try:
-                            pkt = decode_sample(data, n)
+                            pkt = decode_sample(data, n, key)
                         except PacketError as exc:
-                            self.counters["malformed"] += 1
+                            counters["malformed"] += 1
                             self.malformed_reasons[exc.reason] = (
                                 self.malformed_reasons.get(exc.reason, 0) + 1
                             )
                             continue
-                        if last_seq is not None and not seq_newer(pkt.seq, last_seq):
-                            older_run += 1
-                            if older_run < RESYNC_AFTER:
-                                self.counters["out_of_order"] += 1
-                                continue
-                            # the peer restarted: follow its new numbering, and shift its
-                            # clock so that sample time keeps increasing
-                            self.counters["resyncs"] += 1
-                            if pkt.t + t_offset <= last_t:
-                                t_offset = last_t - pkt.t + period
-                        older_run = 0
-                        t = pkt.t + t_offset
-                        rx = time.monotonic()
-                        if last_rx is not None and t - last_t > 2.0 * (rx - last_rx) + jump_slack:
-                            jump_run += 1
-                            if jump_run < RESYNC_AFTER:
-                                self.counters["malformed"] += 1
-                                reasons = self.malformed_reasons
-                                reasons["timestamp_jump"] = reasons.get("timestamp_jump", 0) + 1
-                                continue
-                            # the robot's clock stepped for good: re-base it to continue ours
-                            self.counters["resyncs"] += 1
-                            t_offset += last_t + period - t
-                            t = last_t + period
-                        jump_run = 0
-                        last_seq = pkt.seq
-                        last_t = max(last_t, t)
+                        t = order.admit(pkt.seq, pkt.t, rx)
+                        if t is None:
+                            continue
                         finite = bool(np.isfinite(pkt.position).all()) and (
                             bool(np.isfinite(pkt.velocity).all())
                             and bool(np.isfinite(pkt.force).all())
                             and (pkt.emg is None or bool(np.isfinite(pkt.emg).all()))
                         )
+                        valid = pkt.valid and finite
                         sample = Sample(
                             t,
                             pkt.position,
@@ -610,31 +987,45 @@ class UDPDevice:
                             pkt.force,
                             pkt.emg,
                             {"seq": float(pkt.seq)},
-                            pkt.valid and finite,
+                            valid,
+                            rx,
                         )
                         self._queue.append(sample)
                         backlog = self._backlog
                         if len(backlog) == backlog.maxlen and self._batching:
-                            self.counters["dropped"] += 1
+                            counters["dropped"] += 1
                         backlog.append(sample)
-                        self.counters["accepted"] += 1
+                        counters["accepted"] += 1
                         self.peer_version, self.peer_pose = pkt.version, pkt.pose
                         last_rx = rx
+                        if valid:
+                            fresh_rx = rx
                         if pinned is None:
-                            self._peer = addr
-                            self.peer_source = "first sender"
-                            log.info("%s: robot pinned to %s:%d (first sender)", self.name, *addr)
+                            self._pin(addr)
                 now = time.monotonic()
+                order.check_spells(now)
                 if last_rx is not None:
                     stale = now - last_rx > stale_after
                     self._status = DeviceStatus.STALE if stale else DeviceStatus.OK
+                if live_until is not None and now >= live_until:
+                    # the sample behind the last command is 3 periods old (less the margin):
+                    # the safe command now, not at the next send slot
+                    counters["age_stops"] += 1
+                    send_seq = self._send(sock, send_seq, safe, n)
+                    live_until = None
                 if now >= next_send:
-                    cmd = self._cmd
-                    if self._cmds:
-                        try:  # noqa: SIM105
-                            cmd = self._cmds.popleft()
+                    cmd, basis = self._cmd
+                    queued = self._cmds
+                    if queued:
+                        try:
+                            cmd, basis = queued.popleft()
+                            # a queued command whose sample is too old by now gives way to
+                            # the next one (the newest is the freshest)
+                            while queued and (basis is None or now - basis >= limit):
+                                counters["skipped"] += 1
+                                cmd, basis = queued.popleft()
                         except IndexError:  # cleared by a passive command meanwhile
-                            cmd = self._cmd
+                            cmd, basis = self._cmd
                     count = self._cmd_count
                     if count != seen_count:
                         if silent:
@@ -645,7 +1036,7 @@ class UDPDevice:
                         # must not keep its last force alive on the robot
                         if not silent:
                             silent = True
-                            self.counters["game_silent"] += 1
+                            counters["game_silent"] += 1
                             self._cmds.clear()
                         cmd = safe
                     if resume_at is not None and not silent:
@@ -655,6 +1046,16 @@ class UDPDevice:
                             resume_at = None
                         else:
                             cmd = _scaled(cmd, scale)
+                    live_until = None
+                    if _active(cmd):
+                        # the last check before the datagram leaves: both samples young enough
+                        checked = time.monotonic()
+                        oldest = None if fresh_rx is None or basis is None else min(fresh_rx, basis)
+                        if oldest is None or checked - oldest >= limit:
+                            counters["age_safe"] += 1
+                            cmd = safe
+                        else:
+                            live_until = oldest + limit
                     send_seq = self._send(sock, send_seq, cmd, n)
                     next_send += period
                     if next_send < now:  # we fell behind: do not burst
@@ -668,16 +1069,35 @@ class UDPDevice:
             self.error = repr(exc)
             self._status = DeviceStatus.LOST
 
+    def _pin(self, addr: tuple[str, int]) -> None:
+        """Pin the first sender: the robot until :meth:`close` (logged, one event)."""
+        self._peer = addr
+        self.peer_source = "first sender"
+        log.info("%s: robot pinned to %s:%d (first sender)", self.name, *addr)
+        where = "this machine" if is_loopback(addr[0]) else "the network"
+        message = (
+            f"UDP robot: the first sender (port {addr[1]} on {where}) is taken for the robot "
+            "until the session ends; name it with robot=HOST:PORT"
+        )
+        self._events.append(
+            (
+                "peer_pinned",
+                {"source": "first sender", "port": addr[1], "loopback": where == "this machine",
+                 "message": message},
+            )
+        )  # fmt: skip
+
     def _send(self, sock: socket.socket, seq: int, cmd: Command, n: int) -> int:
         peer = self._peer
         if peer is None:
             return seq
         version = self.version if self.version is not None else self.peer_version
         pose = self.peer_pose and version >= 2
+        key = self._key
         try:
-            packet = encode_command(seq, time.monotonic(), cmd, n, version, pose)
+            packet = encode_command(seq, time.monotonic(), cmd, n, version, pose, key)
         except ValueError:
-            packet = encode_command(seq, time.monotonic(), Command.safe(), n, version, pose)
+            packet = encode_command(seq, time.monotonic(), Command.safe(), n, version, pose, key)
         try:
             sock.sendto(packet, peer)
             self.counters["sent"] += 1

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -100,3 +102,49 @@ def wait_for(cond: Callable[[], bool], what: str, timeout: float = 8.0) -> None:
         if time.monotonic() > end:
             raise AssertionError(f"timed out waiting for {what}")
         time.sleep(0.002)
+
+
+class Streamer:
+    """A robot's sample stream from ``sock`` to ``dest`` in a thread (loopback tests).
+
+    Sends ``encode_sample(seq, t, ...)`` every ``period_s`` (robot time ``t`` =
+    the thread's monotonic time since start) until :meth:`stop`, so a device
+    always has a young sample; ``stop`` is idempotent. Used as a context manager.
+    """
+
+    def __init__(self, sock: Any, dest: tuple[str, int], n_dof: int = 2,
+                 period_s: float = 0.001) -> None:  # fmt: skip
+        self.sock = sock
+        self.dest = dest
+        self.n_dof = n_dof
+        self.period_s = period_s
+        self.sent = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        from devices.udp import encode_sample
+
+        z = [0.0] * self.n_dof
+        t0 = time.monotonic()
+        seq = 0
+        while not self._stop.is_set():
+            seq += 1
+            try:
+                self.sock.sendto(encode_sample(seq, time.monotonic() - t0, z, z, z), self.dest)
+                self.sent += 1
+            except OSError:
+                return
+            self._stop.wait(self.period_s)
+
+    def __enter__(self) -> Streamer:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)

@@ -407,15 +407,24 @@ def test_watchdog_goes_stale_and_recovers_with_ramp() -> None:
     assert safety.counters["stale_episodes"] == 1
 
 
-def test_no_data_after_open_goes_stale() -> None:
+def test_no_data_yet_is_waiting_not_stale_and_the_first_sample_needs_no_ramp() -> None:
     safety, dev, clock = make()
     assert safety.status is DeviceStatus.WAITING
+    clock.advance(0.2)  # a slow start (e.g. a loaded machine) before the first tick
     assert safety.read() is None
+    assert not safety.stale  # the wait counts from the first use, not from open()
     assert safety.command(Command(force=arr(1.0, 1.0))).force is None  # no data yet: safe
     clock.advance(0.06)
     assert safety.read() is None
-    assert safety.stale
-    assert safety.drain_events()[0][1]["reason"] == "no data"
+    assert safety.stale and safety.status is DeviceStatus.WAITING  # paused, waiting
+    events = safety.drain_events()
+    assert [k for k, _ in events] == ["device_waiting"]
+    assert events[0][1]["since_s"] == pytest.approx(0.06)
+    assert safety.counters["stale_episodes"] == 0
+    tick(safety, dev, clock)  # the first sample
+    assert not safety.stale and safety.assistance_scale == 1.0  # no resume ramp
+    assert [(k, d["ramp_s"]) for k, d in safety.drain_events()] == [("device_ok", 0.0)]
+    assert safety.counters["stale_episodes"] == 0
 
 
 def test_invalid_samples_count_and_lead_to_stale() -> None:
@@ -484,13 +493,14 @@ def test_backend_exceptions_never_escape() -> None:
     clock = ManualClock()
     safety = SafetyLimits(dev, clock)
     safety.open()
+    assert safety.read() is None
     clock.advance(1.0)
     assert safety.read() is None
-    safety.command(Command(force=arr(1.0, 1.0)))
+    assert safety.command(Command(force=arr(1.0, 1.0))).force is None
+    assert safety.stale  # still no sample a second after the first read: held safe
     safety.close()
     safety.close()
     assert safety.counters["device_errors"] >= 3
-    assert safety.stale
 
 
 def test_a_backend_failing_every_tick_logs_one_error_per_run() -> None:

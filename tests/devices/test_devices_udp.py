@@ -7,12 +7,13 @@ import dataclasses
 import math
 import socket
 import struct
+import time
 import zlib
 from collections.abc import Callable
 
 import numpy as np
 import pytest
-from devtest_helpers import wait_for
+from devtest_helpers import Streamer, wait_for
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -20,6 +21,7 @@ from devices.base import Command, DeviceProfile, DeviceStatus
 from devices.safety import SafetyLimits
 from devices.udp import (
     HEADER,
+    RESTART_RUN,
     PacketError,
     UDPDevice,
     decode_command,
@@ -193,12 +195,21 @@ def test_samples_in_commands_out(rig) -> None:
     s = dev.read()
     assert s.t == 0.01 and s.valid and s.emg.tolist() == [5.0, -5.0]
     assert s.position.tolist() == pytest.approx([0.1, 0.2])
+    assert s.rx is not None and 0.0 <= dev.receive_clock() - s.rx < 8.0  # stamped on receipt
     assert dev.status is DeviceStatus.OK
-    dev.command(Command(force=np.array([0.5, -0.5])))
-    # the thread repeats the latest command at the device rate (a heartbeat)
-    wait_for(lambda: dev.counters["sent"] >= 3, "heartbeat")
-    cmds = robot.commands(5)
-    assert cmds[-1].force.tolist() == [0.5, -0.5]
+    with Streamer(robot.sock, robot.dest):  # the robot keeps streaming
+        pushing = Command(force=np.array([0.5, -0.5]))
+
+        def force_arrives() -> bool:
+            dev.read()
+            dev.command(pushing)  # as the game does every tick
+            cmd = robot.commands(1)[0]
+            return cmd.force is not None and cmd.force.tolist() == [0.5, -0.5]
+
+        wait_for(force_arrives, "the force at the robot")
+    # the robot stopped: the heartbeat stops the force once its sample is too old
+    cmds = robot.commands(8)
+    assert cmds[-1].force is None and cmds[-1].damping.tolist() == [0.2, 0.2]
 
 
 def test_keeps_only_latest_and_drops_out_of_order(rig) -> None:
@@ -207,10 +218,10 @@ def test_keeps_only_latest_and_drops_out_of_order(rig) -> None:
         robot.sample(seq, seq * 0.01)
     wait_for(lambda: dev.counters["accepted"] == 3, "three samples")
     robot.sample(3, 0.03)  # late
-    robot.sample(5, 0.05)  # duplicate
+    robot.sample(5, 0.05)  # the same packet again
     robot.sample(6, 0.06)
     wait_for(lambda: dev.counters["packets"] == 6, "all packets")
-    assert dev.counters["out_of_order"] == 2
+    assert dev.counters["out_of_order"] == 1 and dev.counters["duplicates"] == 1
     assert dev.read().t == 0.06 and dev.read().extra["seq"] == 6.0
 
 
@@ -246,12 +257,19 @@ def test_peer_restart_resyncs_and_time_keeps_increasing(rig) -> None:
     dev, robot = rig
     robot.sample(1000, 50.0)
     wait_for(lambda: dev.counters["accepted"] == 1, "first")
-    for k in range(20):  # the robot restarted: seq and clock from zero
+    first_rx = dev.read().rx
+    for k in range(20):  # the robot restarted: seq and clock from zero, at its own pace
         robot.sample(k, 0.01 * k)
+        time.sleep(0.01)
     wait_for(lambda: dev.counters["packets"] == 21, "all")
     assert dev.counters["resyncs"] == 1
-    assert dev.read().extra["seq"] == 19.0
-    assert dev.read().t > 50.0
+    assert dev.counters["accepted"] == 1 + 20 - (RESTART_RUN - 1)  # a run of 8 confirmed it
+    last = dev.read()
+    assert last.extra["seq"] == 19.0
+    # our time continues by the receive time since the last sample (sample 7 of the new
+    # run), then by the robot's own clock (12 more samples, 0.01 s apart)
+    gap = last.t - 50.0 - 12 * 0.01
+    assert 0.07 <= gap <= last.rx - first_rx - 0.12 + 1e-6
 
 
 def test_peer_that_disappears_goes_stale_through_safety(rig) -> None:
@@ -273,7 +291,7 @@ def test_peer_that_disappears_goes_stale_through_safety(rig) -> None:
     sent = safety.command(Command(force=np.array([1.0, 1.0])))
     assert sent.force is None and sent.damping.tolist() == [0.2, 0.2]
     wait_for(lambda: dev.status is DeviceStatus.STALE, "device-side stale status")
-    assert dev._cmd is sent  # the thread now repeats the safe command
+    assert dev._cmd[0] is sent  # the thread now repeats the safe command
 
 
 def test_close_is_idempotent_and_sends_safe_command(rig) -> None:
@@ -322,7 +340,8 @@ def test_loopback_robot_follows_commands_and_trips_its_own_watchdog() -> None:
         push = Command(force=np.array([1.0, -1.0]), damping=np.array([0.1, 0.1]))
 
         def moving() -> bool:
-            dev.command(push)  # as the game does every tick (else the game watchdog trips)
+            dev.read()  # as the game does every tick: read, then command
+            dev.command(push)
             return robot.x[0] > 0.001 and robot.x[1] < -0.001
 
         wait_for(moving, "the robot moving")
@@ -369,20 +388,47 @@ def _forces_until(sock: socket.socket, stop: Callable[[Command], bool]) -> list[
             return out
 
 
+def _fresh(dev: UDPDevice) -> None:
+    """Read until a young sample is the one the next command is computed from."""
+    wait_for(lambda: dev.read() is not None and dev.receive_clock() - dev.read().rx < 0.002,
+             "a young sample")  # fmt: skip
+
+
 def test_queued_commands_each_go_out_in_order() -> None:
     # a frame's burst of 4 ticks sets 4 commands within microseconds; with
-    # queue=4 every one of them reaches the robot, oldest first
+    # queue=4 every one of them reaches the robot, oldest first (the command rate
+    # is 5 control rates here, so that the last one still leaves young enough)
     robot = _robot_socket()
-    dev = UDPDevice(PROFILE, robot=robot.getsockname(), rate_hz=200.0, queue=4)
+    dev = UDPDevice(PROFILE, robot=robot.getsockname(), rate_hz=1000.0, control_hz=200.0, queue=4)
     dev.open()
     try:
-        burst = [Command(force=np.array([0.1 * k, 0.0])) for k in range(1, 5)]
-        for cmd in burst:
-            dev.command(cmd)
-        got = _forces_until(robot, lambda c: c.force is not None and c.force[0] == 0.4)
+        with Streamer(robot, dev.local_address):
+            _fresh(dev)
+            burst = [Command(force=np.array([0.1 * k, 0.0])) for k in range(1, 5)]
+            for cmd in burst:
+                dev.command(cmd)
+            got = _forces_until(robot, lambda c: c.force is not None and c.force[0] == 0.4)
         forces = [round(c.force[0], 3) for c in got if c.force is not None]
         distinct = [f for i, f in enumerate(forces) if i == 0 or f != forces[i - 1]]
         assert distinct == [0.1, 0.2, 0.3, 0.4]
+    finally:
+        dev.close()
+        robot.close()
+
+
+def test_a_queued_command_whose_sample_got_old_gives_way_to_a_newer_one() -> None:
+    # at the control rate, the 4th command of a burst would leave 3-4 periods after
+    # its sample: the thread skips what is too old and sends the newest instead
+    robot = _robot_socket()
+    dev = UDPDevice(PROFILE, robot=robot.getsockname(), rate_hz=200.0, queue=8)
+    dev.open()
+    try:
+        with Streamer(robot, dev.local_address):
+            _fresh(dev)
+            for k in range(1, 9):
+                dev.command(Command(force=np.array([0.1 * k, 0.0])))
+            wait_for(lambda: not dev._cmds, "the queue sent or skipped")
+        assert dev.counters["skipped"] >= 1
     finally:
         dev.close()
         robot.close()
@@ -393,10 +439,12 @@ def test_a_passive_command_pre_empts_queued_forces() -> None:
     dev = UDPDevice(PROFILE, robot=robot.getsockname(), rate_hz=50.0, queue=8)
     dev.open()
     try:
-        for k in range(1, 9):
-            dev.command(Command(force=np.array([0.1 * k, 0.0])))
-        dev.command(Command(damping=np.array([0.2, 0.2])))  # e.g. the watchdog's safe command
-        got = _forces_until(robot, lambda c: c.force is None and c.damping is not None)
+        with Streamer(robot, dev.local_address):
+            _fresh(dev)
+            for k in range(1, 9):
+                dev.command(Command(force=np.array([0.1 * k, 0.0])))
+            dev.command(Command(damping=np.array([0.2, 0.2])))  # e.g. the gate's safe command
+            got = _forces_until(robot, lambda c: c.force is None and c.damping is not None)
         # at most the one force popped before the passive command arrived went out
         assert len([c for c in got if c.force is not None]) <= 2
         later = [decode_command(robot.recvfrom(4096)[0])[2] for _ in range(3)]
@@ -407,20 +455,25 @@ def test_a_passive_command_pre_empts_queued_forces() -> None:
 
 
 def test_a_silent_game_gets_the_safe_command_not_its_last_force() -> None:
-    # a hung game loop: the device thread's heartbeat must not keep the force alive
+    # a hung game loop while the robot streams on: the device thread's heartbeat
+    # must not keep the force alive (the sample it was computed from ages first)
     robot = _robot_socket()
     dev = UDPDevice(PROFILE, robot=robot.getsockname(), rate_hz=200.0)  # stale_after 0.1 s
     dev.open()
     try:
-        dev.command(Command(force=np.array([1.0, 0.0])))
-        _forces_until(robot, lambda c: c.force is not None)  # it went out
-        got = _forces_until(robot, lambda c: c.force is None)  # then the game fell silent
-        assert got[-1].damping.tolist() == [0.2, 0.2]  # the profile's safe command
-        later = [decode_command(robot.recvfrom(4096)[0])[2] for _ in range(3)]
-        assert all(c.force is None for c in later)
-        assert dev.counters["game_silent"] == 1
-        dev.command(Command(force=np.array([0.5, 0.0])))  # the game is back
-        back = _forces_until(robot, lambda c: c.force is not None)
+        with Streamer(robot, dev.local_address):
+            _fresh(dev)
+            dev.command(Command(force=np.array([1.0, 0.0])))
+            _forces_until(robot, lambda c: c.force is not None)  # it went out
+            got = _forces_until(robot, lambda c: c.force is None)  # then the game fell silent
+            assert got[-1].damping.tolist() == [0.2, 0.2]  # the profile's safe command
+            later = [decode_command(robot.recvfrom(4096)[0])[2] for _ in range(3)]
+            assert all(c.force is None for c in later)
+            assert dev.counters["age_stops"] + dev.counters["age_safe"] >= 1
+            wait_for(lambda: dev.counters["game_silent"] == 1, "the game watchdog")
+            _fresh(dev)
+            dev.command(Command(force=np.array([0.5, 0.0])))  # the game is back
+            back = _forces_until(robot, lambda c: c.force is not None)
         assert back[-1].force.tolist() == [0.5, 0.0]  # PROFILE has no resume ramp
     finally:
         dev.close()
@@ -434,16 +487,21 @@ def test_after_a_silent_spell_the_force_ramps_up_from_zero() -> None:
     dev.open()
     push = Command(force=np.array([2.0, -1.0]))
     try:
+        streamer = Streamer(robot, dev.local_address).__enter__()
+        _fresh(dev)
         dev.command(push)
         first = _forces_until(robot, lambda c: c.force is not None)[-1]
         assert first.force.tolist() == [2.0, -1.0]  # no spell yet: no ramp
-        _forces_until(robot, lambda c: c.force is None)  # the game fell silent
+        wait_for(lambda: dev.counters["game_silent"] == 1, "the game falls silent")
+        _forces_until(robot, lambda c: c.force is None)  # the commands sent before it
         ramped = []
-        while len(ramped) < 5:  # the game is back, commanding every tick
+        while len(ramped) < 5:  # the game is back, reading and commanding every tick
+            dev.read()
             dev.command(push)
             cmd = decode_command(robot.recvfrom(4096)[0])[2]
             if cmd.force is not None:
                 ramped.append(cmd.force.tolist())
+        streamer.stop()
         assert all(0.0 <= f[0] < 2.0 and f[1] == -f[0] / 2 for f in ramped)
         assert [f[0] for f in ramped] == sorted(f[0] for f in ramped)
     finally:
@@ -451,9 +509,10 @@ def test_after_a_silent_spell_the_force_ramps_up_from_zero() -> None:
         robot.close()
 
 
-def test_repeated_timestamps_do_not_drift(rig) -> None:
+def test_repeated_timestamps_are_never_new(rig) -> None:
     dev, robot = rig
     for seq in range(1, 6):
-        robot.sample(seq, 1.0)  # a robot clock with a coarse tick
-    wait_for(lambda: dev.counters["accepted"] == 5, "samples")
+        robot.sample(seq, 1.0)  # a robot clock that stands still
+    wait_for(lambda: dev.counters["packets"] == 5, "samples")
+    assert dev.counters["accepted"] == 1 and dev.counters["backward_time"] == 4
     assert dev.read().t == 1.0  # not advanced: the watchdog sees no fresh data

@@ -16,7 +16,7 @@ import pytest
 from devices.base import Command, DeviceProfile
 from devices.registry import DeviceOptionError, device_entry
 from devices.safety import SafetyLimits
-from devices.udp import RESYNC_AFTER, UDPDevice, check_host, encode_sample
+from devices.udp import RESTART_RUN, UDPDevice, check_host, encode_sample
 from game.loop import ManualClock
 
 PROFILE = DeviceProfile(
@@ -73,10 +73,16 @@ class Rig:
     def address(self) -> tuple[str, int]:
         return self.dev.local_address
 
-    def tick(self, t: float | None = None, extra: Callable[[], None] | None = None) -> Command:
-        """The robot sends its next sample (time ``t``), the game ticks once on it."""
+    def tick(
+        self, t: float | None = None, extra: Callable[[], None] | None = None, pace: bool = False
+    ) -> Command:
+        """The robot sends its next sample (time ``t``), the game ticks once on it;
+        ``pace``: one sample period (``DT``) of wall time after the last one, as a live
+        robot does."""
         self.seq += 1
         before = self.dev.counters["packets"]
+        if pace:
+            time.sleep(DT)
         if extra is not None:
             extra()
         self.robot.sendto(sample(self.seq, self.seq * DT if t is None else t), self.address)
@@ -87,7 +93,8 @@ class Rig:
 
     def _seen(self) -> bool:
         c = self.dev.counters
-        return c["accepted"] + c["malformed"] + c["out_of_order"] >= self.seq
+        done = c["accepted"] + c["malformed"] + c["out_of_order"]
+        return done + c["duplicates"] + c["backward_time"] >= self.seq
 
     def close(self) -> None:
         self.gate.close()
@@ -168,16 +175,35 @@ def test_one_datagram_from_the_far_future_is_malformed_not_a_lost_signal(rig: Ri
 
 def test_a_real_clock_step_of_the_robot_is_followed_after_a_run(rig: Rig) -> None:
     for _ in range(20):
+        rig.tick(pace=True)
+    base = rig.seq * DT
+    last_rx = rig.dev.read().rx
+    for k in range(1, 3 * RESTART_RUN):
+        rig.tick(t=base + 1000.0 + k * DT, pace=True)  # the robot's clock stepped by 1000 s
+    assert rig.dev.malformed_reasons["timestamp_jump"] == RESTART_RUN - 1
+    assert rig.dev.counters["resyncs"] == 1
+    first = rig.dev.counters["accepted"]
+    assert first == 20 + 3 * RESTART_RUN - 1 - (RESTART_RUN - 1)
+    newest = rig.dev.read()
+    assert newest.t < base + 1.0  # re-based: our time continues where it was
+    # by the receive time elapsed (at least the RESTART_RUN paced periods of the run),
+    # then by the robot's clock
+    after = 2 * RESTART_RUN  # samples after the one that confirmed the step
+    gap = newest.t - base - after * DT
+    assert RESTART_RUN * DT <= gap <= newest.rx - last_rx - after * DT + 1e-6
+    # everything from the re-base on was fresh again
+    assert rig.gate.counters["fresh_samples"] == first
+
+
+def test_a_burst_of_jumped_samples_is_never_taken_for_a_clock_step(rig: Rig) -> None:
+    for _ in range(20):
         rig.tick()
     base = rig.seq * DT
-    for k in range(1, 3 * RESYNC_AFTER):
-        rig.tick(t=base + 1000.0 + k * DT)  # the robot's clock stepped by 1000 s
-    assert rig.dev.malformed_reasons["timestamp_jump"] == RESYNC_AFTER - 1
-    assert rig.dev.counters["resyncs"] == 1
-    batch_t = rig.dev.read().t
-    assert batch_t < base + 1.0  # re-based: our time continues where it was
-    # everything after the re-base was fresh again
-    assert rig.gate.counters["fresh_samples"] == 20 + 3 * RESYNC_AFTER - RESYNC_AFTER
+    for k in range(1, 3 * RESTART_RUN):
+        rig.tick(t=base + 1000.0 + k * 0.1)  # 0.1 s of robot time per sample, sent at once
+    assert rig.dev.counters["resyncs"] == 0
+    assert rig.dev.malformed_reasons["timestamp_jump"] == 3 * RESTART_RUN - 1
+    assert rig.gate.counters["fresh_samples"] == 20
 
 
 def test_a_flood_from_a_foreign_port_does_not_pause_the_session(rig: Rig) -> None:

@@ -184,7 +184,8 @@ def udp_fuzz(datagrams: int, seed: int = 11, batch: int = 32) -> Item:
             if not _within_limits(gate.command(cmd)):
                 bad_commands += 1
         c = dev.counters
-        accounted = c["accepted"] + c["malformed"] + c["out_of_order"] + c["foreign"]
+        rejected = c["malformed"] + c["out_of_order"] + c["duplicates"] + c["backward_time"]
+        accounted = c["accepted"] + rejected + c["foreign"]
         ok = (
             not lost
             and dev.error is None
