@@ -613,7 +613,9 @@ class SampleOrder:
                 rx_span = run[-1][2] - run[0][2]
                 # a burst of old datagrams spans far more robot time than receive time
                 return rx_span > 0.0 and t_span <= 2.0 * rx_span + self.slack_s
-        if verdict == "timestamp_jump" or (verdict != "duplicates" and seq < RESTART_SEQ_MAX):
+        # a restart numbers again from a low value (older than the last); a clock step
+        # keeps the numbering and jumps ahead; a newer packet with an older time is neither
+        if verdict == "timestamp_jump" or (verdict == "out_of_order" and seq < RESTART_SEQ_MAX):
             run[:] = [(seq, t, rx)]
         return False
 
