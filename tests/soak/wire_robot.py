@@ -196,9 +196,12 @@ class Robot:
                 if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPING and len(raw) >= 16:
                     sec, nsec = TIMESPEC.unpack_from(raw)
                     stamp = sec + nsec * 1e-9
-                elif level == socket.IPPROTO_IP and kind == IP_RECVERR:
-                    if len(raw) >= EXTENDED_ERR.size:
-                        ident = EXTENDED_ERR.unpack_from(raw)[6]
+                elif (
+                    level == socket.IPPROTO_IP
+                    and kind == IP_RECVERR
+                    and len(raw) >= EXTENDED_ERR.size
+                ):
+                    ident = EXTENDED_ERR.unpack_from(raw)[6]
             if stamp is not None and ident is not None and ident < len(self.sent):
                 self.sent[ident][0] = stamp  # the time the datagram left, by the kernel
                 self.sent[ident].append("k")
