@@ -50,7 +50,11 @@ freezes its datagram gets no fresh sample, hence the safe command, and keeps
 getting it), an older one is ``out_of_order``, a newer one with a time not
 later than the last is ``backward_time`` (time only moves forward), one whose
 time runs ahead of the last accepted by more than twice the wall time since
-plus :data:`T_JUMP_SLACK_S` is malformed (``timestamp_jump``). A robot that
+plus two control periods is malformed (``timestamp_jump``: a burst of datagrams
+spans far more robot time than receive time), and a datagram the device
+accepted before (the same sequence number and checksum among the last
+:data:`SEEN_MAX`) is a ``duplicates`` however its number compares, so even a
+replay of a robot's previous run after it restarted is never new. A robot that
 restarted (sequence numbers counting again from below
 :data:`RESTART_SEQ_MAX`) or whose clock stepped forward is followed only
 after :data:`RESTART_RUN` such packets in a row that look like a live robot:
@@ -125,10 +129,16 @@ RESTART_RUN = 8
 RESTART_SEQ_MAX = 1024
 #: within a restart run, each sequence number is 1 to this many after the last
 RESTART_MAX_STEP = 16
-# a sample may run ahead of the last one by twice the wall time since, plus this, s
-T_JUMP_SLACK_S = 0.25
+# a sample may run ahead of the last one by twice the receive time since, plus this
+# many control periods (at least T_JUMP_SLACK_MIN_S): a robot's own jitter, not a burst
+T_JUMP_SLACK_PERIODS = 2.0
+T_JUMP_SLACK_MIN_S = 0.004
+#: packets remembered (sequence number and checksum) so that a replay is never new
+SEEN_MAX = 4096
 #: the device thread's age limit is FRESH_PERIODS control periods less this many
 WIRE_MARGIN_PERIODS = 0.25
+#: read() passes over a queued sample this many control periods old for a newer one
+LATE_SAMPLE_PERIODS = 2.0
 #: a spell of backward or repeated packets ends after this long without one, s
 SPELL_QUIET_S = 1.0
 #: a key file holds at least this many bytes of secret (as hexadecimal text)
@@ -519,12 +529,13 @@ class SampleOrder:
         events: a deque for ``robot_restart``, ``time_backward`` (and ``_end``)
             and ``sample_repeated`` (and ``_end``) events.
         control_period_s: the game's control period, s (the pacing slack of a
-            restart run is two of them).
+            sample, and of a restart run, is two of them).
 
-    :meth:`admit` takes a packet's sequence number, the robot's timestamp and
-    the receive time (s, any monotonic clock) and returns the sample's time
-    (the robot's, plus a fixed offset after a restart or a clock step), or
-    None when the sample is not new. Pure bookkeeping: no I/O, no clock.
+    :meth:`admit` takes a packet's sequence number, the robot's timestamp, the
+    receive time (s, any monotonic clock) and the packet's checksum, and returns
+    the sample's time (the robot's, plus a fixed offset after a restart or a
+    clock step), or None when the sample is not new. Pure bookkeeping: no I/O,
+    no clock.
     """
 
     def __init__(
@@ -537,7 +548,9 @@ class SampleOrder:
         self.counters = counters
         self.reasons = reasons
         self.events = events
-        self.slack_s = 2.0 * control_period_s
+        self.slack_s = max(T_JUMP_SLACK_PERIODS * control_period_s, T_JUMP_SLACK_MIN_S)
+        self.seen: set[tuple[int, int]] = set()  # (seq, checksum) of accepted packets
+        self.seen_order: collections.deque[tuple[int, int]] = collections.deque()
         self.last_seq: int | None = None
         self.last_t = -math.inf  # session time of the last accepted sample, s
         self.last_rx = -math.inf
@@ -546,23 +559,24 @@ class SampleOrder:
         self.backward = _Spells("time_backward", events)
         self.repeated = _Spells("sample_repeated", events)
 
-    def admit(self, seq: int, t: float, rx: float) -> float | None:
+    def admit(self, seq: int, t: float, rx: float, check: int = 0) -> float | None:
         last_seq = self.last_seq
+        key = (seq, check)
         if last_seq is None:  # the first sample: its time as it is
-            self._accept(seq, t, rx)
+            self._accept(seq, t, rx, key)
             return t
         mapped = t + self.offset
-        if seq == last_seq:
-            verdict = "duplicates"  # the same packet again (a frozen robot, a replay)
+        if seq == last_seq or key in self.seen:
+            verdict = "duplicates"  # a packet accepted before (a frozen robot, a replay)
         elif not seq_newer(seq, last_seq):
             verdict = "out_of_order"
         elif mapped <= self.last_t:
             verdict = "backward_time"
-        elif mapped - self.last_t > 2.0 * (rx - self.last_rx) + T_JUMP_SLACK_S:
+        elif mapped - self.last_t > 2.0 * (rx - self.last_rx) + self.slack_s:
             verdict = "timestamp_jump"
         else:
             self.run.clear()  # the robot's stream goes on: no restart is under way
-            self._accept(seq, mapped, rx)
+            self._accept(seq, mapped, rx, key)
             return mapped
         if self._rebase_run(seq, t, rx, verdict):
             # a live robot restarted or stepped its clock: continue our time by the
@@ -573,7 +587,7 @@ class SampleOrder:
             self.run.clear()
             self.counters["resyncs"] += 1
             self.events.append(("robot_restart", {"seq": seq, "gap_s": max(gap, 0.0)}))
-            self._accept(seq, mapped, rx)
+            self._accept(seq, mapped, rx, key)
             return mapped
         if verdict == "timestamp_jump":
             self.counters["malformed"] += 1
@@ -591,10 +605,17 @@ class SampleOrder:
         self.backward.check(now)
         self.repeated.check(now)
 
-    def _accept(self, seq: int, t: float, rx: float) -> None:
+    def _accept(self, seq: int, t: float, rx: float, key: tuple[int, int]) -> None:
         self.last_seq = seq
         self.last_t = t
         self.last_rx = rx
+        seen = self.seen
+        if key not in seen:
+            seen.add(key)
+            order = self.seen_order
+            order.append(key)
+            if len(order) > SEEN_MAX:
+                seen.discard(order.popleft())
 
     def _rebase_run(self, seq: int, t: float, rx: float, verdict: str) -> bool:
         """Extend (or start) the run of packets that may be a restart or a clock
@@ -727,6 +748,7 @@ class UDPDevice:
         #: the device thread sends force, position or stiffness only while the robot's
         #: newest valid sample and the game's basis sample are younger than this, s
         self.wire_limit_s = (FRESH_PERIODS - WIRE_MARGIN_PERIODS) * self.control_period_s
+        self._late_s = LATE_SAMPLE_PERIODS * self.control_period_s
         self.counters: dict[str, int] = {
             "packets": 0,
             "accepted": 0,
@@ -741,13 +763,18 @@ class UDPDevice:
             "age_safe": 0,
             "age_stops": 0,
             "skipped": 0,
+            "late_samples": 0,
             "dropped": 0,
             "foreign": 0,
         }
         self.malformed_reasons: dict[str, int] = {}
         self._events: collections.deque[tuple[str, dict]] = collections.deque(maxlen=1024)
         self._sock: socket.socket | None = None
+        # command() pokes the thread through this pair, so a new command leaves at once
+        self._wake_r: socket.socket | None = None
+        self._wake_w: socket.socket | None = None
         self._kernel_stamps = False
+        self._safe = safe_command(profile)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._latest: Sample | None = None
@@ -839,6 +866,9 @@ class UDPDevice:
             except OSError:  # no kernel stamps here: the thread stamps on receipt
                 pass
         self._sock = sock
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
         self._stop.clear()
         self._latest = None
         self._queue.clear()
@@ -857,10 +887,24 @@ class UDPDevice:
         self._thread.start()
 
     def read(self) -> Sample | None:
-        """The next queued sample (the latest one with ``queue=1``), or the last one read."""
-        if self._queue:
-            try:  # noqa: SIM105 (per tick: cheaper than contextlib.suppress)
-                self._latest = self._queue.popleft()
+        """The next queued sample (the latest one with ``queue=1``), or the last one read.
+
+        A queued sample that has waited :data:`LATE_SAMPLE_PERIODS` control periods
+        or longer is passed over for the next one (counter ``late_samples``), so
+        that a queue kept full by a robot streaming at the game's rate does not turn
+        into a standing latency of ``queue`` periods: each tick reads the oldest
+        sample younger than that, else the newest.
+        """
+        queue = self._queue
+        if queue:
+            try:
+                s = queue.popleft()
+                if queue:
+                    oldest = time.monotonic() - self._late_s
+                    while queue and s.rx < oldest:
+                        self.counters["late_samples"] += 1
+                        s = queue.popleft()
+                self._latest = s
             except IndexError:  # emptied between the check and the pop
                 pass
         return self._latest
@@ -891,6 +935,12 @@ class UDPDevice:
             self._cmds.clear()  # going passive must not wait behind queued forces
         else:
             self._cmds.append(entry)
+        wake = self._wake_w
+        if wake is not None:
+            try:  # noqa: SIM105 (per tick) the thread sends it now, not at its next period
+                wake.send(b"\0")
+            except OSError:  # full (the thread is behind anyway) or closed
+                pass
 
     def close(self) -> None:
         """Stop the thread (it sends one last safe command) and free the socket."""
@@ -902,6 +952,10 @@ class UDPDevice:
         if self._sock is not None:
             self._sock.close()
             self._sock = None
+        for end in (self._wake_w, self._wake_r):
+            if end is not None:
+                end.close()
+        self._wake_r = self._wake_w = None
         self._status = DeviceStatus.CLOSED
 
     # -------------------------------------------------------------- thread
@@ -940,19 +994,33 @@ class UDPDevice:
         last_rx: float | None = None  # receive time of the newest accepted sample
         send_seq = 0
         next_send = time.monotonic()
-        safe = safe_command(self.profile)
+        safe = self._safe = safe_command(self.profile)
         seen_count = self._cmd_count
         count_at = next_send  # when the game last called command()
         silent = False
         ramp_s = self.profile.resume_ramp_s
         resume_at: float | None = None  # end of the last silent spell (ramp start)
-        live_until: float | None = None  # the last command sent was active: safe from then
+        live = False  # the last command sent asked for force, a target or stiffness
+        poke = self._wake_r
+        assert poke is not None
+        watch = [sock, poke]
+        sent_at = -math.inf  # when the last command went out
         try:
             while not self._stop.is_set():
-                wake = next_send if live_until is None else min(next_send, live_until)
+                wake = next_send
+                if live and fresh_rx is not None and fresh_rx + limit < wake:
+                    wake = fresh_rx + limit  # the robot's newest sample gets too old then
                 timeout = max(0.0, wake - time.monotonic())
-                ready, _, _ = select.select([sock], [], [], timeout)
-                if ready:
+                ready, _, _ = select.select(watch, [], [], timeout)
+                poked = False
+                if poke in ready:
+                    poked = True
+                    try:
+                        while poke.recv(4096):
+                            pass
+                    except (BlockingIOError, InterruptedError):
+                        pass
+                if sock in ready:
                     for _ in range(256):  # drain what has queued up, keep the newest
                         try:
                             data, addr, rx = self._receive(sock)
@@ -973,7 +1041,7 @@ class UDPDevice:
                                 self.malformed_reasons.get(exc.reason, 0) + 1
                             )
                             continue
-                        t = order.admit(pkt.seq, pkt.t, rx)
+                        t = order.admit(pkt.seq, pkt.t, rx, CRC.unpack_from(data, len(data) - 4)[0])
                         if t is None:
                             continue
                         finite = bool(np.isfinite(pkt.position).all()) and (
@@ -1009,13 +1077,15 @@ class UDPDevice:
                 if last_rx is not None:
                     stale = now - last_rx > stale_after
                     self._status = DeviceStatus.STALE if stale else DeviceStatus.OK
-                if live_until is not None and now >= live_until:
-                    # the sample behind the last command is 3 periods old (less the margin):
-                    # the safe command now, not at the next send slot
+                if live and (fresh_rx is None or now - fresh_rx >= limit):
+                    # the robot's newest sample is 3 periods old (less the margin): the
+                    # safe command now, not at the next send slot, however late the game is
                     counters["age_stops"] += 1
-                    send_seq = self._send(sock, send_seq, safe, n)
-                    live_until = None
-                if now >= next_send:
+                    send_seq, live = self._send(sock, send_seq, safe, n)
+                    sent_at = now
+                # the game's new command goes out at once (at most two per period), else
+                # the heartbeat at the device rate
+                if now >= next_send or (poked and now - sent_at >= 0.5 * period):
                     cmd, basis = self._cmd
                     queued = self._cmds
                     if queued:
@@ -1048,19 +1118,13 @@ class UDPDevice:
                             resume_at = None
                         else:
                             cmd = _scaled(cmd, scale)
-                    live_until = None
-                    if _active(cmd):
-                        # the last check before the datagram leaves: both samples young enough
-                        checked = time.monotonic()
-                        oldest = None if fresh_rx is None or basis is None else min(fresh_rx, basis)
-                        if oldest is None or checked - oldest >= limit:
-                            counters["age_safe"] += 1
-                            cmd = safe
-                        else:
-                            live_until = oldest + limit
-                    send_seq = self._send(sock, send_seq, cmd, n)
+                    # force, a target or stiffness only while the robot's newest sample is
+                    # young (and for a command computed from a sample at all)
+                    young = None if basis is None or fresh_rx is None else fresh_rx + limit
+                    send_seq, live = self._send(sock, send_seq, cmd, n, young)
+                    sent_at = now
                     next_send += period
-                    if next_send < now:  # we fell behind: do not burst
+                    if next_send < now or poked:  # behind, or sent early: a period from now
                         next_send = now + period
             self._send(sock, send_seq, safe, n)
         except OSError as exc:
@@ -1089,17 +1153,36 @@ class UDPDevice:
             )
         )  # fmt: skip
 
-    def _send(self, sock: socket.socket, seq: int, cmd: Command, n: int) -> int:
+    def _send(
+        self, sock: socket.socket, seq: int, cmd: Command, n: int, young: float | None = None
+    ) -> tuple[int, bool]:
+        """Send ``cmd`` to the peer; returns the next sequence number and whether what
+        went out asks for force, a target or stiffness.
+
+        Such a command goes out only while ``time.monotonic() < young`` (None: never),
+        checked after both datagrams are encoded, as the last step before the send,
+        so nothing but the send itself lies between the check and the wire; else the
+        safe command goes (counter ``age_safe``).
+        """
         peer = self._peer
         if peer is None:
-            return seq
+            return seq, False
         version = self.version if self.version is not None else self.peer_version
         pose = self.peer_pose and version >= 2
         key = self._key
+        safe = self._safe
+        t = time.monotonic()
         try:
-            packet = encode_command(seq, time.monotonic(), cmd, n, version, pose, key)
-        except ValueError:
-            packet = encode_command(seq, time.monotonic(), Command.safe(), n, version, pose, key)
+            packet = encode_command(seq, t, cmd, n, version, pose, key)
+        except ValueError:  # e.g. a non-finite pose target
+            cmd = safe
+            packet = encode_command(seq, t, safe, n, version, pose, key)
+        active = _active(cmd)
+        if active:
+            fallback = encode_command(seq, t, safe, n, version, pose, key)
+            if young is None or time.monotonic() >= young:
+                packet, active = fallback, False
+                self.counters["age_safe"] += 1
         try:
             sock.sendto(packet, peer)
             self.counters["sent"] += 1
@@ -1107,4 +1190,4 @@ class UDPDevice:
             if isinstance(exc, OSError) and exc.errno == errno.EBADF:
                 raise
             self.counters["send_errors"] += 1
-        return (seq + 1) & 0xFFFFFFFF
+        return (seq + 1) & 0xFFFFFFFF, active

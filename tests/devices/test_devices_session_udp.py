@@ -122,6 +122,9 @@ def test_a_burst_of_ticks_gets_one_fresh_sample_each_by_default() -> None:
         session.finish("complete")
     finally:
         robot.close()
-    # every tick read a fresh sample (latest-only would give 5: one per burst)
-    assert session.device.counters["fresh_samples"] == 20
+    # every tick read the next sample in order (latest-only would give 5 fresh ones:
+    # one per burst), unless it had waited 2 control periods (a loaded machine)
+    counters = session.device.counters
+    assert counters["fresh_samples"] + counters["device.late_samples"] == 20
+    assert counters["fresh_samples"] > 5
     assert session.samples == 20

@@ -215,14 +215,14 @@ def test_samples_in_commands_out(rig) -> None:
 def test_keeps_only_latest_and_drops_out_of_order(rig) -> None:
     dev, robot = rig
     for seq in (1, 2, 5):
-        robot.sample(seq, seq * 0.01)
+        robot.sample(seq, seq * 0.001)
     wait_for(lambda: dev.counters["accepted"] == 3, "three samples")
-    robot.sample(3, 0.03)  # late
-    robot.sample(5, 0.05)  # the same packet again
-    robot.sample(6, 0.06)
+    robot.sample(3, 0.003)  # late
+    robot.sample(5, 0.005)  # the same packet again
+    robot.sample(6, 0.006)
     wait_for(lambda: dev.counters["packets"] == 6, "all packets")
     assert dev.counters["out_of_order"] == 1 and dev.counters["duplicates"] == 1
-    assert dev.read().t == 0.06 and dev.read().extra["seq"] == 6.0
+    assert dev.read().t == 0.006 and dev.read().extra["seq"] == 6.0
 
 
 def test_garbage_never_crashes_and_is_counted(rig) -> None:
@@ -456,7 +456,7 @@ def test_a_passive_command_pre_empts_queued_forces() -> None:
 
 def test_a_silent_game_gets_the_safe_command_not_its_last_force() -> None:
     # a hung game loop while the robot streams on: the device thread's heartbeat
-    # must not keep the force alive (the sample it was computed from ages first)
+    # must not keep the force alive (the game watchdog, stale_after_s)
     robot = _robot_socket()
     dev = UDPDevice(PROFILE, robot=robot.getsockname(), rate_hz=200.0)  # stale_after 0.1 s
     dev.open()
@@ -469,8 +469,7 @@ def test_a_silent_game_gets_the_safe_command_not_its_last_force() -> None:
             assert got[-1].damping.tolist() == [0.2, 0.2]  # the profile's safe command
             later = [decode_command(robot.recvfrom(4096)[0])[2] for _ in range(3)]
             assert all(c.force is None for c in later)
-            assert dev.counters["age_stops"] + dev.counters["age_safe"] >= 1
-            wait_for(lambda: dev.counters["game_silent"] == 1, "the game watchdog")
+            assert dev.counters["game_silent"] == 1
             _fresh(dev)
             dev.command(Command(force=np.array([0.5, 0.0])))  # the game is back
             back = _forces_until(robot, lambda c: c.force is not None)

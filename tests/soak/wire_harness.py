@@ -79,9 +79,13 @@ class WireResult:
     commands: int = 0
     active: int = 0
     late: int = 0  # active commands older than 3 periods at the robot: must be 0
+    late_detail: list[tuple[float, str]] = field(default_factory=list)  # (periods, stamp)
+    user_stamped: int = 0  # samples without a kernel send stamp (their time is earlier)
     worst_active_periods: float = 0.0
     safe_periods: list[float] = field(default_factory=list)
     unsafe_stops: int = 0  # stops that never got the safe command before they ended
+    streaming: int = 0  # commands that arrived while the robot streamed (settled)
+    streaming_active: int = 0  # ... of them with force: the price of the check
     stamps: str = ""
     bad_commands: int = 0
     summary: dict[str, Any] = field(default_factory=dict)
@@ -105,19 +109,27 @@ class WireResult:
             f"commands with force, {self.late} more than {FRESH_PERIODS} periods after the "
             f"robot's last sample (worst {self.worst_active_periods:.2f}); safe command "
             f"{self.median_safe:.2f} periods after the last sample (median), worst "
-            f"{self.worst_safe:.2f}, {self.unsafe_stops} stops without it; {self.stamps} stamps"
+            f"{self.worst_safe:.2f}, {self.unsafe_stops} stops without it; "
+            f"{self.streaming_share:.0%} of the commands while streaming with force; "
+            f"{self.stamps} stamps"
         )
+
+    @property
+    def streaming_share(self) -> float:
+        return self.streaming_active / self.streaming if self.streaming else float("nan")
 
 
 def analyse(log: dict[str, Any], hz: int, loaded: bool = False, keyed: bool = False) -> WireResult:
     """The figures of a robot log (module docstring)."""
     period = 1.0 / hz
     limit = FRESH_PERIODS * period
-    new = sorted(s[0] for s in log["samples"] if s[2] == "new")
+    fresh = sorted((s for s in log["samples"] if s[2] == "new"), key=lambda s: s[0])
+    new = [s[0] for s in fresh]
     commands = sorted(log["commands"])
     res = WireResult(hz, loaded, keyed, bad_commands=int(log.get("bad_commands", 0)))
     res.stamps = f"tx {log.get('tx_stamps')}, rx {log.get('rx_stamps')}"
     res.commands = len(commands)
+    res.user_stamped = sum(1 for s in fresh if len(s) <= 3)
     for at, mask, _seq in commands:
         if not mask & ACTIVE:
             continue
@@ -127,8 +139,16 @@ def analyse(log: dict[str, Any], hz: int, loaded: bool = False, keyed: bool = Fa
         res.worst_active_periods = max(res.worst_active_periods, age / period)
         if age > limit:
             res.late += 1
+            res.late_detail.append((age / period, "kernel" if len(fresh[i]) > 3 else "user"))
     arrivals = [c[0] for c in commands]
     phases = log["phases"]
+    settle = 10 * period  # after a resume (a restart takes 8 packets to be believed)
+    for kind, start, end in phases[1:]:
+        if kind in RESUMES:
+            lo = bisect.bisect_left(arrivals, start + settle)
+            hi = bisect.bisect_right(arrivals, end)
+            res.streaming += max(0, hi - lo)
+            res.streaming_active += sum(1 for c in commands[lo:hi] if c[1] & ACTIVE)
     for k, (kind, start, end) in enumerate(phases):
         if kind not in STOPS or k == 0:
             continue
