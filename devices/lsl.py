@@ -33,8 +33,16 @@ Channel layout (see docs/protocols.md): ``fields`` names the blocks of
 ``n_dof`` channels at the start of each LSL sample, in order, out of
 ``position``, ``velocity`` and ``force``; every remaining channel is EMG.
 With ``fields=()`` (the default, an EMG stream) all channels are EMG and
-position/velocity/force are zero. LSL is input-only here: commands are
+position/velocity/force are zero. A stream with fewer channels than the
+layout needs, or (when the profile declares ``emg_channels``, e.g. the 8 of
+the emg-trigger game's armband) another number of EMG channels, is refused
+with one line: :meth:`LSLDevice.open` raises OSError when the stream is
+there at open, else the device reports it (``error``, status ``LOST``, event
+``stream_refused``) when it appears. LSL is input-only here: commands are
 counted and dropped.
+
+Every sample carries its receive time (``Sample.rx``, time.monotonic()),
+taken when the pull loop got its chunk.
 """
 
 from __future__ import annotations
@@ -48,6 +56,7 @@ import os
 import shutil
 import tempfile
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -124,9 +133,14 @@ def check_fields(fields: Sequence[str]) -> tuple[str, ...]:
 
 
 def lsl_to_sample(
-    t: float, values: Sequence[float], n_dof: int, fields: Sequence[str] = ()
+    t: float,
+    values: Sequence[float],
+    n_dof: int,
+    fields: Sequence[str] = (),
+    rx: float | None = None,
 ) -> Sample:
-    """Convert one LSL sample (timestamp ``t`` in s, channel values) to a :class:`Sample`.
+    """Convert one LSL sample (timestamp ``t`` in s, channel values) to a :class:`Sample`
+    received at ``rx`` (s, time.monotonic(); :attr:`devices.base.Sample.rx`).
 
     Raises:
         ValueError: when the sample has fewer channels than ``fields`` need.
@@ -146,7 +160,24 @@ def lsl_to_sample(
         blocks["velocity"] or zeros,
         blocks["force"] or zeros,
         emg=rest if rest else None,
+        rx=rx,
     )
+
+
+def check_channels(
+    name: str, count: int, n_dof: int, fields: Sequence[str], emg_channels: int | None
+) -> str | None:
+    """Why a stream of ``count`` channels cannot feed this layout (one line), or None."""
+    need = n_dof * len(fields)
+    if count < need:
+        return f"stream {name!r} has {count} channels; layout {tuple(fields)} needs {need}"
+    if emg_channels is not None and count - need != emg_channels:
+        layout = f" after the layout {tuple(fields)}" if fields else ""
+        return (
+            f"stream {name!r} has {count - need} EMG channels{layout}; the game needs "
+            f"{emg_channels}"
+        )
+    return None
 
 
 class LSLDevice:
@@ -215,6 +246,9 @@ class LSLDevice:
         self._thread: threading.Thread | None = None
         self._pylsl: Any = None
         self._correction = 0.0  # clock offset of the stream, s (set by the correction thread)
+        self._first_resolve = threading.Event()  # the thread's first resolve attempt is over
+        self._refused = False  # the stream it found cannot feed the layout (self.error says why)
+        self._events: collections.deque[tuple[str, dict]] = collections.deque(maxlen=64)
 
     def _predicate(self) -> str:
         parts = []
@@ -233,7 +267,25 @@ class LSLDevice:
     def status(self) -> DeviceStatus:
         return self._status
 
+    def receive_clock(self) -> float:
+        """The clock of the samples' ``rx`` stamps, s (time.monotonic())."""
+        return time.monotonic()
+
+    def drain_events(self) -> list[tuple[str, dict]]:
+        """``stream_refused`` (``message``: the one line) since the last call, oldest first."""
+        events = self._events
+        return [events.popleft() for _ in range(len(events))]
+
     def open(self) -> None:
+        """Start the device thread and wait for its first resolve attempt (at most
+        ``resolve_timeout_s`` and a second).
+
+        Raises:
+            RuntimeError: pylsl or liblsl is missing.
+            OSError: the stream found cannot feed the layout (too few channels, or
+                another EMG channel count than the profile's ``emg_channels``):
+                one line naming both counts.
+        """
         if self._thread is not None:
             return
         configure_network(self.network)  # before pylsl's first stream operation
@@ -248,9 +300,16 @@ class LSLDevice:
         self._batching = False
         self._correction = 0.0
         self._stop.clear()
+        self._first_resolve.clear()
+        self._refused = False
         self._status = DeviceStatus.WAITING
         self._thread = threading.Thread(target=self._run, name=f"{self.name}-lsl", daemon=True)
         self._thread.start()
+        self._first_resolve.wait(self.resolve_timeout_s + 1.0)
+        if self._refused:
+            message = self.error or "the stream cannot feed this game"
+            self.close()
+            raise OSError(message)
 
     def read(self) -> Sample | None:
         return self._latest
@@ -292,16 +351,22 @@ class LSLDevice:
                     self.counters["resolves"] += 1
                     found = pylsl.resolve_bypred(pred, 1, self.resolve_timeout_s)
                     if not found:
+                        self._first_resolve.set()
                         continue
                     info = found[0]
-                    if info.channel_count() < n * len(self.fields):
-                        self.error = (
-                            f"stream {info.name()!r} has {info.channel_count()} channels; "
-                            f"layout {self.fields} needs {n * len(self.fields)}"
-                        )
+                    why = check_channels(
+                        info.name(), info.channel_count(), n, self.fields, self.profile.emg_channels
+                    )
+                    if why is not None:
+                        if why != self.error:  # once per refusal, not once per attempt
+                            self._events.append(("stream_refused", {"message": why}))
+                        self.error = why
+                        self._refused = True
                         self._status = DeviceStatus.LOST
+                        self._first_resolve.set()
                         self._stop.wait(self.resolve_timeout_s)
                         continue
+                    self._refused = False
                     inlet = pylsl.StreamInlet(info, max_buflen=1, recover=True)
                     inlet.open_stream(timeout=max(self.resolve_timeout_s, 1.0))
                     self.stream_info = {
@@ -315,6 +380,7 @@ class LSLDevice:
                         target=self._correct, args=(inlet,), name=f"{self.name}-clock", daemon=True
                     )
                     corrector.start()
+                    self._first_resolve.set()
                 # wake at the first sample, then take what else is there without waiting
                 values, stamp = inlet.pull_sample(timeout=PULL_WAIT_S)
                 if values is not None:
@@ -327,6 +393,7 @@ class LSLDevice:
                 elif last_rx is not None and pylsl.local_clock() - last_rx > stale_after:
                     self._status = DeviceStatus.STALE
             except Exception as exc:  # pylsl raises LostError, TimeoutError, RuntimeError
+                self._first_resolve.set()
                 self.counters["errors"] += 1
                 self.error = repr(exc)
                 if last_rx is not None:
@@ -370,13 +437,14 @@ class LSLDevice:
         latest = None
         backlog = self._backlog
         fields = self.fields
+        rx = time.monotonic()  # the chunk reached the pull loop
         for values, ts in zip(chunk, stamps, strict=False):
             try:
                 t = float(ts) + correction
                 if t <= last_t:
                     t = math.nextafter(last_t, math.inf)
                     self.counters["reordered"] += 1
-                s = lsl_to_sample(t, values, n, fields)
+                s = lsl_to_sample(t, values, n, fields, rx)
             except (ValueError, TypeError):
                 self.counters["bad_samples"] += 1
                 continue

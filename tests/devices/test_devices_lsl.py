@@ -198,13 +198,13 @@ def test_stream_with_too_few_channels_is_reported(outlet_factory) -> None:
     if not pylsl.resolve_bypred(f"source_id='{source}'", 1, 3.0):
         pytest.skip("LSL stream discovery does not work on this host")
     dev = LSLDevice(PROFILE, stream_type=None, source_id=source, fields=("force",),
-                    resolve_timeout_s=0.2)  # fmt: skip
-    dev.open()
+                    resolve_timeout_s=1.0)  # fmt: skip
     try:
-        wait_for(lambda: dev.status is DeviceStatus.LOST, "the layout error")
-        assert "needs 2" in dev.error
+        with pytest.raises(OSError, match="needs 2") as info:
+            dev.open()  # the stream is there: refused at once, in one line
+        assert "\n" not in str(info.value)
         outlet.push_sample([1.0])
-        assert dev.read() is None
+        assert dev.read() is None and dev.status is DeviceStatus.CLOSED
     finally:
         dev.close()
 
