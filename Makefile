@@ -32,7 +32,8 @@ bench: $(STAMP)
 	@for b in $(BENCHES); do echo "== bench/$$b.py"; \
 	  SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy $(BIN)/python bench/$$b.py || exit 1; done
 
-# the reliability suite (issue 11 §7): minutes, not part of `make test`
+# the reliability suite: fuzz, kills, stale/resume, and safety measured on the wire
+# (100 robot stops per rate, quiet and loaded); minutes, not part of `make test`
 soak: $(TEST_STAMP)
 	SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy $(BIN)/python tests/soak/soak_suite.py
 

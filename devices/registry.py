@@ -333,6 +333,12 @@ def _host(raw: str) -> str:
     return check_host(raw)
 
 
+def _key_file(raw: str) -> bytes:
+    from devices.udp import load_key
+
+    return load_key(raw)
+
+
 def _fields(raw: str) -> tuple[str, ...]:
     from devices.lsl import check_fields
 
@@ -412,16 +418,20 @@ def _make_udp(spec: Any, config: Any, options: Mapping[str, Any], ctx: DeviceCon
 
     profile = _safety_profile("udp", options, spec.make_device(config).profile)
     burst = max(1, int(spec.control_hz) // max(1, int(ctx.frame_hz)))
-    return UDPDevice(
-        profile,
-        host=options.get("host", "127.0.0.1"),
-        port=options.get("port", DEFAULT_UDP_PORT),
-        robot=options.get("robot"),
-        rate_hz=options.get("rate", float(spec.control_hz)),
-        queue=options.get("queue", burst),
-        version=options.get("version"),
-        control_hz=float(spec.control_hz),
-    )
+    try:
+        return UDPDevice(
+            profile,
+            host=options.get("host", "127.0.0.1"),
+            port=options.get("port", DEFAULT_UDP_PORT),
+            robot=options.get("robot"),
+            rate_hz=options.get("rate", float(spec.control_hz)),
+            queue=options.get("queue", burst),
+            version=options.get("version"),
+            control_hz=float(spec.control_hz),
+            key=options.get("key"),
+        )
+    except ValueError as exc:  # e.g. a bind address off loopback without robot= or key=
+        raise DeviceOptionError(f"device 'udp': {exc}") from None
 
 
 def _make_lsl(spec: Any, config: Any, options: Mapping[str, Any], ctx: DeviceContext) -> Device:
@@ -490,7 +500,8 @@ for _source in LEGACY_INPUT_DEVICES:
 register_device(
     DeviceEntry(
         "udp",
-        "a robot over UDP (host, port, robot=HOST:PORT, rate, queue, version, stale_after, ramp)",
+        "a robot over UDP "
+        "(host, port, robot=HOST:PORT, key=FILE, rate, queue, version, stale_after, ramp)",
         (
             OptionSpec("host", _host, help="local bind address, default 127.0.0.1"),
             OptionSpec("port", int, 0, 65535, help="local port, default 50500; 0 = any free port"),
@@ -498,6 +509,11 @@ register_device(
                 "robot",
                 _address,
                 help="the robot's HOST:PORT (samples only from it); default the first sender",
+            ),
+            OptionSpec(
+                "key",
+                _key_file,
+                help="a key file (hex, chmod 600): HMAC-SHA256 on every packet, both ways",
             ),
             OptionSpec("rate", float, 1, 1e4, help="command rate, Hz; default the control rate"),
             OptionSpec(

@@ -13,10 +13,15 @@ pose with a quaternion on the wire. Like a real robot it runs
 its own watchdog: without a command for ``watchdog_s`` it drops the force
 and keeps only its safe damping.
 
+With a key (``--key FILE``, the same file as the game's ``key=FILE``) it signs
+its samples and accepts only commands with a valid HMAC-SHA256 tag (counter
+``bad_commands`` for the rest, which it ignores).
+
 Run (with the game listening on its default port)::
 
     python -m devices.udp_robot --game 127.0.0.1:50500 --dof 4 --rate 240
     python -m devices.udp_robot --game 127.0.0.1:50500 --pose --rate 500
+    python -m devices.udp_robot --game 127.0.0.1:50500 --dof 4 --rate 240 --key robot.key
 """
 
 from __future__ import annotations
@@ -31,7 +36,14 @@ import time
 import numpy as np
 
 from devices.base import quat_multiply, quat_normalize, quat_to_rotvec, rotvec_to_quat
-from devices.udp import POSE_DOF, VERSIONS, PacketError, decode_command_info, encode_sample
+from devices.udp import (
+    POSE_DOF,
+    VERSIONS,
+    PacketError,
+    decode_command_info,
+    encode_sample,
+    load_key,
+)
 
 
 class LoopbackRobot:
@@ -49,6 +61,8 @@ class LoopbackRobot:
         pose: a 6-DOF tool sending its pose (needs version 2 and ``n_dof=6``).
         port: local port, 0 for any free one. A fixed port lets the robot
             restart as the same peer (the game pins the robot's address and port).
+        key: the shared secret (:func:`devices.udp.load_key`): samples are
+            signed and only commands with a valid tag are obeyed; None: none.
     """
 
     def __init__(
@@ -63,7 +77,9 @@ class LoopbackRobot:
         version: int = 1,
         pose: bool = False,
         port: int = 0,
+        key: bytes | None = None,
     ) -> None:
+        self.key = key
         if not 0 <= port <= 65535:
             raise ValueError(f"port {port} outside [0, 65535]")
         self.port = int(port)
@@ -125,7 +141,7 @@ class LoopbackRobot:
 
     def _apply(self, data: bytes) -> bool:
         try:
-            _seq, _t, cmd, version, _pose = decode_command_info(data)
+            _seq, _t, cmd, version, _pose = decode_command_info(data, self.key)
         except PacketError:
             self.counters["bad_commands"] += 1
             return False
@@ -194,7 +210,14 @@ class LoopbackRobot:
             seq += 1
             try:
                 packet = encode_sample(
-                    seq, t, self.x, self.v, self.force, version=self.version, pose=self.pose
+                    seq,
+                    t,
+                    self.x,
+                    self.v,
+                    self.force,
+                    version=self.version,
+                    pose=self.pose,
+                    key=self.key,
                 )
                 sock.sendto(packet, self.game)
                 self.counters["sent"] += 1
@@ -219,11 +242,23 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--version", type=int, choices=VERSIONS, default=1, help="protocol version")
     p.add_argument("--pose", action="store_true", help="a 6-DOF tool (version 2, --dof 6)")
     p.add_argument("--port", type=int, default=0, help="local port (0: any free one)")
+    p.add_argument("--key", default=None, help="key file (hex): sign samples, check commands")
     args = p.parse_args(argv)
     version = 2 if args.pose else args.version
     dof = POSE_DOF if args.pose else args.dof
+    try:
+        key = load_key(args.key) if args.key else None
+    except ValueError as exc:
+        p.error(str(exc))
     robot = LoopbackRobot(
-        args.game, dof, args.rate, push=args.push, version=version, pose=args.pose, port=args.port
+        args.game,
+        dof,
+        args.rate,
+        push=args.push,
+        version=version,
+        pose=args.pose,
+        port=args.port,
+        key=key,
     )
     robot.start()
     print(f"robot on {robot.address}, sending to {args.game}; Ctrl+C stops")

@@ -18,12 +18,20 @@
   port. Each cycle must give the safe command within 3 control periods,
   go stale after the watchdog timeout with only safe commands, and resume
   with the ramp.
+- **on the wire**: a real session against ``wire_robot.py`` (another
+  process, written from docs/protocols.md, time stamps at its socket) over
+  100 stops (silence, a frozen datagram, a replayed burst, backward time) at
+  240, 300 and 480 Hz, quiet and with two busy processes loading both cores
+  (``wire_harness.py``). Passes when no command with force or stiffness
+  arrives more than 3 control periods after the robot's last sample; the row
+  also gives when the safe command arrived (median and worst, in periods).
 
 ``tests/soak/test_soak_fast.py`` runs the fast sizes (10⁴ datagrams, 3 kills,
-3 cycles) in ``make test``. Network traffic is loopback only; every wait is
-bounded.
+3 cycles) and ``tests/soak/test_soak_wire.py`` 6 stops per rate, quiet, in
+``make test``. Network traffic is loopback only; every wait is bounded.
 
-Run: ``python tests/soak/soak_suite.py [--datagrams N] [--kills N] [--cycles N]``.
+Run: ``python tests/soak/soak_suite.py [--datagrams N] [--kills N] [--cycles N]
+[--stops N]``.
 """
 
 from __future__ import annotations
@@ -43,8 +51,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+for _path in (str(ROOT), str(Path(__file__).resolve().parent)):
+    if _path not in sys.path:
+        sys.path.insert(0, _path)
 
 import numpy as np  # noqa: E402
 
@@ -364,6 +373,28 @@ def stale_resume(cycles: int, hz: float = 300.0) -> Item:
     return Item("stale/resume with the stand-in robot", figure, good == cycles)
 
 
+# ------------------------------------------------------------------ on the wire
+def on_the_wire(stops: int, rates: tuple[int, ...] = (240, 300, 480)) -> list[Item]:
+    """The wire measurement (module docstring): one row per rate and load."""
+    import wire_harness
+
+    items = []
+    for loaded in (False, True):
+        for hz in rates:
+            res = wire_harness.measure(hz, stops, loaded=loaded)
+            load = "loaded (2 busy processes)" if loaded else "quiet"
+            figure = (
+                f"{res.stops} stops, {res.active} commands with force, {res.late} of them more "
+                f"than 3 periods after the robot's last sample (worst "
+                f"{res.worst_active_periods:.2f}); safe command after {res.median_safe:.2f} "
+                f"periods (median), worst {res.worst_safe:.2f}; "
+                f"{res.streaming_share:.0%} force while streaming"
+            )
+            ok = res.late == 0 and res.stops == stops and res.active > 0
+            items.append(Item(f"on the wire, {hz} Hz, {load}", figure, ok))
+    return items
+
+
 # ------------------------------------------------------------------ table
 def table(items: list[Item]) -> str:
     rows = [("item", "figure", "result")] + [
@@ -381,15 +412,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--datagrams", type=int, default=1_000_000)
     p.add_argument("--kills", type=int, default=20)
     p.add_argument("--cycles", type=int, default=100)
+    p.add_argument("--stops", type=int, default=100, help="wire stops per rate and load")
     args = p.parse_args(argv)
-    items = []
+    items: list[Item] = []
     for name, run in (
-        ("fuzz", lambda: udp_fuzz(args.datagrams)),
-        ("kills", lambda: sigkill_sessions(args.kills)),
-        ("cycles", lambda: stale_resume(args.cycles)),
+        ("fuzz", lambda: [udp_fuzz(args.datagrams)]),
+        ("kills", lambda: [sigkill_sessions(args.kills)]),
+        ("cycles", lambda: [stale_resume(args.cycles)]),
+        ("wire", lambda: on_the_wire(args.stops)),
     ):
         t0 = time.perf_counter()
-        items.append(run())
+        items.extend(run())
         print(f"{name}: {time.perf_counter() - t0:.1f} s wall (under load)", file=sys.stderr)
     print(table(items))
     return 0 if all(i.passed for i in items) else 1
