@@ -101,6 +101,19 @@ class WireResult:
     def worst_safe(self) -> float:
         return max(self.safe_periods) if self.safe_periods else float("nan")
 
+    @property
+    def p90_safe(self) -> float:
+        if len(self.safe_periods) < 2:
+            return self.worst_safe
+        return statistics.quantiles(self.safe_periods, n=10, method="inclusive")[-1]
+
+    @property
+    def safe_within(self) -> float:
+        """Share of the stops whose safe command arrived within 3 periods."""
+        if not self.stops:
+            return float("nan")
+        return sum(1 for p in self.safe_periods if p <= FRESH_PERIODS) / self.stops
+
     def line(self) -> str:
         load = "loaded" if self.loaded else "quiet"
         key = ", keyed" if self.keyed else ""
@@ -108,8 +121,9 @@ class WireResult:
             f"{self.hz} Hz {load}{key}: {self.stops} stops, {self.active}/{self.commands} "
             f"commands with force, {self.late} more than {FRESH_PERIODS} periods after the "
             f"robot's last sample (worst {self.worst_active_periods:.2f}); safe command "
-            f"{self.median_safe:.2f} periods after the last sample (median), worst "
-            f"{self.worst_safe:.2f}, {self.unsafe_stops} stops without it; "
+            f"{self.median_safe:.2f} periods after the last sample (median), p90 "
+            f"{self.p90_safe:.2f}, worst {self.worst_safe:.2f}, within 3 periods in "
+            f"{self.safe_within:.0%} of the stops, {self.unsafe_stops} stops without it; "
             f"{self.streaming_share:.0%} of the commands while streaming with force; "
             f"{self.stamps} stamps"
         )
