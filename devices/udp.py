@@ -18,17 +18,18 @@ Sample age on the wire: every sample is stamped with its receive time
 (``Sample.rx``, :func:`devices.base.receive_clock`), from the kernel's
 receive time stamp where the socket has one (``SO_TIMESTAMPNS``), so a
 device thread that woke late does not make a sample look younger than it
-is. Right before it sends a command with force, position or stiffness the
-thread checks two ages against :attr:`UDPDevice.wire_limit_s` (3 control
-periods less a quarter period): that of the robot's newest valid sample and
-that of the sample the game had read when it issued the command. If either
-is older, it sends the safe command instead (counter ``age_safe``). And when
-the sample behind the last command it sent reaches that age before the next
-send slot, it sends the safe command at once (counter ``age_stops``),
-whether or not the game thread has noticed. So no command with force reaches
-the robot more than 3 control periods after the robot's last sample,
-however late the game thread runs (docs/protocols.md has the figures measured
-at a robot's socket).
+is. As the last step before it sends a command with force, position or
+stiffness (both datagrams already encoded) the thread checks the age of the
+robot's newest valid sample against :attr:`UDPDevice.wire_limit_s` (3
+control periods less a quarter period); past it, the safe command goes
+instead (counter ``age_safe``), as it does for a command the game issued
+before it had read any sample. And when that age passes while the last
+command sent carried force, it sends the safe command at once, not at the
+next send slot (counter ``age_stops``), whether or not the game thread has
+noticed. So no command with force reaches the robot more than 3 control
+periods after the robot's last sample, however late the game thread runs
+(docs/protocols.md has the figures measured at a robot's socket). A new
+command from the game wakes the thread, which sends it at once.
 
 Peer pinning: samples are accepted from one address and port only, the
 robot's: ``robot=(host, port)`` when given, else the sender of the first
@@ -691,8 +692,8 @@ class UDPDevice:
     stopped (counter ``game_silent``, once per silent spell). When commands
     come back, force and stiffness ramp up from zero over
     ``profile.resume_ramp_s`` (wall clock), as after a stale device. The
-    sample-age check on the wire (module docstring) stops force far sooner:
-    3 control periods after the sample the last command was computed from.
+    sample-age check on the wire (module docstring) stops force far sooner
+    when the robot's samples stop: 3 control periods after the last one.
     """
 
     def __init__(
@@ -746,7 +747,7 @@ class UDPDevice:
         #: the game's control period, s (the safety gate's sample-age unit)
         self.control_period_s = 1.0 / float(rate_hz if control_hz is None else control_hz)
         #: the device thread sends force, position or stiffness only while the robot's
-        #: newest valid sample and the game's basis sample are younger than this, s
+        #: newest valid sample is younger than this, s
         self.wire_limit_s = (FRESH_PERIODS - WIRE_MARGIN_PERIODS) * self.control_period_s
         self._late_s = LATE_SAMPLE_PERIODS * self.control_period_s
         self.counters: dict[str, int] = {
@@ -923,9 +924,9 @@ class UDPDevice:
     def command(self, cmd: Command) -> None:
         """Queue ``cmd`` for the device thread; a passive command pre-empts the queue.
 
-        The command is computed from the sample the game read last: its receive
-        time goes with it, and the thread never sends force, a target or stiffness
-        once that sample is :attr:`wire_limit_s` old.
+        The command goes with the receive time of the sample the game read last
+        (None before any: then it never carries force, a target or stiffness onto
+        the wire), and the thread is woken to send it at once.
         """
         latest = self._latest
         entry = (cmd, None if latest is None else latest.rx)
