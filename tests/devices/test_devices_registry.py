@@ -91,7 +91,9 @@ def test_input_devices_are_the_sim_played_by_one_source(name: str) -> None:
 def test_options_are_checked() -> None:
     with pytest.raises(DeviceOptionError, match="valid options: none"):
         make_device("sim", SPEC, None, {"port": "1"})
-    with pytest.raises(DeviceOptionError, match="valid options: host, port, robot, key, rate, queue"):
+    with pytest.raises(
+        DeviceOptionError, match="valid options: host, port, robot, key, rate, queue"
+    ):
         make_device("udp", SPEC, None, {"prot": "1"})
     with pytest.raises(DeviceOptionError, match=r"port=70000 outside \[0, 65535\]"):
         make_device("udp", SPEC, None, {"port": "70000"})

@@ -208,8 +208,14 @@ def test_samples_in_commands_out(rig) -> None:
 
         wait_for(force_arrives, "the force at the robot")
     # the robot stopped: the heartbeat stops the force once its sample is too old
-    cmds = robot.commands(8)
-    assert cmds[-1].force is None and cmds[-1].damping.tolist() == [0.2, 0.2]
+    wait_for(lambda: dev.counters["age_stops"] + dev.counters["age_safe"] >= 1, "the stop")
+    robot.sock.setblocking(False)
+    with contextlib.suppress(BlockingIOError):
+        while True:  # what went out before
+            robot.sock.recvfrom(4096)
+    robot.sock.settimeout(2.0)
+    cmds = robot.commands(3)
+    assert all(c.force is None and c.damping.tolist() == [0.2, 0.2] for c in cmds)
 
 
 def test_keeps_only_latest_and_drops_out_of_order(rig) -> None:
@@ -379,6 +385,15 @@ def _robot_socket() -> socket.socket:
     return sock
 
 
+def _drain(sock: socket.socket) -> None:
+    """Throw away every datagram already waiting at ``sock``."""
+    sock.setblocking(False)
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            sock.recvfrom(4096)
+    sock.settimeout(2.0)
+
+
 def _forces_until(sock: socket.socket, stop: Callable[[Command], bool]) -> list[Command]:
     out = []
     while True:
@@ -465,11 +480,11 @@ def test_a_silent_game_gets_the_safe_command_not_its_last_force() -> None:
             _fresh(dev)
             dev.command(Command(force=np.array([1.0, 0.0])))
             _forces_until(robot, lambda c: c.force is not None)  # it went out
-            got = _forces_until(robot, lambda c: c.force is None)  # then the game fell silent
-            assert got[-1].damping.tolist() == [0.2, 0.2]  # the profile's safe command
+            wait_for(lambda: dev.counters["game_silent"] == 1, "the game watchdog")
+            _drain(robot)  # what went out before the game watchdog tripped
             later = [decode_command(robot.recvfrom(4096)[0])[2] for _ in range(3)]
             assert all(c.force is None for c in later)
-            assert dev.counters["game_silent"] == 1
+            assert later[-1].damping.tolist() == [0.2, 0.2]  # the profile's safe command
             _fresh(dev)
             dev.command(Command(force=np.array([0.5, 0.0])))  # the game is back
             back = _forces_until(robot, lambda c: c.force is not None)
@@ -492,7 +507,7 @@ def test_after_a_silent_spell_the_force_ramps_up_from_zero() -> None:
         first = _forces_until(robot, lambda c: c.force is not None)[-1]
         assert first.force.tolist() == [2.0, -1.0]  # no spell yet: no ramp
         wait_for(lambda: dev.counters["game_silent"] == 1, "the game falls silent")
-        _forces_until(robot, lambda c: c.force is None)  # the commands sent before it
+        _drain(robot)  # the commands sent before it
         ramped = []
         while len(ramped) < 5:  # the game is back, reading and commanding every tick
             dev.read()

@@ -83,6 +83,7 @@ class WireResult:
     user_stamped: int = 0  # samples without a kernel send stamp (their time is earlier)
     worst_active_periods: float = 0.0
     safe_periods: list[float] = field(default_factory=list)
+    safe_by_kind: dict[str, list[float]] = field(default_factory=dict)
     unsafe_stops: int = 0  # stops that never got the safe command before they ended
     streaming: int = 0  # commands that arrived while the robot streamed (settled)
     streaming_active: int = 0  # ... of them with force: the price of the check
@@ -127,6 +128,15 @@ class WireResult:
             f"{self.streaming_share:.0%} of the commands while streaming with force; "
             f"{self.stamps} stamps"
         )
+
+    def kinds_line(self) -> str:
+        """The safe command's periods after the last sample, per kind of stop."""
+        parts = []
+        for kind in STOPS:
+            got = self.safe_by_kind.get(kind)
+            if got:
+                parts.append(f"{kind} {statistics.median(got):.2f}/{max(got):.2f}")
+        return "safe command by stop (median/worst periods): " + ", ".join(parts)
 
     @property
     def streaming_share(self) -> float:
@@ -180,7 +190,9 @@ def analyse(log: dict[str, Any], hz: int, loaded: bool = False, keyed: bool = Fa
         if not after:
             res.unsafe_stops += 1
             continue
-        res.safe_periods.append((after[0][0] - last) / period)
+        periods = (after[0][0] - last) / period
+        res.safe_periods.append(periods)
+        res.safe_by_kind.setdefault(kind, []).append(periods)
     return res
 
 
@@ -294,6 +306,7 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             res = measure(hz, args.stops, loaded=loaded)
             print(res.line(), f"({time.perf_counter() - t0:.0f} s)", flush=True)
+            print("   ", res.kinds_line(), flush=True)
             ok &= res.late == 0 and res.unsafe_stops == 0
     return 0 if ok else 1
 
