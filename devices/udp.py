@@ -21,7 +21,7 @@ device thread that woke late does not make a sample look younger than it
 is. As the last step before it sends a command with force, position or
 stiffness (both datagrams already encoded) the thread checks the age of the
 robot's newest valid sample against :attr:`UDPDevice.wire_limit_s` (3
-control periods less a quarter period); past it, the safe command goes
+control periods less half a period); past it, the safe command goes
 instead (counter ``age_safe``), as it does for a command the game issued
 before it had read any sample. And when that age passes while the last
 command sent carried force, it sends the safe command at once, not at the
@@ -136,8 +136,9 @@ T_JUMP_SLACK_PERIODS = 2.0
 T_JUMP_SLACK_MIN_S = 0.004
 #: packets remembered (sequence number and checksum) so that a replay is never new
 SEEN_MAX = 4096
-#: the device thread's age limit is FRESH_PERIODS control periods less this many
-WIRE_MARGIN_PERIODS = 0.25
+#: the device thread's age limit is FRESH_PERIODS control periods less this many (time
+#: for the thread to wake and the safe command to reach the robot within 3 periods)
+WIRE_MARGIN_PERIODS = 0.5
 #: read() passes over a queued sample this many control periods old for a newer one
 LATE_SAMPLE_PERIODS = 2.0
 #: a spell of backward or repeated packets ends after this long without one, s
