@@ -40,6 +40,8 @@ safe command) K = 0: the motor follows the joint (transparent) with the safe
 damping. The motors are first-order position servos (time constant τ_m) with
 a speed limit.
 
+The sub-steps run compiled (:func:`levels.tunnels.kernels.exo_advance`).
+
 The torque sensor reads ±``sensor_range`` N·m (the game's ``torque_valid_max``):
 a reading beyond it, or any non-finite state, is flagged ``valid=False`` so the
 safety wrapper counts it and its watchdog pauses the session if it persists.
@@ -53,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from devices.base import ROTATIONAL, Command, DeviceProfile, DeviceStatus, Sample
+from levels.tunnels import kernels as K
 
 NAME = "tunnels-finger-sea"
 SENSOR_RANGE = 2.0  # N·m, torque sensor range without a config
@@ -117,7 +120,11 @@ def _frozen2(a: float, b: float) -> np.ndarray:
 
 
 class FingerExoSim:
-    """The simulated exoskeleton (a :class:`~devices.base.SimulatedDevice`), see module doc."""
+    """The simulated exoskeleton (a :class:`~devices.base.SimulatedDevice`), see module doc.
+
+    The physics runs in :func:`levels.tunnels.kernels.exo_advance` on float arrays
+    this class packs: the constants (per ``dt``), the held command and the state.
+    """
 
     name = NAME
     profile = PROFILE
@@ -136,7 +143,10 @@ class FingerExoSim:
         self._rng = np.random.default_rng(0)
         self._noise: list[float] = []
         self._ni = 0
-        self._const: tuple | None = None
+        self._const_dt = -1.0
+        self._c = np.zeros(K.EXO_CONST)
+        self._cmd = np.zeros(K.EXO_CMD)
+        self._st = np.zeros(K.EXO_STATE)
         self._status = DeviceStatus.CLOSED
         self._reset()
 
@@ -144,15 +154,12 @@ class FingerExoSim:
     def _reset(self) -> None:
         p = self.params
         self.t = 0.0
-        self.q = list(p.rest)
-        self.qd = [0.0, 0.0]
-        self.theta = [p.r_joint[j] * p.rest[j] / p.r_motor[j] for j in range(2)]
-        self.effort = [0.0, 0.0]
+        self.set_state(p.rest)
+        self._e0 = self._e1 = 0.0
         self.tau = [0.0, 0.0]
-        self._q_ref: list[float] | None = None
-        self._K = [0.0, 0.0]
-        self._B = [float(PROFILE.safe_damping or 0.0)] * 2
-        self._tau_a = [0.0, 0.0]
+        cmd = self._cmd
+        cmd[:] = 0.0
+        cmd[K.C_B0] = cmd[K.C_B1] = float(PROFILE.safe_damping or 0.0)
         self._latest: Sample | None = None
         self.steps = 0
 
@@ -176,39 +183,69 @@ class FingerExoSim:
     def set_state(self, q, qd=(0.0, 0.0)) -> None:
         """Place the joints at ``q`` (rad) with motors at zero spring deflection."""
         p = self.params
-        self.q = [float(v) for v in q]
-        self.qd = [float(v) for v in qd]
-        self.theta = [p.r_joint[j] * self.q[j] / p.r_motor[j] for j in range(2)]
+        q = [float(v) for v in q]
+        st = self._st
+        st[K.S_Q0], st[K.S_Q1] = q
+        st[K.S_V0], st[K.S_V1] = (float(v) for v in qd)
+        st[K.S_M0], st[K.S_M1] = (p.r_joint[j] * q[j] / p.r_motor[j] for j in range(2))
+
+    @property
+    def q(self) -> list[float]:
+        """Joint angles (MCP, PIP), rad."""
+        return self._st[K.S_Q0 : K.S_Q1 + 1].tolist()
+
+    @property
+    def qd(self) -> list[float]:
+        """Joint rates, rad/s."""
+        return self._st[K.S_V0 : K.S_V1 + 1].tolist()
+
+    @property
+    def theta(self) -> list[float]:
+        """Motor angles, rad."""
+        return self._st[K.S_M0 : K.S_M1 + 1].tolist()
+
+    @property
+    def effort(self) -> list[float]:
+        """The subject's effort last driven, N·m per joint."""
+        return [self._e0, self._e1]
 
     # -- protocol --------------------------------------------------------
     def drive(self, effort: np.ndarray) -> None:
         """Subject effort e per joint, N·m (non-finite entries count as 0)."""
         a, b = effort.tolist() if hasattr(effort, "tolist") else effort
-        self.effort = [a if math.isfinite(a) else 0.0, b if math.isfinite(b) else 0.0]
+        self._e0 = a if math.isfinite(a) else 0.0
+        self._e1 = b if math.isfinite(b) else 0.0
 
     def command(self, cmd: Command) -> None:
         """Hold the latest command: posture, impedance gains, assistance torque."""
-        self._q_ref = None if cmd.position is None else cmd.position.tolist()
-        self._K = [0.0, 0.0] if cmd.stiffness is None else cmd.stiffness.tolist()
-        if self._q_ref is None:
-            self._K = [0.0, 0.0]
-        self._B = (
-            [float(PROFILE.safe_damping or 0.0)] * 2
-            if cmd.damping is None
-            else cmd.damping.tolist()
-        )
-        self._tau_a = [0.0, 0.0] if cmd.force is None else cmd.force.tolist()
+        c = self._cmd
+        if cmd.position is None:
+            # no posture target: transparent, K = 0
+            c[K.C_HAS_REF] = c[K.C_K0] = c[K.C_K1] = c[K.C_REF0] = c[K.C_REF1] = 0.0
+        else:
+            c[K.C_HAS_REF] = 1.0
+            c[K.C_REF0], c[K.C_REF1] = cmd.position.tolist()
+            if cmd.stiffness is None:
+                c[K.C_K0] = c[K.C_K1] = 0.0
+            else:
+                c[K.C_K0], c[K.C_K1] = cmd.stiffness.tolist()
+        if cmd.damping is None:
+            c[K.C_B0] = c[K.C_B1] = float(PROFILE.safe_damping or 0.0)
+        else:
+            c[K.C_B0], c[K.C_B1] = cmd.damping.tolist()
+        if cmd.force is None:
+            c[K.C_TA0] = c[K.C_TA1] = 0.0
+        else:
+            c[K.C_TA0], c[K.C_TA1] = cmd.force.tolist()
 
     def read(self) -> Sample | None:
         return self._latest
 
-    def _constants(self, dt: float) -> tuple:
+    def _constants(self, dt: float) -> None:
         p = self.params
-        n = p.substeps
-        h = dt / n
+        h = dt / p.substeps
         (lo0, hi0), (lo1, hi1) = p.rom
-        c = (
-            n,
+        self._c[:] = (
             h,
             1.0 - math.exp(-h / p.motor_tau),
             p.motor_speed * h,
@@ -226,88 +263,34 @@ class FingerExoSim:
             p.coupling,
             p.k_stop,
             p.b_stop,
+            *self.k_hat,
+            self.sensor_noise,
+            self.sensor_range,
         )
-        self._const = (dt, c)
-        return c
+        self._const_dt = dt
 
     def advance(self, dt: float) -> None:
         """Integrate (D1)–(D4) by ``dt`` s (semi-implicit Euler, ``substeps`` per call)."""
-        cached = self._const
-        c = cached[1] if cached is not None and cached[0] == dt else self._constants(dt)
-        (n, h, alpha, vmax, kj0, kj1, rj0, rj1, rm0, rm1, kp0, kp1, bp0, bp1, q00, q01,
-         lo0, hi0, lo1, hi1, I1, I2, cc, ks, bs) = c  # fmt: skip
-        K0, K1 = self._K
-        B0, B1 = self._B
-        ta0, ta1 = self._tau_a
-        ref = self._q_ref
-        kh0, kh1 = self.k_hat
-        e0, e1 = self.effort
-        q0, q1 = self.q
-        v0, v1 = self.qd
-        m0, m1 = self.theta
-        s0 = 2.0 * kj0 * rj0
-        s1 = 2.0 * kj1 * rj1
-        for _ in range(n):
-            # (D3, D4) embedded impedance + feed-forward controller
-            if ref is None:
-                ti0 = -B0 * v0
-                ti1 = -B1 * v1
-            else:
-                # assisted posture, kept inside the range of motion
-                p0 = ref[0] + ta0 / kh0
-                p1 = ref[1] + ta1 / kh1
-                p0 = hi0 if p0 > hi0 else (lo0 if p0 < lo0 else p0)
-                p1 = hi1 if p1 > hi1 else (lo1 if p1 < lo1 else p1)
-                ti0 = K0 * (p0 - q0) - B0 * v0
-                ti1 = K1 * (p1 - q1) - B1 * v1
-            d0 = alpha * ((rj0 * q0 + (ti0 + ta0) / s0) / rm0 - m0)
-            d1 = alpha * ((rj1 * q1 + (ti1 + ta1) / s1) / rm1 - m1)
-            m0 += vmax if d0 > vmax else (-vmax if d0 < -vmax else d0)
-            m1 += vmax if d1 > vmax else (-vmax if d1 < -vmax else d1)
-            # (D1) SEA torques, (D2) finger + links
-            u0 = s0 * (rm0 * m0 - rj0 * q0) - e0 - kp0 * (q0 - q00) - bp0 * v0
-            u1 = s1 * (rm1 * m1 - rj1 * q1) - e1 - kp1 * (q1 - q01) - bp1 * v1
-            if q0 < lo0:
-                u0 += ks * (lo0 - q0) - bs * v0
-            elif q0 > hi0:
-                u0 -= ks * (q0 - hi0) + bs * v0
-            if q1 < lo1:
-                u1 += ks * (lo1 - q1) - bs * v1
-            elif q1 > hi1:
-                u1 -= ks * (q1 - hi1) + bs * v1
-            cq = math.cos(q1)
-            sq = cc * math.sin(q1)
-            u0 += sq * (2.0 * v0 * v1 + v1 * v1)
-            u1 -= sq * v0 * v0
-            a11 = I1 + I2 + 2.0 * cc * cq
-            a12 = I2 + cc * cq
-            det = a11 * I2 - a12 * a12
-            v0 += h * (I2 * u0 - a12 * u1) / det
-            v1 += h * (a11 * u1 - a12 * u0) / det
-            q0 += h * v0
-            q1 += h * v1
-        self.q = [q0, q1]
-        self.qd = [v0, v1]
-        self.theta = [m0, m1]
-        self.t += dt
-        self.steps += 1
-        t0 = s0 * (rm0 * m0 - rj0 * q0)
-        t1 = s1 * (rm1 * m1 - rj1 * q1)
+        if dt != self._const_dt:
+            self._constants(dt)
+        z0 = z1 = 0.0
         if self.sensor_noise > 0.0:
             i = self._ni
             if i + 2 > len(self._noise):
                 self._noise = self._rng.standard_normal(4096).tolist()
                 i = 0
-            sn = self.sensor_noise
-            t0 += sn * self._noise[i]
-            t1 += sn * self._noise[i + 1]
+            z0 = self._noise[i]
+            z1 = self._noise[i + 1]
             self._ni = i + 2
+        buf = np.empty(K.EXO_READING)
+        ok = K.exo_advance(
+            self._c, self._cmd, self._st, buf, self._e0, self._e1, z0, z1, self.params.substeps
+        )
+        self.t += dt
+        self.steps += 1
+        _, _, _, _, t0, t1, m0, m1 = buf.tolist()
         self.tau = [t0, t1]
-        lim = self.sensor_range
-        # also False for NaN: a comparison with NaN is False
-        ok = math.isfinite(q0 + q1 + v0 + v1) and -lim <= t0 <= lim and -lim <= t1 <= lim
         # one read-only buffer, three views: cheaper than three small arrays
-        buf = np.array((q0, q1, v0, v1, t0, t1))
         buf.flags.writeable = False
         self._latest = Sample(
             self.t, buf[0:2], buf[2:4], buf[4:6], None, {"motor_mcp": m0, "motor_pip": m1}, ok

@@ -26,8 +26,10 @@ applied as a separate implicit step, ``y_d ← (y_d + dt·κ_y·y)/(1 + dt·κ_y
 so any κ_y is stable. The game leaves it at 0 by default (docs/tunnels.md,
 "Departures from the source").
 
-Per-tick code uses Python floats only: Ψ(ϕ)·w is tabulated on a fine phase
-grid (linear interpolation; the table is a cache of the learned weights).
+Per tick, Ψ(ϕ)·w is looked up in a table on a fine phase grid (linear
+interpolation; the table is a cache of the learned weights), and the step and
+the preview run compiled (:func:`levels.tunnels.kernels.task_step`,
+:func:`~levels.tunnels.kernels.task_preview`).
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from levels.tunnels import kernels as K
 
 TWO_PI = 2.0 * math.pi
 TABLE_BINS = 2048
@@ -129,13 +133,17 @@ class TaskModel:
 
 
 class TaskGenerator:
-    """Integrates (O1)–(O6) with a fixed step; the per-tick state is plain floats.
+    """Integrates (O1)–(O6) with a fixed step (compiled: :mod:`levels.tunnels.kernels`).
 
     ``step(r0, k, err_sq, dt)`` advances by ``dt`` s with the live amplitude
     ``r0`` (energy, (0, 1]), frequency ``k`` (rad/s, > 0) and the squared
     tracking error ``err_sq = ‖y − y_d‖²`` (output unit²) that slows the phase.
     Changing ``k`` rescales x2 so that the energy r and the phase ϕ stay
     continuous; y_d is an integrated state, so it never jumps.
+
+    The state lives in a float vector (slots ``G_*`` of the kernels module);
+    ``x1``, ``x2``, ``k``, ``r0``, ``phase``, ``phase_rate`` and ``y`` read and
+    write it as plain floats.
     """
 
     def __init__(
@@ -146,38 +154,75 @@ class TaskGenerator:
         self.kappa = float(kappa)
         self.kappa_y = float(kappa_y)
         ftab, ztab = model.tables()
-        self._f = ftab
-        self._z = ztab
-        self._ym = [float(v) for v in model.y_m]
-        self._inv_kd = 1.0 / model.k_demo
-        self._beta = float(model.beta)
-        self._scale = TABLE_BINS / TWO_PI
+        self._f = np.ascontiguousarray(ftab, dtype=np.float64)
+        self._z = np.ascontiguousarray(ztab, dtype=np.float64)
+        self._ztab = ztab
+        self._ym = np.array([float(v) for v in model.y_m])
+        n = len(self._ym)
+        self._y = np.zeros(n)
+        self._ahead = np.zeros(n)
+        self._no_meas = np.zeros(n)
+        self._meas = np.zeros(n)
+        g = self._g = np.zeros(K.GEN)
+        g[K.G_MU] = self.mu
+        g[K.G_KAPPA] = self.kappa
+        g[K.G_KAPPA_Y] = self.kappa_y
+        g[K.G_INV_KD] = 1.0 / model.k_demo
+        g[K.G_BETA] = float(model.beta)
+        g[K.G_SCALE] = TABLE_BINS / TWO_PI
         self.reset()
 
     def reset(self, r0: float = 1.0, k: float | None = None, phase: float = 0.0, y=None) -> None:
         """Start on the limit cycle at phase ``phase`` (rad); y_d on its cycle unless given."""
         k = self.model.k_demo if k is None else float(k)
-        self.k = k
-        self.r0 = float(r0)
-        amp = math.sqrt(2.0 * self.r0)
+        g = self._g
+        r0 = float(r0)
+        amp = math.sqrt(2.0 * r0)
         # ϕ = atan2(k x2, x1): x1 = √(2r)·cos ϕ, k·x2 = √(2r)·sin ϕ  -> r = r0
-        self.x1 = amp * math.cos(phase)
-        self.x2 = amp * math.sin(phase) / k
-        self.phase = phase % TWO_PI
-        self.phase_rate = k
+        g[K.G_K] = k
+        g[K.G_R0] = r0
+        g[K.G_X1] = amp * math.cos(phase)
+        g[K.G_X2] = amp * math.sin(phase) / k
+        g[K.G_PHASE] = phase = phase % TWO_PI
+        g[K.G_RATE] = k
         if y is None:
-            sr = math.sqrt(self.r0)
-            self.y = [
-                self._ym[j] + sr * self._lookup(self._z[j], self.phase)
-                for j in range(len(self._ym))
-            ]
+            sr = math.sqrt(r0)
+            ym = self._ym.tolist()
+            self.y = [ym[j] + sr * self._lookup(self._ztab[j], phase) for j in range(len(ym))]
         else:
-            self.y = [float(v) for v in y]
+            self.y = y
+
+    def _slot(i: int, doc: str) -> property:  # noqa: N805 - a helper run in the class body
+        def get(self) -> float:
+            return float(self._g[i])
+
+        def put(self, value: float) -> None:
+            self._g[i] = value
+
+        return property(get, put, doc=doc)
+
+    x1 = _slot(K.G_X1, "Oscillator state x1 of (O1).")
+    x2 = _slot(K.G_X2, "Oscillator state x2 of (O2).")
+    k = _slot(K.G_K, "Frequency k, rad/s.")
+    r0 = _slot(K.G_R0, "Energy target r0 of the last step.")
+    phase = _slot(K.G_PHASE, "Phase ϕ of (O4), rad in [0, 2π).")
+    phase_rate = _slot(K.G_RATE, "Phase rate over the last step, rad/s.")
+    del _slot
+
+    @property
+    def y(self) -> list[float]:
+        """y_d per joint (a new list)."""
+        return self._y.tolist()
+
+    @y.setter
+    def y(self, values) -> None:
+        self._y[:] = [float(v) for v in values]
 
     @property
     def energy(self) -> float:
         """r of (O3)."""
-        return 0.5 * (self.x1 * self.x1 + self.k * self.k * self.x2 * self.x2)
+        x1, x2, k = self.x1, self.x2, self.k
+        return 0.5 * (x1 * x1 + k * k * x2 * x2)
 
     @property
     def written_phase(self) -> float:
@@ -185,7 +230,7 @@ class TaskGenerator:
         return math.atan2(self.x1, self.k * self.x2)
 
     def _lookup(self, tab: list[float], phi: float) -> float:
-        u = phi * self._scale
+        u = phi * (TABLE_BINS / TWO_PI)
         i = int(u)
         if i >= TABLE_BINS:
             i = TABLE_BINS - 1
@@ -194,76 +239,21 @@ class TaskGenerator:
 
     def preview(self, horizon: float) -> list[float]:
         """y_d about ``horizon`` s ahead (or behind, < 0) on the current cycle, no slowing."""
-        u = ((self.phase + self.k * horizon) % TWO_PI) * self._scale
-        i = int(u)
-        if i >= TABLE_BINS:
-            i = TABLE_BINS - 1
-        fr = u - i
-        sr = math.sqrt(self.r0)
-        out = []
-        for ym, tab in zip(self._ym, self._z, strict=True):
-            a = tab[i]
-            out.append(ym + sr * (a + fr * (tab[i + 1] - a)))
-        return out
+        out = self._ahead
+        K.task_preview(self._g, self._ym, self._z, horizon, out)
+        return out.tolist()
 
     def step(self, r0: float, k: float, err_sq: float, dt: float, y_meas=None) -> list[float]:
-        """Advance (O1)–(O6) by ``dt`` s and return y_d per joint (the generator's list).
+        """Advance (O1)–(O6) by ``dt`` s and return y_d per joint (a new list).
 
         ``y_meas`` (the measured output per joint, or None: no coupling this tick) feeds
         the κ_y term of (O6).
         """
-        if k != self.k:
-            self.x2 *= self.k / k  # keep r and ϕ continuous (O3, O4)
-            self.k = k
-        x1 = self.x1
-        x2 = self.x2
-        kk = k * k
-        a = self.mu / r0 * (0.5 * (x1 * x1 + kk * x2 * x2) - r0)
-        # semi-implicit (symplectic) Euler keeps the cycle's energy bounded
-        x1 = x1 + dt * (-a * x1 - kk * x2)
-        x2 = x2 + dt * (-a * x2 + x1) / (1.0 + self.kappa * err_sq)
-        self.x1 = x1
-        self.x2 = x2
-        phi = math.atan2(k * x2, x1)
-        if phi < 0.0:
-            phi += TWO_PI
-        old = self.phase
-        dphi = phi - old
-        if dphi < -math.pi:
-            dphi += TWO_PI
-        elif dphi > math.pi:
-            dphi -= TWO_PI
-        if dphi < 0.0:
-            dphi = 0.0  # a large perturbation never runs the trajectory backwards
-        mid = old + 0.5 * dphi
-        if mid >= TWO_PI:
-            mid -= TWO_PI
-        self.phase = phi
-        self.phase_rate = dphi / dt
-        h = dphi * self._inv_kd
-        sr = math.sqrt(r0)
-        self.r0 = r0
-        hb = h * self._beta
-        inv = 1.0 / (1.0 + hb)
-        u = mid * self._scale
-        i = int(u)
-        if i >= TABLE_BINS:
-            i = TABLE_BINS - 1
-        fr = u - i
-        y = self.y
-        ym = self._ym
-        ftab = self._f
-        for j in range(len(y)):
-            # (O6) in the phase domain, implicit in the β term
-            tab = ftab[j]
-            a0 = tab[i]
-            f = sr * (a0 + fr * (tab[i + 1] - a0))
-            y[j] = (y[j] + h * f + hb * ym[j]) * inv
-        ky = self.kappa_y
-        if ky > 0.0 and y_meas is not None:
-            # (O6) κ_y term, implicit: y_d ← (y_d + dt κ_y y)/(1 + dt κ_y)
-            c = dt * ky
-            ic = 1.0 / (1.0 + c)
-            for j in range(len(y)):
-                y[j] = (y[j] + c * y_meas[j]) * ic
-        return y
+        if y_meas is None:
+            meas = self._no_meas
+        else:
+            meas = self._meas
+            meas[:] = y_meas
+        coupled = y_meas is not None
+        K.task_step(self._g, self._y, self._ym, self._f, r0, k, err_sq, dt, meas, coupled)
+        return self._y.tolist()
