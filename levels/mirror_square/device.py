@@ -1,7 +1,7 @@
-"""Simulated bilateral device: two uncoupled planar handles in pymunk.
+"""Simulated bilateral device: two uncoupled planar handles.
 
-Each handle is a pymunk body of mass ``M`` moving in the horizontal plane
-under the hand force ``F_h`` and a viscous damping ``K`` per axis::
+Each handle is a point mass ``M`` moving in the horizontal plane under the
+hand force ``F_h`` and a viscous damping ``K`` per axis::
 
     M q̈ + K q̇ = F_h                                   (issue 5, handle model)
 
@@ -14,9 +14,11 @@ within ``profile.damping_range`` (0.001..0.015 N·s/mm by default).
 The velocity update over one step is the exact solution of the linear ODE
 for a force held constant over the step,
 ``v' = v e^{-K dt/M} + (F/K)(1 - e^{-K dt/M})``, so the terminal velocity is
-exactly ``F/K`` and the integration is stable for any ``K dt / M``; pymunk
-integrates the position and keeps each handle inside its workspace (a
-static box, the robot's end stops).
+exactly ``F/K`` and the integration is stable for any ``K dt / M``; then the
+position moves by ``v' dt`` and stops at the edge of each handle's square
+workspace (± ``workspace_m``, the robot's end stops): there the position is
+the edge and the velocity along that axis 0. The step runs compiled
+(:func:`levels.mirror_square.kernels.handles_advance`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from devices.base import TRANSLATIONAL, Command, DeviceProfile, DeviceStatus, Sample
+from levels.mirror_square import kernels as K
 
 N_DOF = 4
 DOF_NAMES = ("H_x", "H_y", "I_x", "I_y")
@@ -51,7 +54,7 @@ def default_profile() -> DeviceProfile:
 
 
 class MirrorHandlesDevice:
-    """Two pymunk handles driven by hand forces (a :class:`SimulatedDevice`).
+    """Two handles driven by hand forces (a :class:`SimulatedDevice`).
 
     Args:
         mass_kg: moving mass ``M`` of each handle, kg (> 0).
@@ -84,56 +87,30 @@ class MirrorHandlesDevice:
         if len(self._start) != N_DOF:
             raise ValueError(f"start needs {N_DOF} values, got {len(self._start)}")
         self.workspace = float(workspace_m)
-        self._force = [0.0] * N_DOF
+        self._force = np.zeros(N_DOF)  # hand force per DOF, N
         self._t = 0.0
-        self._space = None
-        self._bodies: list = []
+        self._open = False
         self._status = DeviceStatus.CLOSED
-        self._dt = 0.0
-        self._decay = [1.0] * N_DOF
-        self._gain = [0.0] * N_DOF
+        self._decay = np.ones(N_DOF)
+        self._gain = np.zeros(N_DOF)
         self._coef_dt = -1.0
-        self._state = [0.0] * (2 * N_DOF)
+        self._state = np.zeros(K.HANDLE_STATE)  # positions then velocities per DOF
+        self._latest: Sample | None = None  # the reading, built on the first read after a change
         self._last_cmd: Command | None = None
 
     # -- Device protocol -------------------------------------------------
     def open(self) -> None:
-        import pymunk
-
-        space = pymunk.Space()
-        space.gravity = (0.0, 0.0)
-        bodies = []
-        w = self.workspace
-        for h in range(2):
-            body = pymunk.Body(self.mass, math.inf)  # no rotation: a handle translates
-            body.position = (self._start[2 * h], self._start[2 * h + 1])
-            shape = pymunk.Circle(body, 0.01)
-            shape.filter = pymunk.ShapeFilter(group=h + 1, categories=1 << h, mask=1 << h)
-            space.add(body, shape)
-            walls = [
-                pymunk.Segment(space.static_body, a, b, 0.002)
-                for a, b in (
-                    ((-w, -w), (w, -w)),
-                    ((w, -w), (w, w)),
-                    ((w, w), (-w, w)),
-                    ((-w, w), (-w, -w)),
-                )
-            ]
-            for seg in walls:
-                seg.filter = pymunk.ShapeFilter(categories=1 << h, mask=1 << h)
-                seg.elasticity = 0.0
-                seg.friction = 0.0
-            space.add(*walls)
-            bodies.append(body)
-        self._space = space
-        self._bodies = bodies
+        st = self._state
+        st[:] = 0.0
+        st[K.S_PX : K.S_PX + N_DOF] = self._start
         self._t = 0.0
-        self._sync()
+        self._latest = None
+        self._open = True
         self._status = DeviceStatus.OK
 
     def close(self) -> None:
-        self._space = None
-        self._bodies = []
+        self._open = False
+        self._latest = None
         self._status = DeviceStatus.CLOSED
 
     @property
@@ -141,15 +118,16 @@ class MirrorHandlesDevice:
         return self._status
 
     def read(self) -> Sample | None:
-        if self._space is None:
+        if not self._open:
             return None
-        st = self._state
-        f = self._force
-        # one array for all channels, read-only views per field: cheaper than Sample.make
-        arr = np.array((*st, *f))
-        arr.flags.writeable = False
-        valid = math.isfinite(sum(st) + sum(f))
-        return Sample(self._t, arr[0:4], arr[4:8], arr[8:12], None, {}, valid)
+        latest = self._latest
+        if latest is None:
+            # one array for all channels, read-only views per field: cheaper than Sample.make
+            arr = np.empty(3 * N_DOF)
+            valid = K.handles_reading(self._state, self._force, arr)
+            arr.setflags(write=False)
+            latest = self._latest = Sample(self._t, arr[0:4], arr[4:8], arr[8:12], None, {}, valid)
+        return latest
 
     def command(self, cmd: Command) -> None:
         """Apply the requested damping per DOF; a command without damping means safe damping."""
@@ -166,48 +144,26 @@ class MirrorHandlesDevice:
     # -- SimulatedDevice -------------------------------------------------
     def drive(self, effort: np.ndarray | Sequence[float]) -> None:
         """Hand force per DOF, N; non-finite entries count as no force."""
-        f = self._force
+        vals = effort.tolist() if type(effort) is np.ndarray else effort
+        isfinite = math.isfinite
+        f = [0.0] * N_DOF
         for i in range(N_DOF):
-            v = float(effort[i])
-            f[i] = v if math.isfinite(v) else 0.0
+            v = float(vals[i])
+            f[i] = v if isfinite(v) else 0.0
+        self._force[:] = f
+        self._latest = None
 
     def advance(self, dt: float) -> None:
-        if self._space is None:
+        if not self._open:
             raise RuntimeError("open() the device before advancing it")
         if dt <= 0:
             return
         if dt != self._coef_dt:
             self._coef_dt = dt
             self._refresh_coefficients()
-        # exact velocity update set before the step (pymunk then moves the bodies
-        # with it); cheaper than a per-body Python velocity callback
-        decay, gain, force, w, st = (
-            self._decay,
-            self._gain,
-            self._force,
-            self.workspace,
-            self._state,
-        )
-        for h, body in enumerate(self._bodies):
-            i = 2 * h
-            px, py, vx, vy = st[i], st[i + 1], st[4 + i], st[5 + i]  # as synced after the last step
-            vx = vx * decay[i] + force[i] * gain[i]
-            vy = vy * decay[i + 1] + force[i + 1] * gain[i + 1]
-            # end stops: no velocity further out once a handle touches its workspace edge
-            if (px >= w and vx > 0.0) or (px <= -w and vx < 0.0):
-                vx = 0.0
-            if (py >= w and vy > 0.0) or (py <= -w and vy < 0.0):
-                vy = 0.0
-            body.velocity = (vx, vy)
-        self._space.step(dt)
+        K.handles_advance(self._decay, self._gain, self._force, self._state, self.workspace, dt)
         self._t += dt
-        self._sync()
-
-    def _sync(self) -> None:
-        """Cache positions then velocities of both bodies: ``[px.., vx..]`` per DOF."""
-        (hx, hy), (ix, iy) = self._bodies[0].position, self._bodies[1].position
-        (hvx, hvy), (ivx, ivy) = self._bodies[0].velocity, self._bodies[1].velocity
-        self._state = [hx, hy, ix, iy, hvx, hvy, ivx, ivy]
+        self._latest = None
 
     # -- helpers -----------------------------------------------------------
     @property
@@ -236,8 +192,11 @@ class MirrorHandlesDevice:
 
     def _refresh_coefficients(self) -> None:
         dt, m = self._coef_dt, self.mass
+        decay, gain = [0.0] * N_DOF, [0.0] * N_DOF
         for i in range(N_DOF):
             k = self._k[i] * MM  # N·s/m
             e = math.exp(-k * dt / m)
-            self._decay[i] = e
-            self._gain[i] = (1.0 - e) / k  # times F: velocity reached over the step
+            decay[i] = e
+            gain[i] = (1.0 - e) / k  # times F: velocity reached over the step
+        self._decay[:] = decay
+        self._gain[:] = gain

@@ -33,14 +33,9 @@ from adaptation.engine import Performance
 from adaptation.state import AdaptState
 from devices.base import Command, Sample, as_vector
 from levels.base import Event, InputState, Level, StepResult
+from levels.mirror_square import kernels as K
 from levels.mirror_square.config import K_MAX, K_MIN, MirrorSquareConfig
-from levels.mirror_square.geometry import (
-    PointerMap,
-    perimeter,
-    pointer_to_impaired,
-    progress,
-    wrap_delta,
-)
+from levels.mirror_square.geometry import PointerMap, pointer_to_impaired, progress
 
 log = logging.getLogger(__name__)
 NAN = float("nan")
@@ -214,28 +209,25 @@ class MirrorSquareLevel(Level):
         self._obs: dict[str, Any] = {"t": 0.0, "a": self.a, "h": self._h, "i": self._i}
         self._fh = (0.0, 0.0)
         self._fi = (0.0, 0.0)
-        self.speed_h = self.speed_i = 0.0
-        self._lp = [0.0, 0.0, 0.0, 0.0]  # speed low-pass states (h1, h2, i1, i2), mm/s
+        # the per-tick features live in one float vector (kernels.F_*), stepped compiled
+        m = self._m = np.zeros(K.FEATURES)
+        m[K.F_A] = self.a
+        m[K.F_TOL] = cfg.symmetry_tol_mm
+        m[K.F_LP_ON] = 1.0 if cfg.speed_filter_hz > 0.0 else 0.0
         self._lp_dt = -1.0
-        self._lp_a = 1.0
-        self.mirror_err_mm = 0.0
         # laps: unwrapped progress along each side's own path, m
-        self._s_h = progress(x0[0], x0[1], self.a)
-        self._s_i = progress(-x0[2], x0[3], self.a)
-        self._cum_h = self._cum_i = 0.0
-        self.laps_h = self.laps_i = 0
-        self.time_in_symmetry = 0.0
+        m[K.F_S_H] = progress(x0[0], x0[1], self.a)
+        m[K.F_S_I] = progress(-x0[2], x0[3], self.a)
+        self.speed_h = self.speed_i = 0.0
+        self.mirror_err_mm = 0.0
         self.in_symmetry = False
         # per-tick accumulators
         self._n = 0
-        self._sum_err = 0.0
-        self._sum_fdiff = 0.0
         self.speeds_h = array("d")
         self.speeds_i = array("d")
         # sample index where each stroke (one side of the square) starts, per hand
         self.strokes_h: list[int] = [0]
         self.strokes_i: list[int] = [0]
-        self._stroke_h = self._stroke_i = 0
         self.trace_h: list[tuple[float, float]] = []
         self._trace_every = 4
         # windows
@@ -275,8 +267,13 @@ class MirrorSquareLevel(Level):
         the pointer is mapped onto the impaired square where the view draws it
         (:meth:`set_view_layout`).
         """
+        if type(player) is np.ndarray and player.dtype == np.float64 and player.shape == (4,):
+            f = player.tolist()
+            if f[0] == f[0] and f[1] == f[1] and f[2] == f[2] and f[3] == f[3]:
+                return player  # the virtual player plays both handles (no NaN: no human side)
+        else:
+            f = [float(v) for v in player] if player is not None else [NAN, NAN, NAN, NAN]
         cfg = self.cfg
-        f = [float(v) for v in player] if player is not None else [NAN, NAN, NAN, NAN]
         if f[0] != f[0] or f[1] != f[1]:
             kx = inputs.key_axis("d", "a") + inputs.key_axis("right", "left")
             ky = inputs.key_axis("w", "s") + inputs.key_axis("up", "down")
@@ -369,35 +366,24 @@ class MirrorSquareLevel(Level):
         fhx, fhy, fix, fiy = sample.force.tolist()
         self._h = (hx, hy, hvx, hvy)
         self._i = (ix, iy, ivx, ivy)
-        sh = math.sqrt(hvx * hvx + hvy * hvy) * 1000.0
-        si = math.sqrt(ivx * ivx + ivy * ivy) * 1000.0
-        if cfg.speed_filter_hz > 0.0:
-            if dt != self._lp_dt:
-                self._lp_dt = dt
-                self._lp_a = 1.0 - math.exp(-2.0 * math.pi * cfg.speed_filter_hz * dt)
-            lp, al = self._lp, self._lp_a
-            lp[0] += al * (sh - lp[0])
-            lp[1] += al * (lp[0] - lp[1])
-            lp[2] += al * (si - lp[2])
-            lp[3] += al * (lp[2] - lp[3])
-            sh, si = lp[1], lp[3]
+        m = self._m
+        if dt != self._lp_dt and cfg.speed_filter_hz > 0.0:
+            self._lp_dt = dt
+            m[K.F_LP_A] = 1.0 - math.exp(-2.0 * math.pi * cfg.speed_filter_hz * dt)
+        new = K.features_step(m, hx, hy, ix, iy, hvx, hvy, ivx, ivy, fhx, fhy, fix, fiy, dt)
+        sh, si, err, in_sym = m[K.F_SPEED_H : K.F_IN_SYM + 1].tolist()
         self.speed_h, self.speed_i = sh, si
-        ex, ey = -ix - hx, iy - hy
-        err = math.sqrt(ex * ex + ey * ey) * 1000.0
         self.mirror_err_mm = err
+        self.in_symmetry = in_sym != 0.0
         self._n += 1
-        self._sum_err += err
-        self._sum_fdiff += abs(math.sqrt(fhx * fhx + fhy * fhy) - math.sqrt(fix * fix + fiy * fiy))
         self.speeds_h.append(sh)
         self.speeds_i.append(si)
         if self._n % self._trace_every == 0:
             self.trace_h.append((hx, hy))
             if len(self.trace_h) > 600:
                 del self.trace_h[:100]
-        self.in_symmetry = err <= cfg.symmetry_tol_mm
-        if self.in_symmetry:
-            self.time_in_symmetry += dt
-        self._laps(hx, hy, ix, iy, events)
+        if new:
+            self._new_strokes(new, events)
         self._win_h.append(sh)
         self._win_i.append(si)
         self._win_ticks += 1
@@ -420,32 +406,40 @@ class MirrorSquareLevel(Level):
             done,
         )
 
-    def _laps(self, hx: float, hy: float, ix: float, iy: float, events: list[Event]) -> None:
-        a = self.a
-        per = perimeter(a)
-        s = progress(hx, hy, a)
-        self._cum_h += wrap_delta(s - self._s_h, per)
-        self._s_h = s
-        s = progress(-ix, iy, a)
-        self._cum_i += wrap_delta(s - self._s_i, per)
-        self._s_i = s
-        side = 0.25 * per
-        sh = int(max(self._cum_h, 0.0) // side)
-        si = int(max(self._cum_i, 0.0) // side)
-        if sh > self._stroke_h:  # a corner passed: a new stroke (one side of the square)
-            self._stroke_h = sh
+    def _new_strokes(self, new: int, events: list[Event]) -> None:
+        """Book the strokes and laps that :func:`~levels.mirror_square.kernels.features_step`
+        found begun this tick (its ``NEW_*`` bits)."""
+        if new & K.NEW_STROKE_H:  # a corner passed: a new stroke (one side of the square)
             self.strokes_h.append(len(self.speeds_h))
-        if si > self._stroke_i:
-            self._stroke_i = si
+        if new & K.NEW_STROKE_I:
             self.strokes_i.append(len(self.speeds_i))
-        lh = sh // 4
-        li = si // 4
-        if lh > self.laps_h:
-            self.laps_h = lh
-            events.append(Event("lap", {"side": "healthy", "laps": lh}))
-        if li > self.laps_i:
-            self.laps_i = li
-            events.append(Event("lap", {"side": "impaired", "laps": li}))
+        if new & K.NEW_LAP_H:
+            events.append(Event("lap", {"side": "healthy", "laps": self.laps_h}))
+        if new & K.NEW_LAP_I:
+            events.append(Event("lap", {"side": "impaired", "laps": self.laps_i}))
+
+    @property
+    def laps_h(self) -> int:
+        """Laps completed by the healthy hand."""
+        return int(self._m[K.F_LAPS_H])
+
+    @property
+    def laps_i(self) -> int:
+        """Laps completed by the impaired hand."""
+        return int(self._m[K.F_LAPS_I])
+
+    @property
+    def time_in_symmetry(self) -> float:
+        """Time with the mirror error within ``symmetry_tol_mm``, s."""
+        return float(self._m[K.F_TIS])
+
+    @property
+    def _sum_err(self) -> float:
+        return float(self._m[K.F_SUM_ERR])
+
+    @property
+    def _sum_fdiff(self) -> float:
+        return float(self._m[K.F_SUM_FDIFF])
 
     def _close_window(self, fs: float) -> None:
         from adaptation.performance import kinematic_features
