@@ -157,9 +157,9 @@ class FingerExoSim:
         self.set_state(p.rest)
         self._e0 = self._e1 = 0.0
         self.tau = [0.0, 0.0]
-        cmd = self._cmd
-        cmd[:] = 0.0
-        cmd[K.C_B0] = cmd[K.C_B1] = float(PROFILE.safe_damping or 0.0)
+        self._safe_damping = (float(PROFILE.safe_damping or 0.0),) * 2
+        self._cmd[:] = 0.0
+        self._cmd[K.C_B0 : K.C_B1 + 1] = self._safe_damping
         self._latest: Sample | None = None
         self.steps = 0
 
@@ -218,25 +218,17 @@ class FingerExoSim:
 
     def command(self, cmd: Command) -> None:
         """Hold the latest command: posture, impedance gains, assistance torque."""
-        c = self._cmd
-        if cmd.position is None:
-            # no posture target: transparent, K = 0
-            c[K.C_HAS_REF] = c[K.C_K0] = c[K.C_K1] = c[K.C_REF0] = c[K.C_REF1] = 0.0
+        pos, stiff, damp, force = cmd.position, cmd.stiffness, cmd.damping, cmd.force
+        if pos is None:  # no posture target: transparent, K = 0
+            r0 = r1 = k0 = k1 = has_ref = 0.0
         else:
-            c[K.C_HAS_REF] = 1.0
-            c[K.C_REF0], c[K.C_REF1] = cmd.position.tolist()
-            if cmd.stiffness is None:
-                c[K.C_K0] = c[K.C_K1] = 0.0
-            else:
-                c[K.C_K0], c[K.C_K1] = cmd.stiffness.tolist()
-        if cmd.damping is None:
-            c[K.C_B0] = c[K.C_B1] = float(PROFILE.safe_damping or 0.0)
-        else:
-            c[K.C_B0], c[K.C_B1] = cmd.damping.tolist()
-        if cmd.force is None:
-            c[K.C_TA0] = c[K.C_TA1] = 0.0
-        else:
-            c[K.C_TA0], c[K.C_TA1] = cmd.force.tolist()
+            r0, r1 = pos.tolist()
+            k0, k1 = (0.0, 0.0) if stiff is None else stiff.tolist()
+            has_ref = 1.0
+        b0, b1 = self._safe_damping if damp is None else damp.tolist()
+        ta0, ta1 = (0.0, 0.0) if force is None else force.tolist()
+        # one store of the whole vector (slots C_K0 .. C_HAS_REF)
+        self._cmd[:] = (k0, k1, b0, b1, ta0, ta1, r0, r1, has_ref)
 
     def read(self) -> Sample | None:
         return self._latest
@@ -291,7 +283,7 @@ class FingerExoSim:
         _, _, _, _, t0, t1, m0, m1 = buf.tolist()
         self.tau = [t0, t1]
         # one read-only buffer, three views: cheaper than three small arrays
-        buf.flags.writeable = False
+        buf.setflags(write=False)
         self._latest = Sample(
             self.t, buf[0:2], buf[2:4], buf[4:6], None, {"motor_mcp": m0, "motor_pip": m1}, ok
         )

@@ -273,7 +273,7 @@ class TunnelsLevel(Level):
         if running:
             if valid:
                 rt = self.run_t = self.run_t + dt
-                w = self.width = self.half_width(rt)
+                w = self.width = max(cfg.width_min, cfg.width0 - cfg.narrowing * rt)  # (G1)
                 if rt > cfg.grace_s and (abs(e0) > w or abs(e1) > w):
                     outcome = self._end_run("wall", events)
                 else:
@@ -311,7 +311,7 @@ class TunnelsLevel(Level):
         d = g[1] - gs[1]
         g1 = gs[1] = gs[1] + (lim if d > lim else (-lim if d < -lim else (d if d == d else 0.0)))
         force = np.array((g0 * yd[0], g1 * yd[1]))
-        force.flags.writeable = False
+        force.setflags(write=False)
         self._cmd = Command(force, self._rest_posture, self._damping, self._stiffness)
         self._tick += 1
         if self._tick % self._hist_every == 0:
