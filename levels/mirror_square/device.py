@@ -97,6 +97,7 @@ class MirrorHandlesDevice:
         self._state = np.zeros(K.HANDLE_STATE)  # positions then velocities per DOF
         self._latest: Sample | None = None  # the reading, built on the first read after a change
         self._last_cmd: Command | None = None
+        self._last_damping: list[float] | None = None  # set_damping's last request
 
     # -- Device protocol -------------------------------------------------
     def open(self) -> None:
@@ -134,17 +135,25 @@ class MirrorHandlesDevice:
         if cmd is self._last_cmd:
             return  # the same (immutable) command as last tick
         self._last_cmd = cmd
-        if cmd.damping is None:
+        damping = cmd.damping
+        if damping is None:
             safe = self.profile.safe_damping
             if safe is not None:
                 self.set_damping([safe] * N_DOF)
             return
-        self.set_damping(cmd.damping)
+        self.set_damping(damping.tolist() if type(damping) is np.ndarray else damping)
 
     # -- SimulatedDevice -------------------------------------------------
     def drive(self, effort: np.ndarray | Sequence[float]) -> None:
         """Hand force per DOF, N; non-finite entries count as no force."""
-        vals = effort.tolist() if type(effort) is np.ndarray else effort
+        if type(effort) is np.ndarray and effort.dtype == np.float64 and effort.shape == (N_DOF,):
+            if math.isfinite(sum(effort.tolist())):  # the usual case: all finite, copy as is
+                self._force[:] = effort
+                self._latest = None
+                return
+            vals = effort.tolist()
+        else:
+            vals = effort
         isfinite = math.isfinite
         f = [0.0] * N_DOF
         for i in range(N_DOF):
@@ -176,11 +185,17 @@ class MirrorHandlesDevice:
         return self._t
 
     def set_damping(self, values: Sequence[float]) -> None:
-        """Set damping per DOF (N·s/mm), clipped to the profile range; effective next step."""
+        """Set damping per DOF (N·s/mm), clipped to the profile range; effective next step.
+
+        Non-finite values leave that DOF's damping as it was.
+        """
+        request = [float(values[i]) for i in range(N_DOF)]
+        if request == self._last_damping:
+            return  # the same request as last time: only this method changes the damping
+        self._last_damping = request
         lo, hi = self.profile.damping_range
         changed = False
-        for i in range(N_DOF):
-            v = float(values[i])
+        for i, v in enumerate(request):
             if not math.isfinite(v):
                 continue
             v = min(max(v, lo), hi)

@@ -121,3 +121,27 @@ def test_terminal_velocity_property(f: float, k: float, m: float) -> None:
     v = dev.read().velocity * 1000.0
     assert v[0] == pytest.approx(f / k, rel=1e-6, abs=1e-9)
     assert v[3] == pytest.approx(-f / k, rel=1e-6, abs=1e-9)
+
+
+def test_a_repeated_damping_request_after_a_safe_command_is_applied_again() -> None:
+    dev = MirrorHandlesDevice(damping=0.004)
+    dev.open()
+    asked = Command(damping=np.array([0.008, 0.008, 0.002, 0.002]))
+    dev.command(asked)
+    dev.command(Command.safe())
+    assert dev.damping == (default_profile().safe_damping,) * 4
+    dev.command(Command(damping=np.array([0.008, 0.008, 0.002, 0.002])))
+    assert dev.damping == (0.008, 0.008, 0.002, 0.002)
+    dev.command(asked)  # the very command of two ticks ago: applied, not skipped
+    assert dev.damping == (0.008, 0.008, 0.002, 0.002)
+
+
+def test_drive_counts_non_finite_forces_as_none_and_reads_back_the_rest() -> None:
+    dev = MirrorHandlesDevice()
+    dev.open()
+    dev.drive(np.array([1.0, math.nan, -2.0, math.inf]))
+    assert dev.read().force.tolist() == [1.0, 0.0, -2.0, 0.0]
+    dev.drive(np.array([0.5, 0.25, -0.5, 1.0]))
+    assert dev.read().force.tolist() == [0.5, 0.25, -0.5, 1.0]
+    dev.drive([1, 2, 3, 4])  # any sequence of numbers
+    assert dev.read().force.tolist() == [1.0, 2.0, 3.0, 4.0]
