@@ -10,7 +10,9 @@ layouts, every sample row and sample batch (the packed bytes as stored), every
 event and parameter change, the subject state. Columns that hold wall-clock
 times (``*_at``) or the writing process (``writer``) are left out. Prints the
 first differences per table and exits 1 if any game differs: a change of
-numbers must be intended and said so in its commit.
+numbers must be intended and said so in its commit. ``--no-jit`` runs the
+working tree's compiled kernels as plain Python: the same rows show that the
+results do not depend on the JIT.
 """
 
 from __future__ import annotations
@@ -107,14 +109,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=60.0, help="session time per game, s")
     p.add_argument("--game", action="append", help=f"only these games (default: {GAMES})")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--no-jit",
+        action="store_true",
+        help="run the working tree with NUMBA_DISABLE_JIT=1 (its kernels as plain Python)",
+    )
     args = p.parse_args(argv)
     games = args.game or list(GAMES)
+    jit_env = {"NUMBA_DISABLE_JIT": "1"} if args.no_jit else None
     try:
         commit = resolve(args.rev)
         with (
             exported(commit) as old_tree,
             tempfile.TemporaryDirectory() as tmp,
-            Worker(ROOT, "working tree") as new,
+            Worker(ROOT, "working tree", jit_env) as new,
             Worker(old_tree, args.rev) as old,
         ):
             differ = 0

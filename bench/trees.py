@@ -85,23 +85,25 @@ def worker_env(tree: Path) -> dict[str, str]:
         env[var] = "1"
     env.setdefault("SDL_VIDEODRIVER", "dummy")
     env.setdefault("SDL_AUDIODRIVER", "dummy")
-    env.pop("NUMBA_DISABLE_JIT", None)  # both sides compiled, as sessions run
+    env.pop("NUMBA_DISABLE_JIT", None)  # compiled, as sessions run (a Worker's env may say)
     return env
 
 
 class Worker:
     """A process that runs sessions of one tree on request (see the module doc)."""
 
-    def __init__(self, tree: Path, label: str) -> None:
+    def __init__(self, tree: Path, label: str, env: dict[str, str] | None = None) -> None:
         self.tree = Path(tree)
         self.label = label
+        environ = worker_env(self.tree)
+        environ.update(env or {})
         self.proc = subprocess.Popen(
             [sys.executable, "-u", str(HERE), "--worker", str(self.tree)],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=None,  # the worker's own output (import notices) shows as it comes
             text=True,
-            env=worker_env(self.tree),
+            env=environ,
             cwd=str(self.tree),
         )
 

@@ -125,7 +125,7 @@ class MirrorHandlesDevice:
         if latest is None:
             # one array for all channels, read-only views per field: cheaper than Sample.make
             arr = np.empty(3 * N_DOF)
-            valid = K.handles_reading(self._state, self._force, arr)
+            valid = bool(K.handles_reading(self._state, self._force, arr))  # numpy's without JIT
             arr.setflags(write=False)
             latest = self._latest = Sample(self._t, arr[0:4], arr[4:8], arr[8:12], None, {}, valid)
         return latest

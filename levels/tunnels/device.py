@@ -284,6 +284,7 @@ class FingerExoSim:
         self.tau = [t0, t1]
         # one read-only buffer, three views: cheaper than three small arrays
         buf.setflags(write=False)
+        # bool(): without the JIT the kernel's comparisons give numpy booleans
         self._latest = Sample(
-            self.t, buf[0:2], buf[2:4], buf[4:6], None, {"motor_mcp": m0, "motor_pip": m1}, ok
+            self.t, buf[0:2], buf[2:4], buf[4:6], None, {"motor_mcp": m0, "motor_pip": m1}, bool(ok)
         )
