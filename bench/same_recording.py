@@ -1,6 +1,7 @@
 """Does the working tree record the same sessions as a git revision? Row by row, byte by byte.
 
     python bench/same_recording.py REV [--seconds S] [--game NAME ...] [--seed K]
+        [--protocol P] [--set NAME=VALUE ...] [--player SPEC] [--no-jit]
 
 Records one seeded headless session per game with the working tree and with
 ``REV`` (each in its own process with ``PYTHONPATH`` set to its tree, as
@@ -109,6 +110,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=60.0, help="session time per game, s")
     p.add_argument("--game", action="append", help=f"only these games (default: {GAMES})")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--protocol", help="session protocol (e.g. evaluation)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a game setting, as main.py's --set (e.g. condition=fixed)",
+    )
+    p.add_argument("--player", help="player spec, as main.py's --player (default: virtual)")
     p.add_argument(
         "--no-jit",
         action="store_true",
@@ -117,6 +127,17 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     games = args.game or list(GAMES)
     jit_env = {"NUMBA_DISABLE_JIT": "1"} if args.no_jit else None
+    options: dict[str, object] = {}
+    if args.protocol:
+        options["protocol"] = args.protocol
+    if args.player:
+        options["player"] = args.player
+    if args.set:
+        bad = [kv for kv in args.set if "=" not in kv]
+        if bad:
+            p.error(f"--set needs NAME=VALUE, got {bad[0]!r}")
+        options["overrides"] = dict(kv.split("=", 1) for kv in args.set)
+    what = ", ".join(f"{k}={v}" for k, v in options.items())
     try:
         commit = resolve(args.rev)
         with (
@@ -131,13 +152,21 @@ def main(argv: list[str] | None = None) -> int:
                 for side, worker in (("new", new), ("old", old)):
                     db = Path(tmp) / f"{game}-{side}.db"
                     worker.call(
-                        op="run", game=game, seconds=args.seconds, seed=args.seed, db=str(db)
+                        op="run",
+                        game=game,
+                        seconds=args.seconds,
+                        seed=args.seed,
+                        db=str(db),
+                        options=options,
                     )
                     dbs[side] = db
                 diffs = compare_dbs(dbs["new"], dbs["old"])
                 if diffs:
                     differ += 1
-                    print(f"{game}: DIFFERS from {args.rev} ({args.seconds:g} s, seed {args.seed})")
+                    print(
+                        f"{game}: DIFFERS from {args.rev} ({args.seconds:g} s, seed {args.seed}"
+                        f"{', ' + what if what else ''})"
+                    )
                     for d in diffs:
                         print(f"  {d}")
                 else:
@@ -145,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
                         n = con.execute("SELECT COUNT(*) FROM samples").fetchone()[0]
                     print(
                         f"{game}: same rows as {args.rev} ({n} samples, {args.seconds:g} s, "
-                        f"seed {args.seed})"
+                        f"seed {args.seed}{', ' + what if what else ''})"
                     )
     except TreeError as exc:
         print(f"same_recording: {exc}", file=sys.stderr)

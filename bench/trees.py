@@ -156,6 +156,28 @@ class _Stopwatch:
         return getattr(time, name)
 
 
+def _run_with_options(req: dict[str, Any], db: Path | None) -> tuple[float, int]:
+    """A recorded session with more of the tree's ``SessionOptions`` than ``run_full``
+    takes (``protocol``, ``overrides``, ``player``); (session s, ticks)."""
+    from game.session import SessionOptions, build_session, run_session
+    from levels import base
+
+    opts = dict(req["options"])
+    spec = base.get(req["game"])
+    opts.setdefault("player", "virtual" if spec.make_player is not None else None)
+    options = SessionOptions(
+        game=req["game"],
+        seed=req["seed"],
+        seconds=float(req["seconds"]),
+        db=db,
+        record=db is not None,
+        **opts,
+    )
+    session = build_session(options)
+    summary = run_session(session)
+    return float(summary["duration_s"]), session.ticks
+
+
 def _serve(tree: Path) -> int:
     out = sys.stdout
     sys.stdout = sys.stderr  # anything the tree prints stays off the reply channel
@@ -195,7 +217,12 @@ def _serve(tree: Path) -> int:
             db = Path(req["db"]) if req.get("db") else None
             watch.marks.clear()
             w0, c0 = time.perf_counter(), time.process_time()
-            _, sim_s, ticks = headless.run_full(req["game"], float(req["seconds"]), db, req["seed"])
+            if req.get("options"):
+                sim_s, ticks = _run_with_options(req, db)
+            else:
+                _, sim_s, ticks = headless.run_full(
+                    req["game"], float(req["seconds"]), db, req["seed"]
+                )
             w1, c1 = time.perf_counter(), time.process_time()
             if len(watch.marks) >= 2:
                 (w0, c0), (w1, c1) = watch.marks[-2], watch.marks[-1]
