@@ -42,7 +42,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import headless  # noqa: E402  (bench/headless.py: the no-op baseline levels)
 
 from devices.base import unwrap  # noqa: E402
-from game.session import SessionOptions, build_session, run_session  # noqa: E402
+from game.runtime.build import build_session, run_session  # noqa: E402
+from game.runtime.options import SessionOptions  # noqa: E402
 from levels import base as levels_base  # noqa: E402
 
 #: the Session's bound per-tick callables (``Session._hot``), in its order

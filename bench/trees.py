@@ -159,7 +159,11 @@ class _Stopwatch:
 def _run_with_options(req: dict[str, Any], db: Path | None) -> tuple[float, int]:
     """A recorded session with more of the tree's ``SessionOptions`` than ``run_full``
     takes (``protocol``, ``overrides``, ``player``); (session s, ticks)."""
-    from game.session import SessionOptions, build_session, run_session
+    try:
+        from game.runtime.build import build_session, run_session
+        from game.runtime.options import SessionOptions
+    except ImportError:  # a tree from before game/ was laid out by concern
+        from game.session import SessionOptions, build_session, run_session  # type: ignore
     from levels import base
 
     opts = dict(req["options"])
