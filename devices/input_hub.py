@@ -27,6 +27,9 @@ from typing import Any
 from devices.input import InputState
 
 SOURCES: tuple[str, ...] = ("keyboard", "mouse", "gamepad")
+#: the camera input (``devices.camera``): it adds ``InputState.hands``; the hub itself
+#: never produces hands
+CAMERA = "camera"
 
 
 def radial_dead_zone(x: float, y: float, dead_zone: float) -> tuple[float, float]:
@@ -57,10 +60,12 @@ def restrict_inputs(inputs: InputState, sources: Iterable[str]) -> InputState:
     For a session whose device may only be played by some sources (see
     ``devices.registry.input_sources``) while the hub listens to all of them
     (menus, overlays). Mouse buttons are the ``mouseN`` ones; every other
-    button and every axis belongs to the gamepad.
+    button and every axis belongs to the gamepad; ``hands`` belong to the
+    camera (:data:`CAMERA`).
     """
     src = set(sources)
-    if src.issuperset(SOURCES):
+    camera = CAMERA in src
+    if src.issuperset(SOURCES) and (camera or not inputs.hands):
         return inputs
     mouse = "mouse" in src
     pad = "gamepad" in src
@@ -70,6 +75,7 @@ def restrict_inputs(inputs: InputState, sources: Iterable[str]) -> InputState:
         keys=inputs.keys if "keyboard" in src else frozenset(),
         pointer=inputs.pointer if mouse else None,
         buttons=buttons,
+        hands=dict(inputs.hands) if camera else {},
     )
 
 
