@@ -19,10 +19,12 @@ until the lag in quick motion is.
 
 Vectors (a position): one cutoff for all coordinates, from the norm of the
 filtered velocity, so a movement is smoothed the same in every direction.
-Orientations (unit quaternions): the speed is the angular speed
-|ω| = 2 acos|⟨q_i, q̂_{i−1}⟩| / T_e (rad/s) and the update is the spherical
-interpolation q̂_i = slerp(q̂_{i−1}, q_i, α(f_c)), the rotation analogue of
-the first-order filter.
+Orientations (unit quaternions): the velocity is the angular velocity
+ω_i = log(q_i q̂_{i−1}*) / T_e (rad/s, the rotation vector of the step from
+the estimate to the sample, base frame), filtered as a vector like Ẋ, and
+the update is the spherical interpolation q̂_i = slerp(q̂_{i−1}, q_i, α(f_c)),
+the rotation analogue of the first-order filter. About a fixed axis this
+is exactly the scalar filter of the angle.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from devices.base import quat_conjugate, quat_multiply, quat_to_rotvec
 
 
 def smoothing_factor(cutoff_hz: float, dt: float) -> float:
@@ -114,11 +118,11 @@ def slerp(q0: np.ndarray, q1: np.ndarray, u: float) -> np.ndarray:
     d = float(np.dot(q0, q1))
     if d < 0.0:
         q1, d = -q1, -d
-    if d > 0.9995:  # nearly equal: linear interpolation, renormalised
-        q = q0 + u * (q1 - q0)
-        return q / np.linalg.norm(q)
     theta = math.acos(min(1.0, d))
     s = math.sin(theta)
+    if s < 1e-9:  # the same rotation to rounding: linear interpolation, renormalised
+        q = q0 + u * (q1 - q0)
+        return q / np.linalg.norm(q)
     return (math.sin((1.0 - u) * theta) * q0 + math.sin(u * theta) * q1) / s
 
 
@@ -132,7 +136,7 @@ class OneEuroRotation:
     def reset(self) -> None:
         self._t: float | None = None
         self._q: np.ndarray | None = None
-        self._w = 0.0
+        self._w = np.zeros(3)
         self.cutoff = self.params.min_cutoff
 
     @property
@@ -144,16 +148,15 @@ class OneEuroRotation:
         v = np.asarray(q, dtype=np.float64).reshape(4)
         v = v / np.linalg.norm(v)
         if self._q is None or self._t is None or not t > self._t:
-            self._t, self._q, self._w = float(t), v.copy(), 0.0
+            self._t, self._q, self._w = float(t), v.copy(), np.zeros(3)
             self.cutoff = self.params.min_cutoff
             return v.copy()
         p = self.params
         dt = float(t) - self._t
-        d = abs(float(np.dot(v, self._q)))
-        omega = 2.0 * math.acos(min(1.0, d)) / dt
+        omega = quat_to_rotvec(quat_multiply(v, quat_conjugate(self._q))) / dt
         ad = smoothing_factor(p.d_cutoff, dt)
         self._w = ad * omega + (1.0 - ad) * self._w
-        self.cutoff = p.min_cutoff + p.beta * self._w
+        self.cutoff = p.min_cutoff + p.beta * float(np.linalg.norm(self._w))
         a = smoothing_factor(self.cutoff, dt)
         self._q = slerp(self._q, v, a)
         self._t = float(t)

@@ -573,10 +573,10 @@ class CameraInput:
             if not self._grip_seen[hand]:
                 continue
             covered = not shown
-            last, since = self._grip.get(hand, (covered, snap.t))
-            if covered != last:
-                self._grip[hand] = (covered, snap.t)
-            elif snap.t - since >= GRIP_HOLD_S:
+            last = self._grip.get(hand)
+            if last is None or last[0] != covered:
+                last = self._grip[hand] = (covered, snap.t)
+            if snap.t - last[1] >= GRIP_HOLD_S - 1e-9:
                 self._grip_state[hand] = covered
 
     # -------------------------------------------------------------- state

@@ -144,6 +144,7 @@ class Renderer:
     seed: int = 0
     background: np.ndarray | None = None
     _rays: np.ndarray | None = field(default=None, init=False, repr=False)
+    _fine_bg: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def rays(self) -> np.ndarray:
         """Normalised undistorted coordinates (x, y) of every fine pixel centre, (H', W', 2)."""
@@ -185,13 +186,19 @@ class Renderer:
         s = self.supersample
         rays = self.rays()
         hf, wf = rays.shape[:2]
-        bg = cv2.resize(self._background(), (wf, hf), interpolation=cv2.INTER_LINEAR)
-        img = bg.copy()
-        x = rays[..., 0]
-        y = rays[..., 1]
+        if self._fine_bg is None:
+            self._fine_bg = cv2.resize(self._background(), (wf, hf), interpolation=cv2.INTER_LINEAR)
+        img = self._fine_bg.copy()
+        fine = self.intrinsics.scaled(s)
         for tg in sorted(targets, key=lambda t: -t.position_mm[2]):
             rot = rotvec_to_matrix(tg.rotvec)
             t = np.asarray(tg.position_mm, dtype=np.float64)
+            box = _image_box(tg, rot, t, fine, (wf, hf))
+            if box is None:
+                continue
+            x0, y0, x1, y1 = box
+            x = rays[y0:y1, x0:x1, 0]
+            y = rays[y0:y1, x0:x1, 1]
             hmat = np.column_stack([rot[:, 0], rot[:, 1], t])
             inv = np.linalg.inv(hmat)
             a = inv[0, 0] * x + inv[0, 1] * y + inv[0, 2]
@@ -207,6 +214,7 @@ class Renderer:
             inside = front & (col >= -0.5) & (col <= tw - 0.5) & (row >= -0.5) & (row <= th - 0.5)
             if not inside.any():
                 continue
+            sub = img[y0:y1, x0:x1]
             facing = float(rot[:, 2] @ t) < 0.0  # the printed face looks at the camera
             if facing:
                 val = cv2.remap(
@@ -218,8 +226,8 @@ class Renderer:
                 )
                 val = black + (white - black) * val
             else:
-                val = np.full_like(img, 0.5 * (black + white))
-            img = np.where(inside, val, img)
+                val = np.full_like(sub, 0.5 * (black + white))
+            img[y0:y1, x0:x1] = np.where(inside, val, sub)
         if s > 1:
             img = cv2.resize(img, self.intrinsics.size, interpolation=cv2.INTER_AREA)
         if blur_px > 0:
@@ -228,6 +236,43 @@ class Renderer:
             gen = rng if rng is not None else np.random.default_rng(self.seed)
             img = img + gen.normal(0.0, noise, size=img.shape).astype(np.float32)
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+def _image_box(
+    tg: Target, rot: np.ndarray, t: np.ndarray, fine: Intrinsics, size: tuple[int, int]
+) -> tuple[int, int, int, int] | None:
+    """Pixel box (x0, y0, x1, y1) of the fine image that can show ``tg`` (its outline
+    projected, with distortion, plus a margin); the whole image if part of it is behind
+    the camera; None if it is entirely behind."""
+    import cv2
+
+    w, h = size
+    k = 9  # points per edge: a distorted edge bows
+    u = np.linspace(-0.5, 0.5, k)
+    hw, hh = 0.5 * tg.width_mm, 0.5 * tg.height_mm
+    outline = np.concatenate(
+        [
+            np.column_stack([u * tg.width_mm, np.full(k, hh)]),
+            np.column_stack([u * tg.width_mm, np.full(k, -hh)]),
+            np.column_stack([np.full(k, hw), u * tg.height_mm]),
+            np.column_stack([np.full(k, -hw), u * tg.height_mm]),
+        ]
+    )
+    pts = outline @ rot[:, :2].T + t
+    if np.all(pts[:, 2] <= 0):
+        return None
+    if np.any(pts[:, 2] <= 1.0) or np.any(np.hypot(pts[:, 0], pts[:, 1]) > pts[:, 2]):
+        return 0, 0, w, h  # behind, or beyond 45° off axis where the lens model may fold back
+    img, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), fine.matrix, fine.dist_coeffs)
+    img = img.reshape(-1, 2)
+    m = 4.0
+    x0 = int(max(0, math.floor(img[:, 0].min() - m)))
+    y0 = int(max(0, math.floor(img[:, 1].min() - m)))
+    x1 = int(min(w, math.ceil(img[:, 0].max() + m) + 1))
+    y1 = int(min(h, math.ceil(img[:, 1].max() + m) + 1))
+    if x0 >= x1 or y0 >= y1:
+        return None
+    return x0, y0, x1, y1
 
 
 def facing_rotation(yaw: float = 0.0, pitch: float = 0.0, roll: float = 0.0) -> np.ndarray:
@@ -270,3 +315,59 @@ def write_video(
             writer.write(img)
     finally:
         writer.release()
+
+
+# ------------------------------------------------------------------ scenes
+S_SPACE = np.diag([-1.0, -1.0, 1.0])  # space frame <-> camera frame (its own inverse)
+S_UP = np.diag([-1.0, 1.0, -1.0])  # upright marker offset of devices.camera.hands
+
+
+def hand_in_camera(
+    position_m: Sequence[float],
+    rotvec: Sequence[float] = (0.0, 0.0, 0.0),
+    origin_mm: Sequence[float] = (0.0, 0.0, 550.0),
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where a hand marker must be in the camera frame for a given space-frame hand pose:
+    the inverse of ``devices.camera.hands`` (p_cam = S p·1000 + origin, R_cam = S R S_up).
+
+    Returns (rotvec of marker → camera, position mm).
+    """
+    import cv2
+
+    p = S_SPACE @ (np.asarray(position_m, dtype=float) * 1000.0) + np.asarray(origin_mm, float)
+    r = S_SPACE @ rotvec_to_matrix(rotvec) @ S_UP
+    rv, _ = cv2.Rodrigues(r)
+    return rv.reshape(3), p
+
+
+def looking_down(distance_mm: float = 600.0, tilt: float = 0.9) -> tuple[np.ndarray, np.ndarray]:
+    """A table pose (rotvec of table → camera, position mm of its origin) for a camera
+    whose optical axis meets the table origin ``distance_mm`` away, tilted ``tilt``
+    rad from straight down, looking away from the subject: the table's y (away
+    from the subject) points up the image and its x (subject's right) to the
+    image's right."""
+    import cv2
+
+    # table axes in the camera frame: x = camera x; y and z turned about x by the tilt
+    x = np.array([1.0, 0.0, 0.0])
+    y = np.array([0.0, -math.cos(tilt), math.sin(tilt)])
+    z = np.cross(x, y)
+    r = np.column_stack([x, y, z])
+    rv, _ = cv2.Rodrigues(r)
+    return rv.reshape(3), np.array([0.0, 0.0, float(distance_mm)])
+
+
+def on_table(
+    table: tuple[np.ndarray, np.ndarray],
+    xy_m: Sequence[float],
+    height_mm: float = 0.0,
+    spin: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A marker lying on (or ``height_mm`` above) the table at table (x, y) m, turned
+    ``spin`` rad in the table plane: (rotvec marker → camera, position mm)."""
+    import cv2
+
+    rt = rotvec_to_matrix(table[0])
+    p = rt @ np.array([xy_m[0] * 1000.0, xy_m[1] * 1000.0, height_mm]) + np.asarray(table[1])
+    rv, _ = cv2.Rodrigues(rt @ rotvec_to_matrix((0.0, 0.0, spin)))
+    return rv.reshape(3), p
