@@ -32,7 +32,9 @@ def errors(records: list[dict], poses: list) -> tuple[np.ndarray, np.ndarray]:
         if m is None:
             continue
         pos.append(np.linalg.norm(np.asarray(m["position_mm"]) - p))
-        rot.append(math.degrees(rotation_angle(rotvec_to_matrix(rv), rotvec_to_matrix(m["rotvec"]))))
+        rot.append(
+            math.degrees(rotation_angle(rotvec_to_matrix(rv), rotvec_to_matrix(m["rotvec"])))
+        )
     return np.array(pos), np.array(rot)
 
 
@@ -79,7 +81,9 @@ def test_edge_fit_removes_the_inward_corner_bias() -> None:
     est = MarkerPoseEstimator(CAMERA, 40.0)
     params = cv2.aruco.DetectorParameters()
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
-    subpix = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50), params)
+    subpix = cv2.aruco.ArucoDetector(
+        cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50), params
+    )
     obj = marker_object_points(40.0)
     ours, theirs = [], []
     for _ in range(12):
@@ -91,7 +95,7 @@ def test_edge_fit_removes_the_inward_corner_bias() -> None:
         und_truth = cv2.undistortPoints(
             truth.reshape(-1, 1, 2), CAMERA.matrix, CAMERA.dist_coeffs, P=CAMERA.matrix
         ).reshape(4, 2)
-        (_, c0), = est.detect(est.smooth(img))
+        ((_, c0),) = est.detect(est.smooth(img))
         fitted = refine_corners(img, c0[None], 6, CAMERA)[0]
         ours.append(_inward(fitted, und_truth))
         sc, _, _ = subpix.detectMarkers(img)

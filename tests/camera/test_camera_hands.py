@@ -116,9 +116,7 @@ def test_hands_follow_the_markers_in_the_space_frame(space_video, intrinsics_fil
                 h = hands[name]
                 errs.append(np.linalg.norm(np.asarray(h.position) - p) * 1000.0)
                 rot_errs.append(
-                    math.degrees(
-                        rotation_angle(rotvec_to_matrix(rv), rotvec_to_matrix(h.rotvec))
-                    )
+                    math.degrees(rotation_angle(rotvec_to_matrix(rv), rotvec_to_matrix(h.rotvec)))
                 )
     finally:
         cam.close()
