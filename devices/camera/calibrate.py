@@ -83,6 +83,11 @@ class BoardSpec:
             key, raw = key.strip(), raw.strip()
             if not eq:
                 raise CameraError(f"board option {item.strip()!r}: use key=value")
+            if key not in ("squares", "square_mm", "marker_mm", "first_id", "dictionary"):
+                raise CameraError(
+                    f"board option {item.strip()!r}: use squares, square_mm, marker_mm, "
+                    "dictionary or first_id"
+                )
             try:
                 if key == "squares":
                     a, x, b = raw.lower().partition("x")
@@ -93,13 +98,8 @@ class BoardSpec:
                     values[key] = float(raw)
                 elif key == "first_id":
                     values[key] = int(raw)
-                elif key == "dictionary":
-                    values[key] = raw
                 else:
-                    raise CameraError(
-                        f"board option {item.strip()!r}: use squares, square_mm, marker_mm, "
-                        "dictionary or first_id"
-                    )
+                    values[key] = raw
             except ValueError:
                 raise CameraError(f"board option {key}={raw!r} is not valid") from None
         return cls(**values)

@@ -13,6 +13,8 @@ when it was grabbed.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,6 +42,24 @@ def parse_source(source: str | int | Path) -> int | Path:
     if not 0 <= index <= 99:
         raise CameraError(f"webcam index must be in [0, 99], got {index}")
     return index
+
+
+@contextmanager
+def quiet_opencv() -> Iterator[None]:
+    """OpenCV's own warnings off (its video backends print one per probe they try), so a
+    bad source gives our one line and nothing else."""
+    import cv2
+
+    log = getattr(getattr(cv2, "utils", None), "logging", None)
+    if log is None:
+        yield
+        return
+    old = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_ERROR)
+    try:
+        yield
+    finally:
+        log.setLogLevel(old)
 
 
 @dataclass(frozen=True)
@@ -95,9 +115,11 @@ class FrameSource:
                 raise CameraError(f"{self.name}: no such file")
             if path.is_dir():
                 raise CameraError(f"{self.name}: is a folder, not a video file")
-            cap = cv2.VideoCapture(str(path))
+            with quiet_opencv():
+                cap = cv2.VideoCapture(str(path))
         else:
-            cap = cv2.VideoCapture(int(self.source))  # type: ignore[arg-type]
+            with quiet_opencv():
+                cap = cv2.VideoCapture(int(self.source))  # type: ignore[arg-type]
             if cap.isOpened() and self.size is not None:
                 cap.set(cv2.CAP_PROP_FRAME_WIDTH, float(self.size[0]))
                 cap.set(cv2.CAP_PROP_FRAME_HEIGHT, float(self.size[1]))
@@ -111,7 +133,8 @@ class FrameSource:
         self._cap = cap
         fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
         self.fps = fps if 1.0 <= fps <= 1000.0 else DEFAULT_FPS
-        first = self._grab()
+        with quiet_opencv():
+            first = self._grab()
         if first is None:
             self.close()
             what = "has no frame opencv can decode" if self.is_file else "gives no picture"

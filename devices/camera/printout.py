@@ -9,8 +9,8 @@ printed at 100 % ("actual size", not "fit to page"). Each page carries a
 Page 1 (A4 portrait): markers ``right`` (0), ``left`` (1), ``grip right``
 (2), ``grip left`` (3) at ``marker_mm`` and the table marker (4) at
 ``table_mm``, each on a white card with a quiet zone of at least one bit and
-a cut line, its id and role, and an arrow to its top edge (the marker's +y
-axis). Page 2 (A4 landscape): the ChArUco board of ``board`` (its markers
+a cut line, its id and role, and an arrow above its top edge (the marker's
++y axis). Page 2 (A4 landscape): the ChArUco board of ``board`` (its markers
 from the board's own ids, :class:`devices.camera.calibrate.BoardSpec`).
 
 The geometry comes from OpenCV itself: each marker's bits from
@@ -142,20 +142,20 @@ def marker_page(
         fontsize=8,
         va="top",
     )
-    _scale_bar(ax, 15.0, h - 36.0)
+    _scale_bar(ax, 15.0, h - 34.0)
     placed: list[dict[str, Any]] = []
     items = [(mid, label, marker_mm) for mid, label in roles]
     items.append((table_id, "TABLE: lay flat, arrow away from you", tmm))
-    margin = 0.5 * max(marker_mm, tmm) / 3.0 + 6.0  # quiet zone (>= 1 bit) plus cut margin
-    x, y_top = 15.0, h - 50.0
+    x, y_top = 12.0, h - 48.0
     row_h = 0.0
     for mid, label, side in items:
+        margin = side / 6.0 + 3.0  # a quiet zone of one bit (of 4x4 + border), then the cut
         card = side + 2.0 * margin
-        if x + card > w - 10.0:
-            x = 15.0
-            y_top -= row_h + 14.0
+        if x + card > w - 8.0:
+            x = 12.0
+            y_top -= row_h + 12.0
             row_h = 0.0
-        if y_top - card < 10.0:
+        if y_top - card < 12.0:
             raise CameraError(
                 f"markers of {side:g} mm do not fit on one A4 page: use a smaller marker_mm"
             )
@@ -167,15 +167,15 @@ def marker_page(
         bits = marker_bits(dictionary, mid)
         mx, my = x + margin, y_top - margin
         draw_marker(ax, bits, mx, my, side)
-        ax.annotate(
+        ax.annotate(  # above the card, clear of the quiet zone: "this edge is the top"
             "",
-            xy=(x + card / 2.0, y_top - 0.6),
-            xytext=(x + card / 2.0, my + 0.6),
+            xy=(x + card / 2.0, y_top + 5.0),
+            xytext=(x + card / 2.0, y_top + 0.8),
             arrowprops={"arrowstyle": "-|>", "lw": 0.6, "color": "0.3"},
         )
-        ax.text(x, y_top - card - 3.0, f"{mid}: {label}", fontsize=8, va="top")
+        ax.text(x, y_top - card - 2.5, f"{mid}: {label}", fontsize=7, va="top")
         placed.append({"id": mid, "x": mx, "y_top": my, "side": side})
-        x += card + 8.0
+        x += card + 5.0
         row_h = max(row_h, card)
     return fig, placed
 
