@@ -155,6 +155,7 @@ def calibrate(
     min_shift: float = 0.04,
     on_view: Callable[[int, int, int], None] | None = None,
     flip: bool = False,
+    size: tuple[int, int] | None = (640, 480),
 ) -> Calibration:
     """Calibrate the camera seen in ``source`` (a video file or webcam) from a ChArUco board.
 
@@ -174,6 +175,9 @@ def calibrate(
             every view kept so far.
         on_view: called as ``on_view(frame_index, corners, views_kept)`` for
             each frame with a board (progress for a live preview).
+        flip: mirror frames left-right (as ``CameraOptions.flip``).
+        size: (width, height) to ask a webcam for, px: the resolution the
+            intrinsics are for (a video file is what it is).
 
     Returns:
         the :class:`Calibration`; :class:`CameraError` for a bad board spec,
@@ -190,7 +194,7 @@ def calibrate(
     kept: list[dict[int, np.ndarray]] = []
     size: tuple[int, int] | None = None
     frames = 0
-    with FrameSource(source, flip=flip) as src:
+    with FrameSource(source, size=size, flip=flip) as src:
         for frame in src:
             frames += 1
             gray = frame.gray
