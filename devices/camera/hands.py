@@ -425,6 +425,7 @@ class CameraInput:
         self._pending: Frame | None = None
         self._times: list[float] = []
         self._busy_s = 0.0
+        self._pose_cache: tuple[tuple, dict] | None = None  # hand poses of the newest snapshot
 
     # ---------------------------------------------------------- lifecycle
     @property
@@ -439,6 +440,10 @@ class CameraInput:
         """Load the intrinsics, open the source (one :class:`CameraError` if anything is
         wrong) and, with ``paced=thread``, start the capture thread."""
         o = self.options
+        if self._intrinsics is None and not o.intrinsics:
+            raise CameraError(
+                "camera input needs intrinsics=FILE.json (python main.py camera calibrate)"
+            )
         k = self._intrinsics or load_intrinsics(o.intrinsics)
         self._intrinsics = k
         sizes = {o.table: o.table_mm} if o.table_mm is not None else None
@@ -601,21 +606,34 @@ class CameraInput:
         snap = self.snapshot()
         now = self.now(t)
         o = self.options
-        out: dict[str, HandPose] = {}
         table = self._table
-        for hand, mid in (("right", o.right), ("left", o.left)):
-            m = snap.markers.get(mid)
-            if m is None:
-                continue
-            rv = matrix_to_rotvec(space_rotation(quat_to_matrix(m.quat)))
-            visible = mid in snap.visible and now - snap.t <= STALE_FRAME_S
+        key = (snap.frame, snap.t, id(table))
+        if self._pose_cache is None or self._pose_cache[0] != key:
+            poses = {}
+            for hand, mid in (("right", o.right), ("left", o.left)):
+                m = snap.markers.get(mid)
+                if m is None:
+                    continue
+                rv = matrix_to_rotvec(space_rotation(quat_to_matrix(m.quat)))
+                poses[hand] = (
+                    mid,
+                    m.seen_t,
+                    space_position(m.position_mm, o.origin_mm),
+                    (float(rv[0]), float(rv[1]), float(rv[2])),
+                    None if table is None else table.project(m.position_mm),
+                )
+            self._pose_cache = (key, poses)
+        out: dict[str, HandPose] = {}
+        fresh = now - snap.t <= STALE_FRAME_S
+        for hand, (mid, seen_t, position, rotvec, table_xy) in self._pose_cache[1].items():
+            visible = fresh and mid in snap.visible
             out[hand] = HandPose(
-                position=space_position(m.position_mm, o.origin_mm),
-                rotvec=(float(rv[0]), float(rv[1]), float(rv[2])),
+                position=position,
+                rotvec=rotvec,
                 grip=self._grip_value(hand, inputs),
-                on_table=None if table is None else table.project(m.position_mm),
+                on_table=table_xy,
                 visible=visible,
-                lost_s=0.0 if visible else max(0.0, now - m.seen_t),
+                lost_s=0.0 if visible else max(0.0, now - seen_t),
             )
         return out
 

@@ -97,6 +97,8 @@ def make_detector(dictionary: str):
 EDGE_STEP_PX = 0.5  # sampling step along an edge's normal, px
 EDGE_SAMPLES = 16  # profiles per edge (at most; one per 3 px of edge, at least 6)
 EDGE_ITERATIONS = 2
+#: a fitted corner farther than this (px, or 5 % of the side) from the contour's is not trusted
+MAX_CORNER_SHIFT_PX = 2.0
 
 
 def refine_corners(
@@ -118,7 +120,9 @@ def refine_corners(
     fit repeated (:data:`EDGE_ITERATIONS`). With ``intrinsics`` the edge
     points are undistorted first (edges are straight only in the pinhole
     image) and the corners returned are *undistorted* pixel coordinates. A
-    marker whose edge gives fewer than 3 points keeps its input corners.
+    marker whose edge gives fewer than 3 points, or whose fitted corners land
+    more than :data:`MAX_CORNER_SHIFT_PX` (or 5 % of its side) from the
+    contour's, keeps its input corners.
     """
     import cv2
 
@@ -162,6 +166,9 @@ def refine_corners(
         lines = _fit_lines(edge, wgt)
         new = _intersect(lines)  # (m, 4, 2), NaN where two edges are parallel
         ok &= np.isfinite(new).all(axis=(1, 2))
+        # an edge fit that wandered (a finger over an edge, a reflection) keeps the contour
+        moved = np.linalg.norm(np.nan_to_num(new - und0, nan=np.inf), axis=2).max(axis=1)
+        ok &= moved <= max(MAX_CORNER_SHIFT_PX, 0.05 * float(side))
         und = np.where(ok[:, None, None], new, und0)
         c = und if intrinsics is None else _distort(und.reshape(-1, 2), intrinsics).reshape(m, 4, 2)
         c = np.where(ok[:, None, None], c, c0)
