@@ -116,6 +116,11 @@ class CameraOptions:
             or ``markers`` (a hand's grip closes while its grip marker,
             ``grip_right`` / ``grip_left``, is covered).
         origin_mm: the space frame's origin in the camera frame, mm (x y z).
+        rot_gain: the hand's rotation is the marker's, from upright and facing
+            the camera, times this (the same axis, the angle scaled): a flat
+            marker is seen only up to about 60° from facing the camera, while
+            ring-wire's wire asks for 90° turns of the wrist (2: a 45° turn of
+            the marker is a 90° turn of the tool).
         table_frames: detections of the table marker averaged into its pose.
         pos_min_cutoff, pos_beta, pos_d_cutoff: One Euro filter of the
             position (Hz, Hz per mm/s, Hz).
@@ -138,6 +143,7 @@ class CameraOptions:
     grip_right: int = 2
     grip_left: int = 3
     origin_mm: tuple[float, float, float] = (0.0, 0.0, 550.0)
+    rot_gain: float = 1.0
     table_frames: int = 15
     pos_min_cutoff: float = POSITION_PARAMS.min_cutoff
     pos_beta: float = POSITION_PARAMS.beta
@@ -169,6 +175,8 @@ class CameraOptions:
         ids = list(roles.values())
         if len(set(ids)) != len(ids):
             raise CameraError(f"camera options give one marker two roles: {roles}")
+        if not (math.isfinite(self.rot_gain) and 0.1 <= self.rot_gain <= 4.0):
+            raise CameraError(f"camera option rot_gain={self.rot_gain}: use 0.1-4")
         if not 1 <= self.table_frames <= 1000:
             raise CameraError(f"camera option table_frames={self.table_frames}: use 1-1000")
         if not (self.origin_mm[2] > 0 and all(math.isfinite(v) for v in self.origin_mm)):
@@ -217,6 +225,7 @@ def _convert(key: str, raw: str) -> Any:
     ints = {"right", "left", "table", "grip_right", "grip_left", "table_frames"}
     floats = {
         "marker_mm",
+        "rot_gain",
         "table_mm",
         "pos_min_cutoff",
         "pos_beta",
@@ -614,7 +623,7 @@ class CameraInput:
                 m = snap.markers.get(mid)
                 if m is None:
                     continue
-                rv = matrix_to_rotvec(space_rotation(quat_to_matrix(m.quat)))
+                rv = matrix_to_rotvec(space_rotation(quat_to_matrix(m.quat))) * o.rot_gain
                 poses[hand] = (
                     mid,
                     m.seen_t,

@@ -21,7 +21,8 @@ pose estimation") gives the two poses a square admits; a small marker seen
 nearly face on makes them nearly equally good (the tilt ambiguity). The
 better one wins unless the worse one's reprojection error is within
 :data:`AMBIGUITY_RATIO` of it, and then the one nearer the marker's
-previous orientation wins.
+previous orientation wins. A pose seen more obliquely than
+:data:`MAX_VIEW_ANGLE_DEG` is dropped.
 """
 
 from __future__ import annotations
@@ -39,6 +40,10 @@ from devices.camera.intrinsics import CameraError, Intrinsics
 #: find thousands of specks (detection took 11 ms instead of 1.5 ms at noise
 #: σ = 6 grey levels, 1.6 ms with this)
 PRE_BLUR_PX = 3
+#: a marker seen more obliquely than this (its face normal against the line of sight,
+#: degrees) is dropped: nearly edge-on its pose is poorly determined (tens of mm in
+#: depth at 80°), and holding the last good pose is better than a wrong one
+MAX_VIEW_ANGLE_DEG = 75.0
 #: the two IPPE solutions count as ambiguous when err2 <= AMBIGUITY_RATIO · err1 (px RMS)
 AMBIGUITY_RATIO = 2.0
 
@@ -406,7 +411,10 @@ class MarkerPoseEstimator:
         tv = np.asarray(tvecs[choice], dtype=float).reshape(3)
         if not (np.all(np.isfinite(rv)) and np.all(np.isfinite(tv)) and tv[2] > 0):
             return None
-        self._previous[marker_id] = rotvec_to_matrix(rv)
+        r = rotvec_to_matrix(rv)
+        if view_angle(r, tv) > math.radians(MAX_VIEW_ANGLE_DEG):
+            return None
+        self._previous[marker_id] = r
         return MarkerPose(
             id=marker_id,
             position_mm=(float(tv[0]), float(tv[1]), float(tv[2])),
@@ -422,6 +430,15 @@ class MarkerPoseEstimator:
             self._previous.clear()
         else:
             self._previous.pop(marker_id, None)
+
+
+def view_angle(rotation: np.ndarray, position: np.ndarray) -> float:
+    """Angle (rad) between a marker's face normal (its z axis) and the direction from
+    the marker to the camera: 0 face on, π/2 edge on."""
+    n = rotation[:, 2]
+    to_cam = -np.asarray(position, dtype=float)
+    c = float(n @ to_cam) / max(float(np.linalg.norm(to_cam)), 1e-12)
+    return math.acos(max(-1.0, min(1.0, c)))
 
 
 def check_marker_mm(value: float) -> float:

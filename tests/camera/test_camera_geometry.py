@@ -73,3 +73,29 @@ def test_rendered_corners_are_where_opencv_projects_them() -> None:
         inside = np.round(c[k] - 2.0 * d).astype(int)
         outside = np.round(c[k] + 2.0 * d).astype(int)
         assert img[inside[1], inside[0]] < 60 and img[outside[1], outside[0]] > 190
+
+
+def test_view_angle_and_the_oblique_cut() -> None:
+    """0 face on, the tilt itself when the marker turns on the optical axis; a marker
+    turned beyond MAX_VIEW_ANGLE_DEG gives no pose."""
+    import math
+
+    from devices.camera.markers import MAX_VIEW_ANGLE_DEG, MarkerPoseEstimator, view_angle
+
+    p = np.array([0.0, 0.0, 500.0])
+    assert view_angle(rotvec_to_matrix(facing_rotation()), p) == pytest.approx(0.0, abs=1e-12)
+    assert view_angle(rotvec_to_matrix(facing_rotation(0.5, 0.0, 1.0)), p) == pytest.approx(0.5)
+    renderer = Renderer(CAMERA)
+    est = MarkerPoseEstimator(CAMERA, 40.0)
+    target = marker_target(0, 40.0)
+    seen = {}
+    for deg in (60.0, MAX_VIEW_ANGLE_DEG + 3.0):
+        img = renderer.render(
+            [target.at(facing_rotation(math.radians(deg), 0.0, 0.3), (0.0, 0.0, 350.0))],
+            noise=0.0,
+            blur_px=0.5,
+        )
+        found = [i for i, _ in est.detect(est.smooth(img))]
+        seen[deg] = (found, 0 in est.estimate(img))
+    # detected both times, but the oblique one gives no pose
+    assert seen == {60.0: ([0], True), MAX_VIEW_ANGLE_DEG + 3.0: ([0], False)}

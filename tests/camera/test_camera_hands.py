@@ -352,3 +352,18 @@ def test_session_pacing_needs_a_file(intrinsics_file) -> None:
     with pytest.raises(CameraError, match="needs a video file"):
         CameraInput(opts, source=fake).open()  # type: ignore[arg-type]
     assert fake.closed
+
+
+def test_rot_gain_scales_the_turn_and_nothing_else(space_video, intrinsics_file) -> None:
+    one = session_input(space_video, intrinsics_file)
+    two = session_input(space_video, intrinsics_file, rot_gain=2.0)
+    try:
+        for t in (0.0, 0.5, 1.0):
+            one.poll(t)
+            two.poll(t)
+            a, b = one.hands(t=t)["right"], two.hands(t=t)["right"]
+            assert b.position == a.position
+            assert np.allclose(b.rotvec, 2.0 * np.asarray(a.rotvec), atol=1e-12)
+    finally:
+        one.close()
+        two.close()
