@@ -10,18 +10,36 @@ from __future__ import annotations
 
 import abc
 import inspect
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeAlias
 
 import numpy as np
 
 from adaptation.engine import Law, Performance
 from adaptation.params import Parameter, table
-from adaptation.persistence import LawContext
+from adaptation.persistence import LawContext, SubjectStateStore
 from adaptation.state import AdaptState, ChannelSpecs
 from devices.base import Command, Sample, SampleBatch, SimulatedDevice
 from devices.input import NO_INPUT, InputState  # noqa: F401 (re-exported for the levels)
+
+#: A level's config: an instance of its frozen dataclass :attr:`LevelSpec.config_cls`.
+#: Its type is each game's own, so the code that serves every game (the session,
+#: the menus, the store) holds it as ``Any`` and reads its fields by name.
+LevelConfig: TypeAlias = Any
+
+#: A stored session as the store lists it (``game.store.StoreTables.get_session``):
+#: plain JSON-like values by column name, ``metrics`` a dict.
+StoredSession: TypeAlias = Mapping[str, Any]
+
+
+class SubjectStore(SubjectStateStore, Protocol):
+    """What :attr:`LevelSpec.subject_config` may read and write of a subject
+    (implemented by ``game.store.SessionStore``)."""
+
+    def get_subject_state(self, subject_id: str, key: str, default: Any = None) -> Any: ...
+
+    def set_subject_state(self, subject_id: str, key: str, value: Any) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -204,38 +222,43 @@ class LevelSpec:
     title: str
     config_cls: type
     make_model: Callable[..., Level]
-    make_view: Callable[[Any], LevelView]
-    make_device: Callable[[Any], SimulatedDevice]
-    channel_specs: Callable[[Any], ChannelSpecs]
-    make_laws: Callable[[Any, str, np.random.Generator], dict[str, Law]]
-    make_player: Callable[[Any, Mapping[str, str]], Player] | None = None
-    subject_config: Callable[[Any, Any, str], tuple[Any, str | None]] | None = None
-    compare_sessions: Callable[[Any], list[tuple[str, list[str]]]] | None = None
+    make_view: Callable[[LevelConfig], LevelView]
+    make_device: Callable[[LevelConfig], SimulatedDevice]
+    channel_specs: Callable[[LevelConfig], ChannelSpecs]
+    make_laws: Callable[[LevelConfig, str, np.random.Generator], dict[str, Law]]
+    make_player: Callable[[LevelConfig, Mapping[str, str]], Player] | None = None
+    subject_config: (
+        Callable[[LevelConfig, SubjectStore, str], tuple[LevelConfig, str | None]] | None
+    ) = None
+    compare_sessions: Callable[[Sequence[StoredSession]], list[tuple[str, list[str]]]] | None = (
+        None
+    )
     control_hz: int = 240
     protocols: tuple[str, ...] = ("training", "evaluation")
     input_help: tuple[str, ...] = ()
     test_only: bool = False
     key_metrics: tuple[str, ...] = ()
     score_label: str = "Score"
-    session_condition: Callable[[Mapping[str, Any]], str] | None = None
-    is_calibration: Callable[[Mapping[str, Any]], bool] | None = None
+    session_condition: Callable[[StoredSession], str] | None = None
+    is_calibration: Callable[[StoredSession], bool] | None = None
 
     def parameters(self) -> dict[str, Parameter]:
         return table(self.config_cls)
 
     def build_laws(
         self,
-        config: Any,
+        config: LevelConfig,
         protocol: str,
         rng: np.random.Generator,
         context: LawContext | None = None,
     ) -> dict[str, Law]:
         """``make_laws``, passing ``context`` to a factory that takes one."""
         if _takes_context(self.make_laws):
-            return self.make_laws(config, protocol, rng, context=context or LawContext(self.name))
+            factory: Callable[..., dict[str, Law]] = self.make_laws  # it takes ``context`` too
+            return factory(config, protocol, rng, context=context or LawContext(self.name))
         return self.make_laws(config, protocol, rng)
 
-    def default_config(self) -> Any:
+    def default_config(self) -> LevelConfig:
         return self.config_cls()
 
 

@@ -50,13 +50,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from adaptation.challenge import CHALLENGE_PARAMETERS, ChallengeSettings
 from adaptation.engine import AdaptationEngine, Law, ParamChange
-from adaptation.params import ParameterError, apply_overrides
+from adaptation.params import Parameter, ParameterError, apply_overrides
 from adaptation.persistence import (
     HasPersistentState,
     SubjectStateStore,
@@ -74,7 +74,12 @@ from game.runtime.options import (
     SessionSeeds,
     jsonable,
 )
-from levels.base import NO_INPUT, InputState, LevelSpec, StepResult
+from levels.base import NO_INPUT, InputState, LevelConfig, LevelSpec, Player, StepResult
+
+if TYPE_CHECKING:  # imported where they are used, when they are
+    from devices.safety import SafetyLimits
+    from game.runtime.script import Action, Script, ScriptCursor
+    from game.store import SessionRecorder, SessionStore
 
 STALE_MESSAGE = "Device signal lost - paused until data is back"
 PLAYER_STATE_KEY = "player/{game}"
@@ -114,17 +119,17 @@ class Session:
     def __init__(
         self,
         spec: LevelSpec,
-        config: Any,
-        device: Any,
+        config: LevelConfig,
+        device: SafetyLimits,
         engine: AdaptationEngine,
         *,
-        player: Any | None = None,
-        recorder: Any | None = None,
-        script: Any | None = None,
+        player: Player | None = None,
+        recorder: SessionRecorder | None = None,
+        script: Script | None = None,
         options: SessionOptions | None = None,
         seed: int = 0,
         clock: ManualClock | None = None,
-        store: Any | None = None,
+        store: SessionStore | None = None,
         session_id: int | None = None,
         challenge: Law | None = None,
         challenge_settings: ChallengeSettings | None = None,
@@ -183,7 +188,7 @@ class Session:
         # a level that wants every sample since its last tick (e.g. EMG) gets a batch
         self._batched = bool(self.level.wants_batches)
         self._dev_read_batch = device.read_batch if isinstance(device, Batched) else None
-        self._cursor = None
+        self._cursor: ScriptCursor | None = None
         if script is not None:
             from game.runtime.script import ScriptCursor
 
@@ -309,7 +314,7 @@ class Session:
         snap["t"] = self.t
         snap["paused"] = self.paused
         snap["score"] = self.score
-        snap["assistance_scale"] = float(getattr(self.device, "assistance_scale", 1.0))
+        snap["assistance_scale"] = float(self.device.assistance_scale)
         return snap
 
     # -- recording helpers -------------------------------------------------
@@ -361,7 +366,7 @@ class Session:
         if was:
             self._event("unpin", {"channel": channel, "source": source})
 
-    def live_parameters(self) -> dict[str, Any]:
+    def live_parameters(self) -> dict[str, Parameter]:
         """Rows of every parameter that may change now: the level's ``live`` ones,
         plus the generic challenge law's settings when that law runs."""
         rows = {n: r for n, r in self.spec.parameters().items() if r.live}
@@ -420,7 +425,9 @@ class Session:
         self._follow_channel_start(old_config, new_config, source)
         return value
 
-    def _follow_channel_start(self, old_config: Any, new_config: Any, source: str) -> None:
+    def _follow_channel_start(
+        self, old_config: LevelConfig, new_config: LevelConfig, source: str
+    ) -> None:
         """A live parameter that is a channel's start value moves that element now.
 
         E.g. mirror-square's ``healthy_damping`` is element 0 of the damping
@@ -478,7 +485,7 @@ class Session:
         """Note one drawn frame's time (ms) for the summary's ``frame_ms``."""
         self.frame_ms.append(float(ms))
 
-    def _run_action(self, act: Any) -> None:
+    def _run_action(self, act: Action) -> None:
         try:
             if act.kind == "pin":
                 self.pin(act.target, act.values, source="script")

@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: pygame surfaces, fonts and events
 
 from game.runtime.build import build_session
 from game.runtime.loop import Clock, FixedStepLoop, RealClock, validate_rates
@@ -29,8 +29,10 @@ from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.frame_stats import FrameStats
 from game.ui.layout import SCALE_CHOICES, Layout
 from game.ui.navigation import Navigator
-from game.ui.scenes import SceneStack
+from game.ui.scenes import InputHub, SceneStack
+from game.ui.screens.console import ConsoleWindow
 from game.ui.theme import ui_font
+from levels.base import InputState
 
 __all__ = ["App", "FrameInfo", "FrameStats", "Notice", "run_menu", "run_play"]
 
@@ -84,7 +86,7 @@ class App:
         size: tuple[int, int] = DEFAULT_SIZE,
         frame_hz: int = 60,
         clock: Clock | None = None,
-        input_hub: Any | None = None,
+        input_hub: InputHub | None = None,
         max_frames_behind: int = 5,
         db: str | Path | None = None,
         settings_path: str | Path | None = None,
@@ -113,10 +115,10 @@ class App:
         if fullscreen:
             self.toggle_fullscreen()
         if input_hub is None:
-            from devices.input_hub import InputHub
+            from devices.input_hub import InputHub as PygameInputHub
 
-            input_hub = InputHub()
-        self.input_hub = input_hub
+            input_hub = PygameInputHub()
+        self.input_hub: InputHub = input_hub
         self.stack = SceneStack(self)
         #: builds and shows every screen (:mod:`game.ui.navigation`)
         self.nav = Navigator(self)
@@ -126,6 +128,8 @@ class App:
         self.notices: list[Notice] = []
         #: the summary of the last session finished in this app (see PlayScene)
         self.last_summary: dict[str, Any] | None = None
+        #: (subject, game) pairs whose instruction page was shown in this app run
+        self.instructions_seen: set[tuple[str | None, str]] = set()
         self._fonts: dict[int, Any] = {}
         self._store: SessionStore | None = None
         self._last: float | None = None
@@ -134,9 +138,11 @@ class App:
         #: sleeps between frames; tests with a ManualClock pass its ``advance``
         self._sleep: Callable[[float], None] = sleep or time.sleep
         self.mouse_window: Any = None
+        self.console_mode: str
+        self.console: ConsoleWindow | None
         self.console_mode, self.console = self._open_console(console)
 
-    def _open_console(self, asked: str | None) -> tuple[str, Any]:
+    def _open_console(self, asked: str | None) -> tuple[str, ConsoleWindow | None]:
         if asked is None:
             saved = self.settings.get("console")
             try:
@@ -193,9 +199,8 @@ class App:
         except (SettingsError, OSError) as exc:
             kept = f" (not saved: {exc})"
         self._resized()  # every screen lays itself out again at the new scale
-        scene = getattr(self.console, "scene", None)  # the therapist console's window
-        if scene is not None and scene.manager is not None:
-            scene._ensure_ui()
+        if self.console is not None and self.console.scene.manager is not None:
+            self.console.scene._ensure_ui()  # the therapist console's window
         self.notices = [n for n in self.notices if not n.text.startswith("Text size:")]
         self.notify(f"Text size: {label} ({round(new * 100)} %); Ctrl + / Ctrl − / Ctrl 0{kept}")
         return new
@@ -238,7 +243,7 @@ class App:
         comes through here). See :meth:`game.ui.navigation.Navigator.play`."""
         return self.nav.play(options, session=session, choice=choice, plan_next=plan_next)
 
-    def inputs(self) -> Any:
+    def inputs(self) -> InputState:
         """The device-independent :class:`~levels.base.InputState` of this instant."""
         return self.input_hub.state(self.size)
 

@@ -15,7 +15,7 @@ from game.runtime.build import SessionStartError, build_session
 from game.runtime.options import SessionOptions
 from game.runtime.session import Session
 from game.ui.choice import MenuChoice, PlanReturn
-from game.ui.scenes import Host, Scene
+from game.ui.scenes import GuiScene, Host, Playing, Scene, SceneStack
 from game.ui.screens.console import ConsoleWindow, open_console
 from game.ui.screens.history import HistoryScene
 from game.ui.screens.main_menu import MainMenu
@@ -39,7 +39,7 @@ class Navigator:
         self.app = app
 
     @property
-    def stack(self) -> Any:
+    def stack(self) -> SceneStack:
         return self.app.stack
 
     def _show(self, scene: Scene, *, replace: bool = True) -> Scene:
@@ -114,10 +114,10 @@ class Navigator:
     def settings(self, spec: LevelSpec, subject: str | None = None) -> None:
         self._show(SettingsMenu(spec, subject=subject), replace=False)
 
-    def pause(self, play: Scene) -> Scene:
+    def pause(self, play: Playing) -> GuiScene:
         return PauseOverlay(play)
 
-    def therapist(self, play: Scene) -> Scene:
+    def therapist(self, play: Playing) -> GuiScene:
         return TherapistOverlay(play)
 
     def open_console(self, mode: str | None) -> tuple[str, ConsoleWindow | None, str | None]:

@@ -21,9 +21,9 @@ What travels between screens is plain data (:mod:`game.ui.choice`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol  # Any: pygame surfaces, fonts and events, pygame_gui widgets
 
 from devices.clock import Clock
 from game.runtime.loop import FixedStepLoop
@@ -34,7 +34,67 @@ from game.store import SessionStore
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.frame_stats import FrameStats
 from game.ui.layout import Layout, scaled_theme
-from levels.base import LevelSpec
+from levels.base import InputState, LevelSpec
+
+
+class Playing(Protocol):
+    """A running game as its overlays, the therapist console and the navigation see it
+    (implemented by :class:`game.ui.screens.play.PlayScene`)."""
+
+    @property
+    def session(self) -> Session | None:
+        """The game's session (None only before the scene has entered)."""
+        ...
+
+    @property
+    def summary(self) -> dict[str, Any] | None:
+        """The finished session's summary, None while it runs."""
+        ...
+
+    def open_therapist(self) -> Scene | None:
+        """F2: raise the therapist console or push its overlay (None: the console is off)."""
+        ...
+
+    def end(self, status: str) -> None:
+        """Finish the session as ``status`` and show its results."""
+
+
+class Console(Protocol):
+    """The therapist console's own window (``--console window``) as a game sees it
+    (implemented by :class:`game.ui.screens.console.ConsoleWindow`)."""
+
+    @property
+    def scene(self) -> Scene:
+        """The console's controls."""
+        ...
+
+    def attach(self, play: Playing) -> None:
+        """Show this game."""
+
+    def detach(self, play: Playing) -> None:
+        """Stop showing ``play`` (when it is the game shown)."""
+
+    def show(self) -> None:
+        """Show and raise the window."""
+
+
+class InputHub(Protocol):
+    """Where a game's input comes from (implemented by :class:`devices.input_hub.InputHub`).
+
+    A hub may also have ``sources`` (the human inputs it listens to), which the
+    play scene sets for the session and restores afterwards.
+    """
+
+    def handle(self, event: Any) -> None:
+        """Feed one pygame event."""
+
+    def state(self, window_size: tuple[int, int]) -> InputState:
+        """The input of this instant (the pointer normalised to ``window_size`` px)."""
+        ...
+
+    def drain_events(self) -> list[tuple[str, dict[str, Any]]]:
+        """What happened to the input devices since the last call (a gamepad lost, ...)."""
+        ...
 
 
 class Navigation(Protocol):
@@ -76,30 +136,60 @@ class Navigation(Protocol):
     def settings(self, spec: LevelSpec, subject: str | None = None) -> None:
         """A game's settings (or a subject's preset), pushed over the current screen."""
 
-    def pause(self, play: Scene) -> Scene:
+    def pause(self, play: Playing) -> GuiScene:
         """A pause overlay for the running game ``play`` (the game keeps it for reuse)."""
         ...
 
-    def therapist(self, play: Scene) -> Scene:
+    def therapist(self, play: Playing) -> GuiScene:
         """A therapist's side panel for ``play`` (the game keeps it for reuse)."""
         ...
 
 
 class Host(Protocol):
-    """The app as a screen sees it."""
+    """The app as a screen sees it (implemented by :class:`game.ui.app.App`).
 
-    db_path: Path | None
-    clock: Clock
-    input_hub: Any
-    console: Any
-    console_mode: str
-    stats: FrameStats
-    loop: FixedStepLoop | None
+    Read-only members are properties, so that the app may hold a more precise
+    type (its :class:`~game.ui.navigation.Navigator`, its console window);
+    ``running``, ``last_summary`` and ``instructions_seen`` are written by screens.
+    """
+
     running: bool
+    #: the summary of the last session finished in this app (``play --json``)
     last_summary: dict[str, Any] | None
-    mouse_window: Any
-    nav: Navigation
-    stack: SceneStack
+    #: (subject, game) pairs whose instruction page was shown in this app run
+    instructions_seen: set[tuple[str | None, str]]
+
+    @property
+    def db_path(self) -> Path | None: ...
+
+    @property
+    def clock(self) -> Clock: ...
+
+    @property
+    def input_hub(self) -> InputHub: ...
+
+    @property
+    def console(self) -> Console | None: ...
+
+    @property
+    def console_mode(self) -> str: ...
+
+    @property
+    def stats(self) -> FrameStats: ...
+
+    @property
+    def loop(self) -> FixedStepLoop | None: ...
+
+    @property
+    def mouse_window(self) -> Any:
+        """The ``pygame.Window`` under the mouse; None: the app's own window."""
+        ...
+
+    @property
+    def nav(self) -> Navigation: ...
+
+    @property
+    def stack(self) -> SceneStack: ...
 
     @property
     def size(self) -> tuple[int, int]: ...
@@ -114,6 +204,8 @@ class Host(Protocol):
     def ui_scale_setting(self) -> float: ...
 
     def font(self, px: int) -> Any: ...
+
+    def inputs(self) -> InputState: ...
 
     def notify(self, text: str, seconds: float = 4.0) -> None: ...
 
@@ -137,7 +229,11 @@ class Scene:
         overlay: True when the scene below stays visible (drawn first).
         passes_update: True when the scenes below keep being stepped while
             this one is on top (a live overlay); False freezes them.
-        app: the owning :class:`Host`, set by the stack on push.
+        app: the owning :class:`Host`, set by the stack on push (or by
+            :meth:`GuiScene.prepare`); reading it raises :class:`RuntimeError`
+            while the scene has none (see :attr:`attached`).
+        stack: the :class:`SceneStack` the scene is on, set on push; reading it
+            raises :class:`RuntimeError` while the scene is on no stack.
     """
 
     control_hz: int | None = None
@@ -146,8 +242,40 @@ class Scene:
     name: str = "scene"
 
     def __init__(self) -> None:
-        self.app: Host | None = None
-        self.stack: SceneStack | None = None
+        self._app: Host | None = None
+        self._stack: SceneStack | None = None
+
+    @property
+    def app(self) -> Host:
+        """The app this scene belongs to; RuntimeError while it has none."""
+        if self._app is None:
+            raise RuntimeError(f"scene {self.name!r} has no app: push it onto an app's stack")
+        return self._app
+
+    @app.setter
+    def app(self, app: Host | None) -> None:
+        self._app = app
+
+    @property
+    def stack(self) -> SceneStack:
+        """The stack this scene is on; RuntimeError while it is on none."""
+        if self._stack is None:
+            raise RuntimeError(f"scene {self.name!r} is not on a scene stack")
+        return self._stack
+
+    @stack.setter
+    def stack(self, stack: SceneStack | None) -> None:
+        self._stack = stack
+
+    @property
+    def attached(self) -> bool:
+        """True when the scene has an app (pushed onto an app's stack, or prepared)."""
+        return self._app is not None
+
+    @property
+    def stacked(self) -> bool:
+        """True when the scene has been pushed onto a stack."""
+        return self._stack is not None
 
     # -- lifecycle ---------------------------------------------------------
     def enter(self) -> None:
@@ -191,7 +319,7 @@ class SceneStack:
     def __len__(self) -> int:
         return len(self._scenes)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Scene]:
         return iter(self._scenes)
 
     def __contains__(self, scene: object) -> bool:
@@ -274,7 +402,7 @@ class SceneStack:
 
     def control_hz(self) -> int | None:
         """The fixed-step rate of this frame: the stepped scenes must agree."""
-        rates = {s.control_hz for s in self.stepped()}
+        rates = {s.control_hz for s in self.stepped() if s.control_hz is not None}
         if len(rates) > 1:
             raise ValueError(f"stepped scenes disagree on the control rate: {sorted(rates)}")
         return rates.pop() if rates else None
@@ -351,7 +479,6 @@ class GuiScene(Scene):
         import pygame
         import pygame_gui
 
-        assert self.app is not None, "push the scene onto an app's stack"
         size = self.ui_size()
         layout = Layout.for_window(size, self.app.ui_scale_setting)
         if self.manager is not None and self._ui_size == size and self._ui_scale == layout.scale:
@@ -384,11 +511,10 @@ class GuiScene(Scene):
 
     def mouse_is_here(self) -> bool:
         """True while the mouse is over this scene's window (the app's main window)."""
-        return getattr(self.app, "mouse_window", None) is None
+        return not self.attached or self.app.mouse_window is None
 
     def ui_size(self) -> tuple[int, int]:
         """The size of the surface this scene's UI lives on (the app window by default)."""
-        assert self.app is not None
         return self.app.size
 
     def text_width(self, text: str, object_id: str | None = None, kind: str = "label") -> int:
@@ -441,7 +567,7 @@ class GuiScene(Scene):
 
     def handle(self, events: Sequence[Any]) -> None:
         for ev in events:
-            if self.manager is None or self.stack is None or self.stack.top is not self:
+            if self.manager is None or not self.stacked or self.stack.top is not self:
                 return  # an event before this one closed or covered the scene
             if not self.manager.process_events(ev):
                 self.on_event(ev)
@@ -466,9 +592,9 @@ class GuiScene(Scene):
         import pygame_gui
 
         focus = self.manager.get_focus_set() if self.manager is not None else None
-        return bool(focus) and any(
-            isinstance(el, pygame_gui.elements.UITextEntryLine) for el in focus
-        )
+        if not focus:
+            return False
+        return any(isinstance(el, pygame_gui.elements.UITextEntryLine) for el in focus)
 
 
 def escape_html(text: str) -> str:

@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any  # Any: pygame events, pygame_gui widgets
 
-from adaptation.state import CHANNELS, ChannelSpec
-from game.ui.scenes import GuiScene
+from adaptation.params import Parameter
+from adaptation.state import CHANNELS, ChannelSpec, ChannelSpecs
+from game.runtime.session import Session
+from game.ui.scenes import GuiScene, Playing
 
 CHANNEL_TITLES = {
     "difficulty": "Difficulty",
@@ -105,7 +107,7 @@ class TherapistControls(GuiScene):
 
     refresh_s = 0.2
 
-    def __init__(self, play: Any) -> None:
+    def __init__(self, play: Playing | None) -> None:
         super().__init__()
         self.play = play
         self.rows: dict[str, dict[str, Any]] = {}
@@ -113,21 +115,25 @@ class TherapistControls(GuiScene):
         self.param_name: str | None = None
 
     @property
-    def session(self) -> Any:
-        return self.play.session
+    def session(self) -> Session:
+        """The shown game's session; RuntimeError when no game with a session is shown."""
+        session = self.play.session if self.play is not None else None
+        if session is None:
+            raise RuntimeError(f"{self.name}: no running game is shown")
+        return session
 
     def captures_keyboard(self) -> bool:
         return self.manager is not None and self.text_focused()
 
     # -- data --------------------------------------------------------------------
     @property
-    def specs(self) -> Any:
+    def specs(self) -> ChannelSpecs:
         return self.session.engine.specs
 
     def used_channels(self) -> list[str]:
         return [c for c in CHANNELS if self.specs.get(c).labels]
 
-    def live_parameters(self) -> dict[str, Any]:
+    def live_parameters(self) -> dict[str, Parameter]:
         return self.session.live_parameters()
 
     # -- layout --------------------------------------------------------------------
@@ -220,10 +226,9 @@ class TherapistControls(GuiScene):
         loop = self.app.loop
         dropped = loop.dropped_steps if loop is not None else 0
         device = self.session.device
-        counters = getattr(device, "counters", {}) or {}
-        clamps = sum(v for k, v in counters.items() if k.startswith("clamped_"))
-        state = "STALE" if getattr(device, "stale", False) else "ok"
-        ramp = float(getattr(device, "assistance_scale", 1.0))
+        clamps = sum(v for k, v in device.counters.items() if k.startswith("clamped_"))
+        state = "STALE" if device.stale else "ok"
+        ramp = float(device.assistance_scale)
         return (
             f"device {state} · assist {ramp:.0%} · clamps {clamps}",
             f"frame {stats.median:.1f}/{stats.p99:.1f} ms · dropped {dropped}",

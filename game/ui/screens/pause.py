@@ -6,23 +6,28 @@ command) and offers Resume, the therapist controls and End session.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any  # Any: pygame surfaces and events, pygame_gui widgets
 
-from game.ui.scenes import GuiScene
+from game.runtime.session import Session
+from game.ui.scenes import GuiScene, Playing, Scene
 
 
 class _OverlayBase(GuiScene):
     overlay = True
     dim = (0, 0, 0, 120)
 
-    def __init__(self, play: Any) -> None:
+    def __init__(self, play: Playing) -> None:
         super().__init__()
         self.play = play
         self._dim_surface: Any = None
 
     @property
-    def session(self) -> Any:
-        return self.play.session
+    def session(self) -> Session:
+        """The running game's session."""
+        session = self.play.session
+        if session is None:
+            raise RuntimeError(f"{self.name}: the game under this overlay has no session")
+        return session
 
     def draw_content(self, surface: Any, alpha: float) -> None:
         if self.dim is None:
@@ -45,7 +50,7 @@ class PauseOverlay(_OverlayBase):
     hides_banner = True
     keep_ui = True
 
-    def __init__(self, play: Any) -> None:
+    def __init__(self, play: Playing) -> None:
         super().__init__(play)
         self.ending = False
         self._shown_reason: tuple[str, str] = ("", "")
@@ -75,7 +80,7 @@ class PauseOverlay(_OverlayBase):
         rect = pygame.Rect((w - pw) // 2, (h - ph) // 2, pw, ph)
         panel = UIPanel(rect, manager=m, object_id="#overlay_panel")
         iw = panel.get_container().get_size()[0]
-        el = {"panel": panel}
+        el: dict[str, Any] = {"panel": panel}
         y = L.px(12)
         el["title"] = UILabel(
             pygame.Rect(0, y, iw, title_h), "Paused", m, panel, object_id="#title"
@@ -94,7 +99,7 @@ class PauseOverlay(_OverlayBase):
         )
         y += row_h + gap
         el["therapist"] = UIButton(pygame.Rect(bx, y, bw, row_h), "Therapist (F2)", m, panel)
-        if getattr(self.app, "console_mode", "overlay") == "off":
+        if self.app.console_mode == "off":
             el["therapist"].disable()
         y += row_h + gap
         el["end"] = UIButton(
@@ -139,7 +144,7 @@ class PauseOverlay(_OverlayBase):
         if self.stack.top is self:
             self.stack.pop()
 
-    def open_therapist(self) -> Any:
+    def open_therapist(self) -> Scene | None:
         return self.play.open_therapist()
 
     def end_session(self) -> None:

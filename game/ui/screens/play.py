@@ -15,13 +15,17 @@ import dataclasses
 import gc
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any  # Any: pygame surfaces, rects and events; a view's optional extras
 
 from game.runtime.options import SessionOptions
 from game.runtime.session import Session
+from game.runtime.settings import UserSettings
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.hud import Hud
-from game.ui.scenes import Scene
+from game.ui.instructions import InstructionsScene
+from game.ui.scenes import GuiScene, Scene
+from levels.base import InputState
+from levels.view import Palette
 
 GAMEPAD_LOST = "Gamepad lost: reconnect it, then resume"
 
@@ -59,22 +63,28 @@ class PlayScene(Scene):
         self.view: Any = view
         self.hud: Hud | None = None
         self.summary: dict[str, Any] | None = None
-        self._inputs: Any = None
+        self._inputs: InputState | None = None
         self._inputs_frame = -1
         #: time of the last draw (level view + HUD), ms
         self.draw_ms = 0.0
         self._hub_sources: tuple[str, ...] | None = None
-        self._overlays: tuple[Any, Any] | None = None
-        self._view_cache: tuple[Any, Any] | None = None
+        self._overlays: tuple[GuiScene, GuiScene] | None = None
+        self._view_cache: tuple[Any, tuple[Any, Any]] | None = None
         #: show the instruction screen and 3-2-1 first (when a person plays; see
         #: game.ui.instructions)
         self.instructions = instructions
-        self.intro: Any = None
-        self.palette: Any = None
+        self.intro: InstructionsScene | None = None
+        self.palette: Palette | None = None
 
     # -- lifecycle -------------------------------------------------------------
+    @property
+    def live(self) -> Session:
+        """The session (built or handed over by :meth:`enter`); RuntimeError before."""
+        if self.session is None:
+            raise RuntimeError("the play scene has no session before it enters")
+        return self.session
+
     def enter(self) -> None:
-        assert self.app is not None
         if self.session is None:
             from game.runtime.build import build_session
 
@@ -86,7 +96,7 @@ class PlayScene(Scene):
             except BaseException:
                 self._finish("aborted")
                 raise
-        from game.ui.instructions import InstructionsScene, seen_before, wants_instructions
+        from game.ui.instructions import seen_before, wants_instructions
         from game.ui.theme import apply_palette, palette_for
 
         self.palette = palette_for(self._settings())
@@ -108,9 +118,10 @@ class PlayScene(Scene):
         for notice in self.session.notices:  # e.g. "no model of their own; using the default"
             self.app.notify(notice, 8.0)
         self._listen_to_device_sources()
-        mode = getattr(self.app, "console_mode", "overlay")
-        if mode == "window":
-            self.app.console.attach(self)
+        mode = self.app.console_mode
+        console = self.app.console
+        if mode == "window" and console is not None:
+            console.attach(self)
         elif mode == "overlay":
             # build the therapist overlay now (starting a game is a slow moment anyway), so
             # that F2 does not stall the running game while its widgets are made
@@ -120,7 +131,7 @@ class PlayScene(Scene):
         gc.collect()
         gc.freeze()
 
-    def _settings(self) -> Any:
+    def _settings(self) -> UserSettings | None:
         try:
             return self.app.settings
         except Exception:  # an unreadable settings file: the standard look, the game still runs
@@ -148,21 +159,27 @@ class PlayScene(Scene):
 
     def _listen_to_device_sources(self) -> None:
         """``--input`` (or a legacy ``--device keyboard``): the hub hears only those sources."""
-        hub = self.app.input_hub
+        hub: Any = self.app.input_hub  # ``sources`` is an optional member of a hub
         if hasattr(hub, "sources"):
             self._hub_sources = tuple(hub.sources)
-            hub.sources = self.session.input_sources
+            hub.sources = self.live.input_sources
 
     def exit(self) -> None:
-        console = getattr(self.app, "console", None) if self.app is not None else None
+        console = self.app.console if self.attached else None
         if console is not None:
             console.detach(self)
-        hub = self.app.input_hub if self.app is not None else None
+        hub: Any = self.app.input_hub if self.attached else None
         if hub is not None and self._hub_sources is not None:
             hub.sources = self._hub_sources
         # leaving without finishing (window closed, stack cleared): keep the data, mark aborted
         if self.session is not None and self.summary is None:
             self._finish("aborted")
+
+    @property
+    def _hud(self) -> Hud:
+        if self.hud is None:
+            raise RuntimeError("the play scene has no HUD before it enters")
+        return self.hud
 
     @property
     def paced_steps(self) -> bool:
@@ -206,25 +223,26 @@ class PlayScene(Scene):
             session.pause(GAMEPAD_LOST)
             self.open_pause()
 
-    def overlays(self) -> tuple[Any, Any]:
+    def overlays(self) -> tuple[GuiScene, GuiScene]:
         """The pause and therapist overlays of this game, made once and kept."""
         if self._overlays is None:
             self._overlays = (self.app.nav.pause(self), self.app.nav.therapist(self))
         return self._overlays
 
-    def open_pause(self) -> Any:
+    def open_pause(self) -> Scene:
         pause = self.overlays()[0]
         return pause if pause in self.stack else self.stack.push(pause)
 
-    def open_therapist(self) -> Any:
+    def open_therapist(self) -> Scene | None:
         """F2: raise the console window, or push the side-panel overlay (``--console``).
 
         Returns the console's controls or the overlay; None when the console is off.
         """
-        mode = getattr(self.app, "console_mode", "overlay")
-        if mode == "window" and self.app.console is not None:
-            self.app.console.show()
-            return self.app.console.scene
+        mode = self.app.console_mode
+        console = self.app.console
+        if mode == "window" and console is not None:
+            console.show()
+            return console.scene
         if mode == "off":
             self.app.notify("The therapist console is off (--console off).")
             return None
@@ -237,7 +255,7 @@ class PlayScene(Scene):
         import pygame
 
         reserved = 0
-        if self.stack is not None and self in self.stack:
+        if self.stacked and self in self.stack:
             above = self.stack.scenes[self.stack.scenes.index(self) + 1 :]
             for scene in above:
                 width = getattr(scene, "reserved_width", None)
@@ -246,7 +264,7 @@ class PlayScene(Scene):
         w, h = size
         return pygame.Rect(0, 0, max(1, w - reserved), h)
 
-    def _frame_inputs(self) -> Any:
+    def _frame_inputs(self) -> InputState:
         app = self.app
         frame = app.stats.frames
         if frame != self._inputs_frame:
@@ -257,6 +275,8 @@ class PlayScene(Scene):
                 # the therapist is typing in the overlay: those keys are not game input
                 inputs = dataclasses.replace(inputs, keys=frozenset())
             self._inputs = inputs
+            return inputs
+        assert self._inputs is not None  # set in an earlier call of this frame
         return self._inputs
 
     # -- stepping --------------------------------------------------------------
@@ -265,7 +285,7 @@ class PlayScene(Scene):
             self.intro.update(frame_dt)
 
     def fixed_update(self, dt: float) -> None:
-        session = self.session
+        session = self.live
         if self.summary is not None:
             return
         if self.intro is not None and not self.intro.finished:
@@ -275,31 +295,32 @@ class PlayScene(Scene):
         if session.done:
             self.end("complete")
 
-    def _finish(self, status: str) -> None:
+    def _finish(self, status: str) -> dict[str, Any]:
         """Finish the session; the app keeps the summary as ``last_summary`` (``play --json``)."""
-        self.summary = self.session.finish(status)
-        if self.app is not None:
-            self.app.last_summary = self.summary
+        self.summary = summary = self.live.finish(status)
+        if self.attached:
+            self.app.last_summary = summary
+        return summary
 
     def end(self, status: str) -> None:
         """Finish the session and show the results (pops any overlay first)."""
         if self.summary is not None:
             return
-        self._finish(status)
+        summary = self._finish(status)
         kit = getattr(self.view, "kit", None)
         if status == "complete" and kit is not None:
             kit.sounds.play("end")
         if self.stack.top is not self:
             self.stack.pop_to(self)
         self.app.nav.results(
-            self.summary, options=self.options, choice=self.choice, plan_next=self.plan_next
+            summary, options=self.options, choice=self.choice, plan_next=self.plan_next
         )
 
     # -- drawing ---------------------------------------------------------------
     def _surfaces(self, surface: Any) -> tuple[Any, Any]:
         """(play area, view below the HUD bar) as subsurfaces, cached per window and layout."""
         area = self.play_area(surface.get_size())
-        rect = self.hud.view_rect(area.size)
+        rect = self._hud.view_rect(area.size)
         key = (id(surface), tuple(area), tuple(rect))
         cached = self._view_cache
         if cached is None or cached[0] != key:
@@ -313,7 +334,7 @@ class PlayScene(Scene):
 
     def draw(self, surface: Any, alpha: float) -> None:
         t0 = time.perf_counter()
-        session = self.session
+        session = self.live
         intro = self.intro
         if intro is not None and intro.covers_game:
             intro.draw(surface)
@@ -329,7 +350,7 @@ class PlayScene(Scene):
         if top is not self and getattr(top, "hides_banner", False):
             paused = None  # the pause overlay says it itself
         status = self.view.status(snap) if hasattr(self.view, "status") else {}
-        self.hud.draw(
+        self._hud.draw(
             area,
             title=self.title,
             score=float(snap.get("score", session.score)),

@@ -6,10 +6,10 @@ controls are :class:`~game.ui.therapist_controls.TherapistControls`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any  # Any: pygame surfaces and events, pygame_gui widgets
 
 from game.ui.layout import Layout
-from game.ui.scenes import MessageArea
+from game.ui.scenes import MessageArea, Playing
 from game.ui.therapist_controls import TherapistControls
 
 
@@ -26,7 +26,7 @@ class TherapistOverlay(TherapistControls):
     passes_update = True  # the game keeps running under it
     keep_ui = True
 
-    def __init__(self, play: Any) -> None:
+    def __init__(self, play: Playing) -> None:
         super().__init__(play)
         self.collapsed = False
 
@@ -45,7 +45,7 @@ class TherapistOverlay(TherapistControls):
         return max(L.px(340), min(L.px(480), round(size[0] * 0.36)))
 
     def _setting(self) -> float:
-        return self.app.ui_scale_setting if self.app is not None else 1.0
+        return self.app.ui_scale_setting if self.attached else 1.0
 
     def reserved_width(self, size: tuple[int, int]) -> int:
         """Pixels at the right of the window that the game leaves to this panel."""
