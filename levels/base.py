@@ -230,9 +230,7 @@ class LevelSpec:
     subject_config: (
         Callable[[LevelConfig, SubjectStore, str], tuple[LevelConfig, str | None]] | None
     ) = None
-    compare_sessions: Callable[[Sequence[StoredSession]], list[tuple[str, list[str]]]] | None = (
-        None
-    )
+    compare_sessions: Callable[[Sequence[StoredSession]], list[tuple[str, list[str]]]] | None = None
     control_hz: int = 240
     protocols: tuple[str, ...] = ("training", "evaluation")
     input_help: tuple[str, ...] = ()

@@ -118,17 +118,27 @@ class Problem:
 
 
 class RecordedTick(Protocol):
-    """What the replay check compares per recorded tick (``game.store.Record`` has it)."""
+    """What the replay check compares per recorded tick (``game.store.Record`` has it,
+    read only)."""
 
-    t: float
-    sample: Sample | None
-    adapt: Any
-    error: tuple[float, ...]
-    trial_outcome: float | None
-    signals: Mapping[str, float]
-    outputs: Mapping[str, float]
-    #: every sample of the tick's batch (a level with ``wants_batches``), else None
-    batch: Sequence[Sample] | None
+    @property
+    def t(self) -> float: ...
+    @property
+    def sample(self) -> Sample | None: ...
+    @property
+    def adapt(self) -> Any: ...
+    @property
+    def error(self) -> tuple[float, ...]: ...
+    @property
+    def trial_outcome(self) -> float | None: ...
+    @property
+    def signals(self) -> Mapping[str, float]: ...
+    @property
+    def outputs(self) -> Mapping[str, float]: ...
+    @property
+    def batch(self) -> Sequence[Sample] | None:
+        """Every sample of the tick's batch (a level with ``wants_batches``), else None."""
+        ...
 
 
 class SessionRunner(Protocol):

@@ -7,13 +7,16 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: JSON-like summaries and parameter values
 
 from game.cli.parser import EXIT_OK, PROG, UsageError, device_names, one_line, split_pairs
 from game.cli.records import open_db
 
+if TYPE_CHECKING:
+    from game.runtime.options import SessionOptions
 
-def _play_options(args: argparse.Namespace) -> Any:
+
+def _play_options(args: argparse.Namespace) -> SessionOptions:
     from devices.registry import INPUT_SOURCES as LEGACY_INPUT_DEVICES
     from game.runtime.options import SessionOptions, parse_input, parse_options, parse_player
     from levels import base as levels_base

@@ -7,12 +7,16 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: JSON-like summaries and stored rows
 
 from game.cli.parser import EXIT_FAILED, EXIT_OK, UsageError, frame_size, one_line, split_pairs
 
+if TYPE_CHECKING:
+    from game.programs.plans import StepState
+    from game.store import SessionStore
 
-def open_db(args: argparse.Namespace, read_only: bool | None = False) -> Any:
+
+def open_db(args: argparse.Namespace, read_only: bool | None = False) -> SessionStore:
     """The ``--db`` store; ``read_only=None`` opens a file that cannot be written read-only."""
     from game.runtime.settings import open_store
 
@@ -140,7 +144,7 @@ def _subject_arg(subject: str) -> str:
         raise UsageError(f"--subject: {one_line(exc)}") from None
 
 
-def _known_subject(store: Any, subject: str) -> None:
+def _known_subject(store: SessionStore, subject: str) -> None:
     if not store.has_subject(subject):
         raise UsageError(f"unknown subject {subject!r}; add it with 'subjects add {subject}'")
 
@@ -216,7 +220,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     parse_player(args.player)
     db = args.db if args.db is not None else default_db_path()
 
-    def said(step: Any, summary: dict[str, Any]) -> None:
+    def said(step: StepState, summary: dict[str, Any]) -> None:
         print(
             f"step {step.index + 1} ({step.step.title()}): session {summary.get('session_id')} "
             f"{summary.get('status')}, score {float(summary.get('score') or 0.0):.1f}",

@@ -29,11 +29,12 @@ import logging
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: JSON-like summaries
 
 from game.runtime.build import headless_session, run_headless, run_session
 from game.runtime.options import SessionOptions, parse_pair
 from levels.mirror_square.config import MirrorSquareConfig
+from levels.mirror_square.model import MirrorSquareLevel
 from levels.mirror_square.subject import (
     SUBJECT_MODEL_KEY,
     config_for_subject,
@@ -110,7 +111,9 @@ def run_sweeps(
                 seed=seed + 100 * n + m,
             )
             run_session(session)
-            rec = sweep_records(session.level.windows, session.config)
+            level = session.level
+            assert isinstance(level, MirrorSquareLevel)  # headless_session(GAME) made it
+            rec: dict[str, Any] = sweep_records(level.windows, session.config)
             rec["impairment"] = imp
             rec["healthy_damping"] = kh
             sweeps.append(rec)

@@ -33,9 +33,13 @@ import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: values of plan files and stored rows (JSON)
 
 from game.runtime.settings import open_store, override_text
+
+if TYPE_CHECKING:
+    from game.runtime.options import SessionOptions
+    from game.store import SessionStore
 
 PLANS_DIR = Path(__file__).resolve().parents[2] / "assets" / "plans"
 
@@ -303,7 +307,7 @@ class PlanProgress:
         }
 
 
-def progress(store: Any, subject: str) -> PlanProgress | None:
+def progress(store: SessionStore, subject: str) -> PlanProgress | None:
     """The subject's active plan and what was done of it; None without a plan."""
     from game.programs.progress import local_time
 
@@ -336,12 +340,12 @@ def step_options(
     step: PlanStep,
     subject: str,
     *,
-    db: Any = None,
+    db: Path | None = None,
     player: str | None = None,
     seed: int | None = None,
     device: str = "sim",
     base_overrides: Mapping[str, str] | None = None,
-) -> Any:
+) -> SessionOptions:
     """The :class:`~game.runtime.session.SessionOptions` of a plan step for ``subject``.
 
     ``base_overrides`` (the subject's preset, as ``--set`` strings) go under the
@@ -364,7 +368,7 @@ def step_options(
 
 
 def run_today(
-    db: Any,
+    db: Path | None,
     subject: str,
     *,
     player: str | None = "virtual",
@@ -405,6 +409,7 @@ def run_today(
                 base_overrides=preset,
             )
             session = build_session(options)
+            assert session.session_id is not None  # step options record the session
             store.start_plan_step(state.assignment_id, s.index, session.session_id)
             summary = run_session(session)
             summaries.append(summary)

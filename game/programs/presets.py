@@ -10,10 +10,15 @@ win over the computer's, explicit values over both.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: parameter values
+
+from levels.base import LevelSpec
+
+if TYPE_CHECKING:
+    from game.store import SessionStore
 
 
-def subject_values(store: Any, subject: str, spec: Any) -> dict[str, Any]:
+def subject_values(store: SessionStore, subject: str, spec: LevelSpec) -> dict[str, Any]:
     """The subject's current preset for ``spec``'s game, parsed and validated.
 
     A stored preset that no longer passes the game's table (a range changed)
@@ -28,7 +33,11 @@ def subject_values(store: Any, subject: str, spec: Any) -> dict[str, Any]:
 
 
 def save_subject_preset(
-    store: Any, subject: str, spec: Any, changes: Mapping[str, Any], source: str = "therapist"
+    store: SessionStore,
+    subject: str,
+    spec: LevelSpec,
+    changes: Mapping[str, Any],
+    source: str = "therapist",
 ) -> int:
     """Merge ``changes`` into the subject's preset, validate the whole, store it.
 

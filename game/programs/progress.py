@@ -19,7 +19,9 @@ import datetime as _dt
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any  # Any: values of stored sessions (JSON)
+
+from levels.base import LevelSpec
 
 #: name suffix -> unit shown after a label
 _UNITS: tuple[tuple[str, str], ...] = (
@@ -170,20 +172,20 @@ class Point:
         return self.kind == COMPLETE and math.isfinite(self.value)
 
 
-def session_kind(session: Mapping[str, Any], spec: Any = None) -> str:
+def session_kind(session: Mapping[str, Any], spec: LevelSpec | None = None) -> str:
     """``aborted`` for a session that did not end normally (or still runs), else
     ``calibration`` if the game says so (``LevelSpec.is_calibration``), else ``complete``."""
     if session.get("status") != "complete":
         return ABORTED
-    check = getattr(spec, "is_calibration", None)
+    check = spec.is_calibration if spec is not None else None
     if check is not None and check(session):
         return CALIBRATION
     return COMPLETE
 
 
-def session_condition(session: Mapping[str, Any], spec: Any = None) -> str:
+def session_condition(session: Mapping[str, Any], spec: LevelSpec | None = None) -> str:
     """The condition a session ran under (``LevelSpec.session_condition``; default: protocol)."""
-    name = getattr(spec, "session_condition", None)
+    name = spec.session_condition if spec is not None else None
     if name is not None:
         try:
             return str(name(session))
@@ -202,7 +204,7 @@ def measure_value(session: Mapping[str, Any], measure: str) -> float:
 
 
 def series(
-    sessions: Iterable[Mapping[str, Any]], spec: Any = None, measure: str = "score"
+    sessions: Iterable[Mapping[str, Any]], spec: LevelSpec | None = None, measure: str = "score"
 ) -> dict[str, list[Point]]:
     """``measure`` over the sessions (store dicts, oldest first), one list per condition.
 
@@ -231,10 +233,10 @@ def trend(points: Sequence[Point]) -> list[Point]:
     return [p for p in points if p.in_trend]
 
 
-def chart_measures(spec: Any, sessions: Sequence[Mapping[str, Any]]) -> list[str]:
+def chart_measures(spec: LevelSpec | None, sessions: Sequence[Mapping[str, Any]]) -> list[str]:
     """The measures worth a progress chart: the score, then each numeric key metric
     (per element) that some complete session of the game produced."""
-    names = tuple(getattr(spec, "key_metrics", ()) or ())
+    names = tuple(spec.key_metrics) if spec is not None else ()
     found: dict[str, None] = {}
     for row in sessions:
         if row.get("status") != "complete":

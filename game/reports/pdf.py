@@ -24,7 +24,7 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: stored sessions (JSON), matplotlib's PdfPages
 
 from game.programs.progress import (
     ABORTED,
@@ -38,8 +38,11 @@ from game.programs.progress import (
     session_kind,
     trend,
 )
-from levels.base import find
+from levels.base import LevelSpec, find
 from levels.view import STANDARD
+
+if TYPE_CHECKING:
+    from game.store import SessionStore
 
 A4 = (8.27, 11.69)  # inches
 #: the palette's series colours (colour-blind safe), as matplotlib hex
@@ -67,7 +70,7 @@ def _chunks(items: Sequence[Any], n: int) -> list[Sequence[Any]]:
     return [items[i : i + n] for i in range(0, len(items), n)] or [[]]
 
 
-def _plan_lines(store: Any, subject: str) -> list[str]:
+def _plan_lines(store: SessionStore, subject: str) -> list[str]:
     from game.programs.plans import PlanError, progress
 
     try:
@@ -103,9 +106,9 @@ def _plan_lines(store: Any, subject: str) -> list[str]:
     return lines
 
 
-def _session_table(sessions: Sequence[Mapping[str, Any]], spec: Any) -> list[str]:
+def _session_table(sessions: Sequence[Mapping[str, Any]], spec: LevelSpec | None) -> list[str]:
     """One block per session: id, date, condition, status, score, then its key metrics."""
-    names = tuple(getattr(spec, "key_metrics", ()) or ())
+    names = tuple(spec.key_metrics) if spec is not None else ()
     lines = []
     for row in sessions:
         kind = session_kind(row, spec)
@@ -196,7 +199,9 @@ def _progress_pages(pdf: Any, subject: str, game: str, rows: Sequence[Mapping[st
     return pages
 
 
-def adaptation_trace(store: Any, session_id: int, points: int = TRACE_POINTS) -> dict[str, Any]:
+def adaptation_trace(
+    store: SessionStore, session_id: int, points: int = TRACE_POINTS
+) -> dict[str, Any]:
     """Session time (s) and every channel element's value, thinned to about ``points``
     samples: ``{"t": [...], "channels": {"assistance mcp": [...], ...}}``."""
     rows = store.get_session(session_id)
@@ -219,7 +224,9 @@ def adaptation_trace(store: Any, session_id: int, points: int = TRACE_POINTS) ->
     return {"t": t, "channels": {k: v for k, v in values.items() if len(v) == len(t)}}
 
 
-def _channel_labels(spec: Any, config: Mapping[str, Any]) -> dict[str, tuple[str, ...]]:
+def _channel_labels(
+    spec: LevelSpec | None, config: Mapping[str, Any]
+) -> dict[str, tuple[str, ...]]:
     from adaptation.state import CHANNELS
 
     if spec is None:
@@ -236,7 +243,9 @@ def _channel_labels(spec: Any, config: Mapping[str, Any]) -> dict[str, tuple[str
     return {c: tuple(specs.get(c).labels) for c in CHANNELS if specs.get(c).labels}
 
 
-def _trace_pages(pdf: Any, store: Any, game: str, rows: Sequence[Mapping[str, Any]]) -> int:
+def _trace_pages(
+    pdf: Any, store: SessionStore, game: str, rows: Sequence[Mapping[str, Any]]
+) -> int:
     import matplotlib.pyplot as plt
 
     spec = find(game)
@@ -274,7 +283,7 @@ def _trace_pages(pdf: Any, store: Any, game: str, rows: Sequence[Mapping[str, An
     return pages
 
 
-def write_report(store: Any, subject: str, out: str | os.PathLike[str]) -> int:
+def write_report(store: SessionStore, subject: str, out: str | os.PathLike[str]) -> int:
     """Write the subject's report to ``out`` (PDF); returns the number of pages."""
     import matplotlib
 

@@ -20,10 +20,13 @@ import sys
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: pygame surfaces, fonts, rects; cv2, numpy
 
 from game.runtime.settings import override_text
 from levels.view import STANDARD, fit_text
+
+if TYPE_CHECKING:
+    from game.runtime.options import SessionOptions
 
 CODECS = {".mp4": "mp4v", ".m4v": "mp4v", ".avi": "MJPG", ".mov": "mp4v"}
 TRACE_COLOURS = STANDARD.series
@@ -34,7 +37,7 @@ class VideoError(ValueError):
     """A video that cannot be made (unknown session, codec, size): one line."""
 
 
-def replay_options(session_row: Mapping[str, Any], db: str | os.PathLike[str]) -> Any:
+def replay_options(session_row: Mapping[str, Any], db: str | os.PathLike[str]) -> SessionOptions:
     """Options that play a stored session back with its own parameters and seed."""
     from game.runtime.options import SessionOptions
 
@@ -47,7 +50,7 @@ def replay_options(session_row: Mapping[str, Any], db: str | os.PathLike[str]) -
         subject=None,
         protocol=str(session_row.get("protocol") or "training"),
         seed=session_row.get("seed"),
-        db=db,
+        db=Path(db),
         overrides={
             k: override_text(v) for k, v in params.items() if not isinstance(v, (dict, list))
         },
@@ -196,12 +199,13 @@ def render_video(
     duration = float(row.get("duration_s") or 0.0)
     if seconds is not None:
         duration = min(duration, seconds) if duration else seconds
-    panel = plot = None
+    panel: Any = None  # the trace panel (a pygame Surface) and its plot rect
+    plot: Any = None
     if trace is not None:
         font = pygame.font.Font(None, 20 if w >= 1000 else 16)
         panel, plot = trace_panel((w, panel_h), trace, font, duration)
     out.parent.mkdir(parents=True, exist_ok=True)
-    writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*codec), float(fps), (w, h))
+    writer = cv2.VideoWriter(str(out), cv2.VideoWriter.fourcc(*codec), float(fps), (w, h))
     if not writer.isOpened():
         session.finish("aborted")
         raise VideoError(f"{out.name}: opencv cannot write {codec} video here")

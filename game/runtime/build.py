@@ -16,7 +16,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: parameter values, pygame surfaces
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from adaptation.params import ParameterError, apply_overrides
 from adaptation.persistence import (
     LawContext,
 )
-from devices.base import Drivable, Reseedable
+from devices.base import Device, Drivable, Reseedable
 from devices.base import unwrap as unwrap_device
 from devices.clock import Clock, ManualClock
 from devices.registry import INPUT_SOURCES
@@ -43,7 +43,12 @@ from game.runtime.options import (
 )
 from game.runtime.session import Session
 from levels import base as levels_base
-from levels.base import NO_INPUT, LevelSpec
+from levels.base import NO_INPUT, LevelConfig, LevelSpec, Player
+
+if TYPE_CHECKING:  # imported where they are used
+    from devices.replay import Recording
+    from devices.safety import SafetyLimits
+    from game.store import SessionStore
 
 
 class SessionStartError(RuntimeError):
@@ -53,14 +58,16 @@ class SessionStartError(RuntimeError):
 RENDER_SIZE = (1280, 720)
 
 
-def _is_simulated(device: Any) -> bool:
+def _is_simulated(device: Device) -> bool:
     return isinstance(unwrap_device(device), Drivable)
 
 
-def _make_device(name: str, spec: LevelSpec, config: Any, options: Mapping[str, str]) -> Any:
+def _make_device(
+    name: str, spec: LevelSpec, config: LevelConfig, options: Mapping[str, str]
+) -> Device:
     from devices.registry import DeviceContext, make_device
 
-    def load_recording(session_id: int) -> Any:  # a replay's recording, from the store
+    def load_recording(session_id: int) -> Recording:  # a replay's recording, from the store
         from game.store import recording_loader
 
         return recording_loader(options.get("db"))(session_id)
@@ -68,13 +75,13 @@ def _make_device(name: str, spec: LevelSpec, config: Any, options: Mapping[str, 
     return make_device(name, spec, config, options, DeviceContext(load_recording=load_recording))
 
 
-def _make_safety(device: Any, clock: Clock) -> Any:
+def _make_safety(device: Device, clock: Clock) -> SafetyLimits:
     from devices.safety import SafetyLimits
 
     return SafetyLimits(device, clock)
 
 
-def load_config(spec: LevelSpec, options: SessionOptions) -> Any:
+def load_config(spec: LevelSpec, options: SessionOptions) -> LevelConfig:
     """The level config: defaults, saved settings, the TOML file, ``--set`` (validated first)."""
     values: dict[str, Any] = dict(options.saved_values)
     if options.config_file is not None:
@@ -89,7 +96,7 @@ def load_config(spec: LevelSpec, options: SessionOptions) -> Any:
 
 def make_engine(
     spec: LevelSpec,
-    config: Any,
+    config: LevelConfig,
     protocol: str,
     rng: np.random.Generator,
     *,
@@ -130,11 +137,11 @@ def make_engine(
 
 def make_player(
     spec: LevelSpec,
-    config: Any,
+    config: LevelConfig,
     options: Mapping[str, str],
     rng: np.random.Generator,
     what: str = "--player virtual",
-) -> Any:
+) -> Player:
     """The game's virtual player with ``--player virtual:`` ``options``, reset from ``rng``.
 
     A refused option raises :class:`SessionError` starting with ``what``.
@@ -151,7 +158,7 @@ def make_player(
 
 def headless_session(
     game: str | LevelSpec,
-    config: Any | None = None,
+    config: LevelConfig | None = None,
     *,
     protocol: str = "training",
     seed: int = 0,
@@ -345,7 +352,9 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
     return session
 
 
-def _undo_build(store: Any | None, session_id: int | None, safety: Any | None) -> None:
+def _undo_build(
+    store: SessionStore | None, session_id: int | None, safety: SafetyLimits | None
+) -> None:
     """Release what a failed :func:`build_session` had opened (best effort, then re-raise)."""
     try:
         if safety is not None:

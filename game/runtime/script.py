@@ -20,12 +20,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: values as read from a script's TOML
 
 from adaptation.state import CHANNELS
 from game.runtime.textfiles import TextFileError, parse_toml, read_text_file
 from game.store.privacy import FreeText
-from levels.base import NO_INPUT, InputState
+from levels.base import NO_INPUT, InputState, LevelConfig, LevelSpec
 from levels.params import ParameterError
 
 ACTION_KINDS: tuple[str, ...] = ("pin", "unpin", "set", "pause", "resume")
@@ -88,7 +88,7 @@ class Script:
     end: float | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
 
-    def check_against(self, spec: Any, config: Any) -> None:
+    def check_against(self, spec: LevelSpec, config: LevelConfig) -> None:
         """Validate ``set`` names/values and ``pin`` lengths for one game.
 
         Raises :class:`ScriptError` naming the file and the entry.

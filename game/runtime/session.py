@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any  # Any: parameter values, JSON-like summaries
 
 import numpy as np
 
@@ -571,7 +571,7 @@ class Session:
                         drive(zero_effort)
                     else:
                         drive(human_effort(inputs, act(observation(), dt) if act else None))
-                    advance(dt)
+                    advance(dt)  # type: ignore[misc]  # bound whenever drive is (self._hot)
                 if batched:
                     batch = self._read_batch()
                     sample = batch.latest

@@ -39,10 +39,11 @@ import os
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: parameter and setting values as read from TOML
 
 from game.runtime.textfiles import TextFileError, parse_toml, read_text_file
 from game.store import SessionStore, default_db_path
+from levels.base import LevelConfig, LevelSpec
 from levels.params import ParameterError, apply_overrides
 
 APP_NAME = "motortrain"
@@ -88,7 +89,7 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise SettingsError(str(exc)) from None
 
 
-def validate_values(spec: Any, values: Mapping[str, Any], where: str) -> dict[str, Any]:
+def validate_values(spec: LevelSpec, values: Mapping[str, Any], where: str) -> dict[str, Any]:
     """Parse every value against ``spec``'s table and check the whole config.
 
     Returns the parsed values; raises :class:`SettingsError` naming ``where``,
@@ -118,7 +119,7 @@ def validate_values(spec: Any, values: Mapping[str, Any], where: str) -> dict[st
     return parsed
 
 
-def read_config_file(path: str | Path, spec: Any) -> dict[str, Any]:
+def read_config_file(path: str | Path, spec: LevelSpec) -> dict[str, Any]:
     """Read a level config file (module docstring) and return its validated values."""
     p = Path(path)
     data = _read_toml(p)
@@ -240,7 +241,7 @@ class UserSettings:
             raise SettingsError(f"setting {key} must be a {want.__name__}, got {value!r}")
         self.app[key] = value
 
-    def game_values(self, spec: Any) -> dict[str, Any]:
+    def game_values(self, spec: LevelSpec) -> dict[str, Any]:
         """The saved, validated parameter values of one game (empty when none).
 
         Raises :class:`SettingsError` when the saved values no longer pass the
@@ -249,11 +250,11 @@ class UserSettings:
         values = self.games.get(spec.name, {})
         return validate_values(spec, values, f"{self.path} [games.{spec.name}]")
 
-    def config_for(self, spec: Any) -> Any:
+    def config_for(self, spec: LevelSpec) -> LevelConfig:
         """The game's default config with the saved values applied."""
         return apply_overrides(spec.default_config(), self.game_values(spec))
 
-    def set_game_values(self, spec: Any, values: Mapping[str, Any]) -> Any:
+    def set_game_values(self, spec: LevelSpec, values: Mapping[str, Any]) -> LevelConfig:
         """Validate ``values`` (all or nothing), keep them and return the new config.
 
         Values equal to the default are dropped from the file. Raises
@@ -272,7 +273,7 @@ class UserSettings:
         self.games[spec.name] = {k: v for k, v in parsed.items() if v != rows[k].default}
         return config
 
-    def reset_game(self, spec: Any) -> None:
+    def reset_game(self, spec: LevelSpec) -> None:
         self.games.pop(spec.name, None)
 
     def to_dict(self) -> dict[str, Any]:

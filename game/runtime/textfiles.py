@@ -14,7 +14,7 @@ import os
 import stat
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: plain JSON-like values
 
 #: the largest config, script or settings file read, bytes (1 MiB)
 MAX_TEXT_BYTES = 1 << 20

@@ -23,7 +23,7 @@ import sqlite3
 import stat
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Self  # Any: JSON-like values and SQLite row values
 
 from adaptation.engine import ParamChange
 from adaptation.state import AdaptState
@@ -338,7 +338,7 @@ class StoreTables:
             self._conn.close()
             self._conn = None
 
-    def __enter__(self) -> StoreTables:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -10,7 +10,7 @@ import dataclasses
 import hashlib
 import struct
 from collections.abc import Iterator, Mapping
-from typing import Any
+from typing import Any  # Any: JSON-like values and SQLite row values
 
 import numpy as np
 
@@ -119,9 +119,9 @@ def first_difference(store: StoreTables, session_a: int, session_b: int) -> str 
         if a is sentinel or b is sentinel:
             longer, first = (session_b, b) if a is sentinel else (session_a, a)
             return f"session {longer} has more samples (from seq {first.seq})"
-        why = _record_difference(a, b)  # type: ignore[arg-type]
+        why = _record_difference(a, b)
         if why:
-            return f"sample seq {a.seq} (t={a.t!r} s): {why}"  # type: ignore[union-attr]
+            return f"sample seq {a.seq} (t={a.t!r} s): {why}"
     for what, read in (("event", store.read_events), ("param change", store.read_param_changes)):
         xa, xb = read(session_a), read(session_b)
         for i, (a, b) in enumerate(zip(xa, xb, strict=False)):

@@ -12,7 +12,7 @@ import json
 import os
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: JSON-like values and SQLite row values
 
 import numpy as np
 
@@ -127,7 +127,8 @@ def export_csv(
         state, those of the adaptation state (empty when inherited), and
         whether the row inherits the previous row's adaptation cells.
         """
-        pairs, adapt = [], []
+        pairs: list[tuple[int, int]] = []
+        adapt: list[tuple[int, int]] = []
         for k, (start, _) in lay.bounds().items():
             if k in NAMED_SEGMENTS:
                 cols = [prefix[k] + n for n in getattr(lay, k)]
@@ -178,8 +179,8 @@ def export_csv(
                     )
             else:
                 adapt_cells = [(c, text[v]) for c, v in adapt_pairs]
-            for c, v in adapt_cells:
-                row[c] = v
+            for c, cell in adapt_cells:
+                row[c] = cell
             yield row
 
     def event_data(data: Any) -> Any:
@@ -191,7 +192,7 @@ def export_csv(
         ).fetchone()
         is not None
     )
-    names_out = ("samples.csv", "events.csv", "param_changes.csv", "session.json")
+    names_out: tuple[str, ...] = ("samples.csv", "events.csv", "param_changes.csv", "session.json")
     if has_batches:
         names_out += ("batches.csv",)
     finals = [out / name for name in names_out]

@@ -12,7 +12,7 @@ import json
 import os
 import socket
 import sys
-from typing import Any
+from typing import Any  # Any: JSON-like values and SQLite row values
 
 from game.store import privacy
 

@@ -28,7 +28,7 @@ import stat
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: JSON-like values and SQLite row values
 
 log = logging.getLogger(__name__)
 

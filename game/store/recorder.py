@@ -11,13 +11,14 @@ import sqlite3
 import struct
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any  # Any: JSON-like values and SQLite row values
 
 import numpy as np
 
 from adaptation.engine import ParamChange
 from adaptation.state import CHANNELS, AdaptState
 from devices.base import Sample, SampleBatch, SampleBlock
+from devices.clock import Clock
 from game.store import privacy
 from game.store.db import StoreTables
 from game.store.errors import StoreError
@@ -62,7 +63,7 @@ class SessionRecorder:
         store: StoreTables,
         session_id: int,
         *,
-        clock: Callable[[], float] | Any = time.monotonic,
+        clock: Callable[[], float] | Clock = time.monotonic,
         max_interval_s: float = 0.05,
         max_rows: int = 2000,
         max_pending: int = 200_000,
@@ -180,21 +181,21 @@ class SessionRecorder:
         else:
             inherit = self._has_prev
         perf = result.perf
-        x = perf.error
-        rb = packer(len(x))(*x) if x else b""
+        error = perf.error
+        rb = packer(len(error))(*error) if error else b""
         outcome = perf.trial_outcome
         if outcome is not None:
             outcome = float(outcome)
-        x = perf.signals
-        if x:
-            sk = tuple(x)
-            sb = self._pack_named(x, sk, "perf.signals")
+        signals = perf.signals
+        if signals:
+            sk = tuple(signals)
+            sb = self._pack_named(signals, sk, "perf.signals")
         else:
             sk, sb = (), b""
-        x = result.outputs
-        if x:
-            ok = tuple(x)
-            ob = self._pack_named(x, ok, "outputs")
+        outputs = result.outputs
+        if outputs:
+            ok = tuple(outputs)
+            ob = self._pack_named(outputs, ok, "outputs")
         else:
             ok, ob = (), b""
         key = (len(pb), len(vb), len(fb), le, ek, self._adapt_lens, len(rb), sk, ok, inherit)

@@ -14,7 +14,7 @@ import struct
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: JSON-like values and SQLite row values
 
 import numpy as np
 
@@ -88,10 +88,10 @@ def sample_blobs(sample: Sample) -> tuple[bytes, bytes, bytes, bytes, int | None
     vb = a.tobytes() if type(a) is np.ndarray and a.dtype is F64 else array_blob(a)
     a = sample.force
     fb = a.tobytes() if type(a) is np.ndarray and a.dtype is F64 else array_blob(a)
-    a = sample.emg
-    if a is None:
+    e = sample.emg
+    if e is None:
         return pb, vb, fb, b"", None
-    mb = a.tobytes() if type(a) is np.ndarray and a.dtype is F64 else array_blob(a)
+    mb = e.tobytes() if type(e) is np.ndarray and e.dtype is F64 else array_blob(e)
     return pb, vb, fb, mb, len(mb)
 
 
@@ -190,7 +190,9 @@ class Layout:
     @classmethod
     def from_json(cls, text: str) -> Layout:
         d = json.loads(text)
-        fields = {k: tuple(d[k]) if k in NAMED_SEGMENTS else d[k] for k in SEGMENTS if k in d}
+        fields: dict[str, Any] = {
+            k: tuple(d[k]) if k in NAMED_SEGMENTS else d[k] for k in SEGMENTS if k in d
+        }
         return cls(**fields, adapt_inherited=bool(d.get("adapt_inherited", False)))
 
     def width(self, segment: str) -> int:
@@ -308,7 +310,7 @@ def row_decoder(layout: Layout, adapt_cache: dict[bytes, AdaptState]) -> Callabl
             seq=seq,
             t=nan_if_none(t),
             sample=sample,
-            adapt=adapt,
+            adapt=adapt,  # type: ignore[arg-type]  # never None: None fails the check above
             error=tuple(arr[r0:r1].tolist()),
             trial_outcome=outcome,
             signals=dict(zip(signal_names, arr[s0:s1].tolist(), strict=True)),

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: the recorder's keyword options (as SessionRecorder's)
 
 from game.store import digest, export
 from game.store.recorder import SessionRecorder

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from typing import Any
+from typing import Any  # Any: JSON-like values and SQLite row values
 
 from game.store.db import StoreTables
 from game.store.errors import FreeTextRefused

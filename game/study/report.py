@@ -16,7 +16,7 @@ import csv
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: values of study files and metrics (JSON)
 
 import numpy as np
 

@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO  # Any: metrics and rows (JSON)
 
 import numpy as np
 
@@ -121,7 +121,9 @@ def resolve_pins(
     spec = levels_base.get(game)
     specs = spec.channel_specs(apply_overrides(spec.default_config(), dict(params)))
     return {
-        ch: tuple(specs.get(ch).initial) if v == "initial" else tuple(v) for ch, v in pins.items()
+        # the only text a study's pin may hold is "initial" (game.study.spec)
+        ch: tuple(specs.get(ch).initial) if isinstance(v, str) else tuple(v)
+        for ch, v in pins.items()
     }
 
 
@@ -260,7 +262,7 @@ class StudyDB:
 class Progress:
     """One status line: subjects done of total, elapsed and estimated time left."""
 
-    def __init__(self, total: int, done: int, stream: Any = None) -> None:
+    def __init__(self, total: int, done: int, stream: TextIO | None = None) -> None:
         self.total, self.done, self.start_done = total, done, done
         self.t0 = time.perf_counter()
         self.stream = stream if stream is not None else sys.stderr

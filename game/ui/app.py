@@ -13,6 +13,7 @@ frame at a time with :meth:`App.step_frame` under ``SDL_VIDEODRIVER=dummy``.
 
 from __future__ import annotations
 
+import argparse
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -513,7 +514,7 @@ def _describe_input_event(kind: str, data: dict[str, Any]) -> str:
 
 
 # -- CLI entry points ---------------------------------------------------------
-def run_menu(args: Any) -> int:
+def run_menu(args: argparse.Namespace) -> int:
     """``python main.py``: open the window with the main menu. Returns the exit code."""
     app = App(
         db=getattr(args, "db", None),
