@@ -70,7 +70,9 @@ def cmd_emg(args: argparse.Namespace) -> int:
             for d in args.train
         ]
         test = [(r.samples, r.labels) for r in read_session_dir(args.test, config.rate_hz)]
-        result = cross_session(train, test, config, timed=True)
+        # a file without a label column gives labels None, which the pipeline takes as
+        # unlabelled; its Recording alias names only the labelled form
+        result = cross_session(train, test, config, timed=True)  # type: ignore[arg-type]
     except (EmgFileError, ValueError) as exc:
         raise UsageError(one_line(exc)) from None
     if args.json:

@@ -112,7 +112,7 @@ def draw_series_chart(
     lo, hi = nice_range(min(ys), max(ys), steps)
     dated = [p.when for p in finite if p.when is not None]
     t0 = min(dated) if dated else None
-    span = (max(dated) - t0).total_seconds() if dated else 0.0
+    span = (max(dated) - t0).total_seconds() if t0 is not None else 0.0
     order = {
         id(p): i for i, p in enumerate(sorted(finite, key=lambda q: (q.when is None, q.when or 0)))
     }  # noqa: E501

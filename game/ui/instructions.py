@@ -254,7 +254,11 @@ class InstructionsScene:
             from levels.view import font
 
             f = font(size)
-            wrapped = wrap(text, lambda s, f=f: f.size(s)[0] <= width)
+
+            def fits(s: str, f: Any = f) -> bool:
+                return bool(f.size(s)[0] <= width)
+
+            wrapped = wrap(text, fits)
             for k, line in enumerate(wrapped):
                 img = self.text.fit(line, size, colour, width)
                 rows.append((img, size // 2 if k == len(wrapped) - 1 else 0))
@@ -268,8 +272,11 @@ class InstructionsScene:
         demo = self._demo_surface
         if demo is None or demo.get_size() != rect.size:
             demo = self._demo_surface = pygame.Surface(rect.size)
+        draw = self.demo
+        if draw is None:
+            return
         try:
-            self.demo(demo, self.t)
+            draw(demo, self.t)
         except Exception:  # a broken demonstration must not keep a game from starting
             self.demo = None
             return

@@ -164,7 +164,7 @@ def _text_size(el: Any, text: str) -> tuple[int, int]:
     font = getattr(el, "font", None)
     if font is None or not text:
         return (0, 0)
-    return tuple(font.get_rect(text).size)  # type: ignore[return-value]
+    return tuple(font.get_rect(text).size)
 
 
 def layout_problems(manager: Any, window_size: tuple[int, int]) -> list[str]:

@@ -137,7 +137,7 @@ class TherapistControls(GuiScene):
         return self.session.live_parameters()
 
     # -- layout --------------------------------------------------------------------
-    def build_controls(self, container: Any, x: int, y: int, width: int) -> int:
+    def build_controls(self, container: Any, x: int, y: int, width: float) -> int:
         """Channel rows and live parameters from (x, y) in ``container``; returns the end y."""
         import pygame
         from pygame_gui.elements import UIButton, UIDropDownMenu, UILabel, UITextEntryLine
@@ -196,8 +196,9 @@ class TherapistControls(GuiScene):
             names = sorted(live)
             if self.param_name not in live:
                 self.param_name = names[0]
+            choices: list[str | tuple[str, str]] = list(names)
             el["param"] = UIDropDownMenu(
-                names,
+                choices,
                 self.param_name,
                 pygame.Rect(x, y, width, row_h),
                 m,
@@ -295,7 +296,7 @@ class TherapistControls(GuiScene):
         elif event.type == pygame_gui.UI_DROP_DOWN_MENU_CHANGED and event.ui_element is self.el.get(
             "param"
         ):
-            opt = event.ui_element.selected_option
+            opt = self.el["param"].selected_option
             self.param_name = opt[1] if isinstance(opt, tuple) else opt
             self.refresh()
             return True

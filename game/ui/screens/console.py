@@ -294,7 +294,7 @@ class ConsoleScene(TherapistControls):
         gap = L.px(8)
         cell_w = (rect.width - (cols - 1) * gap) // cols
         cell_h = (rect.height - (rows - 1) * gap) // rows
-        t_now = float(self.play.session.t)
+        t_now = float(trends.session.t)
         t_range = (max(0.0, t_now - trends.window_s), max(t_now, 1e-6))
         for i, (name, series) in enumerate(groups):
             r, c = divmod(i, cols)
@@ -338,7 +338,7 @@ class ConsoleScene(TherapistControls):
         y_leg = plot.bottom + 3
         for k, s in enumerate(series):
             colour = pal.series[k % len(pal.series)]
-            pts = polyline(s.t, s.v, tuple(plot), t_range, (lo, hi))
+            pts = polyline(s.t, s.v, (plot.x, plot.y, plot.width, plot.height), t_range, (lo, hi))
             if len(pts) > 1:
                 pygame.draw.lines(surface, colour, False, pts, 2)
             elif pts:
@@ -378,7 +378,7 @@ class ConsoleWindow:
 
     @property
     def size(self) -> tuple[int, int]:
-        return tuple(self.window.size)  # type: ignore[return-value]
+        return tuple(self.window.size)
 
     @property
     def surface(self) -> Any:

@@ -109,14 +109,17 @@ class HistoryScene(GuiScene):
             text=self.message,
             error=self.message_is_error,
         )
-        options = [(self.ALL, self.ALL)] + [(g, g) for g in self.games()]
+        options: list[str | tuple[str, str]] = [(self.ALL, self.ALL)]
+        options += [(g, g) for g in self.games()]
         start = self.game if self.game is not None else self.ALL
         half = (lw - gap) // 2
         el["game"] = UIDropDownMenu(options, (start, start), pygame.Rect(x0, y0, half, 34), m)
         measures = self.measures()
         if self.measure not in measures:
             self.measure = "score"
-        mopts = [(metric_label(n) if n != "score" else "Score", n) for n in measures]
+        mopts: list[str | tuple[str, str]] = [
+            (metric_label(n) if n != "score" else "Score", n) for n in measures
+        ]
         current = next(o for o in mopts if o[1] == self.measure)
         el["measure"] = UIDropDownMenu(
             mopts, current, pygame.Rect(x0 + half + gap, y0, lw - half - gap, 34), m
@@ -124,7 +127,8 @@ class HistoryScene(GuiScene):
         body_top = y0 + 34 + gap
         body_bottom = by - msg_h - 12
         rows = self.shown()
-        items = [(session_line(r), str(r["id"])) for r in rows] or [("No sessions yet.", "")]
+        items: list[str | tuple[str, str]] = [(session_line(r), str(r["id"])) for r in rows]
+        items = items or [("No sessions yet.", "")]
         if wide:
             list_rect = pygame.Rect(x0, body_top, lw, body_bottom - body_top)
             chart = pygame.Rect(x0 + lw + 24, y0, w - (x0 + lw + 24) - x0, body_bottom - y0)

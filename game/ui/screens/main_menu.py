@@ -321,7 +321,7 @@ class MainMenu(GuiScene):
             UILabel(pygame.Rect(x, y, label_w, row_h), label, m, container)
             rect = pygame.Rect(fx, y, fw, row_h)
             if key == "subject":
-                subj_opts = self.subjects or [NO_SUBJECT]
+                subj_opts: list[str | tuple[str, str]] = [*(self.subjects or [NO_SUBJECT])]
                 el["subject"] = UIDropDownMenu(
                     subj_opts,
                     c.subject or NO_SUBJECT,
@@ -348,7 +348,9 @@ class MainMenu(GuiScene):
                 )
             elif key == "game":
                 if self.games:
-                    titles = [(gspec.title, name) for name, gspec in self.games.items()]
+                    titles: list[str | tuple[str, str]] = [
+                        (gspec.title, name) for name, gspec in self.games.items()
+                    ]
                     start = next(t for t in titles if t[1] == c.game)
                     el["game"] = UIDropDownMenu(
                         titles, start, rect, m, container, expansion_height_limit=L.px(260)

@@ -9,11 +9,14 @@ Without a plan it offers the shipped plans to assign.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: pygame events, pygame_gui widgets
 
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.format import format_clock
 from game.ui.scenes import GuiScene, MessageArea
+
+if TYPE_CHECKING:
+    from game.programs.plans import PlanProgress
 
 
 class PlanScene(GuiScene):
@@ -32,7 +35,7 @@ class PlanScene(GuiScene):
         self.subject = subject
         self.rest_left = max(0.0, float(rest_s))
         self.choice = choice
-        self.state: Any = None
+        self.state: PlanProgress | None = None
         self.error: str | None = None
 
     def enter(self) -> None:
@@ -92,7 +95,7 @@ class PlanScene(GuiScene):
         by = h - bh - 10
         msg_h = 44 if h >= 480 else 30
         y0 = 8 + title_h + 6
-        names = list(shipped_plans()) or ["(none)"]
+        names: list[str | tuple[str, str]] = [*(shipped_plans() or ["(none)"])]
         half = min(420, (w - 2 * x0) // 2)
         el["plans"] = UIDropDownMenu(names, names[0], pygame.Rect(x0, y0, half, 34), m)
         el["assign"] = UIButton(pygame.Rect(x0 + half + 8, y0, min(220, w - 2 * x0 - half - 8), 34),
@@ -174,8 +177,9 @@ class PlanScene(GuiScene):
 
         self.rest_left = 0.0
         self.load()
-        nxt = None if self.state is None else self.state.next_step()
-        if nxt is None:
+        state = self.state
+        nxt = None if state is None else state.next_step()
+        if state is None or nxt is None:
             self.say("Nothing to start: the plan is finished.", error=True)
             return False
         choice = self.choice
@@ -187,7 +191,8 @@ class PlanScene(GuiScene):
             options = step_options(nxt.step, self.subject, db=self.app.db_path, player=player,
                                    base_overrides=preset)  # fmt: skip
             session = build_session(options, clock=self.app.clock)
-            self.app.store.start_plan_step(self.state.assignment_id, nxt.index, session.session_id)
+            assert session.session_id is not None  # step options record the session
+            self.app.store.start_plan_step(state.assignment_id, nxt.index, session.session_id)
             self.app.start_session(
                 options,
                 session=session,

@@ -23,7 +23,7 @@ class ChoiceField:
     """A drop-down for parameters with fixed choices (and booleans), used like a text entry."""
 
     def __init__(self, options: list[str], value: str, rect: Any, manager: Any, container: Any):
-        self.options = options
+        self.options: list[str | tuple[str, str]] = list(options)
         self.rect = rect
         self.manager = manager
         self.container = container
@@ -246,7 +246,7 @@ class SettingsMenu(GuiScene):
             self.say("Nothing changed.")
             return True
         if self.subject is not None:
-            return self.save_preset(changes)
+            return self.save_preset(changes, self.subject)
         settings = self.app.settings
         before = {k: dict(v) for k, v in settings.games.items()}
         try:
@@ -269,8 +269,8 @@ class SettingsMenu(GuiScene):
         self.say(f"Saved {len(changes)} change(s) for {self.spec.title}.")
         return True
 
-    def save_preset(self, changes: dict[str, str]) -> bool:
-        """Save for a chosen subject: the changes go into the subject's preset (a new
+    def save_preset(self, changes: dict[str, str], subject: str) -> bool:
+        """Save for the chosen ``subject``: the changes go into the subject's preset (a new
         version), all or nothing; the menu shows what happened."""
         from game.programs.presets import save_subject_preset
         from game.runtime.settings import SettingsError
@@ -279,7 +279,7 @@ class SettingsMenu(GuiScene):
 
         try:
             version = save_subject_preset(
-                self.app.store, self.subject, self.spec, changes, source="settings menu"
+                self.app.store, subject, self.spec, changes, source="settings menu"
             )
         except (ParameterError, SettingsError) as exc:
             bad = next((n for n in changes if n in str(exc)), None)
