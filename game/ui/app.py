@@ -323,9 +323,7 @@ class App:
         for kind, data in self.input_hub.drain_events():
             self.notify(_describe_input_event(kind, data))
             for scene in self.stack.scenes:
-                hook = getattr(scene, "on_input_event", None)
-                if hook is not None:
-                    hook(kind, data)
+                scene.on_input_event(kind, data)
         return out
 
     def step_frame(

@@ -23,9 +23,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: pygame surfaces and fonts; a view's optional extras
 
+from levels.base import LevelView
 from levels.view import STANDARD, Palette, Sounds, TextCache
+
+if TYPE_CHECKING:
+    from game.runtime.session import Session
+    from game.ui.scenes import Host
 
 COUNTDOWN_S = 3.0  # "3", "2", "1", one second each
 GO_S = 0.6  # "Go!" stays this long over the running game
@@ -33,28 +38,21 @@ AUTO_START_S = 20.0  # the instructions start the countdown by themselves after 
 START_KEYS = ("space", "return", "enter", "kp enter")
 
 
-def wants_instructions(session: Any) -> bool:
+def wants_instructions(session: Session) -> bool:
     """True when a person plays this session: no virtual player and not a replay."""
-    if getattr(session, "player", None) is not None:
+    if session.player is not None:
         return False
-    options = getattr(session, "options", None)
-    return getattr(options, "device", None) != "replay"
+    return session.options.device != "replay"
 
 
-def seen_before(app: Any, subject: str | None, game: str) -> bool:
+def seen_before(app: Host, subject: str | None, game: str) -> bool:
     """True when this subject has played this game before in this app run (and records it).
 
     A second session of the same game ("play again") starts at the 3-2-1
     countdown; the page is shown once per subject and game while the app runs.
     Kept on the app object (``instructions_seen``), not in a global.
     """
-    seen = getattr(app, "instructions_seen", None)
-    if seen is None:
-        seen = set()
-        try:
-            app.instructions_seen = seen
-        except AttributeError:
-            return False
+    seen = app.instructions_seen
     key = (subject, game)
     if key in seen:
         return True
@@ -125,7 +123,7 @@ class InstructionsScene:
 
     @classmethod
     def for_view(
-        cls, title: str, view: Any, controls: Sequence[str] = (), **kw: Any
+        cls, title: str, view: LevelView, controls: Sequence[str] = (), **kw: Any
     ) -> InstructionsScene:
         """The instruction screen of a game from its view's ``instructions`` and ``draw_demo``."""
         lines = tuple(getattr(view, "instructions", ()) or ())

@@ -306,6 +306,24 @@ class Scene:
     def resize(self, size: tuple[int, int]) -> None:
         """The window changed to ``size`` pixels (width, height)."""
 
+    # -- what a game under this scene asks of it ------------------------------
+    #: True for an overlay that says itself why the game is paused (the game's HUD
+    #: then leaves out its pause banner)
+    hides_banner: bool = False
+
+    def reserved_width(self, size: tuple[int, int]) -> int:
+        """Pixels at the right of a window of ``size`` that a game below leaves to this
+        scene (a side panel); 0 by default."""
+        return 0
+
+    def captures_keyboard(self) -> bool:
+        """True while this scene takes the keyboard (typing): a game below then gets no keys."""
+        return False
+
+    def on_input_event(self, kind: str, data: dict[str, Any]) -> None:
+        """An input device event (``gamepad_lost``, ``gamepad_added``, ...), sent to every
+        scene on the stack."""
+
 
 class SceneStack:
     """A stack of scenes; the last element is the top."""

@@ -24,7 +24,7 @@ import copy
 import json
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: pygame_gui theme values (JSON)
 
 from levels.view import (
     HIGH_CONTRAST,
@@ -37,6 +37,10 @@ from levels.view import (
     font_path,
     palette_named,
 )
+
+if TYPE_CHECKING:
+    from game.runtime.settings import UserSettings
+    from levels.base import LevelView
 
 __all__ = [
     "HIGH_CONTRAST",
@@ -73,7 +77,7 @@ def ui_font(px: int, bold: bool = False) -> Any:
     return font(max(6, round(px * DEFAULT_FONT_WIDTH)), bold)
 
 
-def palette_for(settings: Any) -> Palette:
+def palette_for(settings: UserSettings | Mapping[str, Any] | None) -> Palette:
     """The palette the user's settings ask for (``high_contrast = true``), else the standard one.
 
     ``settings`` is anything with ``get(key)`` (``game.runtime.settings.UserSettings``,
@@ -88,7 +92,7 @@ def palette_for(settings: Any) -> Palette:
     return HIGH_CONTRAST if value is True else STANDARD
 
 
-def apply_palette(view: Any, palette: Palette) -> bool:
+def apply_palette(view: LevelView, palette: Palette) -> bool:
     """Give ``view`` the palette when it takes one; True when it did."""
     setter = getattr(view, "set_palette", None)
     if not callable(setter):

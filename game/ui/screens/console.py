@@ -27,14 +27,17 @@ import math
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: pygame surfaces, windows and events; metrics
 
 from adaptation.state import CHANNELS
 from game.runtime.settings import CONSOLE_MODES, parse_console_mode
 from game.ui.charts import nice_limits, polyline
-from game.ui.scenes import MessageArea
+from game.ui.scenes import Host, MessageArea, Playing
 from game.ui.therapist_controls import CHANNEL_TITLES, TherapistControls
 from levels.view import STANDARD, Palette
+
+if TYPE_CHECKING:
+    from game.runtime.session import Session
 
 __all__ = ["CONSOLE_MODES", "parse_console_mode"]  # the setting's rule, shown by this screen
 
@@ -94,7 +97,7 @@ class TrendRecorder:
 
     def __init__(
         self,
-        session: Any,
+        session: Session,
         *,
         window_s: float = 180.0,
         period_s: float = 0.25,
@@ -113,7 +116,7 @@ class TrendRecorder:
         self._next_metrics_t = -math.inf
         specs = session.engine.specs
         self.channels = [c for c in CHANNELS if specs.get(c).labels]
-        names = tuple(getattr(session.spec, "key_metrics", ()) or ())
+        names = tuple(session.spec.key_metrics)
         self.metric_names: tuple[str, ...] | None = names or None
         self.version = 0
 
@@ -194,7 +197,7 @@ class ConsoleScene(TherapistControls):
         return self.window.size
 
     def mouse_is_here(self) -> bool:
-        return getattr(self.app, "mouse_window", None) is self.window.window
+        return self.app.mouse_window is self.window.window
 
     def build(self) -> None:
         import pygame
@@ -249,9 +252,10 @@ class ConsoleScene(TherapistControls):
         self.plot_rect = pygame.Rect(x, top, w - x - pad, h - top - pad)
         self.refresh()
 
-    def attach(self, play: Any) -> None:
+    def attach(self, play: Playing | None) -> None:
         self.play = play
-        self.trends = TrendRecorder(play.session) if play is not None else None
+        session = play.session if play is not None else None
+        self.trends = TrendRecorder(session) if session is not None else None
         self.message, self.message_is_error = "", False
         if self.manager is not None:
             self.rebuild()
@@ -364,7 +368,7 @@ class ConsoleWindow:
         draw_hz: redraw rate of the console, Hz (the game runs at 60).
     """
 
-    def __init__(self, app: Any, window: Any, draw_hz: float = 10.0) -> None:
+    def __init__(self, app: Host, window: Any, draw_hz: float = 10.0) -> None:
         self.app = app
         self.window = window
         self.draw_hz = float(draw_hz)
@@ -374,7 +378,7 @@ class ConsoleWindow:
         self.frames_drawn = 0
         self._draw_next = False
         self.closed = False
-        self._play: Any = None
+        self._play: Playing | None = None
 
     @property
     def size(self) -> tuple[int, int]:
@@ -389,13 +393,13 @@ class ConsoleWindow:
         return getattr(event, "window", None) is self.window
 
     # -- sessions -----------------------------------------------------------------
-    def attach(self, play: Any) -> None:
+    def attach(self, play: Playing) -> None:
         """Show this game (a :class:`~game.ui.screens.play.PlayScene` with its session)."""
         self._play = play
         self.scene.attach(play)
         self._since_draw = math.inf
 
-    def detach(self, play: Any) -> None:
+    def detach(self, play: Playing) -> None:
         if self._play is play:
             self._play = None
             self.scene.attach(None)
@@ -484,7 +488,7 @@ def console_position(num_displays: int, desktop_sizes: Sequence[tuple[int, int]]
 
 
 def open_console(
-    app: Any, mode: str | None, make_window: Callable[..., Any] | None = None
+    app: Host, mode: str | None, make_window: Callable[..., Any] | None = None
 ) -> tuple[str, ConsoleWindow | None, str | None]:
     """Resolve ``--console`` for this app: (mode, console window or None, notice or None).
 

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any  # Any: pygame events, pygame_gui widgets, values
 
 from game.ui.choice import MenuChoice
 from game.ui.format import session_line
 from game.ui.scenes import GuiScene, MessageArea, escape_html
+
+if TYPE_CHECKING:
+    from game.runtime.options import SessionOptions
 
 __all__ = ["MainMenu", "MenuChoice", "MenuError", "validate_subject_id"]
 
@@ -525,7 +528,7 @@ class MainMenu(GuiScene):
         self.rebuild()
         return True
 
-    def session_options(self) -> Any:
+    def session_options(self) -> SessionOptions:
         """The :class:`~game.runtime.session.SessionOptions` for the current choice."""
         from game.runtime.options import SessionOptions
 

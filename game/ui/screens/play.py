@@ -24,7 +24,7 @@ from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.hud import Hud
 from game.ui.instructions import InstructionsScene
 from game.ui.scenes import GuiScene, Scene
-from levels.base import InputState
+from levels.base import InputState, LevelView
 from levels.view import Palette
 
 GAMEPAD_LOST = "Gamepad lost: reconnect it, then resume"
@@ -50,7 +50,7 @@ class PlayScene(Scene):
         options: SessionOptions,
         *,
         session: Session | None = None,
-        view: Any = None,
+        view: LevelView | None = None,
         choice: MenuChoice | None = None,
         instructions: bool = False,
         plan_next: PlanReturn | None = None,
@@ -60,7 +60,9 @@ class PlayScene(Scene):
         self.session = session
         self.choice = choice
         self.plan_next = plan_next
-        self.view: Any = view
+        #: the level's view; besides ``draw`` it may have ``kit`` (sounds), ``status``,
+        #: ``instructions`` and ``set_palette``, looked up where they are used
+        self.view: LevelView | None = view
         self.hud: Hud | None = None
         self.summary: dict[str, Any] | None = None
         self._inputs: InputState | None = None
@@ -90,9 +92,10 @@ class PlayScene(Scene):
 
             self.session = build_session(self.options, clock=self.app.clock)
         self.control_hz = int(self.session.spec.control_hz)
-        if self.view is None:
+        view = self.view
+        if view is None:
             try:
-                self.view = self.session.spec.make_view(self.session.config)
+                view = self.view = self.session.spec.make_view(self.session.config)
             except BaseException:
                 self._finish("aborted")
                 raise
@@ -100,16 +103,16 @@ class PlayScene(Scene):
         from game.ui.theme import apply_palette, palette_for
 
         self.palette = palette_for(self._settings())
-        apply_palette(self.view, self.palette)
+        apply_palette(view, self.palette)
         self.hud = self._make_hud(self.app.size)
         self._tell_view_layout(self.app.size)
         # recorded for every session a person plays: "play again" goes straight to the 3-2-1
         played = seen_before(self.app, self.session.options.subject, self.session.spec.name)
         if self.instructions and wants_instructions(self.session):
-            kit = getattr(self.view, "kit", None)
+            kit = getattr(view, "kit", None)
             self.intro = InstructionsScene.for_view(
                 self.title,
-                self.view,
+                view,
                 self.session.spec.input_help,
                 palette=self.palette,
                 sounds=getattr(kit, "sounds", None),
@@ -258,9 +261,7 @@ class PlayScene(Scene):
         if self.stacked and self in self.stack:
             above = self.stack.scenes[self.stack.scenes.index(self) + 1 :]
             for scene in above:
-                width = getattr(scene, "reserved_width", None)
-                if width is not None:
-                    reserved += int(width(size))
+                reserved += int(scene.reserved_width(size))
         w, h = size
         return pygame.Rect(0, 0, max(1, w - reserved), h)
 
@@ -271,7 +272,7 @@ class PlayScene(Scene):
             self._inputs_frame = frame
             inputs = app.inputs()
             top = self.stack.top
-            if top is not self and getattr(top, "captures_keyboard", lambda: False)():
+            if top is not None and top is not self and top.captures_keyboard():
                 # the therapist is typing in the overlay: those keys are not game input
                 inputs = dataclasses.replace(inputs, keys=frozenset())
             self._inputs = inputs
@@ -342,14 +343,17 @@ class PlayScene(Scene):
             return
         snap = session.snapshot()
         area, view_surface = self._surfaces(surface)
-        self.view.draw(view_surface, snap, alpha)
+        view = self.view
+        if view is None:
+            raise RuntimeError("the play scene has no view before it enters")
+        view.draw(view_surface, snap, alpha)
         if intro is not None:
             intro.draw(view_surface)  # 3, 2, 1, Go! over the game's first frame
         paused = session.paused
         top = self.stack.top
-        if top is not self and getattr(top, "hides_banner", False):
+        if top is not None and top is not self and top.hides_banner:
             paused = None  # the pause overlay says it itself
-        status = self.view.status(snap) if hasattr(self.view, "status") else {}
+        status = view.status(snap) if hasattr(view, "status") else {}
         self._hud.draw(
             area,
             title=self.title,

@@ -14,7 +14,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any  # Any: pygame surfaces and events, pygame_gui widgets, summaries (JSON)
 
 from game.programs.progress import Point, format_metric, series, sweep_problem
 from game.runtime.options import SessionOptions
@@ -22,7 +22,7 @@ from game.ui.charts import draw_rows, draw_series_chart, rows_height
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.format import format_duration, format_score, key_metrics
 from game.ui.scenes import GuiScene, MessageArea
-from levels.base import find
+from levels.base import LevelSpec, find
 from levels.view import fit_text
 
 __all__ = ["format_metric", "key_metrics", "ResultsScene"]
@@ -73,7 +73,8 @@ class ResultsScene(GuiScene):
         return self.summary.get("status", "complete") == "complete"
 
     @property
-    def spec(self) -> Any:
+    def spec(self) -> LevelSpec | None:
+        """The game of the session; None for a game no longer installed."""
         return find(self.summary.get("game"))
 
     @property
@@ -119,13 +120,16 @@ class ResultsScene(GuiScene):
         spec = self.spec
         sid = s.get("session_id")
         rows = [
-            (getattr(spec, "score_label", "Score"), format_score(float(s.get("score", math.nan)))),
+            (
+                spec.score_label if spec is not None else "Score",
+                format_score(float(s.get("score", math.nan))),
+            ),
             ("Duration", format_duration(float(s.get("duration_s", 0.0)))),
             ("Game", str(s.get("game", ""))),
             ("Subject", str(s.get("subject") or "–")),
             ("Session", str(sid) if sid is not None else "–"),
         ]
-        names = tuple(getattr(spec, "key_metrics", ()) or ())
+        names = tuple(spec.key_metrics) if spec is not None else ()
         return rows + key_metrics(s.get("metrics") or {}, names)
 
     def points(self) -> dict[str, list[Point]]:
@@ -141,7 +145,9 @@ class ResultsScene(GuiScene):
                     "score": self.summary.get("score"),
                     "started_at": now,
                     "protocol": self.summary.get("protocol"),
-                    "config": {"params": dict(getattr(self.options, "overrides", None) or {})},
+                    "config": {
+                        "params": dict(self.options.overrides if self.options is not None else {})
+                    },
                     "metrics": self.summary.get("metrics") or {},
                 }
             )

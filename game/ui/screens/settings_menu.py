@@ -11,10 +11,11 @@ is never overwritten.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any  # Any: pygame rects and events, pygame_gui widgets, parameter values
 
 from game.ui.format import show_value
 from game.ui.scenes import GuiScene, MessageArea
+from levels.base import LevelSpec
 
 ROW_H = 62
 
@@ -58,7 +59,7 @@ class SettingsMenu(GuiScene):
 
     name = "settings"
 
-    def __init__(self, spec: Any, subject: str | None = None) -> None:
+    def __init__(self, spec: LevelSpec, subject: str | None = None) -> None:
         super().__init__()
         self.spec = spec
         #: with a subject, values are read from and saved to their preset (game/programs/presets.py)
