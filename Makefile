@@ -24,6 +24,7 @@ play: $(STAMP)
 
 test: $(TEST_STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/mypy
 	SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy $(BIN)/python -m pytest
 
 BENCHES := adaptation safety store tunnels mirror_square ring_wire emg emg_joint emg_trigger frame headless startup video study

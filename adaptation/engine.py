@@ -207,10 +207,10 @@ class AdaptationEngine:
         self._t += dt
         state = self._state
         outputs: dict[int, Mapping[str, tuple[float, ...]]] = {}
-        for law in self._laws.values():
-            key = id(law)
+        for each in self._laws.values():
+            key = id(each)
             if key not in outputs:
-                outputs[key] = law.update(state, perf, dt)
+                outputs[key] = each.update(state, perf, dt)
         for channel in CHANNELS:
             if channel in self._pins:
                 continue

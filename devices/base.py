@@ -519,10 +519,16 @@ class DeviceStatus(enum.Enum):
 
 @runtime_checkable
 class Device(Protocol):
-    """A device backend. Constructors have no side effects; ``open()`` binds."""
+    """A device backend. Constructors have no side effects; ``open()`` binds.
 
-    name: str
-    profile: DeviceProfile
+    ``name`` and ``profile`` are read only here (an attribute or a property both do).
+    """
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def profile(self) -> DeviceProfile: ...
 
     def open(self) -> None: ...
 
@@ -530,7 +536,10 @@ class Device(Protocol):
         """Latest sample, non-blocking; None when nothing has arrived yet."""
         ...
 
-    def command(self, cmd: Command) -> None: ...
+    def command(self, cmd: Command) -> object:
+        """Send ``cmd``. What it returns is the backend's own (the safety gate returns
+        the command it let through); callers of the protocol ignore it."""
+        ...
 
     def close(self) -> None: ...
 
@@ -605,8 +614,9 @@ class Batched(Protocol):
     def read_batch(self) -> list[Sample] | SampleBlock: ...
 
 
-def unwrap(device: Any) -> Any:
-    """The innermost device behind any wrappers (follows ``.unwrapped``).
+def unwrap(device: Device) -> Device:
+    """The innermost device behind any wrappers (follows ``.unwrapped``, which only
+    wrappers have).
 
     A device that is not a wrapper is returned as it is.
     """

@@ -44,7 +44,7 @@ def load_emg(
     x = np.concatenate([r.samples for r in recs])
     labels = None
     if all(r.labels is not None for r in recs):
-        labels = np.concatenate([r.labels for r in recs])  # type: ignore[misc]
+        labels = np.concatenate([r.labels for r in recs])
     return x, labels
 
 

@@ -229,8 +229,8 @@ class InputHub:
             # key-up events are lost with the focus: release everything
             self._keys.clear()
             self._mouse_buttons.clear()
-            for pad in self._pads.values():
-                pad.buttons.clear()
+            for each in self._pads.values():
+                each.buttons.clear()
         elif et == pg.JOYDEVICEADDED:
             if "gamepad" in src:
                 self._add_pad(event.device_index)

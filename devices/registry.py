@@ -370,7 +370,7 @@ def _safety_profile(name: str, options: Mapping[str, Any], profile: DeviceProfil
     the watchdog timeout; ``ramp`` (s, the profile's ``resume_ramp_s`` <=
     value <= 60) lengthens the resume ramp.
     """
-    changes: dict[str, float] = {}
+    changes: dict[str, Any] = {}  # DeviceProfile fields: floats, or tuples per DOF
     if "stale_after" in options:
         value = options["stale_after"]
         limit = profile.stale_after_s

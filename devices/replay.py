@@ -172,7 +172,8 @@ class ReplayDevice:
             return self._status
         if self._current is None:
             return DeviceStatus.WAITING
-        if self.finished and self._t > self._times[-1] + _T_TOL:
+        t = self._t  # not None once finished
+        if self.finished and t is not None and t > self._times[-1] + _T_TOL:
             return DeviceStatus.STALE
         return DeviceStatus.OK
 

@@ -203,7 +203,11 @@ def check_level(
                 problems.extend(_guarded(check, lambda: _check_replay(parts, runner)))
             continue
         run = _CHECK_FUNCTIONS[check]
-        problems.extend(_guarded(check, lambda run=run: run(parts)))
+
+        def checked(run: Callable[[_Parts], list[Problem] | None] = run) -> list[Problem] | None:
+            return run(parts)
+
+        problems.extend(_guarded(check, checked))
     return problems
 
 
@@ -607,7 +611,7 @@ def _isolated_run(args: Mapping[str, Any]) -> None:
                 title="isolated",
                 config_cls=found["config_cls"],
                 make_model=found["make_model"],
-                make_view=lambda config: None,
+                make_view=lambda config: None,  # type: ignore[arg-type,return-value]  # never drawn
                 make_device=found["make_device"],
                 channel_specs=found["channel_specs"],
                 make_laws=lambda config, protocol, rng: {},
@@ -899,8 +903,12 @@ def _check_missing_data(parts: _Parts) -> list[Problem]:
             for _ in range(3):  # a few ticks in a row: a level may only notice the second
                 at += 1
                 when = f"after {label}"
+
+                def corrupt(_s: Any, b: Any = bad) -> Any:
+                    return b
+
                 try:
-                    tick = _tick(parts, level, rig, player, PLAY_INPUT, lambda _s, b=bad: b)
+                    tick = _tick(parts, level, rig, player, PLAY_INPUT, corrupt)
                 except _Stop as stop:
                     raise _Stop(f"{when}: {stop.message}") from None
                 except Exception as exc:  # noqa: BLE001
@@ -1015,6 +1023,7 @@ def _check_player(parts: _Parts) -> list[Problem]:
         return [Problem("player", "make_player accepts an unknown option (no_such_option_xyz)")]
     level, rig = parts.model(), parts.device()
     player_a, player_b = parts.player(), parts.player()
+    assert player_a is not None and player_b is not None  # the game has make_player
     mask: np.ndarray | None = None
     try:
         for i in range(parts.ticks):
@@ -1076,9 +1085,11 @@ def _check_player(parts: _Parts) -> list[Problem]:
         if callable(restore):
             # through JSON, as the store keeps it; derived entries may change once, then settle
             once = parts.player()
+            assert once is not None  # the game has make_player
             once.restore_state(json.loads(json.dumps(_plain(state))))
             first = once.persistent_state()
             twice = parts.player()
+            assert twice is not None
             twice.restore_state(json.loads(json.dumps(_plain(first))))
             why = _difference(_plain(twice.persistent_state()), _plain(first))
             if why:

@@ -167,7 +167,8 @@ def palette_colours(p: Palette) -> dict[str, RGB]:
 
 
 def with_colours(p: Palette, **colours: RGB) -> Palette:
-    return replace(p, **colours)
+    changes: dict[str, Any] = dict(colours)  # RGB fields of the palette, by name
+    return replace(p, **changes)
 
 
 # -- the font ------------------------------------------------------------------
@@ -212,7 +213,7 @@ class TextCache:
 
     def __init__(self, limit: int = 512) -> None:
         self.limit = limit
-        self._cache: dict[tuple[str, int, RGB, bool], Any] = {}
+        self._cache: dict[tuple[str, int, tuple[int, ...], bool], Any] = {}
         self.renders = 0  # how many times a glyph run was rasterised (tests, bench)
 
     def render(self, text: str, px: int, colour: RGB, bold: bool = False) -> Any:

@@ -298,7 +298,7 @@ def comparison_rows(sessions: Sequence[Mapping[str, Any]]) -> list[tuple[str, li
             latest[str(cond)] = m
     if len(latest) < 2:
         return []
-    conds = [c for c in ("unassisted", "fixed-step", "bls") if c in latest]
+    conds: list[str] = [c for c in ("unassisted", "fixed-step", "bls") if c in latest]
     keys = (
         ("dissimilarity_mean", "dissimilarity", "{:.2f}"),
         ("adjustment_delay_s", "adjust. delay s", "{:.1f}"),
@@ -318,12 +318,12 @@ def comparison_rows(sessions: Sequence[Mapping[str, Any]]) -> list[tuple[str, li
         vals = []
         for c in conds:
             v = latest[c].get(key)
-            ok = isinstance(v, (int, float)) and math.isfinite(float(v))
             if key == "adjustment_delay_s" and latest[c].get("adjustment_measurable") is False:
                 # no drop beyond the noise: not "0 s"
                 vals.append("no measurable adjustment" if v is None else "–")
                 continue
-            vals.append(fmt.format(float(v)) if ok else "–")
+            ok = isinstance(v, (int, float)) and math.isfinite(float(v))
+            vals.append(fmt.format(float(v)) if ok and v is not None else "–")
         rows.append((label, vals))
     return rows
 

@@ -60,6 +60,7 @@ from levels.ring_wire.constraint import ActiveConstraint, desired_tool_pose
 from levels.ring_wire.device import N_DOF, N_TOOL_DOF, START_POSITIONS
 from levels.ring_wire.geometry import (
     IDENTITY,
+    IdealPose,
     Quat,
     Vec3,
     Wire,
@@ -193,7 +194,7 @@ class RingWireLevel(Level):
         self.carrier = -1
         self.ring_resets = 0
         self._new_reset = False
-        self.ideal = None
+        self.ideal: IdealPose | None = None
         self.desired: tuple[Vec3, Quat] | None = None
         self.trans_err_mm = NAN
         self.rot_err_deg = NAN

@@ -77,7 +77,7 @@ class TunnelsView:
         self._state_seen: str | None = None
         self._runs_seen: int | None = None
         self._unit = 1.0
-        self._dot: dict[tuple[int, int], Any] = {}
+        self._dot: dict[tuple[int, int, tuple[int, int, int]], Any] = {}
         self._box: dict[tuple[int, int], Any] = {}
 
     # -- theme and sounds ------------------------------------------------------
