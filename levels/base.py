@@ -12,7 +12,7 @@ import abc
 import inspect
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, TypeAlias
+from typing import Any, Protocol, TypeAlias  # Any: level configs, JSON-like data, surfaces
 
 import numpy as np
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any  # Any: pygame surfaces, rects and fonts
 
 from game.programs.progress import ABORTED, CALIBRATION, Point, trend
 from game.ui.format import format_score

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any  # Any: metrics and parameter values (JSON)
 
 from game.programs.progress import format_local, metric_rows
 

@@ -9,7 +9,7 @@ Screens are in ``game/ui/screens/``, one file each.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any  # Any: summaries (JSON)
 
 from game.runtime.build import SessionStartError, build_session
 from game.runtime.options import SessionOptions

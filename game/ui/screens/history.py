@@ -8,7 +8,7 @@ enter and on resize), never per frame (:func:`game.ui.charts.draw_series_chart`)
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any  # Any: pygame surfaces and events, pygame_gui widgets, stored rows
 
 from game.programs.progress import metric_label, series
 from game.ui.charts import draw_series_chart

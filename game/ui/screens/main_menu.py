@@ -8,7 +8,7 @@ offered; with none installed the menu says so and Start stays disabled.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any  # Any: pygame events, pygame_gui widgets, values
 
 from game.ui.choice import MenuChoice
@@ -61,7 +61,7 @@ def parse_device_options(text: str) -> dict[str, str]:
         raise MenuError(str(exc)) from None
 
 
-def _subject_ids(rows: Any) -> list[str]:
+def _subject_ids(rows: Iterable[object]) -> list[str]:
     ids = []
     for row in rows:
         if isinstance(row, str):
