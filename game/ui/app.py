@@ -30,7 +30,7 @@ from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.frame_stats import FrameStats
 from game.ui.layout import SCALE_CHOICES, Layout
 from game.ui.navigation import Navigator
-from game.ui.scenes import InputHub, SceneStack
+from game.ui.scenes import InputFeed, SceneStack
 from game.ui.screens.console import ConsoleWindow
 from game.ui.theme import ui_font
 from levels.base import InputState
@@ -87,7 +87,7 @@ class App:
         size: tuple[int, int] = DEFAULT_SIZE,
         frame_hz: int = 60,
         clock: Clock | None = None,
-        input_hub: InputHub | None = None,
+        input_hub: InputFeed | None = None,
         max_frames_behind: int = 5,
         db: str | Path | None = None,
         settings_path: str | Path | None = None,
@@ -116,10 +116,10 @@ class App:
         if fullscreen:
             self.toggle_fullscreen()
         if input_hub is None:
-            from devices.input_hub import InputHub as PygameInputHub
+            from devices.input_hub import InputHub
 
-            input_hub = PygameInputHub()
-        self.input_hub: InputHub = input_hub
+            input_hub = InputHub()
+        self.input_hub: InputFeed = input_hub
         self.stack = SceneStack(self)
         #: builds and shows every screen (:mod:`game.ui.navigation`)
         self.nav = Navigator(self)

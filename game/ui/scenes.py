@@ -78,7 +78,7 @@ class Console(Protocol):
         """Show and raise the window."""
 
 
-class InputHub(Protocol):
+class InputFeed(Protocol):
     """Where a game's input comes from (implemented by :class:`devices.input_hub.InputHub`).
 
     A hub may also have ``sources`` (the human inputs it listens to), which the
@@ -166,7 +166,7 @@ class Host(Protocol):
     def clock(self) -> Clock: ...
 
     @property
-    def input_hub(self) -> InputHub: ...
+    def input_hub(self) -> InputFeed: ...
 
     @property
     def console(self) -> Console | None: ...
