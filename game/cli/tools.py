@@ -72,7 +72,7 @@ def cmd_emg(args: argparse.Namespace) -> int:
         test = [(r.samples, r.labels) for r in read_session_dir(args.test, config.rate_hz)]
         # a file without a label column gives labels None, which the pipeline takes as
         # unlabelled; its Recording alias names only the labelled form
-        result = cross_session(train, test, config, timed=True)  # type: ignore[arg-type]
+        result = cross_session(train, test, config, timed=True)  # type: ignore[arg-type]  # labels
     except (EmgFileError, ValueError) as exc:
         raise UsageError(one_line(exc)) from None
     if args.json:

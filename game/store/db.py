@@ -596,13 +596,14 @@ class StoreTables:
     def next_seqs(self, session_id: int) -> tuple[int, int, int]:
         """The next free ``seq`` of the session's samples, events and parameter changes
         (0, 0, 0 for a new session; a resumed one continues after its last rows)."""
-        return tuple(  # type: ignore[return-value]
+        samples, events, changes = (
             int(self.conn.execute(
                 f"SELECT coalesce(max(seq) + 1, 0) FROM {table} WHERE session_id=?",
                 (session_id,),
             ).fetchone()[0])
             for table in ("samples", "events", "param_changes")
         )  # fmt: skip
+        return samples, events, changes
 
     def append_rows(
         self,
@@ -766,7 +767,7 @@ class StoreTables:
         records = [r for r in self.iter_records(session_id) if r.sample is not None]
         batched = any(r.batch is not None for r in records)
         return Recording(
-            samples=tuple(r.sample for r in records),  # type: ignore[misc]
+            samples=tuple(r.sample for r in records if r.sample is not None),  # every one has
             batches=tuple(r.batch or () for r in records) if batched else None,
             tick_times=tuple(r.t for r in records) if batched else None,
             game=info["game"],
