@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any  # Any: pygame events, pygame_gui widgets
 
-from adaptation.state import CHANNELS, ChannelSpec
-from game.ui.scenes import GuiScene
+from adaptation.params import Parameter
+from adaptation.state import CHANNELS, ChannelSpec, ChannelSpecs
+from game.runtime.session import Session
+from game.ui.scenes import GuiScene, Playing
 
 CHANNEL_TITLES = {
     "difficulty": "Difficulty",
@@ -105,7 +107,7 @@ class TherapistControls(GuiScene):
 
     refresh_s = 0.2
 
-    def __init__(self, play: Any) -> None:
+    def __init__(self, play: Playing | None) -> None:
         super().__init__()
         self.play = play
         self.rows: dict[str, dict[str, Any]] = {}
@@ -113,25 +115,29 @@ class TherapistControls(GuiScene):
         self.param_name: str | None = None
 
     @property
-    def session(self) -> Any:
-        return self.play.session
+    def session(self) -> Session:
+        """The shown game's session; RuntimeError when no game with a session is shown."""
+        session = self.play.session if self.play is not None else None
+        if session is None:
+            raise RuntimeError(f"{self.name}: no running game is shown")
+        return session
 
     def captures_keyboard(self) -> bool:
         return self.manager is not None and self.text_focused()
 
     # -- data --------------------------------------------------------------------
     @property
-    def specs(self) -> Any:
+    def specs(self) -> ChannelSpecs:
         return self.session.engine.specs
 
     def used_channels(self) -> list[str]:
         return [c for c in CHANNELS if self.specs.get(c).labels]
 
-    def live_parameters(self) -> dict[str, Any]:
+    def live_parameters(self) -> dict[str, Parameter]:
         return self.session.live_parameters()
 
     # -- layout --------------------------------------------------------------------
-    def build_controls(self, container: Any, x: int, y: int, width: int) -> int:
+    def build_controls(self, container: Any, x: int, y: int, width: float) -> int:
         """Channel rows and live parameters from (x, y) in ``container``; returns the end y."""
         import pygame
         from pygame_gui.elements import UIButton, UIDropDownMenu, UILabel, UITextEntryLine
@@ -190,8 +196,9 @@ class TherapistControls(GuiScene):
             names = sorted(live)
             if self.param_name not in live:
                 self.param_name = names[0]
+            choices: list[str | tuple[str, str]] = list(names)
             el["param"] = UIDropDownMenu(
-                names,
+                choices,
                 self.param_name,
                 pygame.Rect(x, y, width, row_h),
                 m,
@@ -220,10 +227,9 @@ class TherapistControls(GuiScene):
         loop = self.app.loop
         dropped = loop.dropped_steps if loop is not None else 0
         device = self.session.device
-        counters = getattr(device, "counters", {}) or {}
-        clamps = sum(v for k, v in counters.items() if k.startswith("clamped_"))
-        state = "STALE" if getattr(device, "stale", False) else "ok"
-        ramp = float(getattr(device, "assistance_scale", 1.0))
+        clamps = sum(v for k, v in device.counters.items() if k.startswith("clamped_"))
+        state = "STALE" if device.stale else "ok"
+        ramp = float(device.assistance_scale)
         return (
             f"device {state} · assist {ramp:.0%} · clamps {clamps}",
             f"frame {stats.median:.1f}/{stats.p99:.1f} ms · dropped {dropped}",
@@ -290,7 +296,7 @@ class TherapistControls(GuiScene):
         elif event.type == pygame_gui.UI_DROP_DOWN_MENU_CHANGED and event.ui_element is self.el.get(
             "param"
         ):
-            opt = event.ui_element.selected_option
+            opt = self.el["param"].selected_option
             self.param_name = opt[1] if isinstance(opt, tuple) else opt
             self.refresh()
             return True

@@ -8,12 +8,15 @@ offered; with none installed the menu says so and Start stays disabled.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Mapping
-from typing import Any
+from collections.abc import Callable, Iterable, Mapping
+from typing import TYPE_CHECKING, Any  # Any: pygame events, pygame_gui widgets, values
 
 from game.ui.choice import MenuChoice
 from game.ui.format import session_line
 from game.ui.scenes import GuiScene, MessageArea, escape_html
+
+if TYPE_CHECKING:
+    from game.runtime.options import SessionOptions
 
 __all__ = ["MainMenu", "MenuChoice", "MenuError", "validate_subject_id"]
 
@@ -58,7 +61,7 @@ def parse_device_options(text: str) -> dict[str, str]:
         raise MenuError(str(exc)) from None
 
 
-def _subject_ids(rows: Any) -> list[str]:
+def _subject_ids(rows: Iterable[object]) -> list[str]:
     ids = []
     for row in rows:
         if isinstance(row, str):
@@ -321,7 +324,7 @@ class MainMenu(GuiScene):
             UILabel(pygame.Rect(x, y, label_w, row_h), label, m, container)
             rect = pygame.Rect(fx, y, fw, row_h)
             if key == "subject":
-                subj_opts = self.subjects or [NO_SUBJECT]
+                subj_opts: list[str | tuple[str, str]] = [*(self.subjects or [NO_SUBJECT])]
                 el["subject"] = UIDropDownMenu(
                     subj_opts,
                     c.subject or NO_SUBJECT,
@@ -348,7 +351,9 @@ class MainMenu(GuiScene):
                 )
             elif key == "game":
                 if self.games:
-                    titles = [(gspec.title, name) for name, gspec in self.games.items()]
+                    titles: list[str | tuple[str, str]] = [
+                        (gspec.title, name) for name, gspec in self.games.items()
+                    ]
                     start = next(t for t in titles if t[1] == c.game)
                     el["game"] = UIDropDownMenu(
                         titles, start, rect, m, container, expansion_height_limit=L.px(260)
@@ -523,7 +528,7 @@ class MainMenu(GuiScene):
         self.rebuild()
         return True
 
-    def session_options(self) -> Any:
+    def session_options(self) -> SessionOptions:
         """The :class:`~game.runtime.session.SessionOptions` for the current choice."""
         from game.runtime.options import SessionOptions
 
