@@ -192,15 +192,15 @@ def calibrate(
     objs: list[np.ndarray] = []
     imgs: list[np.ndarray] = []
     kept: list[dict[int, np.ndarray]] = []
-    size: tuple[int, int] | None = None
+    image_size: tuple[int, int] | None = None
     frames = 0
     with FrameSource(source, size=size, flip=flip) as src:
         for frame in src:
             frames += 1
             gray = frame.gray
-            if size is None:
-                size = (gray.shape[1], gray.shape[0])
-            diag = math.hypot(*size)
+            if image_size is None:
+                image_size = (gray.shape[1], gray.shape[0])
+            diag = math.hypot(*image_size)
             cc, ci, _, _ = detector.detectBoard(gray)
             n = 0 if ci is None else len(ci)
             if n >= min_corners:
@@ -220,9 +220,11 @@ def calibrate(
             f"{src.name}: only {len(kept)} usable view(s) of the board in {frames} frame(s), "
             f"need {min_views}: show the whole board, tilted, at several places in the picture"
         )
-    assert size is not None
+    assert image_size is not None
     flags = cv2.CALIB_FIX_K3 if fix_k3 else 0
-    rms, k, dist, rvecs, tvecs = cv2.calibrateCamera(objs, imgs, size, None, None, flags=flags)
+    rms, k, dist, rvecs, tvecs = cv2.calibrateCamera(
+        objs, imgs, image_size, None, None, flags=flags
+    )
     errors = []
     for obj, img, rv, tv in zip(objs, imgs, rvecs, tvecs, strict=True):
         proj, _ = cv2.projectPoints(obj, rv, tv, k, dist)
@@ -230,8 +232,8 @@ def calibrate(
     d = np.asarray(dist, dtype=float).reshape(-1)
     d5 = [float(v) for v in (list(d[:5]) + [0.0] * 5)[:5]]
     intr = Intrinsics(
-        width=size[0],
-        height=size[1],
+        width=image_size[0],
+        height=image_size[1],
         fx=float(k[0, 0]),
         fy=float(k[1, 1]),
         cx=float(k[0, 2]),

@@ -105,7 +105,8 @@ class OneEuroVector:
         dt = float(t) - self._t
         dx = (v - self._x) / dt
         ad = smoothing_factor(p.d_cutoff, dt)
-        self._dx = ad * dx + (1.0 - ad) * self._dx
+        prev_dx = self._dx if self._dx is not None else np.zeros_like(v)
+        self._dx = ad * dx + (1.0 - ad) * prev_dx
         self.cutoff = p.min_cutoff + p.beta * float(np.linalg.norm(self._dx))
         a = smoothing_factor(self.cutoff, dt)
         self._x = a * v + (1.0 - a) * self._x

@@ -307,7 +307,7 @@ def write_video(
     if not images:
         raise ValueError("no images to write")
     h, w = images[0].shape[:2]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), float(fps), (w, h), False)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*codec), float(fps), (w, h), False)
     if not writer.isOpened():
         raise RuntimeError(f"opencv cannot write {codec} video to {path}")
     try:

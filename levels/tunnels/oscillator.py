@@ -132,6 +132,18 @@ class TaskModel:
         return self._tables
 
 
+def _state_slot(i: int, doc: str) -> property:
+    """A float property stored at index ``i`` of the generator's state vector ``_g``."""
+
+    def get(self: TaskGenerator) -> float:
+        return float(self._g[i])
+
+    def put(self: TaskGenerator, value: float) -> None:
+        self._g[i] = value
+
+    return property(get, put, doc=doc)
+
+
 class TaskGenerator:
     """Integrates (O1)–(O6) with a fixed step (compiled: :mod:`levels.tunnels.kernels`).
 
@@ -192,22 +204,12 @@ class TaskGenerator:
         else:
             self.y = y
 
-    def _slot(i: int, doc: str) -> property:  # noqa: N805 - a helper run in the class body
-        def get(self) -> float:
-            return float(self._g[i])
-
-        def put(self, value: float) -> None:
-            self._g[i] = value
-
-        return property(get, put, doc=doc)
-
-    x1 = _slot(K.G_X1, "Oscillator state x1 of (O1).")
-    x2 = _slot(K.G_X2, "Oscillator state x2 of (O2).")
-    k = _slot(K.G_K, "Frequency k, rad/s.")
-    r0 = _slot(K.G_R0, "Energy target r0 of the last step.")
-    phase = _slot(K.G_PHASE, "Phase ϕ of (O4), rad in [0, 2π).")
-    phase_rate = _slot(K.G_RATE, "Phase rate over the last step, rad/s.")
-    del _slot
+    x1 = _state_slot(K.G_X1, "Oscillator state x1 of (O1).")
+    x2 = _state_slot(K.G_X2, "Oscillator state x2 of (O2).")
+    k = _state_slot(K.G_K, "Frequency k, rad/s.")
+    r0 = _state_slot(K.G_R0, "Energy target r0 of the last step.")
+    phase = _state_slot(K.G_PHASE, "Phase ϕ of (O4), rad in [0, 2π).")
+    phase_rate = _state_slot(K.G_RATE, "Phase rate over the last step, rad/s.")
 
     @property
     def y(self) -> list[float]:

@@ -7,17 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from camera_support import BLUR_PX, CAMERA, FPS, NOISE
 
-from devices.camera.intrinsics import Intrinsics, save_intrinsics
+from devices.camera.intrinsics import save_intrinsics
 from devices.camera.synthetic import Renderer, facing_rotation, marker_target, write_video
-
-#: a webcam-like camera with some barrel distortion
-CAMERA = Intrinsics(
-    width=640, height=480, fx=600.0, fy=598.0, cx=321.0, cy=238.5, dist=(-0.06, 0.05, 0.0, 0.0, 0.0)
-)
-FPS = 30.0
-NOISE = 3.0  # grey levels (a webcam in a lit room)
-BLUR_PX = 0.8
 
 
 @pytest.fixture(scope="session")

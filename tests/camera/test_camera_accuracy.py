@@ -12,7 +12,7 @@ import math
 
 import cv2
 import numpy as np
-from conftest import CAMERA
+from camera_support import CAMERA
 
 from devices.camera.markers import (
     MarkerPoseEstimator,

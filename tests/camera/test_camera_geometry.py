@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from conftest import CAMERA
+from camera_support import CAMERA
 
 from devices.camera.markers import marker_object_points, matrix_to_rotvec, rotvec_to_matrix
 from devices.camera.synthetic import (

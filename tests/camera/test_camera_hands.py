@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import BLUR_PX, CAMERA, FPS, NOISE
+from camera_support import BLUR_PX, CAMERA, FPS, NOISE
 
 from devices.camera.hands import (
     CameraInput,

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import CAMERA
+from camera_support import CAMERA
 
 from devices.camera import CameraError, CameraInput, CameraOptions, calibrate, track, write_pdf
 from devices.camera.intrinsics import Intrinsics, load_intrinsics, save_intrinsics
