@@ -85,6 +85,7 @@ def _usage_errors() -> tuple[type[BaseException], ...]:
     from game.runtime.script import ScriptError
     from game.runtime.settings import SettingsError
     from game.store import CorruptStoreError, SubjectIdError
+    from game.store.errors import StoreLockedError, StorePathError
     from game.study.spec import StudySpecError
     from levels.params import ParameterError
 
@@ -97,6 +98,8 @@ def _usage_errors() -> tuple[type[BaseException], ...]:
         SubjectIdError,
         StudySpecError,
         CorruptStoreError,  # a damaged database: refused untouched, like a bad file argument
+        StorePathError,  # --db names a directory, a link to nothing, /proc/self/mem, ...
+        StoreLockedError,  # another writer holds the database: who, said in one line
         PlanError,
     ]
     return tuple(errors)

@@ -10,7 +10,7 @@ import sys
 from typing import TYPE_CHECKING, Any  # Any: JSON-like summaries and parameter values
 
 from game.cli.parser import EXIT_OK, PROG, UsageError, device_names, one_line, split_pairs
-from game.cli.records import open_db
+from game.cli.records import read_db
 
 if TYPE_CHECKING:
     from game.runtime.options import SessionOptions
@@ -139,7 +139,7 @@ def _preset_values(args: argparse.Namespace) -> dict[str, Any]:
     from levels import base as levels_base
 
     try:
-        store = open_db(args)
+        store = read_db(args)  # only reads: a missing database has no presets
     except Exception:  # the session itself reports a database it cannot open
         return {}
     try:

@@ -17,10 +17,25 @@ if TYPE_CHECKING:
 
 
 def open_db(args: argparse.Namespace, read_only: bool | None = False) -> SessionStore:
-    """The ``--db`` store; ``read_only=None`` opens a file that cannot be written read-only."""
+    """The ``--db`` store for a command that writes (created when missing);
+    ``read_only=None`` opens a file that cannot be written read-only."""
     from game.runtime.settings import open_store
 
     return open_store(args.db, read_only=read_only)
+
+
+def read_db(args: argparse.Namespace) -> SessionStore:
+    """The ``--db`` store for a command that only reads.
+
+    Nothing is ever created: a missing file (a typo in ``--db``) is refused
+    with one line (:class:`~game.store.errors.StorePathError`, exit 2), not
+    made, nor its folders. A file that cannot be written (mode 0444, a
+    read-only folder or medium) is opened read-only, and a damaged one is
+    refused before any ``-wal`` or ``-shm`` file is made beside it.
+    """
+    from game.runtime.settings import open_store
+
+    return open_store(args.db, read_only=None, create=False)
 
 
 def cmd_db(args: argparse.Namespace) -> int:
@@ -48,7 +63,7 @@ def cmd_sessions(args: argparse.Namespace) -> int:
             check_subject_id_syntax(args.subject)
         except ValueError as exc:
             raise UsageError(f"--subject: {one_line(exc)}") from None
-    store = open_db(args, read_only=None)
+    store = read_db(args)
     try:
         rows = store.list_sessions(args.subject)
     finally:
@@ -97,7 +112,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     size = frame_size(args.size)
     if not 1 <= args.fps <= 120:
         raise UsageError(f"--fps must be in [1, 120], got {args.fps}")
-    store = open_db(args, read_only=None)
+    store = read_db(args)
     try:
         try:
             store.get_session(args.session_id)
@@ -152,12 +167,12 @@ def _known_subject(store: SessionStore, subject: str) -> None:
 def cmd_report(args: argparse.Namespace) -> int:
     from game.reports.pdf import write_report
 
-    subject = args.subject if _is_stored(args, args.subject) else _subject_arg(args.subject)
-    out = args.out if args.out is not None else Path(f"report-{subject}.pdf")
-    if out.exists() and out.is_dir():
-        raise UsageError(f"--out: {out} is a directory; give a file name such as report.pdf")
-    store = open_db(args)
+    store = read_db(args)
     try:
+        subject = store_subject(store, args.subject)
+        out = args.out if args.out is not None else Path(f"report-{subject}.pdf")
+        if out.exists() and out.is_dir():
+            raise UsageError(f"--out: {out} is a directory; give a file name such as report.pdf")
         _known_subject(store, subject)
         pages = write_report(store, subject, out)
     finally:
@@ -166,13 +181,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _is_stored(args: argparse.Namespace, subject: str) -> bool:
-    """An ID already in the database is used as stored (older, looser ID rules)."""
-    store = open_db(args)
-    try:
-        return isinstance(subject, str) and store.has_subject(subject)
-    finally:
-        store.close()
+def store_subject(store: SessionStore, subject: str) -> str:
+    """``--subject`` as stored, or checked as a new code: an ID already in the database
+    is used as it is (older, looser ID rules); any other must pass today's rule."""
+    if isinstance(subject, str) and store.has_subject(subject):
+        return subject
+    return _subject_arg(subject)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -183,11 +197,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
             plan = plans.load_plan(path)
             print(f"{name}: {plan.title} ({len(plan.steps)} steps over {plan.days} days)")
         return EXIT_OK
-    subject = args.subject if _is_stored(args, args.subject) else _subject_arg(args.subject)
     if args.action == "assign":
-        plan = plans.load_plan(args.plan)
+        plan = plans.load_plan(args.plan)  # a bad plan file opens no database
         store = open_db(args)
         try:
+            subject = store_subject(store, args.subject)
             store.assign_plan(subject, plan.name, plan.to_dict())
             state = plans.progress(store, subject)
         finally:
@@ -196,8 +210,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print("\n".join(plans.describe(state)))
         return EXIT_OK
     if args.action == "show":
-        store = open_db(args)
+        store = read_db(args)
         try:
+            subject = store_subject(store, args.subject)
             _known_subject(store, subject)
             state = plans.progress(store, subject)
         finally:
@@ -214,6 +229,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         else:
             print("the plan is finished")
         return EXIT_OK
+    store = open_db(args)  # run records sessions
+    try:
+        subject = store_subject(store, args.subject)
+    finally:
+        store.close()
     from game.runtime.options import parse_player
     from game.store import default_db_path
 
@@ -242,9 +262,9 @@ def cmd_preset(args: argparse.Namespace) -> int:
         spec = levels_base.get(args.game)
     except KeyError as exc:
         raise UsageError(str(exc.args[0])) from None
-    subject = args.subject if _is_stored(args, args.subject) else _subject_arg(args.subject)
-    store = open_db(args)
+    store = open_db(args) if args.action == "set" else read_db(args)
     try:
+        subject = store_subject(store, args.subject)
         if args.action == "set":
             from game.programs.presets import save_subject_preset
 
@@ -274,7 +294,7 @@ def cmd_subjects(args: argparse.Namespace) -> int:
             check_subject_id_syntax(args.subject_id)
         except ValueError as exc:
             raise UsageError(one_line(exc)) from None
-    store = open_db(args, read_only=False if args.action == "add" else None)
+    store = open_db(args) if args.action == "add" else read_db(args)
     try:
         if args.action == "add":
             if store.has_subject(args.subject_id):  # maybe stored under an older, looser rule

@@ -29,13 +29,14 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-import tomllib
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any  # Any: values of plan files and stored rows (JSON)
 
 from game.runtime.settings import open_store, override_text
+from game.runtime.textfiles import TextFileError, parse_toml, read_text_file
 
 if TYPE_CHECKING:
     from game.runtime.options import SessionOptions
@@ -207,17 +208,23 @@ def shipped_plans() -> dict[str, Path]:
 
 
 def load_plan(name_or_path: str | Path) -> Plan:
-    """A shipped plan by name, or a plan file; raises :class:`PlanError`."""
+    """A shipped plan by name, or a plan file; raises :class:`PlanError`.
+
+    A plan file is read like every other user-supplied TOML file
+    (:mod:`game.runtime.textfiles`): a regular file of at most 1 MiB, UTF-8,
+    and any parser failure (deep nesting, an integer of thousands of digits)
+    is one line naming the file.
+    """
     path = shipped_plans().get(str(name_or_path)) or Path(name_or_path)
-    if not path.is_file():
+    if not os.path.lexists(path):  # lexists: a name too long for the system is "missing" too
         names = ", ".join(shipped_plans()) or "(none)"
         raise PlanError(
             f"no plan {str(name_or_path)!r}: not a file and not a shipped plan ({names})"
-        )  # noqa: E501
+        )
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise PlanError(f"{path.name}: {exc}") from None
+        data = parse_toml(read_text_file(path), path.name)
+    except TextFileError as exc:
+        raise PlanError(str(exc).replace(str(path), path.name, 1)) from None
     return plan_from_dict(data, path.name)
 
 

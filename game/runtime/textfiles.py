@@ -5,7 +5,13 @@ may name anything: a FIFO (reading blocks forever), ``/dev/zero`` (reading
 never ends), a huge file, or TOML nested thousands of levels deep (the parser
 recurses). :func:`read_text_file` opens without blocking, accepts regular
 files only and reads at most :data:`MAX_TEXT_BYTES`; :func:`parse_toml` turns
-every parser failure into one :class:`TextFileError` line.
+every parser failure into one :class:`TextFileError` line, also an integer too
+long for Python to convert (more than ``sys.get_int_max_str_digits()`` digits,
+4300 by default: ``tomllib`` raises a plain ValueError for it).
+
+Every user-supplied TOML file goes through these two: level configs, scripts,
+the settings file, plans (:mod:`game.programs.plans`) and study specs
+(:mod:`game.study.spec`).
 """
 
 from __future__ import annotations
@@ -50,9 +56,9 @@ def read_text_file(path: str | os.PathLike[str], limit: int = MAX_TEXT_BYTES) ->
                 else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
                 else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
                 else "a socket" if stat.S_ISSOCK(mode)
-                else "not a regular file"
+                else "a special file"
             )  # fmt: skip
-            raise TextFileError(f"{p}: is {kind}; give a regular text file")
+            raise TextFileError(f"{p}: is {kind}, not a regular file")
         chunks: list[bytes] = []
         size = 0
         while size <= limit:
@@ -76,14 +82,26 @@ def read_text_file(path: str | os.PathLike[str], limit: int = MAX_TEXT_BYTES) ->
 def parse_toml(text: str, where: str) -> dict[str, Any]:
     """``tomllib.loads(text)``; any failure is one :class:`TextFileError` line naming ``where``.
 
-    Deep nesting makes the parser recurse past Python's limit; that and
-    running out of memory are refused like a syntax error.
+    Deep nesting makes the parser recurse past Python's limit; that, an
+    integer of more digits than Python converts (``a = 1111...``, 5,000
+    digits) and running out of memory are refused like a syntax error.
     """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise TextFileError(f"{where}: not valid TOML ({' '.join(str(exc).split())})") from None
+    except ValueError as exc:  # int() of a number longer than the int_max_str_digits limit
+        raise TextFileError(f"{where}: not valid TOML ({_short(exc)})") from None
     except RecursionError:
         raise TextFileError(f"{where}: not valid TOML (nested too deeply)") from None
     except MemoryError:
         raise TextFileError(f"{where}: not valid TOML (too large to parse)") from None
+
+
+def _short(exc: BaseException) -> str:
+    """The first sentence of ``exc``'s message, on one line (Python's message for a long
+    integer goes on to advise ``sys.set_int_max_str_digits()``)."""
+    text = " ".join(str(exc).split())
+    if "integer string conversion" in text:
+        return "an integer with too many digits"
+    return text.split(";")[0]

@@ -30,7 +30,13 @@ from adaptation.state import AdaptState
 from devices.base import Sample
 from devices.replay import Recording
 from game.store import privacy, schema
-from game.store.errors import CorruptStoreError, SchemaVersionError, StoreError
+from game.store.errors import (
+    CorruptStoreError,
+    SchemaVersionError,
+    StoreError,
+    StoreLockedError,
+    StorePathError,
+)
 from game.store.liveness import writer_alive, writer_identity
 from game.store.records import (
     INSERT_CHANGE,
@@ -52,6 +58,8 @@ from game.store.subjects import validate_subject_id
 log = logging.getLogger(__name__)
 
 DB_ENV = "MOTORTRAIN_DB"
+#: how long a write waits for another process's write lock before it gives up, s
+BUSY_TIMEOUT_S = 5.0
 
 
 def default_db_path() -> Path:
@@ -88,6 +96,132 @@ def recording_loader(db: str | os.PathLike[str] | None = None) -> Callable[[int]
 def _writable(path: Path) -> bool:
     """Whether the file and its directory (for the WAL and -shm files) can be written."""
     return os.access(path, os.W_OK) and os.access(path.parent, os.W_OK | os.X_OK)
+
+
+def _is_busy(exc: sqlite3.Error) -> bool:
+    """Whether ``exc`` is SQLite's "another connection holds the lock" (BUSY or LOCKED)."""
+    code = getattr(exc, "sqlite_errorcode", None)
+    if isinstance(code, int):
+        return code & 0xFF in (sqlite3.SQLITE_BUSY, sqlite3.SQLITE_LOCKED)
+    text = str(exc).lower()
+    return "locked" in text or "busy" in text
+
+
+def _lenient_text(raw: bytes) -> str:
+    """Text read from a file that may be damaged: bytes that are not UTF-8 escaped."""
+    return raw.decode("utf-8", "backslashreplace")
+
+
+def one_line(exc: BaseException) -> str:
+    """``exc``'s message on one line. SQLite's message about a damaged file may hold
+    bytes that are not UTF-8 (a table name as the file stores it): Python then raises
+    UnicodeDecodeError in its place, whose ``object`` is the message's bytes."""
+    if isinstance(exc, UnicodeDecodeError) and isinstance(exc.object, bytes | bytearray):
+        text = bytes(exc.object).decode("utf-8", "backslashreplace")
+    else:
+        text = str(exc)
+    return " ".join(text.split())
+
+
+def _readlink(path: Path) -> str:
+    try:
+        return os.readlink(path)
+    except OSError:
+        return "?"
+
+
+def lock_holders(path: str | os.PathLike[str]) -> list[int]:
+    """Process ids holding a write lock on the database ``path`` (Linux: ``/proc/locks``).
+
+    SQLite takes POSIX advisory locks: in WAL mode a writer holds byte 120 of the
+    ``-shm`` file (``WAL_WRITE_LOCK``); in rollback mode a writer holds a write
+    lock on the database file itself. This process is left out. Empty where
+    ``/proc/locks`` cannot be read (other systems) or shows no such lock.
+    """
+    inodes: dict[int, str] = {}
+    for name, kind in ((os.fspath(path), "db"), (f"{os.fspath(path)}-shm", "shm")):
+        try:
+            inodes[os.stat(name).st_ino] = kind
+        except OSError:
+            continue
+    try:
+        with open("/proc/locks", encoding="ascii", errors="replace") as fh:
+            lines = fh.read().splitlines()
+    except OSError:
+        return []
+    me = os.getpid()
+    found: list[int] = []
+    for line in lines:
+        parts = line.split()
+        if len(parts) < 8 or parts[1] == "->" or parts[3] != "WRITE":
+            continue  # a waiter's entry, or a read (shared) lock
+        try:
+            pid = int(parts[4])
+            inode = int(parts[5].rsplit(":", 1)[1])
+            start = int(parts[6])
+        except (ValueError, IndexError):
+            continue
+        kind = inodes.get(inode)
+        if kind is None or pid in (me, -1) or pid in found:
+            continue
+        if kind == "shm" and start != 120:
+            continue  # a reader's or checkpointer's slot, not the write lock
+        found.append(pid)
+    return found
+
+
+def _process_name(pid: int) -> str | None:
+    try:
+        with open(f"/proc/{pid}/comm", encoding="utf-8", errors="replace") as fh:
+            return fh.read().strip() or None
+    except OSError:
+        return None
+
+
+def _recording_sessions(path: Path) -> dict[int, int]:
+    """pid -> id of the ``running`` sessions whose writer process is alive (read-only,
+    without waiting; empty when the file cannot be read now)."""
+    try:
+        uri = path.resolve().as_uri() + "?mode=ro"
+        conn = sqlite3.connect(uri, uri=True, timeout=0.0, isolation_level=None)
+    except (sqlite3.Error, OSError):
+        return {}
+    try:
+        rows = conn.execute("SELECT id, writer FROM sessions WHERE status='running'").fetchall()
+    except (sqlite3.Error, UnicodeDecodeError):
+        return {}
+    finally:
+        conn.close()
+    out: dict[int, int] = {}
+    for sid, writer in rows:
+        if not writer_alive(writer):
+            continue
+        try:
+            out[int(json.loads(writer)["pid"])] = int(sid)
+        except (ValueError, TypeError, KeyError):
+            continue
+    return out
+
+
+def describe_lock_holders(path: Path, conn: sqlite3.Connection | None = None) -> str:
+    """Who holds the write lock of the database ``path``, in words (for a one-line error):
+    the process ids with their names (:func:`lock_holders`), and the session each one
+    records when it is a session of this program (its ``writer`` column)."""
+    del conn  # a fresh read-only connection sees the sessions the holder has committed
+    sessions = _recording_sessions(path)
+    holders = lock_holders(path)
+    parts: list[str] = []
+    for pid in holders:
+        name = _process_name(pid)
+        what = f"process {pid}" + (f" ({name})" if name else "")
+        if pid in sessions:
+            what += f", recording session {sessions[pid]}"
+        parts.append(what)
+    if not parts and sessions:  # no /proc/locks here: the sessions being recorded
+        parts = [f"process {pid}, recording session {sid}" for pid, sid in sessions.items()]
+    if not parts:
+        return "a process this program cannot name: another program, or another machine"
+    return "; ".join(parts)
 
 
 def _utc_now() -> str:
@@ -129,7 +263,8 @@ class StoreTables:
 
     Args:
         path: the database file.
-        busy_timeout_s: how long a write waits for another process's lock, s.
+        busy_timeout_s: how long a write waits for another process's lock, s
+            (default :data:`BUSY_TIMEOUT_S`).
         now: wall-clock timestamp source (ISO 8601 UTC strings), for tests.
         read_only: open without writing anything (no WAL set-up, migration or
             crash recovery; writes raise :class:`StoreError`). ``None``: read-only
@@ -140,31 +275,49 @@ class StoreTables:
         keep_free_text: store free text a person typed (therapist notes, a script's
             pause reasons); off by default (:mod:`game.store.privacy`). The caller
             decides, e.g. from the user setting ``app.store_free_text``.
+        create: create the file when it does not exist (the default, for
+            commands that record); False refuses a missing file with
+            :class:`StorePathError` and creates nothing, not even its folder
+            (commands that only read).
+
+    Raises:
+        StorePathError: the path cannot hold a database (a directory, a symbolic
+            link to nothing, an unreadable file, a name too long), or there is none
+            and ``create`` is False or ``read_only`` True.
+        CorruptStoreError: a damaged file or not a session database (untouched).
+        StoreLockedError: another process held the write lock longer than
+            ``busy_timeout_s`` (default :data:`BUSY_TIMEOUT_S`); the message names
+            it when it can be found (:func:`lock_holders`).
     """
 
     def __init__(
         self,
         path: str | os.PathLike[str],
         *,
-        busy_timeout_s: float = 5.0,
+        busy_timeout_s: float | None = None,
         now: Callable[[], str] = _utc_now,
         read_only: bool | None = False,
         check: str = "auto",
         keep_free_text: bool = False,
+        create: bool = True,
     ) -> None:
         self.path = Path(path)
         #: whether free text typed by a person is stored (see ``keep_free_text``)
         self.keep_free_text = bool(keep_free_text)
         self._now = now
+        if busy_timeout_s is None:
+            busy_timeout_s = BUSY_TIMEOUT_S
         self.busy_timeout_ms = max(0, int(busy_timeout_s * 1000))
         self._conn: sqlite3.Connection | None = None
         if check not in ("auto", "full", "quick"):
             raise ValueError(f"check must be 'auto', 'full' or 'quick', got {check!r}")
-        self._check_file()
+        exists = self._check_file()
+        if not exists and (read_only or not create):
+            raise StorePathError(
+                f"{self.path}: no session database at this path (nothing was created)"
+            )
         if read_only is None:
-            read_only = self.path.exists() and not _writable(self.path)
-        elif read_only and not self.path.exists():
-            raise StoreError(f"{self.path}: no session database at this path")
+            read_only = exists and not _writable(self.path)
         #: True when the file was opened without write access (see ``read_only``)
         self.read_only = bool(read_only)
         #: True when even SQLite's read-only WAL access failed and the file was
@@ -175,18 +328,13 @@ class StoreTables:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise StoreError(f"{self.path}: cannot create its directory: {exc}") from exc
-        if not self.read_only and self.path.exists():
-            # check on a read-only connection: closing a writable one would fold a
-            # leftover -wal file into the damaged file (a checkpoint), changing it
-            probe = self._connect(busy_timeout_s, read_only=True)
-            try:
-                self._verify(probe, check)
-            finally:
-                probe.close()
+        if exists:
+            # check on a read-only connection of its own, before any other: closing a
+            # writable one would fold a leftover -wal file into the damaged file (a
+            # checkpoint), and an ordinary read-only one creates -wal and -shm files
+            self._probe(busy_timeout_s, check)
         conn = self._connect(busy_timeout_s, self.read_only)
         try:
-            if self.read_only:
-                self._verify(conn, check)
             self._open(conn)
         except BaseException:
             conn.close()
@@ -216,19 +364,61 @@ class StoreTables:
             try:
                 conn.execute("PRAGMA user_version").fetchone()
                 return conn
-            except sqlite3.OperationalError:
+            except sqlite3.OperationalError as exc:
+                if _is_busy(exc):
+                    conn.close()
+                    raise self._locked(exc) from None
                 # a WAL file whose -shm cannot be created here (read-only directory)
                 conn.close()
             except sqlite3.DatabaseError:
-                return conn  # not a database or damaged: _verify says so
+                return conn  # not a database or damaged: _open says so
             self.immutable = self.read_only
             uri += "&immutable=1"
             return sqlite3.connect(uri, uri=True, timeout=busy_timeout_s, isolation_level=None)
         except sqlite3.Error as exc:
-            raise StoreError(f"{p}: cannot open session database: {exc}") from exc
+            raise StoreError(f"{p}: cannot open session database: {one_line(exc)}") from exc
+
+    def _probe(self, busy_timeout_s: float, check: str) -> None:
+        """Check an existing file on a read-only connection that changes nothing beside it.
+
+        Without a ``-wal`` file (no process has the file open for writing, and
+        none was left by a crash) the file is opened ``immutable``: SQLite then
+        creates no ``-wal`` or ``-shm`` file beside it, which an ordinary
+        read-only connection does, even beside a damaged file. With one, the
+        check must see the rows it holds: read-only, falling back to immutable
+        where the ``-shm`` file cannot be made (a read-only folder).
+        """
+        p = self.path
+        uri = p.resolve().as_uri() + "?mode=ro"
+        sidecars = any(os.path.lexists(f"{p}{tail}") for tail in ("-wal", "-journal"))
+        try:
+            if not sidecars:
+                conn = sqlite3.connect(uri + "&immutable=1", uri=True, isolation_level=None)
+            else:
+                conn = sqlite3.connect(uri, uri=True, timeout=busy_timeout_s, isolation_level=None)
+                try:
+                    conn.execute("PRAGMA user_version").fetchone()
+                except sqlite3.OperationalError as exc:
+                    conn.close()
+                    if _is_busy(exc):
+                        raise self._locked(exc) from None
+                    conn = sqlite3.connect(uri + "&immutable=1", uri=True, isolation_level=None)
+                except (sqlite3.DatabaseError, UnicodeDecodeError):
+                    pass  # damaged: the check below says so
+        except sqlite3.Error as exc:
+            raise StoreError(f"{p}: cannot open session database: {one_line(exc)}") from exc
+        try:
+            self._verify(conn, check)
+        finally:
+            conn.close()
 
     def _verify(self, conn: sqlite3.Connection, check: str) -> None:
-        """Refuse a damaged file before anything is written to it."""
+        """Refuse a damaged file before anything is written to it.
+
+        SQLite's messages name tables and indexes as the file stores them; a
+        damaged file may store bytes that are not UTF-8 there, so they are read
+        with the bad bytes escaped (``\\xff``), never decoded strictly.
+        """
         p = self.path
         try:
             size = p.stat().st_size
@@ -238,10 +428,17 @@ class StoreTables:
             return  # a new (or empty) file: nothing to check yet
         full = check == "full" or (check == "auto" and size <= schema.FULL_CHECK_MAX_BYTES)
         pragma = "integrity_check" if full else "quick_check"
+        conn.text_factory = _lenient_text
         try:
-            problems = [r[0] for r in conn.execute(f"PRAGMA {pragma}(5)")]
-        except sqlite3.DatabaseError as exc:
-            problems = [str(exc)]
+            problems = [str(r[0]) for r in conn.execute(f"PRAGMA {pragma}(5)")]
+        except sqlite3.OperationalError as exc:
+            if _is_busy(exc):
+                raise self._locked(exc) from None
+            problems = [one_line(exc)]
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
+            problems = [one_line(exc)]
+        finally:
+            conn.text_factory = str
         if problems != ["ok"]:
             found = " ".join(str(problems[0]).split())
             raise CorruptStoreError(
@@ -249,43 +446,76 @@ class StoreTables:
                 "untouched. Restore it from a backup, or choose another file with --db."
             )
 
-    def _check_file(self) -> None:
+    def _check_file(self) -> bool:
+        """Refuse a path that cannot hold a session database; True when the file exists.
+
+        Nothing is created or changed here. A symbolic link is followed, but one
+        that points to nothing is refused (SQLite would create its target).
+        """
         p = self.path
-        if p.is_dir():
-            raise StoreError(f"{p}: is a directory, not a session database file")
-        if not p.exists():
-            return
         try:
-            mode = p.stat().st_mode
-        except OSError as exc:
-            raise StoreError(f"{p}: cannot read session database: {exc}") from exc
-        if not stat.S_ISREG(mode):  # a FIFO would block the read below, a device never end
+            info = os.stat(p)
+        except FileNotFoundError:
+            if os.path.islink(p):
+                raise StorePathError(
+                    f"{p}: a symbolic link to nothing ({_readlink(p)}); give the database "
+                    "file itself, or a path where a new one may be created"
+                ) from None
+            return False
+        except NotADirectoryError:
+            raise StorePathError(
+                f"{p}: a part of this path is a file, not a folder"
+            ) from None
+        except OSError as exc:  # a name too long, a loop of links, no permission
+            raise StorePathError(
+                f"{p}: cannot be used as a session database ({exc.strerror or exc})"
+            ) from None
+        if stat.S_ISDIR(info.st_mode):
+            raise StorePathError(
+                f"{p}: is a directory, not a session database file; give a file such "
+                "as sessions.db"
+            )
+        if not stat.S_ISREG(info.st_mode):  # a FIFO would block the read below, a device never end
             raise CorruptStoreError(
                 f"{p}: not a regular file (a FIFO, device or socket), so not a session "
                 "database; it was left untouched. Choose another file with --db."
             )
         try:
-            with open(p, "rb") as fh:
-                head = fh.read(len(SQLITE_MAGIC))
-        except OSError as exc:
-            raise StoreError(f"{p}: cannot read session database: {exc}") from exc
+            fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+            try:
+                head = os.read(fd, len(SQLITE_MAGIC))
+            finally:
+                os.close(fd)
+        except OSError as exc:  # e.g. /proc/self/mem: EIO at offset 0
+            raise StorePathError(
+                f"{p}: cannot read it as a session database ({exc.strerror or exc})"
+            ) from None
         if head and head != SQLITE_MAGIC:
             raise CorruptStoreError(
                 f"{p}: not a SQLite session database (unknown header); the file was left "
                 "untouched. Move it away or choose another file with --db."
             )
+        return True
 
     def _open(self, conn: sqlite3.Connection) -> None:
         p = self.path
         try:
-            version = conn.execute("PRAGMA user_version").fetchone()[0]
-            tables = {
-                r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")
-            }
-        except sqlite3.DatabaseError as exc:
+            conn.text_factory = _lenient_text  # names in a damaged schema may not be UTF-8
+            try:
+                version = conn.execute("PRAGMA user_version").fetchone()[0]
+                tables = {
+                    r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")
+                }
+            finally:
+                conn.text_factory = str
+        except sqlite3.OperationalError as exc:
+            if _is_busy(exc):
+                raise self._locked(exc) from None
+            raise StoreError(f"{p}: cannot read session database: {one_line(exc)}") from exc
+        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
             raise CorruptStoreError(
-                f"{p}: damaged or not a session database ({exc}); the file was left untouched. "
-                "Move it away or choose another file with --db."
+                f"{p}: damaged or not a session database ({one_line(exc)}); the file was "
+                "left untouched. Move it away or choose another file with --db."
             ) from exc
         if version > schema.SCHEMA_VERSION:
             raise SchemaVersionError(
@@ -323,8 +553,21 @@ class StoreTables:
             conn.execute("PRAGMA synchronous=NORMAL")
             conn.execute("PRAGMA foreign_keys=ON")
             self.schema_version = migrate(conn)
+        except sqlite3.OperationalError as exc:
+            if _is_busy(exc):
+                raise self._locked(exc) from None
+            raise StoreError(f"{p}: cannot prepare session database: {one_line(exc)}") from exc
         except sqlite3.DatabaseError as exc:
-            raise StoreError(f"{p}: cannot prepare session database: {exc}") from exc
+            raise StoreError(f"{p}: cannot prepare session database: {one_line(exc)}") from exc
+
+    def _locked(self, exc: BaseException) -> StoreLockedError:
+        """The error for a lock another process held past the busy timeout: who holds it."""
+        waited = self.busy_timeout_ms / 1000.0
+        who = describe_lock_holders(self.path, self._conn)
+        return StoreLockedError(
+            f"{self.path}: locked by another writer ({who}); waited {waited:g} s and wrote "
+            "nothing. Try again when it has finished, or choose another file with --db."
+        )
 
     @property
     def conn(self) -> sqlite3.Connection:
@@ -350,9 +593,16 @@ class StoreTables:
         return [r[0] for r in self.conn.execute(f"PRAGMA {pragma}")]
 
     def _write(self, sql: str, params: Sequence[Any] = ()) -> sqlite3.Cursor:
+        """Run one writing statement; another process's lock held past the busy timeout
+        is a :class:`StoreLockedError` naming who holds it."""
         if self.read_only:
             raise StoreError(f"{self.path}: opened read-only; nothing can be written")
-        return self.conn.execute(sql, params)
+        try:
+            return self.conn.execute(sql, params)
+        except sqlite3.OperationalError as exc:
+            if _is_busy(exc):
+                raise self._locked(exc) from None
+            raise
 
     # -- recovery ------------------------------------------------------------
     def recover(self) -> list[int]:

@@ -11,6 +11,18 @@ class CorruptStoreError(StoreError):
     """The file is not a session database (or is damaged). It is never overwritten."""
 
 
+class StorePathError(StoreError):
+    """The path given cannot hold a session database: a directory, a symbolic link to
+    nothing, a file that cannot be read (``/proc/self/mem``), a name too long for the
+    system, or no database at all where one must already exist (a command that only
+    reads). A bad argument: nothing was created or changed."""
+
+
+class StoreLockedError(StoreError):
+    """Another process held the database's write lock for longer than the store waits;
+    the message says who, when that can be found out. Nothing was written."""
+
+
 class SchemaVersionError(StoreError):
     """The file was written by a newer program version. It is left untouched."""
 

@@ -420,24 +420,22 @@ def parse_spec(data: Mapping[str, Any], path_name: str = "spec", digest: str = "
 
 
 def load_spec(path: Path) -> StudySpec:
-    """Read and validate a spec file (regular file, at most 1 MiB, TOML)."""
-    import tomllib
+    """Read and validate a spec file (regular file, at most 1 MiB, TOML).
+
+    Read like every other user-supplied TOML file (:mod:`game.runtime.textfiles`):
+    any failure, deep nesting or an integer of thousands of digits included,
+    is one :class:`StudySpecError` line naming the file.
+    """
+    from game.runtime.textfiles import TextFileError, parse_toml, read_text_file
 
     name = path.name
     try:
-        if not path.is_file():
-            raise StudySpecError(f"{name}: not a regular file")
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_SPEC_BYTES + 1)
-    except OSError as exc:
-        raise StudySpecError(f"{name}: cannot read ({exc.strerror or exc})") from None
-    if len(raw) > MAX_SPEC_BYTES:
-        raise StudySpecError(f"{name}: larger than 1 MiB")
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError) as exc:
-        raise StudySpecError(f"{name}: not valid TOML ({str(exc).splitlines()[0]})") from None
-    return parse_spec(data, name, hashlib.sha256(raw).hexdigest())
+        text = read_text_file(path, MAX_SPEC_BYTES)
+        data = parse_toml(text, name)
+    except TextFileError as exc:
+        raise StudySpecError(str(exc).replace(str(path), name, 1)) from None
+    # the digest of the file's bytes: valid UTF-8 encodes back to exactly those bytes
+    return parse_spec(data, name, hashlib.sha256(text.encode("utf-8")).hexdigest())
 
 
 def spec_key(spec: StudySpec, n_per_group: int, duration_scale: float) -> str:

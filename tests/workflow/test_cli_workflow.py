@@ -66,4 +66,7 @@ def test_export_needs_out_or_video_and_a_known_type(capsys, db: Path, tmp_path: 
     code, _, err = run(capsys, "--db", str(db), "export", "1", "--video", "x.mp4", "--size", "big")
     assert code == 2 and "--size must be WxH" in err
     code, _, err = run(capsys, "--db", str(db), "export", "7", "--video", str(tmp_path / "x.mp4"))
+    assert code == 2 and "no session database" in err and not db.exists()  # only reads
+    assert run(capsys, "--db", str(db), "subjects", "add", "S01")[0] == 0
+    code, _, err = run(capsys, "--db", str(db), "export", "7", "--video", str(tmp_path / "x.mp4"))
     assert code == 2 and "no session 7" in err
