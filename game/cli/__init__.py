@@ -14,7 +14,7 @@ Commands::
 
 Exit codes: 0 success, 1 the run failed (e.g. the database cannot be opened;
 ``check``: the game has problems), 2 bad arguments or a damaged database (a
-one-line message on stderr), 130 interrupted.
+one-line message on stderr), 130 interrupted (Ctrl-C, or SIGTERM: handled alike).
 
 The grammar is :mod:`~game.cli.parser`; the commands are in
 :mod:`~game.cli.play`, :mod:`~game.cli.records` (the session database) and
@@ -24,8 +24,11 @@ every refused input into one line.
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
 
 from game.cli.parser import (
     EXIT_FAILED,
@@ -55,6 +58,7 @@ __all__ = [
     "EXIT_OK",
     "EXIT_USAGE",
     "JSON_KEYS",
+    "Terminated",
     "UsageError",
     "build_parser",
     "json_summary",
@@ -105,8 +109,60 @@ def _usage_errors() -> tuple[type[BaseException], ...]:
     return tuple(errors)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill PID``, a service manager stopping the program), raised like Ctrl-C.
+
+    A KeyboardInterrupt, so everything that finishes a session on Ctrl-C does the
+    same here: the session is closed as ``aborted`` with its data, the device gets
+    its final safe command, and the exit code is the interrupt's (130).
+    """
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`Terminated` in the main thread, once.
+
+    A second SIGTERM while the first unwinds (the session being finished, its
+    safe command sent) is ignored, so the clean-up it started is not cut short.
+    Installed before pygame starts, so SDL keeps its hands off SIGTERM (it
+    installs its own handler only where the default one is in place). Outside
+    the main thread, or where the platform has no SIGTERM, nothing changes.
+    """
+    if threading.current_thread() is not threading.main_thread() or not hasattr(
+        signal, "SIGTERM"
+    ):
+        yield
+        return
+    fired = False
+
+    def handler(signum: int, frame: object) -> None:
+        nonlocal fired
+        if fired:
+            return
+        fired = True
+        raise Terminated()
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError):  # e.g. an embedding that forbids it
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the process exit code."""
+    """Run the command line; returns the process exit code.
+
+    SIGTERM is handled like Ctrl-C (:func:`sigterm_as_interrupt`): exit 130.
+    """
+    with sigterm_as_interrupt():
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
@@ -146,8 +202,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"{PROG}: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        why = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        print(f"{PROG}: {why}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:
         from game import store as store_mod

@@ -173,5 +173,11 @@ def cmd_play(args: argparse.Namespace) -> int:
         session = build_session(options)
     except KeyError as exc:  # e.g. a backend option naming an unknown session
         raise UsageError(one_line(exc)) from None
-    _print_summary(run_session(session, render=args.render), args.json)
+    summary = run_session(session, render=args.render, on_notice=_print_notice)
+    _print_summary(summary, args.json)
     return EXIT_OK
+
+
+def _print_notice(message: str) -> None:
+    """A device's announcement during a headless run (the window shows it on screen)."""
+    print(f"{PROG}: note: {message}", file=sys.stderr, flush=True)

@@ -43,9 +43,8 @@ def cmd_db(args: argparse.Namespace) -> int:
     from game.store import SessionStore, default_db_path
 
     path = args.db if args.db is not None else default_db_path()
-    if not Path(path).is_file():
-        raise UsageError(f"no session database at {path}")
-    store = SessionStore(path, read_only=True, check="full")  # damaged: CorruptStoreError
+    # missing, a directory, ...: StorePathError; damaged: CorruptStoreError (both exit 2)
+    store = SessionStore(path, read_only=True, check="full")
     try:
         n_sessions = len(store.list_sessions())
         schema = store.schema_version

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import socket
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -297,6 +298,9 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
         try:
             safety.open()  # before the session row: a device that cannot open records nothing
         except OSError as exc:  # a port in use, an address not on this machine: say which device
+            refused = _refused_by_device(exc, safety)
+            if refused is not None:  # what the options named cannot serve: a usage error
+                raise SessionError(f"device {options.device!r}: {refused}") from None
             raise OSError(f"device {options.device!r} cannot be opened: {exc}") from exc
         recorder = None
         if options.record:
@@ -352,6 +356,33 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
     return session
 
 
+def _refused_by_device(exc: OSError, safety: SafetyLimits) -> str | None:
+    """Why opening failed, when the device options named something that cannot serve
+    this session (a usage error, exit 2), else None (the run failed: exit 1).
+
+    Two cases: a ``robot=`` host name that does not resolve (the device's OSError
+    comes from :class:`socket.gaierror`), and a stream the device refused (an LSL
+    stream with another channel count than the game needs: the device's
+    ``stream_refused`` event). A port in use or an address not on this machine
+    stays a failure of the run.
+    """
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, socket.gaierror):
+            return str(exc)
+        e = e.__cause__ or e.__context__
+    try:
+        events = safety.drain_events()
+    except Exception:  # the gate counts a backend's failure; nothing more to learn here
+        return None
+    for kind, data in events:
+        if kind == "stream_refused":
+            return str(data.get("message") or exc)
+    return None
+
+
 def _undo_build(
     store: SessionStore | None, session_id: int | None, safety: SafetyLimits | None
 ) -> None:
@@ -380,6 +411,7 @@ def run_session(
     wall_clock: Clock | None = None,
     sleep: Callable[[float], None] = time.sleep,
     on_frame: Callable[[Any, int], None] | None = None,
+    on_notice: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Tick ``session`` headless until it is done, then finish it; return the summary.
 
@@ -395,8 +427,12 @@ def run_session(
     summary's ``frame_ms``. ``on_frame(surface, index)`` then sees every drawn
     frame (e.g. to write a video with ``cv2.VideoWriter`` from
     ``pygame.surfarray.array3d``); its time is not counted in ``frame_ms``.
-    An exception or Ctrl-C ends the session as
-    ``aborted`` (the data recorded so far is kept) and propagates.
+    ``on_notice(message)`` hears, once each, what the device announced for
+    the person running it (:meth:`Session.take_notices`: e.g. "whoever sends
+    first is pinned as the robot"), as it happens; the app shows the same on
+    screen. An exception or Ctrl-C (or SIGTERM, which the CLI raises as one)
+    ends the session as ``aborted`` (the data recorded so far is kept) and
+    propagates.
     """
     surface = view = None
     status = "aborted"
@@ -431,6 +467,9 @@ def run_session(
             before = session.ticks
             session._ticks(steps, NO_INPUT)
             undrawn += session.ticks - before
+            if on_notice is not None:
+                for message in session.take_notices():
+                    on_notice(message)
             if view is not None and undrawn and (undrawn >= per_frame or session.done):
                 undrawn = 0
                 t0 = perf()
@@ -445,4 +484,7 @@ def run_session(
         status = "complete"
     finally:
         summary = session.finish(status)
+        if on_notice is not None:
+            for message in session.take_notices():  # what closing the device said
+                on_notice(message)
     return summary

@@ -63,7 +63,15 @@ from adaptation.persistence import (
     law_state_key,
 )
 from adaptation.state import CHANNELS
-from devices.base import Batched, Command, Drivable, Finite, HasCounters, SampleBatch
+from devices.base import (
+    Batched,
+    Command,
+    DeviceStatus,
+    Drivable,
+    Finite,
+    HasCounters,
+    SampleBatch,
+)
 from devices.base import unwrap as unwrap_device
 from devices.clock import ManualClock
 from game.runtime.loop import validate_rates
@@ -82,6 +90,11 @@ if TYPE_CHECKING:  # imported where they are used, when they are
     from game.store import SessionRecorder, SessionStore
 
 STALE_MESSAGE = "Device signal lost - paused until data is back"
+#: the pause message before the device's first sample (status WAITING): nothing was lost yet
+WAITING_MESSAGE = "Waiting for the device - paused until its first data arrive"
+#: device events whose ``message`` is said once on screen (and stays in the events):
+#: the UDP device pinned the first sender as the robot; LSL refused a stream
+NOTICE_EVENTS = ("peer_pinned", "stream_refused")
 PLAYER_STATE_KEY = "player/{game}"
 
 
@@ -178,6 +191,8 @@ class Session:
         self._summary: dict[str, Any] | None = None
         self._changes: list[ParamChange] = []
         self._events: list[tuple[float, str, dict[str, Any]]] = []
+        self._notice_cursor = 0  # take_notices: events already looked at
+        self._noticed: set[str] = set()
         inner = unwrap_device(device)
         self._zero_effort = np.zeros(int(inner.profile.n_dof))
         self._sim: Drivable | None = inner if isinstance(inner, Drivable) else None
@@ -270,6 +285,8 @@ class Session:
     def paused(self) -> str | None:
         """Why the session is paused (shown on screen), or None while it runs."""
         if self._stale:
+            if self.device.status is DeviceStatus.WAITING:
+                return WAITING_MESSAGE  # no first sample yet: nothing was lost
             return STALE_MESSAGE
         return self._user_pause
 
@@ -343,6 +360,21 @@ class Session:
     def events(self) -> list[tuple[float, str, dict[str, Any]]]:
         """Every (t, kind, data) event of this session so far."""
         return list(self._events)
+
+    def take_notices(self) -> list[str]:
+        """Messages of the device events (:data:`NOTICE_EVENTS`) since the last call, each
+        text once per session: for the screen (``App.notify``) or the terminal. The
+        events themselves are recorded as they come."""
+        start = self._notice_cursor
+        events = self._events
+        self._notice_cursor = len(events)
+        out: list[str] = []
+        for _t, kind, data in events[start:]:
+            message = data.get("message") if kind in NOTICE_EVENTS else None
+            if isinstance(message, str) and message and message not in self._noticed:
+                self._noticed.add(message)
+                out.append(message)
+        return out
 
     # -- therapist / script actions -----------------------------------------
     def pin(self, channel: str, values: Sequence[float], source: str = "therapist") -> None:
@@ -673,7 +705,12 @@ class Session:
             try:
                 self.device.command(_SAFE)
             finally:
-                self.device.close()
+                try:
+                    self.device.close()
+                finally:
+                    # what closing said (a spell of invalid samples ended, a backend's
+                    # last events) is the session's too, recorded before the recorder closes
+                    self._record_closing_events()
             metrics = jsonable(self.level.metrics())
             self._save_subject_state(ended_normally=status == "complete")
             ok = True
@@ -715,7 +752,20 @@ class Session:
         return self._summary
 
 
+    def _record_closing_events(self) -> None:
+        """Record the events the device gives after :meth:`finish` closed it."""
+        try:
+            events = self.device.drain_events()
+        except Exception:  # a closed backend's failure: nothing more to record
+            return
+        for kind, data in events:
+            try:
+                self._event(kind, data)
+            except Exception:  # one odd event must not keep the session from closing
+                continue
+
+
 _SAFE = Command.safe()
 
 
-__all__ = ["STALE_MESSAGE", "Session"]
+__all__ = ["NOTICE_EVENTS", "STALE_MESSAGE", "WAITING_MESSAGE", "Session"]

@@ -139,9 +139,9 @@ def lock_holders(path: str | os.PathLike[str]) -> list[int]:
     ``/proc/locks`` cannot be read (other systems) or shows no such lock.
     """
     inodes: dict[int, str] = {}
-    for name, kind in ((os.fspath(path), "db"), (f"{os.fspath(path)}-shm", "shm")):
+    for name, what in ((os.fspath(path), "db"), (f"{os.fspath(path)}-shm", "shm")):
         try:
-            inodes[os.stat(name).st_ino] = kind
+            inodes[os.stat(name).st_ino] = what
         except OSError:
             continue
     try:
@@ -318,6 +318,11 @@ class StoreTables:
             )
         if read_only is None:
             read_only = exists and not _writable(self.path)
+        elif not read_only and exists and not _writable(self.path):
+            raise StoreError(
+                f"{self.path}: cannot be written here (a read-only file, folder or medium); "
+                "this command writes to the database"
+            )
         #: True when the file was opened without write access (see ``read_only``)
         self.read_only = bool(read_only)
         #: True when even SQLite's read-only WAL access failed and the file was

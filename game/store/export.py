@@ -10,6 +10,8 @@ import contextlib
 import csv
 import json
 import os
+import shutil
+import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any  # Any: JSON-like values and SQLite row values
@@ -91,14 +93,17 @@ def export_csv(
     replaced by a placeholder unless ``free_text`` is True
     (:mod:`game.store.privacy`).
 
-    Columns are documented in ``docs/data-format.md``. All four files are
-    written under temporary names and renamed only once every one is
-    complete, so a reader never sees half a file and a failed export (a
-    damaged row, a full disk) leaves the directory as it was, without
-    ``*.tmp`` files. Returns the paths written.
+    Columns are documented in ``docs/data-format.md``. All files are
+    written under temporary names of their own (``.samples.csv.XXXX.tmp``)
+    and renamed only once every one is complete, all or none (a rename that
+    fails puts back the files it replaced), so a reader never sees half a
+    file and a failed export (a damaged row, a full disk, a name taken by a
+    directory) leaves the directory as it was, without ``*.tmp`` files; a
+    directory the export created is removed again. Returns the paths written.
     """
     session = store.get_session(session_id)
     out = Path(out_dir)
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     layouts = [lay for _, lay in sorted(store.layouts(session_id).items())]
     width = {k: max((lay.width(k) for lay in layouts), default=0) for k in SEGMENTS}
@@ -196,21 +201,36 @@ def export_csv(
     if has_batches:
         names_out += ("batches.csv",)
     finals = [out / name for name in names_out]
-    tmps = [p.with_name(p.name + ".tmp") for p in finals]
+    for final in finals:
+        if final.is_dir() or (final.is_symlink() and not final.exists()):
+            raise OSError(
+                f"{final}: is a directory or a symbolic link to nothing; the export "
+                "was not written"
+            )
+    tmps: list[Path] = []
+
+    def temporary(final: Path) -> Path:
+        # a name of its own (never a file of the user's that happens to be called *.tmp)
+        fd, name = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=out)
+        os.close(fd)
+        tmps.append(Path(name))
+        return tmps[-1]
+
     try:
-        _write_csv(tmps[0], header, sample_rows())
+        written: dict[Path, Path] = {}
+        written[finals[0]] = _write_csv(temporary(finals[0]), header, sample_rows())
         if has_batches:
-            _write_csv(tmps[4], *batch_table(store, session_id))
-        _write_csv(
-            tmps[1],
+            written[finals[4]] = _write_csv(temporary(finals[4]), *batch_table(store, session_id))
+        written[finals[1]] = _write_csv(
+            temporary(finals[1]),
             ["t", "kind", "data"],
             (
                 [repr(e.t), e.kind, dumps(privacy.redact_addresses(event_data(e.data)))]
                 for e in store.read_events(session_id)
             ),
         )
-        _write_csv(
-            tmps[2],
+        written[finals[2]] = _write_csv(
+            temporary(finals[2]),
             ["t", "name", "source", "old", "new"],
             (
                 [
@@ -223,12 +243,54 @@ def export_csv(
             ),
         )
         meta = privacy.redact_addresses({**session, "schema_version": SCHEMA_VERSION})
-        tmps[3].write_text(json.dumps(meta, indent=2, default=str) + "\n", encoding="utf-8")
+        written[finals[3]] = temporary(finals[3])
+        with open(written[finals[3]], "w", encoding="utf-8") as fh:
+            fh.write(json.dumps(meta, indent=2, default=str) + "\n")
+        _replace_all(written)
     except BaseException:
         for tmp in tmps:
             with contextlib.suppress(OSError):  # keep the export's own error
                 tmp.unlink(missing_ok=True)
+        if created:
+            with contextlib.suppress(OSError):  # only when nothing else is in it
+                out.rmdir()
         raise
-    for tmp, final in zip(tmps, finals, strict=True):
-        os.replace(tmp, final)
     return finals
+
+
+def _replace_all(files: dict[Path, Path]) -> None:
+    """Rename every temporary file over its final name, all or none.
+
+    A rename that fails (a full directory, a file another program holds open on
+    some systems) puts back the files already replaced, as they were, so a
+    failed export never leaves one session's samples beside another's events.
+    """
+    backups: dict[Path, Path] = {}
+    done: list[Path] = []
+    try:
+        for final, tmp in files.items():
+            if final.exists():  # kept aside as a second name: the final name never goes away
+                fd, name = tempfile.mkstemp(
+                    prefix=f".{final.name}.", suffix=".old.tmp", dir=final.parent
+                )
+                os.close(fd)
+                backup = backups[final] = Path(name)
+                backup.unlink()
+                try:
+                    os.link(final, backup)
+                except OSError:  # a file system without hard links
+                    shutil.copy2(final, backup)
+            os.replace(tmp, final)
+            done.append(final)
+    except BaseException:
+        for final in done:
+            if final not in backups:  # new in this export: it goes again
+                with contextlib.suppress(OSError):
+                    final.unlink()
+        for final, backup in backups.items():
+            with contextlib.suppress(OSError):
+                os.replace(backup, final)
+        raise
+    for backup in backups.values():
+        with contextlib.suppress(OSError):
+            backup.unlink()

@@ -362,6 +362,8 @@ class App:
         step_time = min(elapsed, 1.0 / self.frame_hz) if changed else elapsed
 
         steps, alpha = self._run_steps(step_time)
+        if steps:
+            self._session_notices()
 
         top = self.stack.top
         if top is not None:
@@ -380,6 +382,16 @@ class App:
         work_ms = (self._timer() - t0) * 1000.0
         self.stats.add(work_ms)
         return FrameInfo(steps, alpha, work_ms)
+
+    def _session_notices(self) -> None:
+        """Say once what the running sessions' devices announced (``peer_pinned``: whoever
+        sent first was pinned as the robot; ``stream_refused``), see
+        :meth:`Session.take_notices`; the events are in the session's record already."""
+        for scene in self.stack.scenes:
+            session = getattr(scene, "session", None)
+            if isinstance(session, Session):
+                for message in session.take_notices():
+                    self.notify(message, 8.0)
 
     def _run_steps(self, elapsed: float) -> tuple[int, float]:
         """Advance the fixed-step loop by ``elapsed`` s and run the steps due; (steps, alpha)."""

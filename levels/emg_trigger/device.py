@@ -25,6 +25,7 @@ import math
 import numpy as np
 
 from devices.base import ROTATIONAL, Command, DeviceProfile, DeviceStatus, Sample, SampleBlock
+from devices.emg_sim import CHANNELS as N_CHANNELS
 from devices.emg_sim import EmgSimulator, EmgSubject
 from levels.emg_trigger.controller import RATED_TORQUE
 
@@ -37,6 +38,8 @@ PROFILE = DeviceProfile(
     dof_kinds=(ROTATIONAL, ROTATIONAL),
     stale_after_s=0.2,
     resume_ramp_s=1.0,
+    # the armband's 8 sEMG channels: a real stream (LSL) with another count is refused
+    emg_channels=N_CHANNELS,
 )
 _ZERO2 = np.zeros(2)  # the samples' position, velocity and force: the joints live in the level
 _ZERO2.flags.writeable = False
