@@ -305,18 +305,20 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
         recorder = None
         if options.record:
             assert store is not None
-            from game.store.privacy import file_reference
+            from game.store.privacy import file_reference, scrub_device_options
 
             stored_config = {
                 "params": jsonable(dataclasses.asdict(config)),
                 "overrides": dict(options.overrides),
                 "saved_values": jsonable(dict(options.saved_values)),
-                # name and content hash, never the path (game/store/privacy.py)
+                # extension and content hash, never the path or the file's name, which
+                # can carry a person's name (game/store/privacy.py)
                 "config_file": file_reference(options.config_file),
                 "player": options.player,
                 "script": file_reference(options.script),
                 "seconds": options.seconds,
-                "device_options": dict(options.device_options),
+                # no robot address or host name, no key file
+                "device_options": scrub_device_options(options.device_options),
                 "control_hz": spec.control_hz,
             }
             if options.input is not None:

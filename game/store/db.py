@@ -762,7 +762,9 @@ class StoreTables:
         else:
             seed_value = None
         try:
-            config_text = dumps(privacy.scrub_paths(json.loads(dumps(config))))  # no local paths
+            # no local paths or file names, no network address other than loopback
+            plain = privacy.scrub_paths(json.loads(dumps(config)))
+            config_text = dumps(privacy.redact_addresses(plain))
         except (TypeError, ValueError) as exc:
             raise TypeError(f"session config is not JSON-serializable: {exc}") from exc
         cur = self._write(

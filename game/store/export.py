@@ -289,7 +289,10 @@ def _replace_all(files: dict[Path, Path]) -> None:
                     final.unlink()
         for final, backup in backups.items():
             with contextlib.suppress(OSError):
-                os.replace(backup, final)
+                if final in done:
+                    os.replace(backup, final)
+                else:  # never replaced: the backup is a second name of the same file
+                    backup.unlink()
         raise
     for backup in backups.values():
         with contextlib.suppress(OSError):

@@ -3,10 +3,16 @@
 Session files are research data that leave the lab, so (docs/data-format.md,
 "What leaves the lab"):
 
-- no local paths: a path names its user's home directory. A file is stored
-  as its name and the SHA-256 of its content (:func:`file_reference`), and
-  any other absolute path in stored text is cut to its last component
-  (:func:`scrub_paths`);
+- no local paths and no file names: a path names its user's home directory,
+  and a file's name can carry a person's name (``anna-meier.toml``). A file
+  is stored as its extension and the SHA-256 of its content
+  (:func:`file_reference`), and any other absolute path in stored text
+  becomes ``[file]`` and its extension (:func:`scrub_paths`);
+- no robot address or key file: of the device options, ``robot=HOST:PORT``
+  keeps its port only (a loopback IP literal stays), a bind ``host`` that is
+  not loopback becomes ``[address]`` and ``key=FILE`` becomes ``[key file]``
+  (:func:`scrub_device_options`); any IP address other than loopback left in
+  a session's config is replaced too;
 - no free text typed by a person (a script's pause reason) unless the lab
   allows it: such text is marked :class:`FreeText` where it is read and
   replaced by :data:`FREE_TEXT_PLACEHOLDER` when stored (:func:`redact_free_text`);
@@ -38,6 +44,11 @@ DATA_DIR_ENV = "MOTORTRAIN_DATA_DIR"
 INSTALL_ID_FILE = "install-id"
 FREE_TEXT_PLACEHOLDER = "[free text not stored]"
 ADDRESS_PLACEHOLDER = "[address]"
+#: stands for an absolute path inside a stored message (followed by its extension)
+FILE_PLACEHOLDER = "[file]"
+#: the stored value of the ``key=FILE`` device option: authentication was on, no path
+KEY_PLACEHOLDER = "[key file]"
+_EXTENSION = re.compile(r"[A-Za-z0-9]{1,10}")
 #: the event data key listing which keys hold free text kept by permission
 FREE_TEXT_KEYS = "free_text_keys"
 #: files larger than this are referenced by name only (no content hash), bytes
@@ -78,17 +89,32 @@ def file_sha256(path: str | os.PathLike[str], limit: int = MAX_HASH_BYTES) -> st
         os.close(fd)
 
 
-def file_reference(path: str | os.PathLike[str] | None) -> dict[str, Any] | None:
-    """``{"name": file name, "sha256": content hash or None}``: a file without its folder.
+def file_extension(name: str) -> str:
+    """The last extension of a file name, lower case (``".toml"``), or ``""``.
 
-    The hash tells two runs' files apart (or shows they were the same) without
-    the path, which names the user's home directory.
+    Only the last one: ``anna.meier.toml`` gives ``.toml``, never ``.meier``. An
+    "extension" longer than 10 characters or not made of letters and digits
+    is no extension (it may be part of a name).
+    """
+    base = re.split(r"[\\/]", name.rstrip("\\/"))[-1]
+    stem, dot, ext = base.rpartition(".")
+    if not dot or not stem or not _EXTENSION.fullmatch(ext):
+        return ""
+    return "." + ext.lower()
+
+
+def file_reference(path: str | os.PathLike[str] | None) -> dict[str, Any] | None:
+    """``{"ext": ".toml", "sha256": content hash or None}``: a file without its name.
+
+    A file's name, like its folder, can carry a person's name (``anna-meier.toml``,
+    ``/home/anna/...``), so neither is kept: the extension says what kind of
+    file it was, and the hash tells two runs' files apart (or shows they were
+    the same).
     """
     if path is None:
         return None
     text = os.fspath(path)
-    name = re.split(r"[\\/]", text.rstrip("\\/"))[-1] or text
-    return {"name": name, "sha256": file_sha256(Path(text).expanduser())}
+    return {"ext": file_extension(text), "sha256": file_sha256(Path(text).expanduser())}
 
 
 def _is_local_path(text: str) -> bool:
@@ -101,13 +127,13 @@ def _is_local_path(text: str) -> bool:
 
 
 def _cut_paths(text: str) -> str:
-    """Absolute paths inside ``text`` cut to their last component."""
+    """Absolute paths inside ``text`` replaced by :data:`FILE_PLACEHOLDER` and the
+    file's extension (``'[file].toml'``): neither the folders nor the name are kept."""
 
-    def last(m: re.Match[str]) -> str:
-        parts = [p for p in re.split(r"[\\/]", m.group(0)) if p]
-        return parts[-1] if parts else m.group(0)
+    def ext_only(m: re.Match[str]) -> str:
+        return FILE_PLACEHOLDER + file_extension(m.group(0))
 
-    return _PATH_IN_TEXT.sub(last, text)
+    return _PATH_IN_TEXT.sub(ext_only, text)
 
 
 def scrub_paths(value: Any) -> Any:
@@ -115,7 +141,8 @@ def scrub_paths(value: Any) -> Any:
 
     A string that is an absolute path (or starts with ``~``) becomes its
     :func:`file_reference`; an absolute path inside longer text (an error
-    message) is cut to its last component. Other values are returned as given.
+    message) becomes ``[file]`` and its extension. Other values are returned
+    as given.
     """
     if isinstance(value, str):
         if _is_local_path(value):
@@ -216,6 +243,46 @@ def redact_addresses(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [redact_addresses(v) for v in value]
     return value
+
+
+# -- device options --------------------------------------------------------------------
+
+
+def _loopback_literal(host: str) -> bool:
+    try:
+        addr = ipaddress.ip_address(host.strip("[]"))
+    except ValueError:
+        return False  # a host name: even "localhost" is stored as [address]
+    return addr.is_loopback or addr.is_unspecified
+
+
+def scrub_device_options(options: Mapping[str, str]) -> dict[str, Any]:
+    """Device options (``--device udp:...``) as a session's config may keep them.
+
+    ``robot=HOST:PORT`` becomes ``[address]:PORT`` (the robot's host name or
+    IP address locates the lab's network and may name a person's machine),
+    unless HOST is a loopback IP literal; ``host`` (the bind address) likewise
+    ``[address]``; ``key=FILE`` becomes :data:`KEY_PLACEHOLDER` (the key file's
+    path and name are not kept, nor anything of the key). Every other value
+    goes through :func:`scrub_paths` (a replay's ``db`` becomes a
+    :func:`file_reference`) and :func:`redact_addresses`.
+    """
+    out: dict[str, Any] = {}
+    for name, value in options.items():
+        text = str(value)
+        if name == "robot":
+            host, sep, port = text.rpartition(":")
+            if not sep:
+                host, port = text, ""
+            kept = host if _loopback_literal(host) else ADDRESS_PLACEHOLDER
+            out[name] = f"{kept}:{port}" if port else kept
+        elif name == "host":
+            out[name] = text if _loopback_literal(text) else ADDRESS_PLACEHOLDER
+        elif name == "key":
+            out[name] = KEY_PLACEHOLDER
+        else:
+            out[name] = redact_addresses(scrub_paths(value))
+    return out
 
 
 # -- the install identifier ------------------------------------------------------------

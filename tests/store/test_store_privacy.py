@@ -106,12 +106,12 @@ def test_no_absolute_paths_are_stored_only_file_names_and_hashes(
         assert local not in text, f"{local!r} is stored"
     with SessionStore(db) as store:
         stored = store.get_session(sid)["config"]
-        assert stored["config_file"] == {"name": "lab.toml", "sha256": sha256(config)}
-        assert stored["script"] == {"name": "visit.toml", "sha256": sha256(script)}
+        assert stored["config_file"] == {"ext": ".toml", "sha256": sha256(config)}
+        assert stored["script"] == {"ext": ".toml", "sha256": sha256(script)}
         db_ref = store.get_session(replay)["config"]["device_options"]["db"]
-        assert db_ref["name"] == "sessions.db" and len(db_ref["sha256"]) == 64
+        assert db_ref["ext"] == ".db" and len(db_ref["sha256"]) == 64
         source = store.get_session(tunnels)["metrics"]["task"]["source"]
-        assert source["name"].endswith(".csv") and len(source["sha256"]) == 64
+        assert source["ext"] == ".csv" and len(source["sha256"]) == 64
     out = tmp_path / "export"
     for session in (sid, replay, tunnels):
         code, _, err = run(capsys, "export", str(session), "--out", str(out), "--db", str(db))
@@ -133,11 +133,11 @@ def test_paths_inside_messages_are_cut_to_the_file_name() -> None:
         "nested": [{"p": "~/secret/y.csv"}],
     }
     out = scrub_paths(data)
-    assert out["error"] == "cannot read 'x.toml': no such file"
-    assert out["win"] == {"name": "x.toml", "sha256": None}
+    assert out["error"] == "cannot read '[file].toml': no such file"
+    assert out["win"] == {"ext": ".toml", "sha256": None}
     assert out["units"] == "N·s/m" and out["url"] == data["url"]
     assert out["relative"] == "levels/tunnels"
-    assert out["nested"] == [{"p": {"name": "y.csv", "sha256": None}}]
+    assert out["nested"] == [{"p": {"ext": ".csv", "sha256": None}}]
     assert file_reference(None) is None
 
 
