@@ -121,7 +121,7 @@ def test_no_absolute_paths_are_stored_only_file_names_and_hashes(
             assert local not in exported
 
 
-def test_paths_inside_messages_are_cut_to_the_file_name() -> None:
+def test_paths_inside_messages_keep_only_their_extension() -> None:
     from game.store.privacy import file_reference, scrub_paths
 
     data = {
@@ -229,6 +229,72 @@ def test_exports_hold_no_robot_addresses(
     meta = json.loads((out / "session.json").read_text(encoding="utf-8"))
     assert meta["config"]["device_options"] == {"robot": "[address]:50501", "host": "[address]"}
     assert meta["config"]["version"] == "1.2.3.400" and meta["config"]["local"] == "127.0.0.1"
+
+
+def test_the_database_keeps_no_robot_host_no_key_file_and_no_file_names(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """A real UDP session (loopback, no robot streaming: it waits and ends) whose options
+    name the robot by host name and a key file, with a config and a script whose file
+    names carry a person's name: none of it is in the database's bytes or the export."""
+    folder = tmp_path / "anna-meier"
+    folder.mkdir()
+    key = folder / "anna-meier.key"
+    key.write_text("00" * 32 + "\n", encoding="ascii")
+    key.chmod(0o600)
+    config = folder / "anna-meier.settings.toml"
+    config.write_text(f'game = "{GAME}"\n', encoding="utf-8")
+    script = folder / "AnnaMeier_visit3.toml"
+    script.write_text("[[action]]\nt = 0.1\npause = true\n", encoding="utf-8")
+    db = tmp_path / "sessions.db"
+    device = f"udp:port=0,robot=localhost:50501,key={key}"
+    code, out, err = run(
+        capsys, "play", GAME, "--headless", "--json", "--seconds", "0.3", "--device", device,
+        "--config", str(config), "--script", str(script), "--db", str(db),
+    )  # fmt: skip
+    assert code == 0, err
+    sid = int(json.loads(out)["session_id"])
+    with SessionStore(db) as store:
+        stored = store.get_session(sid)["config"]
+    assert stored["device_options"] == {"port": "0", "robot": "[address]:50501",
+                                        "key": "[key file]"}  # fmt: skip
+    assert stored["config_file"] == {"ext": ".toml", "sha256": sha256(config)}
+    assert stored["script"] == {"ext": ".toml", "sha256": sha256(script)}
+    target = tmp_path / "out"
+    code, _, err = run(capsys, "export", str(sid), "--out", str(target), "--db", str(db))
+    assert code == 0, err
+    exported = "\n".join(p.read_text(encoding="utf-8") for p in sorted(target.iterdir()))
+    for text in (dump(db), exported):
+        for secret in ("anna", "Anna", "meier", "Meier", "localhost", "127.0.0.1", ".key",
+                       "settings.toml"):  # fmt: skip
+            assert secret not in text, secret
+
+
+def test_device_options_keep_no_robot_address_and_no_key_file() -> None:
+    from game.store.privacy import scrub_device_options
+
+    out = scrub_device_options(
+        {"robot": "lab-robot-anna.example:50501", "host": "192.168.1.20", "key": "/home/a/k.key",
+         "port": "50500", "rate": "240", "queue": "4", "db": "/home/anna/sessions.db"}
+    )  # fmt: skip
+    assert out == {
+        "robot": "[address]:50501", "host": "[address]", "key": "[key file]", "port": "50500",
+        "rate": "240", "queue": "4", "db": {"ext": ".db", "sha256": None},
+    }  # fmt: skip
+    assert scrub_device_options({"robot": "127.0.0.1:9", "host": "0.0.0.0"}) == {
+        "robot": "127.0.0.1:9", "host": "0.0.0.0"
+    }  # a loopback (or any-address) literal names no machine
+    assert scrub_device_options({"robot": "10.0.0.7:50501"})["robot"] == "[address]:50501"
+
+
+def test_a_file_reference_keeps_only_the_last_extension() -> None:
+    from game.store.privacy import file_extension, file_reference
+
+    assert file_extension("/x/anna.meier.toml") == ".toml"
+    assert file_extension("C:\\Users\\x\\Plan.TOML") == ".toml"
+    assert file_extension("/x/anna") == "" and file_extension("/x/.bashrc") == ""
+    assert file_extension("/x/a.Anna-Meier") == ""  # not an extension: maybe a name
+    assert file_reference("/nowhere/anna-meier.csv") == {"ext": ".csv", "sha256": None}
 
 
 # -- the machine -----------------------------------------------------------------------
