@@ -24,10 +24,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
-from adaptation.state import CHANNELS, AdaptState, ChannelSpecs
+from adaptation.state import CHANNELS, AdaptState, ChannelSpec, ChannelSpecs
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Performance:
     """What a level reports to the adaptation laws each tick.
 
@@ -43,6 +43,21 @@ class Performance:
     signals: Mapping[str, float] = field(default_factory=dict)
     trial_outcome: float | None = None
     valid: bool = True
+
+    def __init__(
+        self,
+        error: tuple[float, ...] = (),
+        signals: Mapping[str, float] | None = None,
+        trial_outcome: float | None = None,
+        valid: bool = True,
+    ) -> None:
+        # made every tick: the fields go straight into the instance dict (a third of
+        # the frozen dataclass's own __init__); still frozen afterwards
+        d = self.__dict__
+        d["error"] = error
+        d["signals"] = {} if signals is None else signals
+        d["trial_outcome"] = trial_outcome
+        d["valid"] = valid
 
 
 @runtime_checkable
@@ -65,6 +80,12 @@ class Law(Protocol):
 
     def reset(self) -> None: ...
 
+
+#: AdaptationEngine's plan of an update: its laws, and per channel (channel, fixed
+#: value or None, index of its law, its spec)
+_Plan = tuple[
+    tuple[Law, ...], tuple[tuple[str, tuple[float, ...] | None, int, ChannelSpec | None], ...]
+]
 
 #: who changed a channel: the engine (law or fixed value), the therapist, or a script
 SOURCES: tuple[str, ...] = ("engine", "therapist", "script")
@@ -97,6 +118,8 @@ class AdaptationEngine:
         self._laws: dict[str, Law] = {}
         self._fixed: dict[str, tuple[float, ...]] = {}
         self._pins: dict[str, tuple[float, ...]] = {}
+        # what update() does, worked out once per configuration (None: to be made)
+        self._plan: _Plan | None = None
         for channel, law in (laws or {}).items():
             self.set_law(channel, law)
         for channel, values in (fixed or {}).items():
@@ -133,6 +156,7 @@ class AdaptationEngine:
             self._laws.pop(channel, None)
         else:
             self._laws[channel] = law
+        self._plan = None
 
     def set_fixed(self, channel: str, values: tuple[float, ...] | None) -> None:
         """Hold ``channel`` at ``values`` (checked as by :meth:`pin`) under any pin; None frees."""
@@ -140,6 +164,7 @@ class AdaptationEngine:
             self._fixed.pop(channel, None)
         else:
             self._fixed[channel] = self._validate(channel, values)
+        self._plan = None
 
     def pin(self, channel: str, values: tuple[float, ...], source: str = "therapist") -> None:
         """Hold ``channel`` at ``values`` until :meth:`unpin`, logged with ``source``.
@@ -151,6 +176,7 @@ class AdaptationEngine:
             raise ValueError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
         vals = self._validate(channel, values)
         self._pins[channel] = vals
+        self._plan = None
         self._set(channel, vals, source)
 
     def unpin(self, channel: str) -> None:
@@ -158,6 +184,7 @@ class AdaptationEngine:
         (a channel with neither keeps the pinned value)."""
         self._check(channel)
         self._pins.pop(channel, None)
+        self._plan = None
 
     def is_pinned(self, channel: str) -> bool:
         return channel in self._pins
@@ -196,6 +223,28 @@ class AdaptationEngine:
             self._state = self._state.with_channel(channel, values)
             self._changes.append(ParamChange(self._t, channel, old, values, source))
 
+    def _make_plan(self) -> _Plan:
+        """The distinct laws in stepping order, and per channel (in CHANNELS order)
+        what drives it: its fixed value, or the index of its law and its spec."""
+        laws: list[Law] = []
+        index: dict[int, int] = {}
+        for each in self._laws.values():
+            if id(each) not in index:
+                index[id(each)] = len(laws)
+                laws.append(each)
+        channels: list[tuple[str, tuple[float, ...] | None, int, ChannelSpec | None]] = []
+        for channel in CHANNELS:
+            if channel in self._pins:
+                continue
+            if channel in self._fixed:
+                channels.append((channel, self._fixed[channel], -1, None))
+                continue
+            law = self._laws.get(channel)
+            if law is not None:
+                channels.append((channel, None, index[id(law)], self.specs.get(channel)))
+        self._plan = plan = (tuple(laws), tuple(channels))
+        return plan
+
     def update(self, perf: Performance, dt: float) -> AdaptState:
         """Advance every law by ``dt`` s (finite, > 0) and return the clamped new state.
 
@@ -206,26 +255,25 @@ class AdaptationEngine:
             raise ValueError(f"dt must be a finite positive tick length in s, got {dt}")
         self._t += dt
         state = self._state
-        outputs: dict[int, Mapping[str, tuple[float, ...]]] = {}
-        for each in self._laws.values():
-            key = id(each)
-            if key not in outputs:
-                outputs[key] = each.update(state, perf, dt)
-        for channel in CHANNELS:
-            if channel in self._pins:
+        laws, channels = self._plan or self._make_plan()
+        outputs = [each.update(state, perf, dt) for each in laws]
+        isfinite = math.isfinite
+        for channel, fixed, i, spec in channels:
+            if fixed is not None:
+                if getattr(self._state, channel) != fixed:
+                    self._set(channel, fixed, "engine")
                 continue
-            if channel in self._fixed:
-                self._set(channel, self._fixed[channel], "engine")
+            out = outputs[i]
+            if not out:  # most ticks: the law holds every channel
                 continue
-            law = self._laws.get(channel)
-            if law is None:
-                continue
-            values = outputs[id(law)].get(channel)
+            values = out.get(channel)
             if values is None:
                 continue
-            if not all(math.isfinite(v) for v in values):
+            # one sum on the fast path; huge finite values may overflow it, so recheck
+            if not isfinite(sum(values)) and not all(isfinite(v) for v in values):
                 continue  # a law never pushes NaN into the state; keep the old value
-            self._set(channel, self.specs.get(channel).clamp(tuple(values)), "engine")
+            assert spec is not None  # a law's channel has its spec in the plan
+            self._set(channel, spec.clamp(tuple(values)), "engine")
         return self._state
 
     def laws(self) -> list[tuple[tuple[str, ...], Law]]:

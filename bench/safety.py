@@ -2,7 +2,9 @@
 
 A 2-DOF and a 4-DOF device return a fresh sample per tick; the level asks for
 a force within limits (pass-through, the common case), a force above the
-limit (clamped: a new Command each tick) and damping only. Prints µs per call
+limit (clamped: a new Command each tick), damping only, and an impedance
+command (a new force each tick with the same posture, damping and stiffness,
+as tunnels sends it). Prints µs per call
 and the ratio to the bare ``device.read()`` / ``device.command()`` calls.
 Target: a few µs per call for 2–4 DOF (the whole tick budget is ≈ 25 µs at
 600 Hz).
@@ -70,6 +72,13 @@ def bench(n_dof: int, n: int) -> None:
     damp = Command(damping=as_vector(np.full(n_dof, 0.5)))
     # a writeable buffer is copied before it is sent (it could change after the check)
     writeable = Command(force=np.full(n_dof, 1.0))
+    # an impedance command as tunnels sends it: a new force each tick, the same
+    # posture, damping and stiffness arrays every tick
+    posture = as_vector(np.full(n_dof, 0.1))
+    damping = as_vector(np.full(n_dof, 0.5))
+    stiffness = as_vector(np.full(n_dof, 2.0))
+    forces = [as_vector(np.full(n_dof, 1.0 + 1e-3 * (k % 100))) for k in range(100)]
+    impedance = [Command(f, posture, damping, stiffness) for f in forces]
     dt = 1.0 / 600.0
 
     def bare_read(m: int) -> None:
@@ -104,6 +113,16 @@ def bench(n_dof: int, n: int) -> None:
 
         return run
 
+    def safe_impedance(m: int) -> None:
+        safety.open()
+        dev.k = 0
+        r, c, adv = safety.read, safety.command, clock.advance
+        cmds = impedance
+        for k in range(m):
+            adv(dt)
+            r()
+            c(cmds[k % 100])
+
     def clock_only(m: int) -> None:
         adv = clock.advance
         for _ in range(m):
@@ -118,6 +137,7 @@ def bench(n_dof: int, n: int) -> None:
         "clamped": per_call(safe_command(big), n) - base_clock - sr,
         "damping only": per_call(safe_command(damp), n) - base_clock - sr,
         "writeable": per_call(safe_command(writeable), n) - base_clock - sr,
+        "impedance": per_call(safe_impedance, n) - base_clock - sr,
     }
     print(f"{n_dof} DOF, {n} calls (best of 5)")
     print(

@@ -118,7 +118,7 @@ def as_vector(values: object, n: int | None = None, name: str = "value") -> np.n
     return arr
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Sample:
     """One reading of a device.
 
@@ -146,6 +146,29 @@ class Sample:
     extra: dict[str, float] = field(default_factory=dict)
     valid: bool = True
     rx: float | None = None
+
+    def __init__(
+        self,
+        t: float,
+        position: Vector,
+        velocity: Vector,
+        force: Vector,
+        emg: Vector | None = None,
+        extra: dict[str, float] | None = None,
+        valid: bool = True,
+        rx: float | None = None,
+    ) -> None:
+        # a sample is made every tick: the fields go straight into the instance dict
+        # (a third of the frozen dataclass's own __init__); still frozen afterwards
+        d = self.__dict__
+        d["t"] = t
+        d["position"] = position
+        d["velocity"] = velocity
+        d["force"] = force
+        d["emg"] = emg
+        d["extra"] = {} if extra is None else extra
+        d["valid"] = valid
+        d["rx"] = rx
 
     @classmethod
     def make(
@@ -343,7 +366,7 @@ class SampleBlock:
         return cls(ts, first.position, first.velocity, first.force, em, valid, ordered)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Command:
     """What a level asks the hardware for. ``None`` fields mean "no request".
 
@@ -358,6 +381,20 @@ class Command:
     position: Vector | None = None
     damping: Vector | None = None
     stiffness: Vector | None = None
+
+    def __init__(
+        self,
+        force: Vector | None = None,
+        position: Vector | None = None,
+        damping: Vector | None = None,
+        stiffness: Vector | None = None,
+    ) -> None:
+        # made every tick (by the level and by the safety gate): see Sample.__init__
+        d = self.__dict__
+        d["force"] = force
+        d["position"] = position
+        d["damping"] = damping
+        d["stiffness"] = stiffness
 
     @staticmethod
     def safe() -> Command:

@@ -311,7 +311,12 @@ class SafetyLimits:
         )
         self._fresh_periods = fresh_periods
         self._safe = safe_command(p)
+        # the rare counters by name; the three counted every tick are ints (``counters``
+        # builds the dict on demand)
         self._counters: dict[str, int] = dict.fromkeys(COUNTER_NAMES, 0)
+        self._n_reads = 0
+        self._n_fresh = 0
+        self._n_commands = 0
         inner = unwrap(device)
         self._inner_counters = inner if isinstance(inner, HasCounters) else None
         self._inner_events = inner.drain_events if isinstance(inner, HasEvents) else None
@@ -319,6 +324,10 @@ class SafetyLimits:
         self._rx_now = inner.receive_clock if isinstance(inner, Stamped) else receive_clock
         # the last array the gate sent per field, with its values (see _owned)
         self._sent_arrays: dict[str, tuple[list[float], np.ndarray]] = {}
+        # per set-point field (position, damping, stiffness): the last checked request
+        # and what the gate made of it, (values, clamped values, their array, clamped?);
+        # a request of the same values skips the checks and the clamp (see _command)
+        self._memo: dict[str, tuple[list[float], list[float], np.ndarray, bool]] = {}
         self._events: list[tuple[str, dict]] = []
         # field -> [commands clamped in this episode, last requested value logged]
         self._clamping: dict[str, list] = {}
@@ -378,6 +387,9 @@ class SafetyLimits:
         backend counts too (:class:`~devices.base.HasCounters`), the backend's as
         ``device.<name>`` (e.g. ``device.backward_time`` of the UDP device)."""
         out = dict(self._counters)
+        out["reads"] = self._n_reads
+        out["fresh_samples"] = self._n_fresh
+        out["commands"] = self._n_commands
         inner = self._inner_counters
         if inner is not None:
             try:
@@ -474,6 +486,8 @@ class SafetyLimits:
         )
 
     def _check_timeout(self, now: float) -> None:
+        # (read and command skip the call while the newest fresh sample is recent and
+        # the backend is not lost: keep that test in step with this one)
         last = self._last_fresh_now
         if last is not None:
             if now - last > self._stale_after:
@@ -503,7 +517,7 @@ class SafetyLimits:
         Returns None before the first sample; while stale, the last sample
         with ``valid=False`` so that the level treats the data as missing.
         """
-        self._counters["reads"] += 1
+        self._n_reads += 1
         try:
             s = self._dev.read()
         except Exception as exc:
@@ -519,7 +533,13 @@ class SafetyLimits:
             self._raw = s
             self._take(s, now)
         if not self._stale:
-            self._check_timeout(now)
+            last = self._last_fresh_now
+            if (
+                last is None
+                or now - last > self._stale_after
+                or self._dev.status is DeviceStatus.LOST
+            ):
+                self._check_timeout(now)
         if self._resume_at is not None:
             self._update_ramp(now)
         if self._stale and self._latest is not None:
@@ -538,7 +558,7 @@ class SafetyLimits:
         when it is new (an empty batch otherwise). ``batch.latest`` is what
         :meth:`read` would have returned.
         """
-        self._counters["reads"] += 1
+        self._n_reads += 1
         dev = self._dev
         try:
             if self._batched:
@@ -659,7 +679,7 @@ class SafetyLimits:
         if rx is not None and not (type(rx) is float and rx == rx):
             rx = -_INF  # a stamp that is not a time: as old as can be (never fresh force)
         self._fresh_rx = rx
-        self._counters["fresh_samples"] += count
+        self._n_fresh += count
         self._ever_fresh = True
         spell = self._spell
         if spell is not None and now - spell[2] >= SPELL_QUIET_S:
@@ -677,6 +697,38 @@ class SafetyLimits:
         self._latest = s
         self._seen = True
         try:
+            t = s.t
+            if type(s) is Sample and type(t) is float and t > self._last_t and s.valid is True:
+                # the usual case, inline: a new valid reading that passes _reading_ok
+                # (the same checks), fed to the watchdog as _fresh does
+                pos = s.position
+                force = s.force.tolist()
+                if (
+                    pos.size == self._n
+                    and math.isfinite(t + sum(pos.tolist()) + sum(s.velocity.tolist()) + sum(force))
+                    and (
+                        not self._check_reading
+                        or (
+                            max(map(abs, force)) <= self._max_reading
+                            if self._max_reading is not None
+                            else all(
+                                abs(f) <= m for f, m in zip(force, self._reading_dof, strict=True)
+                            )
+                        )
+                    )
+                    and self._spell is None
+                    and not self._waiting
+                    and not self._stale
+                ):
+                    self._last_t = t
+                    self._last_fresh_now = now
+                    rx = s.rx
+                    if rx is not None and not (type(rx) is float and rx == rx):
+                        rx = -_INF  # not a time: as old as can be (as in _fresh)
+                    self._fresh_rx = rx
+                    self._n_fresh += 1
+                    self._ever_fresh = True
+                    return
             ok = math.isfinite(s.t) and self._reading_ok(s.position, s.velocity, s.force)
         except (AttributeError, TypeError, ValueError):
             ok = False
@@ -791,12 +843,18 @@ class SafetyLimits:
             )
 
     def _command(self, cmd: Command) -> Command:
-        self._counters["commands"] += 1
+        self._n_commands += 1
         now = self._clock.now()
         if self._started is None:
             self._started = now
         if not self._stale:
-            self._check_timeout(now)
+            last = self._last_fresh_now
+            if (
+                last is None
+                or now - last > self._stale_after
+                or self._dev.status is DeviceStatus.LOST
+            ):
+                self._check_timeout(now)
         if self._stale or not self._ever_fresh:
             return self._send_safe(now)
         max_age = self._max_age
@@ -822,22 +880,45 @@ class SafetyLimits:
         if self._resume_at is not None:
             self._update_ramp(now)
         n = self._n
+        memo = self._memo
+        # the memo entries that match this request (None: checked and clamped below)
+        pos_m = damp_m = stiff_m = None
         try:
+            if type(cmd) is not Command:
+                raise TypeError("not a Command")
+            force_a, position_a = cmd.force, cmd.position
+            damping_a, stiffness_a = cmd.damping, cmd.stiffness
+            nd = np.ndarray
             if not (
-                type(cmd) is Command
-                and _plain(cmd.force)
-                and _plain(cmd.position)
-                and _plain(cmd.damping)
-                and _plain(cmd.stiffness)
-            ):
+                (force_a is None or (type(force_a) is nd and force_a.dtype == _F64))
+                and (position_a is None or (type(position_a) is nd and position_a.dtype == _F64))
+                and (damping_a is None or (type(damping_a) is nd and damping_a.dtype == _F64))
+                and (stiffness_a is None or (type(stiffness_a) is nd and stiffness_a.dtype == _F64))
+            ):  # each field None or a float64 ndarray (what _plain tests), inline
                 raise TypeError("not plain float64 fields")
-            force = None if cmd.force is None else cmd.force.tolist()
-            position = None if cmd.position is None else cmd.position.tolist()
-            damping = None if cmd.damping is None else cmd.damping.tolist()
-            stiffness = None if cmd.stiffness is None else cmd.stiffness.tolist()
+            force = None if force_a is None else force_a.tolist()
+            position = None if position_a is None else position_a.tolist()
+            damping = None if damping_a is None else damping_a.tolist()
+            stiffness = None if stiffness_a is None else stiffness_a.tolist()
+            # a set point equal to the last one checked is known good: its checks and
+            # clamp are not done again (a NaN never matches: NaN != NaN)
+            if position is not None:
+                pos_m = memo.get("position")
+                if pos_m is not None and pos_m[0] != position:
+                    pos_m = None
+            if damping is not None:
+                damp_m = memo.get("damping")
+                if damp_m is not None and damp_m[0] != damping:
+                    damp_m = None
+            if stiffness is not None:
+                stiff_m = memo.get("stiffness")
+                if stiff_m is not None and stiff_m[0] != stiffness:
+                    stiff_m = None
             isfinite = math.isfinite
-            for vals in (force, position, damping, stiffness):
-                if vals is not None:
+            for vals, known in (
+                (force, None), (position, pos_m), (damping, damp_m), (stiffness, stiff_m)
+            ):  # fmt: skip
+                if vals is not None and known is None:
                     if len(vals) != n:
                         return self._bad_command(
                             now, "bad_shape_commands", f"expected {n} values, got {len(vals)}"
@@ -852,7 +933,7 @@ class SafetyLimits:
                 return self._bad_command(
                     now, "bad_shape_commands", "fields must be 1-D sequences of real numbers"
                 )
-            self._counters["commands"] -= 1
+            self._n_commands -= 1
             return self._command(normalised)
         self._bad_cmd_run = False
         if force is None and position is None and damping is None and stiffness is None:
@@ -884,20 +965,28 @@ class SafetyLimits:
         prev_now = self._prev_cmd_now if self._prev_cmd_now is not None else self._started
         span = now - prev_now
         rate = self._rate
-        dfmax = 0.0 if rate is None else rate * span
-        rates = self._rate_dof if rate is None else None
         prev = self._prev_force
         limited = False
-        for i in range(n):
-            if rates is not None:
-                dfmax = rates[i] * span
-            d = out[i] - prev[i]
-            if d > dfmax:
-                out[i] = prev[i] + dfmax
-                limited = True
-            elif d < -dfmax:
-                out[i] = prev[i] - dfmax
-                limited = True
+        if rate is not None:
+            dfmax = rate * span
+            for i in range(n):
+                d = out[i] - prev[i]
+                if d > dfmax:
+                    out[i] = prev[i] + dfmax
+                    limited = True
+                elif d < -dfmax:
+                    out[i] = prev[i] - dfmax
+                    limited = True
+        else:
+            for i in range(n):
+                dfmax = self._rate_dof[i] * span
+                d = out[i] - prev[i]
+                if d > dfmax:
+                    out[i] = prev[i] + dfmax
+                    limited = True
+                elif d < -dfmax:
+                    out[i] = prev[i] - dfmax
+                    limited = True
         if limited:
             if force is None:
                 force = [0.0] * n  # ramping down to "no force" still needs a force field
@@ -907,60 +996,89 @@ class SafetyLimits:
         self._prev_force = out
         self._prev_cmd_now = now
 
+        owned = self._owned
+        pos_arr = damp_arr = stiff_arr = None
         if position is not None:
-            rng = self._prange
-            if rng is not None:
-                lo, hi = rng
-                pos_out = [hi if x > hi else (lo if x < lo else x) for x in position]
-            else:
-                pos_out = [
-                    b[1] if x > b[1] else (b[0] if x < b[0] else x)
-                    for x, b in zip(position, self._prange_dof, strict=True)
-                ]
-            if pos_out != position:
-                self._clamped("position", position, pos_out, now)
+            if pos_m is None:
+                rng = self._prange
+                if rng is not None:
+                    lo, hi = rng
+                    pos_out = [hi if x > hi else (lo if x < lo else x) for x in position]
+                else:
+                    pos_out = [
+                        b[1] if x > b[1] else (b[0] if x < b[0] else x)
+                        for x, b in zip(position, self._prange_dof, strict=True)
+                    ]
+                pos_m = memo["position"] = (
+                    position,
+                    pos_out,
+                    owned("position", pos_out),
+                    pos_out != position,
+                )
+            pos_arr = pos_m[2]
+            if pos_m[3]:
+                self._clamped("position", position, list(pos_m[1]), now)
             elif "position" in clamping:
                 self._unclamped("position", now)
         if damping is not None:
-            rng = self._drange
-            if rng is not None:
-                lo, hi = rng
-                d_out = [hi if x > hi else (lo if x < lo else x) for x in damping]
-            else:
-                d_out = [
-                    b[1] if x > b[1] else (b[0] if x < b[0] else x)
-                    for x, b in zip(damping, self._drange_dof, strict=True)
-                ]
-            if d_out != damping:
-                self._clamped("damping", damping, d_out, now)
+            if damp_m is None:
+                rng = self._drange
+                if rng is not None:
+                    lo, hi = rng
+                    d_out = [hi if x > hi else (lo if x < lo else x) for x in damping]
+                else:
+                    d_out = [
+                        b[1] if x > b[1] else (b[0] if x < b[0] else x)
+                        for x, b in zip(damping, self._drange_dof, strict=True)
+                    ]
+                damp_m = memo["damping"] = (
+                    damping,
+                    d_out,
+                    owned("damping", d_out),
+                    d_out != damping,
+                )
+            damp_arr = damp_m[2]
+            if damp_m[3]:
+                self._clamped("damping", damping, list(damp_m[1]), now)
             elif "damping" in clamping:
                 self._unclamped("damping", now)
         if stiffness is not None:
-            kmax = self._kmax
-            if kmax is not None:
-                k_out = [kmax if k > kmax else (0.0 if k < 0.0 else k) for k in stiffness]
-            else:
-                k_out = [
-                    m if k > m else (0.0 if k < 0.0 else k)
-                    for k, m in zip(stiffness, self._kmax_dof, strict=True)
-                ]
-            if k_out != stiffness:
-                self._clamped("stiffness", stiffness, k_out, now)
+            if stiff_m is None:
+                kmax = self._kmax
+                if kmax is not None:
+                    k_out = [kmax if k > kmax else (0.0 if k < 0.0 else k) for k in stiffness]
+                else:
+                    k_out = [
+                        m if k > m else (0.0 if k < 0.0 else k)
+                        for k, m in zip(stiffness, self._kmax_dof, strict=True)
+                    ]
+                stiff_m = memo["stiffness"] = (
+                    stiffness,
+                    k_out,
+                    owned("stiffness", k_out),
+                    k_out != stiffness,
+                )
+            if stiff_m[3]:
+                self._clamped("stiffness", stiffness, list(stiff_m[1]), now)
             elif "stiffness" in clamping:
                 self._unclamped("stiffness", now)
             if self._scale < 1.0:
-                k_out = [k * self._scale for k in k_out]
+                stiff_arr = owned("stiffness", [k * self._scale for k in stiff_m[1]])
+            else:
+                stiff_arr = stiff_m[2]
         if clamping:  # a field the level stopped sending is no longer clamped
-            for name in ("force", "position", "damping", "stiffness"):
-                if name in clamping and getattr(cmd, name) is None:
+            for name, value in (
+                ("force", force_a), ("position", position_a), ("damping", damping_a),
+                ("stiffness", stiffness_a),
+            ):  # fmt: skip
+                if value is None and name in clamping:
                     self._unclamped(name, now)
         # always arrays the gate made: a read-only view of a buffer the level still
         # writes (or an array it can make writeable again) must not reach the device
-        owned = self._owned
         sent = Command(
-            force=owned("force", out) if (cmd.force is not None or limited) else None,
-            position=None if position is None else owned("position", pos_out),
-            damping=None if damping is None else owned("damping", d_out),
-            stiffness=None if stiffness is None else owned("stiffness", k_out),
+            owned("force", out) if (force_a is not None or limited) else None,
+            pos_arr,
+            damp_arr,
+            stiff_arr,
         )
         return self._send(sent)

@@ -54,7 +54,7 @@ class Event:
     data: Mapping[str, Any] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class StepResult:
     """What one fixed step of a level produced.
 
@@ -69,6 +69,21 @@ class StepResult:
     events: tuple[Event, ...] = ()
     outputs: Mapping[str, float] = field(default_factory=dict)
     done: bool = False
+
+    def __init__(
+        self,
+        perf: Performance,
+        events: tuple[Event, ...] = (),
+        outputs: Mapping[str, float] | None = None,
+        done: bool = False,
+    ) -> None:
+        # made every tick: the fields go straight into the instance dict (a third of
+        # the frozen dataclass's own __init__); still frozen afterwards
+        d = self.__dict__
+        d["perf"] = perf
+        d["events"] = events
+        d["outputs"] = {} if outputs is None else outputs
+        d["done"] = done
 
 
 class Level(abc.ABC):

@@ -22,7 +22,15 @@ from devices.clock import Clock
 from game.store import privacy
 from game.store.db import StoreTables
 from game.store.errors import StoreError
-from game.store.records import F64, Layout, dumps, pack_floats, packer, sample_blobs
+from game.store.records import (
+    F64,
+    Layout,
+    array_blob,
+    dumps,
+    pack_floats,
+    packer,
+    sample_blobs,
+)
 from levels.base import StepResult
 
 log = logging.getLogger(__name__)
@@ -87,9 +95,7 @@ class SessionRecorder:
         self.retry_after_s = float(retry_after_s)
         self._retry_at = -math.inf
         self._seq, self._event_seq, self._change_seq = store.next_seqs(self.session_id)
-        self._layouts: dict[Layout, int] = {
-            v: k for k, v in store.layouts(self.session_id).items()
-        }
+        self._layouts: dict[Layout, int] = {v: k for k, v in store.layouts(self.session_id).items()}
         self._layout_rows: list[tuple[Any, ...]] = []
         self._key_ids: dict[tuple[Any, ...], int] = {}
         self._key: tuple[Any, ...] = ()
@@ -161,11 +167,26 @@ class SessionRecorder:
         else:
             sample_t = float(sample.t)
             valid = 1 if sample.valid else 0
-            pb, vb, fb, mb, le = sample_blobs(sample)
+            # sample_blobs, inline: float64 arrays are their own bytes
+            a = sample.position
+            pb = a.tobytes() if type(a) is np.ndarray and a.dtype is F64 else array_blob(a)
+            a = sample.velocity
+            vb = a.tobytes() if type(a) is np.ndarray and a.dtype is F64 else array_blob(a)
+            a = sample.force
+            fb = a.tobytes() if type(a) is np.ndarray and a.dtype is F64 else array_blob(a)
+            e = sample.emg
+            if e is None:
+                mb, le = b"", None
+            else:
+                mb = e.tobytes() if type(e) is np.ndarray and e.dtype is F64 else array_blob(e)
+                le = len(mb)
             x = sample.extra
             if x:
                 ek = tuple(x)
-                xb = self._pack_named(x, ek, "sample.extra")
+                try:
+                    xb = packer(len(ek))(*x.values())
+                except (struct.error, TypeError):
+                    xb = self._pack_named(x, ek, "sample.extra")  # raises, naming the values
             else:
                 ek, xb = (), b""
         # the state mostly holds for many ticks: a row repeating the previous row's
@@ -182,22 +203,30 @@ class SessionRecorder:
             inherit = self._has_prev
         perf = result.perf
         error = perf.error
-        rb = packer(len(error))(*error) if error else b""
         outcome = perf.trial_outcome
         if outcome is not None:
             outcome = float(outcome)
         signals = perf.signals
-        if signals:
-            sk = tuple(signals)
-            sb = self._pack_named(signals, sk, "perf.signals")
-        else:
-            sk, sb = (), b""
         outputs = result.outputs
-        if outputs:
-            ok = tuple(outputs)
-            ob = self._pack_named(outputs, ok, "outputs")
-        else:
-            ok, ob = (), b""
+        try:
+            rb = packer(len(error))(*error) if error else b""
+            if signals:
+                sk = tuple(signals)
+                sb = packer(len(sk))(*signals.values())
+            else:
+                sk, sb = (), b""
+            if outputs:
+                ok = tuple(outputs)
+                ob = packer(len(ok))(*outputs.values())
+            else:
+                ok, ob = (), b""
+        except (struct.error, TypeError):  # say which values are not numbers
+            if error:
+                pack_floats(error)
+            if signals:
+                self._pack_named(signals, tuple(signals), "perf.signals")
+            self._pack_named(outputs, tuple(outputs), "outputs")
+            raise
         key = (len(pb), len(vb), len(fb), le, ek, self._adapt_lens, len(rb), sk, ok, inherit)
         if key != self._key:
             self._key = key
