@@ -13,7 +13,11 @@ times (``*_at``) or the writing process (``writer``) are left out. Prints the
 first differences per table and exits 1 if any game differs: a change of
 numbers must be intended and said so in its commit. ``--no-jit`` runs the
 working tree's compiled kernels as plain Python: the same rows show that the
-results do not depend on the JIT.
+results do not depend on the JIT. ``--values``: for a game that differs, the
+recordings decoded (by the working tree's reader) and compared value by value:
+per sample segment and named output the largest difference and the rows that
+differ, and the session's score and metrics side by side (what a commit that
+changes numbers reports).
 """
 
 from __future__ import annotations
@@ -99,6 +103,69 @@ def compare_dbs(new: Path, old: Path) -> list[str]:
     return out
 
 
+def value_diffs(new: Path, old: Path) -> list[str]:
+    """How the recorded numbers of two one-session databases differ: per segment or
+    named output, the largest absolute difference and the rows that differ; then
+    score, duration and metrics that differ."""
+    if sys.path[0] != str(ROOT):  # the tree's packages before bench/'s own scripts
+        sys.path.insert(0, str(ROOT))
+    from game.store.db import StoreTables  # the working tree's reader (same format)
+
+    out: list[str] = []
+    a, b = StoreTables(new, read_only=True), StoreTables(old, read_only=True)
+    try:
+        sa, sb = a.list_sessions()[0]["id"], b.list_sessions()[0]["id"]
+        worst: dict[str, tuple[float, int]] = {}
+
+        def note(name: str, x: object, y: object) -> None:
+            if x == y or (x != x and y != y):  # noqa: PLR0124  (equal, or both NaN)
+                return
+            try:
+                d = abs(float(x) - float(y))  # type: ignore[arg-type]
+            except (TypeError, ValueError):  # a number on one side only
+                d = math.inf
+            m, k = worst.get(name, (0.0, 0))
+            worst[name] = (max(m, d if d == d else math.inf), k + 1)
+
+        rows = 0
+        for ra, rb in zip(a.iter_records(sa), b.iter_records(sb), strict=False):
+            rows += 1
+            if ra.sample is not None and rb.sample is not None:
+                for seg in ("position", "velocity", "force"):
+                    for i, (x, y) in enumerate(
+                        zip(
+                            getattr(ra.sample, seg).tolist(),
+                            getattr(rb.sample, seg).tolist(),
+                            strict=False,
+                        )
+                    ):
+                        note(f"sample.{seg}[{i}]", x, y)
+            for i, (x, y) in enumerate(zip(ra.error, rb.error, strict=False)):
+                note(f"error[{i}]", x, y)
+            for k in ra.outputs.keys() | rb.outputs.keys():
+                note(f"outputs.{k}", ra.outputs.get(k, math.nan), rb.outputs.get(k, math.nan))
+            for c in ("difficulty", "transparency", "assistance", "damping"):
+                for i, (x, y) in enumerate(
+                    zip(getattr(ra.adapt, c), getattr(rb.adapt, c), strict=False)
+                ):
+                    note(f"adapt.{c}[{i}]", x, y)
+            note("trial_outcome", ra.trial_outcome, rb.trial_outcome)
+        for name, (m, k) in sorted(worst.items(), key=lambda kv: -kv[1][0]):
+            out.append(f"{name}: up to {m:.3g} apart, {k} of {rows} rows")
+        ma, mb = a.get_session(sa), b.get_session(sb)
+        for key in ("score", "duration_s"):
+            if ma[key] != mb[key]:
+                out.append(f"session {key}: {ma[key]!r} here, {mb[key]!r} in REV")
+        xa, xb = ma.get("metrics") or {}, mb.get("metrics") or {}
+        for key in sorted(xa.keys() | xb.keys()):
+            if xa.get(key) != xb.get(key):
+                out.append(f"metrics.{key}: {xa.get(key)!r} here, {xb.get(key)!r} in REV")
+    finally:
+        a.close()
+        b.close()
+    return out
+
+
 def _short(v: object) -> str:
     s = v.hex() if isinstance(v, bytes) else repr(v)
     return s if len(s) <= 60 else s[:57] + "..."
@@ -123,6 +190,11 @@ def main(argv: list[str] | None = None) -> int:
         "--no-jit",
         action="store_true",
         help="run the working tree with NUMBA_DISABLE_JIT=1 (its kernels as plain Python)",
+    )
+    p.add_argument(
+        "--values",
+        action="store_true",
+        help="for a game that differs: how far apart its recorded numbers are",
     )
     args = p.parse_args(argv)
     games = args.game or list(GAMES)
@@ -169,6 +241,10 @@ def main(argv: list[str] | None = None) -> int:
                     )
                     for d in diffs:
                         print(f"  {d}")
+                    if args.values:
+                        print("  values:")
+                        for d in value_diffs(dbs["new"], dbs["old"]):
+                            print(f"    {d}")
                 else:
                     with sqlite3.connect(dbs["new"]) as con:
                         n = con.execute("SELECT COUNT(*) FROM samples").fetchone()[0]

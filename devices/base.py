@@ -36,19 +36,20 @@ import struct
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from itertools import pairwise
+from operator import lt as _lt
 from typing import Any, Protocol, runtime_checkable  # Any: profile fields by keyword
 
 import numpy as np
 
 Vector = np.ndarray
+_F64 = np.dtype(np.float64)
 
 
 def _frozen(values: object) -> np.ndarray:
     arr = np.array(values, dtype=np.float64)
     if arr.ndim != 1:
         arr = arr.reshape(-1)
-    arr.flags.writeable = False
+    arr.setflags(write=False)
     return arr
 
 
@@ -294,6 +295,8 @@ class SampleBlock:
         ):
             ts = np.array(times, dtype=np.float64).reshape(-1)
             em = np.array(emg, dtype=np.float64)
+        elif times.dtype is _F64 and times.ndim == 1:
+            ts, em = times, emg
         else:
             ts, em = times.astype(np.float64, copy=False).reshape(-1), emg
         if em.ndim != 2 or em.shape[0] != ts.size:
@@ -301,15 +304,16 @@ class SampleBlock:
         reading_ok = math.isfinite(_total(pos) + _total(vel) + _total(frc))
         tl = ts.tolist()
         # Python float sums: any NaN or inf (or an overflow) makes them non-finite, quietly
+        # (numpy's sum warns on inf - inf)
         if reading_ok and math.isfinite(sum(tl) + sum(em.ravel().tolist())):  # the usual case
             valid = _all_valid(len(tl))
-            ordered = all(a < b for a, b in pairwise(tl))
+            ordered = all(map(_lt, tl, tl[1:]))  # strictly increasing
         else:
             valid = np.isfinite(em).all(axis=1) & np.isfinite(ts) & reading_ok
-            valid.flags.writeable = False
+            valid.setflags(write=False)
             ordered = False
-        ts.flags.writeable = False
-        em.flags.writeable = False
+        ts.setflags(write=False)  # (setflags: a third of the cost of .flags.writeable =)
+        em.setflags(write=False)
         block = object.__new__(cls)  # frozen: the fields go straight into the instance dict
         vars(block).update(
             times=ts, position=pos, velocity=vel, force=frc, emg=em, valid=valid, in_order=ordered

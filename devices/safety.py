@@ -419,19 +419,34 @@ class SafetyLimits:
     def drain_events(self) -> list[tuple[str, dict]]:
         """Events since the last call as ``(kind, data)``: the backend's own
         (:class:`~devices.base.HasEvents`) first, then the gate's, each oldest first."""
-        events, self._events = self._events, []
+        own = self._events  # one list for the gate's life: see event_queue
+        events = own[:]
+        own.clear()
         pull = self._inner_events
         if pull is not None:
             try:
                 theirs = pull()
             except Exception as exc:
                 self._error("events", exc)
-                events.extend(self._events)
-                self._events = []
+                events.extend(own)
+                own.clear()
                 return events
             if theirs:
                 return [*theirs, *events]
         return events
+
+    @property
+    def event_queue(self) -> list[tuple[str, dict]]:
+        """The gate's own events not drained yet: a live view, read only (the same list
+        for the gate's life), so a caller ticking hundreds of times a second can skip
+        :meth:`drain_events` while it is empty and :attr:`polls_backend` is False."""
+        return self._events
+
+    @property
+    def polls_backend(self) -> bool:
+        """True when :meth:`drain_events` also asks the backend for its own events
+        (:class:`~devices.base.HasEvents`): then only a call tells whether there are any."""
+        return self._inner_events is not None
 
     # -------------------------------------------------------------- lifecycle
     def open(self) -> None:

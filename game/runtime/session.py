@@ -196,6 +196,15 @@ class Session:
         self._end_t = options.seconds
         if script is not None and script.end is not None:
             self._end_t = script.end if self._end_t is None else min(self._end_t, script.end)
+        # the gate's own pending events, when it says whether a drain can be skipped
+        # (nothing queued and no backend to poll): None to drain every tick
+        from devices.safety import SafetyLimits
+
+        self._event_queue: list[tuple[str, dict[str, Any]]] | None = (
+            device.event_queue
+            if isinstance(device, SafetyLimits) and not device.polls_backend
+            else None
+        )
         # bound once: the tick runs hundreds of times per second
         self._dev_read = device.read
         self._drain_changes = engine.drain_changes
@@ -543,6 +552,7 @@ class Session:
         end_at = end - 1e-9 if end is not None else math.inf
         zero_effort = self._zero_effort
         event = self._event
+        queue = self._event_queue
         dt = self.dt
         given = inputs
         # per-tick counters live in locals and are written back once (also on an
@@ -577,7 +587,7 @@ class Session:
                     sample = batch.latest
                 else:
                     sample = read()
-                events = drain_events()
+                events = drain_events() if queue is None or queue else None
                 if events:
                     for kind, data in events:
                         event(kind, data)

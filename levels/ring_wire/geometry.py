@@ -36,6 +36,7 @@ import numpy as np
 
 from devices.base import quat_to_rotvec as base_quat_to_rotvec
 from devices.base import rotvec_to_quat as base_rotvec_to_quat
+from levels.ring_wire import kernels
 
 #: ring radius used for the 3 probe points when none is given, m (centre circle)
 DEFAULT_RING_RADIUS = 0.006
@@ -83,6 +84,11 @@ class Wire:
         self._s_list = self.s.tolist()
         self._p_list = p.tolist()
         self._t_list = t.tolist()
+        # for the compiled ideal pose (kernels.ideal_pose): C-ordered copies, an output
+        self._pts_c = np.ascontiguousarray(p)
+        self._tan_c = np.ascontiguousarray(t)
+        self._s_c = np.ascontiguousarray(self.s)
+        self._ideal_out = np.zeros(kernels.IDEAL_OUT)
 
     # -- along the wire ------------------------------------------------------
     def _locate(self, s: float) -> tuple[int, float]:
@@ -453,7 +459,7 @@ def align_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # -- the ideal pose ------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class IdealPose:
     """Where the ring should be.
 
@@ -475,6 +481,27 @@ class IdealPose:
     rotation: Quat
     translation_error: float
     rotation_error: float
+
+    def __init__(
+        self,
+        s: float,
+        position: Vec3,
+        axis: Vec3,
+        correction: Quat,
+        rotation: Quat,
+        translation_error: float,
+        rotation_error: float,
+    ) -> None:
+        # made every tick the ring is carried: the fields go straight into the
+        # instance dict (a third of the frozen dataclass's own __init__)
+        d = self.__dict__
+        d["s"] = s
+        d["position"] = position
+        d["axis"] = axis
+        d["correction"] = correction
+        d["rotation"] = rotation
+        d["translation_error"] = translation_error
+        d["rotation_error"] = rotation_error
 
 
 def ring_probe_points(
@@ -503,8 +530,38 @@ def ideal_pose(
     Mean arc length of the closest wire points to 3 ring points (module
     docstring), the centre line there, the tangent signed towards the ring's
     axis (local z), and the translation and rotation errors. ``s_hint`` (m):
-    the last known arc length, to search only near it (same result).
+    the last known arc length, to search only near it (same result). With a
+    hint the whole computation runs compiled (:func:`levels.ring_wire.kernels.ideal_pose`,
+    the same operations as below); without one, or when a probe point is far from
+    where the hint leads, as below.
     """
+    if s_hint is not None and math.isfinite(s_hint):
+        w, x, y, z = q_ring
+        out = wire._ideal_out
+        status = kernels.ideal_pose(
+            wire._pts_c, wire._tan_c, wire._s_c,
+            float(position[0]), float(position[1]), float(position[2]),
+            float(w), float(x), float(y), float(z),
+            float(ring_radius), float(s_hint), float(ring_radius) + 0.006, out,
+        )  # fmt: skip
+        if status == kernels.IDEAL_OK:
+            v = out.tolist()
+            return IdealPose(
+                v[0], (v[1], v[2], v[3]), (v[4], v[5], v[6]), (v[7], v[8], v[9], v[10]),
+                (v[11], v[12], v[13], v[14]), v[15], v[16],
+            )  # fmt: skip
+    return ideal_pose_py(wire, position, q_ring, ring_radius, s_hint)
+
+
+def ideal_pose_py(
+    wire: Wire,
+    position: Sequence[float],
+    q_ring: Sequence[float],
+    ring_radius: float = DEFAULT_RING_RADIUS,
+    s_hint: float | None = None,
+) -> IdealPose:
+    """:func:`ideal_pose` in plain Python: the reference of its compiled path, and the
+    path without a hint."""
     px, py, pz = (float(v) for v in position)
     q = quat_normalize(tuple(float(v) for v in q_ring))
     probes = ring_probe_points((px, py, pz), q, ring_radius)
