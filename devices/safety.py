@@ -89,6 +89,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from operator import le as _le
 from typing import Any
 
 import numpy as np
@@ -683,7 +684,10 @@ class SafetyLimits:
             mr = self._max_reading
             if mr is not None:
                 return max(map(abs, force.tolist())) <= mr
-            return all(abs(f) <= m for f, m in zip(force.tolist(), self._reading_dof, strict=True))
+            f = force.tolist()
+            if len(f) != len(self._reading_dof):
+                raise ValueError("force has the wrong number of DOF")
+            return all(map(_le, map(abs, f), self._reading_dof))
         return ok
 
     def _fresh(self, t: float, now: float, count: int, rx: Any) -> None:
@@ -726,9 +730,8 @@ class SafetyLimits:
                         or (
                             max(map(abs, force)) <= self._max_reading
                             if self._max_reading is not None
-                            else all(
-                                abs(f) <= m for f, m in zip(force, self._reading_dof, strict=True)
-                            )
+                            else len(force) == len(self._reading_dof)
+                            and all(map(_le, map(abs, force), self._reading_dof))
                         )
                     )
                     and self._spell is None
@@ -993,8 +996,9 @@ class SafetyLimits:
                     out[i] = prev[i] - dfmax
                     limited = True
         else:
+            rates = self._rate_dof
             for i in range(n):
-                dfmax = self._rate_dof[i] * span
+                dfmax = rates[i] * span
                 d = out[i] - prev[i]
                 if d > dfmax:
                     out[i] = prev[i] + dfmax

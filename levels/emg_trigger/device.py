@@ -38,6 +38,7 @@ PROFILE = DeviceProfile(
     stale_after_s=0.2,
     resume_ramp_s=1.0,
 )
+_F64 = np.dtype(np.float64)
 _ZERO2 = np.zeros(2)  # the samples' position, velocity and force: the joints live in the level
 _ZERO2.flags.writeable = False
 #: deliver samples in blocks of this length, s (like an amplifier's packets; a block
@@ -105,9 +106,12 @@ class EmgSimDevice:
     # -- Drivable ---------------------------------------------------------------
     def drive(self, effort: np.ndarray) -> None:
         """Activations (flexor, extensor) in [0, 1]; NaN is rest."""
-        a = np.asarray(effort, dtype=float).reshape(-1)[:2].tolist()
-        a += [0.0] * (2 - len(a))
-        f, e = a
+        if type(effort) is np.ndarray and effort.shape == (2,) and effort.dtype == _F64:
+            f, e = effort.tolist()  # the level's own pair (human_effort), every tick
+        else:
+            a = np.asarray(effort, dtype=float).reshape(-1)[:2].tolist()
+            a += [0.0] * (2 - len(a))
+            f, e = a
         self._activation = (
             min(1.0, max(0.0, f)) if math.isfinite(f) else 0.0,
             min(1.0, max(0.0, e)) if math.isfinite(e) else 0.0,
@@ -138,7 +142,7 @@ class EmgSimDevice:
         x = self.sim.generate(act, n)
         rate = self.rate_hz
         k0 = self._k
-        times = (k0 + 1 + np.arange(n)) / rate
+        times = np.arange(k0 + 1, k0 + 1 + n) / rate  # (k0 + 1 + arange(n)) / rate
         block = SampleBlock.make(times, _ZERO2, _ZERO2, _ZERO2, x, copy=False)  # ours alone
         self._k += n
         pending = self._pending

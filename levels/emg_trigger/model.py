@@ -79,6 +79,7 @@ from levels.emg_trigger.joint import JOINT_NAMES, ExoArm, SubjectArm
 from levels.emg_trigger.kernels import ring_check
 
 CLASS_NAMES = ("rest", "flex", "extend")
+_F64 = np.dtype(np.float64)
 #: the exoskeleton's joint control loop, Hz: JOINT_HZ / CONTROL_HZ controller steps a tick
 JOINT_HZ = 600
 JOINT_SUBSTEPS = 4  # 2.4 kHz physics: the stiffest drawn arm (1290 rad/s) keeps ω·dt < 0.6
@@ -102,7 +103,10 @@ PENALTY = 5.0
 def _amplitude(x: np.ndarray) -> float:
     """RMS (counts) of raw EMG rows (n, channels) about each channel's mean: the
     activation bar's value and the calibration's activity measure."""
-    return float(np.sqrt(np.mean(np.square(x - x.mean(axis=0)))))
+    # np.sqrt(np.mean(np.square(x - x.mean(axis=0)))) without np.mean's Python layer:
+    # the same reductions and divisions (mean is add.reduce / count), the same floats
+    d = x - np.add.reduce(x, axis=0) / x.shape[0]
+    return math.sqrt(float(np.add.reduce(np.square(d), axis=None)) / d.size)
 
 
 class EmgTriggerLevel(Level):
@@ -259,7 +263,10 @@ class EmgTriggerLevel(Level):
         """Activations (flexor, extensor) in [0, 1]: the player's, else the gamepad
         triggers (LT flex, RT extend) or held keys (F / left: flex, E / right: extend)."""
         if player is not None:
-            p = np.asarray(player, dtype=float).reshape(-1)[:2].tolist()
+            if type(player) is np.ndarray and player.shape == (2,) and player.dtype == _F64:
+                p = player.tolist()  # the virtual player's pair, every tick
+            else:
+                p = np.asarray(player, dtype=float).reshape(-1)[:2].tolist()
             if len(p) == 2 and math.isfinite(p[0] + p[1]):
                 return np.array([min(1.0, max(0.0, p[0])), min(1.0, max(0.0, p[1]))])
         keys = inputs.keys
@@ -768,7 +775,7 @@ class EmgTriggerLevel(Level):
     # -- the exoskeleton -------------------------------------------------------
     def _control(self, adapt: AdaptState, dt: float) -> None:
         a = adapt.assistance
-        if len(a) >= 2 and all(math.isfinite(v) for v in a[:2]):
+        if len(a) >= 2 and math.isfinite(a[0]) and math.isfinite(a[1]):
             self._adapt_assist = (min(0.6, max(0.05, float(a[0]))), min(1.5, max(0.5, float(a[1]))))
         # the exoskeleton's own joint loop: JOINT_HZ control steps over this tick, each
         # integrating JOINT_SUBSTEPS physics sub-steps (a caller's longer tick: more steps)

@@ -189,3 +189,25 @@ def test_set_law_refuses_a_non_law():
     with pytest.raises(TypeError, match="update"):
         eng.set_law("difficulty", lambda state, perf, dt: {})
     assert eng.driver("difficulty") == "none"
+
+
+def test_reconfiguring_mid_run_takes_effect_at_the_next_update():
+    # the engine works out which driver each channel has once per configuration:
+    # every change of law, fixed value or pin must be seen at the next update
+    a = Scripted([{"assistance": (0.1, 0.1)}] * 10)
+    b = Scripted([{"assistance": (0.2, 0.2)}] * 10)
+    eng = AdaptationEngine(SPECS, laws={"assistance": a})
+    assert eng.update(Performance(), 0.01).assistance == (0.1, 0.1)
+    eng.set_law("assistance", b)
+    assert eng.update(Performance(), 0.01).assistance == (0.2, 0.2)
+    eng.pin("assistance", (0.5, 0.5))
+    assert eng.update(Performance(), 0.01).assistance == (0.5, 0.5)
+    eng.set_fixed("assistance", (0.3, 0.3))
+    assert eng.update(Performance(), 0.01).assistance == (0.5, 0.5)  # the pin wins
+    eng.unpin("assistance")
+    assert eng.update(Performance(), 0.01).assistance == (0.3, 0.3)  # then the fixed value
+    eng.set_fixed("assistance", None)
+    assert eng.update(Performance(), 0.01).assistance == (0.2, 0.2)  # then the law
+    eng.set_law("assistance", None)
+    assert eng.update(Performance(), 0.01).assistance == (0.2, 0.2)  # nothing: it holds
+    assert b.calls == 5 and a.calls == 1  # a law is stepped while pinned or fixed too

@@ -627,3 +627,49 @@ def test_fresh_samples_from_a_lost_backend_do_not_end_the_stale_spell() -> None:
     for _ in range(5):
         tick(safety, dev, clock)
     assert safety.stale and safety.counters["stale_episodes"] == 1
+
+
+# ------------------------------------------------- remembered set points
+
+
+def test_a_repeated_set_point_is_sent_as_before_and_a_changed_one_is_checked_again() -> None:
+    # the gate remembers the last checked position/damping/stiffness request: the same
+    # values skip the checks, anything else (a NaN, a buffer written in place) is
+    # checked as on the first tick
+    safety, dev, clock = running()
+    damping = arr(0.5, 0.5)
+    first = safety.command(Command(damping=damping))
+    tick(safety, dev, clock)
+    again = safety.command(Command(damping=arr(0.5, 0.5)))
+    assert again.damping is first.damping  # the same checked array, reused
+    damping[:] = (5.0, 0.5)  # the level's buffer, written in place
+    tick(safety, dev, clock)
+    sent = safety.command(Command(damping=damping))
+    assert sent.damping.tolist() == [2.0, 0.5] and safety.counters["clamped_damping"] == 1
+    tick(safety, dev, clock)
+    safe_before = safety.counters["safe_commands"]
+    safety.command(Command(damping=arr(0.5, float("nan"))))
+    assert safety.counters["nonfinite_commands"] == 1
+    assert safety.counters["safe_commands"] == safe_before + 1  # the safe command went
+    tick(safety, dev, clock)
+    sent = safety.command(Command(damping=arr(5.0, 0.5)))  # the clamped one again
+    assert sent.damping.tolist() == [2.0, 0.5] and safety.counters["clamped_damping"] == 2
+    log = clamp_log(safety)
+    # the invalid command in between did not end the clamp episode, so one event
+    assert log == [("clamp", "damping", [5.0, 0.5])]
+
+
+def test_a_remembered_stiffness_still_follows_the_resume_ramp() -> None:
+    safety, dev, clock = running()
+    cmd = Command(position=arr(0.0, 0.0), stiffness=arr(20.0, 20.0))
+    assert safety.command(cmd).stiffness.tolist() == [20.0, 20.0]
+    clock.advance(1.0)  # silent: stale
+    safety.read()
+    assert safety.stale
+    tick(safety, dev, clock)  # data back: the ramp starts
+    seen = []
+    for _ in range(3):
+        tick(safety, dev, clock)
+        seen.append(safety.command(cmd).stiffness.tolist()[0])
+    scale = safety.assistance_scale
+    assert 0.0 < seen[0] < seen[1] < seen[2] == pytest.approx(20.0 * scale)

@@ -8,11 +8,16 @@ the game fills with false triggers.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_game import FAST, run
 
 from levels.emg_trigger.config import EmgTriggerConfig
-from levels.emg_trigger.model import ACTIVE_RATIO, EmgTriggerLevel
+from levels.emg_trigger.model import ACTIVE_RATIO, EmgTriggerLevel, _amplitude
 
 
 class PromptFollower:
@@ -107,3 +112,23 @@ def test_calibration_quality_control_cuts_false_triggers(monkeypatch):
     assert g["cues"] == u["cues"] == cfg.cues
     assert g["false_triggers"] < u["false_triggers"], (g, u)
     assert g["correct"] >= u["correct"] - 1, (g, u)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    rows=st.integers(2, 150),
+    channels=st.integers(1, 12),
+    scale=st.floats(1e-3, 1e4),
+    offset=st.floats(-200.0, 200.0),
+    seed=st.integers(0, 2**31),
+)
+def test_amplitude_is_the_numpy_rms_about_the_mean_bit_for_bit(
+    rows: int, channels: int, scale: float, offset: float, seed: int
+) -> None:
+    # the activity measure skips np.mean's Python layer: the same reductions and
+    # divisions, so every calibration threshold sees the same floats as before
+    x = np.random.default_rng(seed).standard_normal((rows, channels)) * scale + offset
+    ref = float(np.sqrt(np.mean(np.square(x - x.mean(axis=0)))))
+    assert _amplitude(x) == ref
+    by_hand = math.sqrt(((x - x.sum(axis=0) / rows) ** 2).sum() / x.size)
+    assert _amplitude(x) == pytest.approx(by_hand, rel=1e-12)

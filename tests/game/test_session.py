@@ -538,3 +538,27 @@ def test_the_gate_announces_every_change_of_stale_with_an_event() -> None:
                 changes += 1
                 assert events, (phase, gate.stale)
     assert changes >= 3  # silent -> stale, back, lost -> stale (and back)
+
+
+def test_gate_events_of_a_command_are_recorded_at_the_next_tick() -> None:
+    # the session drains the gate only while it holds events: those a command
+    # raises (here a clamp) are taken at the next tick, as before
+    import numpy as np
+
+    from devices.base import Command
+
+    s = build_session(opts(seconds=2.0))
+    n = s.device.profile.n_dof
+    real = s.level.device_command
+    s.level.device_command = lambda: Command(force=np.full(n, 1e6))  # type: ignore[method-assign]
+    s.tick(NO_INPUT)
+    assert not [k for _, k, _ in s.events if k == "clamp"]  # raised, not drained yet
+    s.tick(NO_INPUT)
+    clamps = [(t, d["field"]) for t, k, d in s.events if k == "clamp"]
+    assert clamps and all(t == pytest.approx(s.dt * 2) for t, _ in clamps)
+    assert "force" in {f for _, f in clamps}
+    s.level.device_command = real  # type: ignore[method-assign]
+    for _ in range(400):
+        s.tick(NO_INPUT)
+    assert "clamp_end" in [k for _, k, _ in s.events]
+    s.finish()
