@@ -36,19 +36,20 @@ import struct
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from itertools import pairwise
+from operator import lt as _lt
 from typing import Any, Protocol, runtime_checkable  # Any: profile fields by keyword
 
 import numpy as np
 
 Vector = np.ndarray
+_F64 = np.dtype(np.float64)
 
 
 def _frozen(values: object) -> np.ndarray:
     arr = np.array(values, dtype=np.float64)
     if arr.ndim != 1:
         arr = arr.reshape(-1)
-    arr.flags.writeable = False
+    arr.setflags(write=False)
     return arr
 
 
@@ -118,7 +119,7 @@ def as_vector(values: object, n: int | None = None, name: str = "value") -> np.n
     return arr
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Sample:
     """One reading of a device.
 
@@ -146,6 +147,29 @@ class Sample:
     extra: dict[str, float] = field(default_factory=dict)
     valid: bool = True
     rx: float | None = None
+
+    def __init__(
+        self,
+        t: float,
+        position: Vector,
+        velocity: Vector,
+        force: Vector,
+        emg: Vector | None = None,
+        extra: dict[str, float] | None = None,
+        valid: bool = True,
+        rx: float | None = None,
+    ) -> None:
+        # a sample is made every tick: the fields go straight into the instance dict
+        # (a third of the frozen dataclass's own __init__); still frozen afterwards
+        d = self.__dict__
+        d["t"] = t
+        d["position"] = position
+        d["velocity"] = velocity
+        d["force"] = force
+        d["emg"] = emg
+        d["extra"] = {} if extra is None else extra
+        d["valid"] = valid
+        d["rx"] = rx
 
     @classmethod
     def make(
@@ -271,6 +295,8 @@ class SampleBlock:
         ):
             ts = np.array(times, dtype=np.float64).reshape(-1)
             em = np.array(emg, dtype=np.float64)
+        elif times.dtype is _F64 and times.ndim == 1:
+            ts, em = times, emg
         else:
             ts, em = times.astype(np.float64, copy=False).reshape(-1), emg
         if em.ndim != 2 or em.shape[0] != ts.size:
@@ -278,15 +304,16 @@ class SampleBlock:
         reading_ok = math.isfinite(_total(pos) + _total(vel) + _total(frc))
         tl = ts.tolist()
         # Python float sums: any NaN or inf (or an overflow) makes them non-finite, quietly
+        # (numpy's sum warns on inf - inf)
         if reading_ok and math.isfinite(sum(tl) + sum(em.ravel().tolist())):  # the usual case
             valid = _all_valid(len(tl))
-            ordered = all(a < b for a, b in pairwise(tl))
+            ordered = all(map(_lt, tl, tl[1:]))  # strictly increasing
         else:
             valid = np.isfinite(em).all(axis=1) & np.isfinite(ts) & reading_ok
-            valid.flags.writeable = False
+            valid.setflags(write=False)
             ordered = False
-        ts.flags.writeable = False
-        em.flags.writeable = False
+        ts.setflags(write=False)  # (setflags: a third of the cost of .flags.writeable =)
+        em.setflags(write=False)
         block = object.__new__(cls)  # frozen: the fields go straight into the instance dict
         vars(block).update(
             times=ts, position=pos, velocity=vel, force=frc, emg=em, valid=valid, in_order=ordered
@@ -343,7 +370,7 @@ class SampleBlock:
         return cls(ts, first.position, first.velocity, first.force, em, valid, ordered)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, init=False)
 class Command:
     """What a level asks the hardware for. ``None`` fields mean "no request".
 
@@ -358,6 +385,20 @@ class Command:
     position: Vector | None = None
     damping: Vector | None = None
     stiffness: Vector | None = None
+
+    def __init__(
+        self,
+        force: Vector | None = None,
+        position: Vector | None = None,
+        damping: Vector | None = None,
+        stiffness: Vector | None = None,
+    ) -> None:
+        # made every tick (by the level and by the safety gate): see Sample.__init__
+        d = self.__dict__
+        d["force"] = force
+        d["position"] = position
+        d["damping"] = damping
+        d["stiffness"] = stiffness
 
     @staticmethod
     def safe() -> Command:
