@@ -91,6 +91,8 @@ from typing import Any
 import numpy as np
 
 from devices.base import (
+    ROTATIONAL,
+    TRANSLATIONAL,
     Command,
     DeviceProfile,
     DeviceStatus,
@@ -111,17 +113,26 @@ MAX_EMG = 64
 HEADER = struct.Struct("<4sBBBBId")
 CRC = struct.Struct("<I")
 SAMPLE_VALID = 0x01
-# version 2: the DOF are a 6-DOF tool pose (devices.base pose convention); the
-# position block goes out as 7 values x, y, z, qw, qx, qy, qz (unit quaternion)
+# version 2: the DOF are k 6-DOF tool poses (devices.base pose convention); each
+# tool's position block goes out as 7 values x, y, z, qw, qx, qy, qz (unit quaternion)
 SAMPLE_POSE = 0x02
 COMMAND_POSE = 0x10
 #: sample flags bit 2 / command field-mask bit 5: an HMAC-SHA256 tag follows the values
 SAMPLE_AUTH = 0x04
 COMMAND_AUTH = 0x20
+#: sample flags bit 3 / command field-mask bit 6 (version 2, with the pose flag only):
+#: every tool has a grasp DOF after its pose, ``[x, y, z, rx, ry, rz, grasp]``
+SAMPLE_GRASP = 0x08
+COMMAND_GRASP = 0x40
 TAG_SIZE = 32
-POSE_DOF = 6
+POSE_DOF = 6  # DOF of a tool without a grasp DOF
+GRASP_DOF = 7  # DOF of a tool with one
+# a finite grasp reading this far outside [0, 1] is a sender bug; closer, it is clipped
+GRASP_TOL = 1e-3
 FIELD_BITS = (("force", 0x01), ("position", 0x02), ("damping", 0x04), ("stiffness", 0x08))
-MAX_PACKET = HEADER.size + 8 * (3 * MAX_DOF + 1 + MAX_EMG) + TAG_SIZE + CRC.size
+# the largest datagram: 3 blocks of 32 DOF, a quaternion's extra value for each of at
+# most 5 tools, EMG, the tag and the CRC
+MAX_PACKET = HEADER.size + 8 * (3 * MAX_DOF + 5 + MAX_EMG) + TAG_SIZE + CRC.size
 # a pose quaternion further than this from unit norm is a sender bug, not rounding
 QUAT_NORM_TOL = 1e-3
 #: a restart (or a clock step) is followed after this many consistent packets in a row
@@ -141,6 +152,10 @@ SEEN_MAX = 4096
 WIRE_MARGIN_PERIODS = 0.5
 #: read() passes over a queued sample this many control periods old for a newer one
 LATE_SAMPLE_PERIODS = 2.0
+#: while a device is open the interpreter's thread switch interval is at most this many
+#: control periods: how long a busy game thread can hold the device thread off the GIL
+#: between its age check and the send (CPython's default is 5 ms, 2.4 periods at 480 Hz)
+SWITCH_PERIODS = 0.2
 #: a spell of backward or repeated packets ends after this long without one, s
 SPELL_QUIET_S = 1.0
 #: a key file holds at least this many bytes of secret (as hexadecimal text)
@@ -248,9 +263,11 @@ class PacketError(ValueError):
 
 @dataclass(frozen=True)
 class SamplePacket:
-    """A decoded sample. With ``pose``, ``position`` is x, y, z, rotation vector
-    (converted from the wire's quaternion), ``velocity`` the twist and
-    ``force`` the wrench (devices.base pose convention)."""
+    """A decoded sample. With ``pose``, ``position`` is per tool x, y, z, rotation
+    vector (converted from the wire's quaternion) and, with ``grasp``, the jaw
+    closure in [0, 1]; ``velocity`` the twist (and the grasp rate) and ``force``
+    the wrench (and the grasp force), devices.base pose convention. ``tools``:
+    how many tools (0 without the pose flag)."""
 
     seq: int
     t: float
@@ -261,6 +278,8 @@ class SamplePacket:
     valid: bool
     version: int = 1
     pose: bool = False
+    tools: int = 0
+    grasp: bool = False
 
 
 def _check_crc(data: bytes) -> None:
@@ -306,22 +325,103 @@ def _header(data: bytes, magic: bytes) -> tuple[int, int, int, int, int, float]:
     return version, flags, n, n_extra, seq, t
 
 
-def _check_version(version: int, pose: bool, n: int) -> None:
+def pose_tools(n_dof: int, grasp: bool = False) -> int:
+    """How many tools ``n_dof`` DOF are in the pose form: ``n_dof = 6·k`` (``7·k``
+    with a grasp DOF per tool) gives k; 0 when ``n_dof`` is no such multiple."""
+    per = GRASP_DOF if grasp else POSE_DOF
+    return n_dof // per if n_dof >= per and n_dof % per == 0 else 0
+
+
+def pose_grasp(n_dof: int) -> bool:
+    """Whether ``n_dof`` DOF in the pose form have a grasp DOF per tool (``7·k``).
+
+    Within :data:`MAX_DOF` the multiples of 6 and of 7 are disjoint, so ``n_dof``
+    decides the form. Raises ValueError when it is neither.
+    """
+    if 1 <= n_dof <= MAX_DOF and pose_tools(n_dof):
+        return False
+    if 1 <= n_dof <= MAX_DOF and pose_tools(n_dof, grasp=True):
+        return True
+    raise ValueError(
+        f"a pose needs {POSE_DOF} DOF per tool ({GRASP_DOF} with a grasp DOF), got {n_dof}"
+    )
+
+
+def pose_fits(profile: DeviceProfile) -> bool:
+    """Whether the pose form fits ``profile``: its ``n_dof`` is 6·k or 7·k and, when
+    it declares ``dof_kinds``, each tool's first three DOF are translational and
+    the next three rotational (where the rotation vectors land)."""
+    try:
+        grasp = pose_grasp(int(profile.n_dof))
+    except ValueError:
+        return False
+    kinds = profile.dof_kinds
+    if not kinds:
+        return True
+    per = GRASP_DOF if grasp else POSE_DOF
+    tool = (TRANSLATIONAL,) * 3 + (ROTATIONAL,) * 3
+    return all(tuple(kinds[o : o + 6]) == tool for o in range(0, len(kinds), per))
+
+
+def _check_version(version: int, pose: bool, n: int) -> bool:
+    """Check a packet form; returns whether it has a grasp DOF per tool."""
     if version not in VERSIONS:
         raise ValueError(f"protocol version must be one of {VERSIONS}, got {version}")
-    if pose and (version < 2 or n != POSE_DOF):
-        raise ValueError(f"a pose needs protocol version 2 and {POSE_DOF} DOF")
+    if not pose:
+        return False
+    if version < 2:
+        raise ValueError(f"a pose needs protocol version 2 and {POSE_DOF} DOF per tool")
+    return pose_grasp(n)
+
+
+def _check_grasp(g: float) -> float:
+    """A grasp reading clipped into [0, 1]; PacketError beyond :data:`GRASP_TOL`."""
+    if not math.isfinite(g):
+        return g  # non-finite: an invalid sample, not a bad packet
+    if not -GRASP_TOL <= g <= 1.0 + GRASP_TOL:
+        raise PacketError("grasp", f"{g:.6g} outside [0, 1]")
+    return min(max(g, 0.0), 1.0)
 
 
 def _wire_quat(values: np.ndarray) -> np.ndarray:
     """The 7 wire values of a pose as 6 (x, y, z, rotation vector); PacketError if bad."""
-    q = values[3:]
-    norm = float(np.sqrt(np.dot(q, q)))
-    if not np.isfinite(norm):
+    q = values[3:].tolist()
+    norm = math.hypot(*q)  # no overflow: a huge finite quaternion is a bad one
+    if not math.isfinite(norm):
         return np.full(6, np.nan)  # non-finite values: an invalid sample, not a bad packet
     if abs(norm - 1.0) > QUAT_NORM_TOL:
         raise PacketError("quaternion", f"norm {norm:.6g}")
     return pose_from_wire(values)
+
+
+def _from_wire(values: np.ndarray, grasp: bool) -> list[float]:
+    """A pose block off the wire (per tool 7 values, 8 with a grasp) as the DOF values
+    (per tool 6, or 7: x, y, z, rotation vector, grasp); PacketError if bad."""
+    per = GRASP_DOF + 1 if grasp else POSE_DOF + 1
+    out: list[float] = []
+    for o in range(0, values.size, per):
+        out += _wire_quat(values[o : o + 7]).tolist()
+        if grasp:
+            out.append(_check_grasp(float(values[o + 7])))
+    return out
+
+
+def _to_wire(values: np.ndarray, grasp: bool) -> np.ndarray:
+    """The DOF values of a pose form (per tool 6, or 7 with a grasp) as the wire's
+    pose block (per tool x, y, z, qw, qx, qy, qz, and the grasp).
+
+    Raises ValueError for a non-finite pose or a grasp outside [0, 1].
+    """
+    per = GRASP_DOF if grasp else POSE_DOF
+    parts = []
+    for o in range(0, values.size, per):
+        parts.append(pose_to_wire(values[o : o + 6]))
+        if grasp:
+            g = float(values[o + 6])
+            if not 0.0 <= g <= 1.0:
+                raise ValueError(f"a grasp is in [0, 1], got {g!r}")
+            parts.append(np.array([g]))
+    return np.concatenate(parts)
 
 
 def encode_sample(
@@ -338,9 +438,11 @@ def encode_sample(
 ) -> bytes:
     """Pack one robot sample (robot → game). Arrays go out as little-endian float64.
 
-    ``pose=True`` (version 2, 6 DOF): ``position`` is x, y, z (m) and a
-    rotation vector (rad), sent as x, y, z and a unit quaternion (w, x, y, z);
-    ``velocity`` the twist (m/s, rad/s); ``force`` the wrench (N, N·m).
+    ``pose=True`` (version 2, k tools: ``6·k`` DOF, or ``7·k`` with a grasp
+    DOF per tool): per tool ``position`` is x, y, z (m) and a rotation vector
+    (rad), sent as x, y, z and a unit quaternion (w, x, y, z), then the grasp
+    (0..1; ValueError outside); ``velocity`` the twist (m/s, rad/s) and the
+    grasp rate (1/s); ``force`` the wrench (N, N·m) and the grasp force.
     ``key``: sign it (flag bit 2 and an HMAC-SHA256 tag before the CRC).
     """
     pos = np.asarray(position, dtype=np.float64).reshape(-1)
@@ -350,12 +452,14 @@ def encode_sample(
     em = np.zeros(0) if emg is None else np.asarray(emg, dtype=np.float64).reshape(-1)
     if not 1 <= n <= MAX_DOF or vel.size != n or frc.size != n or em.size > MAX_EMG:
         raise ValueError("bad sample shape for the UDP protocol")
-    _check_version(version, pose, n)
+    grasp = _check_version(version, pose, n)
     key = _check_key(key)
     flags = (SAMPLE_VALID if valid else 0) | (SAMPLE_POSE if pose else 0)
-    flags |= SAMPLE_AUTH if key is not None else 0
+    flags |= (SAMPLE_GRASP if grasp else 0) | (SAMPLE_AUTH if key is not None else 0)
     if pose:
-        pos = pose_to_wire(pos) if np.isfinite(pos).all() else np.full(7, np.nan)
+        k = pose_tools(n, grasp)
+        width = k * (GRASP_DOF + 1 if grasp else POSE_DOF + 1)
+        pos = _to_wire(pos, grasp) if np.isfinite(pos).all() else np.full(width, np.nan)
     body = HEADER.pack(SAMPLE_MAGIC, version, flags, n, em.size, seq & 0xFFFFFFFF, float(t))
     values = np.concatenate([pos, vel, frc, em]).astype("<f8").tobytes()
     return _seal(body + values, key)
@@ -375,21 +479,24 @@ def decode_sample(data: bytes, n_dof: int | None = None, key: bytes | None = Non
         raise PacketError("timestamp", repr(t))
     if not 1 <= n <= MAX_DOF or n_emg > MAX_EMG or (n_dof is not None and n != n_dof):
         raise PacketError("n_dof", f"n_dof={n} n_emg={n_emg}")
-    known = SAMPLE_VALID | SAMPLE_AUTH | (SAMPLE_POSE if version >= 2 else 0)
-    if flags & ~known:
+    known = SAMPLE_VALID | SAMPLE_AUTH | (SAMPLE_POSE | SAMPLE_GRASP if version >= 2 else 0)
+    if flags & ~known or (flags & SAMPLE_GRASP and not flags & SAMPLE_POSE):
         raise PacketError("flags", f"{flags:#x} in version {version}")
     pose = bool(flags & SAMPLE_POSE)
-    if pose and n != POSE_DOF:
-        raise PacketError("n_dof", f"a pose sample has {POSE_DOF} DOF, got {n}")
+    grasp = bool(flags & SAMPLE_GRASP)
+    tools = pose_tools(n, grasp) if pose else 0
+    if pose and not tools:
+        per = f"{GRASP_DOF} DOF per tool (with grasp)" if grasp else f"{POSE_DOF} DOF per tool"
+        raise PacketError("n_dof", f"a pose sample has {per}, got {n}")
     tagged = bool(flags & SAMPLE_AUTH)
-    n_pos = n + 1 if pose else n
+    n_pos = n + tools
     count = n_pos + 2 * n + n_emg
     end = HEADER.size + 8 * count
     if len(data) != end + (TAG_SIZE if tagged else 0) + CRC.size:
         raise PacketError("size", f"{len(data)} bytes for n_dof={n} n_emg={n_emg}")
     _check_tag(data, end, tagged, key)
     vals = np.frombuffer(data, dtype="<f8", count=count, offset=HEADER.size)
-    position = immutable(_wire_quat(vals[:n_pos]).tolist()) if pose else vals[:n]
+    position = immutable(_from_wire(vals[:n_pos], grasp)) if pose else vals[:n]
     return SamplePacket(
         seq=seq,
         t=t,
@@ -400,6 +507,8 @@ def decode_sample(data: bytes, n_dof: int | None = None, key: bytes | None = Non
         valid=bool(flags & SAMPLE_VALID),
         version=version,
         pose=pose,
+        tools=tools,
+        grasp=grasp,
     )
 
 
@@ -414,13 +523,16 @@ def encode_command(
 ) -> bytes:
     """Pack one command (game → robot). No field set means the safe command.
 
-    ``pose=True`` (version 2, 6 DOF): the position target is a pose (x, y, z,
-    rotation vector) sent as x, y, z and a unit quaternion; force is a wrench.
+    ``pose=True`` (version 2, ``6·k`` DOF, or ``7·k`` with a grasp DOF per
+    tool, mask bit 6): per tool the position target is a pose (x, y, z,
+    rotation vector) sent as x, y, z and a unit quaternion, then the grasp
+    target (0..1); force is a wrench per tool (and a grasp force).
     ``key``: sign it (mask bit 5 and an HMAC-SHA256 tag before the CRC).
     """
-    _check_version(version, pose, n_dof)
+    grasp = _check_version(version, pose, n_dof)
     key = _check_key(key)
-    fields = (COMMAND_POSE if pose else 0) | (COMMAND_AUTH if key is not None else 0)
+    fields = (COMMAND_POSE if pose else 0) | (COMMAND_GRASP if grasp else 0)
+    fields |= COMMAND_AUTH if key is not None else 0
     parts = []
     for name, bit in FIELD_BITS:
         v = getattr(cmd, name)
@@ -429,7 +541,9 @@ def encode_command(
                 raise ValueError(f"command {name} needs {n_dof} values")
             fields |= bit
             if pose and name == "position":
-                v = pose_to_wire(v)  # ValueError for a non-finite pose: the caller sends safe
+                # ValueError for a non-finite pose or a grasp outside [0, 1]: the caller
+                # sends the safe command
+                v = _to_wire(np.asarray(v, dtype=np.float64), grasp)
             parts.append(np.asarray(v, dtype="<f8").tobytes())
     body = HEADER.pack(COMMAND_MAGIC, version, fields, n_dof, 0, seq & 0xFFFFFFFF, float(t))
     return _seal(body + b"".join(parts), key)
@@ -453,15 +567,20 @@ def decode_command_info(
     if type(data) is not bytes:
         data = bytes(data)
     version, fields, n, _reserved, seq, t = _header(data, COMMAND_MAGIC)
-    known = 0x0F | COMMAND_AUTH | (COMMAND_POSE if version >= 2 else 0)
+    known = 0x0F | COMMAND_AUTH | (COMMAND_POSE | COMMAND_GRASP if version >= 2 else 0)
     if not 1 <= n <= MAX_DOF or fields & ~known:
         raise PacketError("n_dof", f"n_dof={n} fields={fields:#x}")
     pose = bool(fields & COMMAND_POSE)
-    if pose and n != POSE_DOF:
-        raise PacketError("n_dof", f"a pose command has {POSE_DOF} DOF, got {n}")
+    grasp = bool(fields & COMMAND_GRASP)
+    if grasp and not pose:
+        raise PacketError("flags", f"{fields:#x}: a grasp DOF needs the pose flag")
+    tools = pose_tools(n, grasp) if pose else 0
+    if pose and not tools:
+        per = GRASP_DOF if grasp else POSE_DOF
+        raise PacketError("n_dof", f"a pose command has {per} DOF per tool, got {n}")
     tagged = bool(fields & COMMAND_AUTH)
     present = [name for name, bit in FIELD_BITS if fields & bit]
-    widths = [n + 1 if (pose and name == "position") else n for name in present]
+    widths = [n + tools if name == "position" else n for name in present]
     end = HEADER.size + 8 * sum(widths)
     if len(data) != end + (TAG_SIZE if tagged else 0) + CRC.size:
         raise PacketError("size", f"{len(data)} bytes")
@@ -471,7 +590,7 @@ def decode_command_info(
     for name, width in zip(present, widths, strict=True):
         arr = np.frombuffer(data, dtype="<f8", count=width, offset=offset)
         if width != n:
-            arr = immutable(_wire_quat(arr).tolist())
+            arr = immutable(_from_wire(arr, grasp))
         out[name] = arr
         offset += 8 * width
     return seq, t, Command(**out), version, pose
@@ -648,6 +767,50 @@ def _active(cmd: Command) -> bool:
     return cmd.force is not None or cmd.position is not None or cmd.stiffness is not None
 
 
+class _SwitchInterval:
+    """The interpreter's thread switch interval, lowered while any UDP device is open.
+
+    CPython hands the GIL to a waiting thread only when the holder blocks or
+    after the switch interval (5 ms by default), so a device thread that has
+    checked a sample's age could otherwise wait up to 5 ms behind a busy game
+    thread before its ``sendto``. The first :meth:`lower` saves the interval,
+    each one sets at most its own limit; the last :meth:`restore` puts the saved
+    one back unless someone else changed it meanwhile.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._users: dict[int, float] = {}
+        self._saved: float | None = None
+        self._set: float | None = None
+
+    def lower(self, owner: int, limit_s: float) -> None:
+        with self._lock:
+            if not self._users:
+                self._saved = sys.getswitchinterval()
+            self._users[owner] = limit_s
+            self._apply()
+
+    def restore(self, owner: int) -> None:
+        with self._lock:
+            if self._users.pop(owner, None) is None:
+                return
+            if self._users:
+                self._apply()
+            elif self._saved is not None and sys.getswitchinterval() == self._set:
+                sys.setswitchinterval(self._saved)
+                self._saved = self._set = None
+
+    def _apply(self) -> None:
+        assert self._saved is not None
+        value = min(self._saved, *self._users.values())
+        sys.setswitchinterval(value)
+        self._set = sys.getswitchinterval()
+
+
+_SWITCH = _SwitchInterval()
+
+
 class UDPDevice:
     """A robot that streams samples over UDP and takes commands back.
 
@@ -740,6 +903,9 @@ class UDPDevice:
         self.peer_version = 1
         self.peer_pose = False
         self.profile = profile
+        #: the pose form fits the profile (:func:`pose_fits`); else a pose sample is
+        #: malformed (``layout``)
+        self.pose_fits = pose_fits(profile)
         self.name = name
         self.host = host
         self.port = int(port)
@@ -885,6 +1051,7 @@ class UDPDevice:
             log.info("%s: robot pinned to %s:%d (robot option)", self.name, *peer)
         self.peer_version, self.peer_pose = 1, False
         self._status = DeviceStatus.WAITING
+        _SWITCH.lower(id(self), SWITCH_PERIODS * self.control_period_s)
         self._thread = threading.Thread(target=self._run, name=f"{self.name}-io", daemon=True)
         self._thread.start()
 
@@ -958,6 +1125,7 @@ class UDPDevice:
             if end is not None:
                 end.close()
         self._wake_r = self._wake_w = None
+        _SWITCH.restore(id(self))
         self._status = DeviceStatus.CLOSED
 
     # -------------------------------------------------------------- thread
@@ -986,6 +1154,7 @@ class UDPDevice:
         sock = self._sock
         assert sock is not None
         n = self.profile.n_dof
+        pose_ok = self.pose_fits
         period = 1.0 / self.rate_hz
         stale_after = self.profile.stale_after_s
         limit = self.wire_limit_s
@@ -1037,6 +1206,8 @@ class UDPDevice:
                             continue
                         try:
                             pkt = decode_sample(data, n, key)
+                            if pkt.pose and not pose_ok:
+                                raise PacketError("layout", "the profile's DOF are no tool poses")
                         except PacketError as exc:
                             counters["malformed"] += 1
                             self.malformed_reasons[exc.reason] = (
@@ -1137,6 +1308,14 @@ class UDPDevice:
             self.error = repr(exc)
             self._status = DeviceStatus.LOST
 
+    def _safe_packet(self, seq: int, t: float, version: int, pose: bool) -> bytes:
+        """The safe command in the robot's form; in the plain form of the same version
+        should that form refuse it (the safe command must always go out)."""
+        try:
+            return encode_command(seq, t, self._safe, self.profile.n_dof, version, pose, self._key)
+        except ValueError:
+            return encode_command(seq, t, self._safe, self.profile.n_dof, version, False, self._key)
+
     def _pin(self, addr: tuple[str, int]) -> None:
         """Pin the first sender: the robot until :meth:`close` (logged, one event)."""
         self._peer = addr
@@ -1170,18 +1349,19 @@ class UDPDevice:
         if peer is None:
             return seq, False
         version = self.version if self.version is not None else self.peer_version
-        pose = self.peer_pose and version >= 2
+        # the pose form (k tools, with a grasp DOF each when n = 7k) of the robot's samples
+        pose = self.peer_pose and version >= 2 and self.pose_fits
         key = self._key
         safe = self._safe
         t = time.monotonic()
         try:
             packet = encode_command(seq, t, cmd, n, version, pose, key)
-        except ValueError:  # e.g. a non-finite pose target
+        except ValueError:  # e.g. a non-finite pose target, a grasp target outside [0, 1]
             cmd = safe
-            packet = encode_command(seq, t, safe, n, version, pose, key)
+            packet = self._safe_packet(seq, t, version, pose)
         active = _active(cmd)
         if active:
-            fallback = encode_command(seq, t, safe, n, version, pose, key)
+            fallback = self._safe_packet(seq, t, version, pose)
             if young is None or time.monotonic() >= young:
                 packet, active = fallback, False
                 self.counters["age_safe"] += 1

@@ -133,6 +133,14 @@ class Level(abc.ABC):
         """
         return  # noqa: B027 - an optional hook: most levels map no pointer
 
+    def close(self) -> None:
+        """Free what the level holds beyond plain Python objects (ring-wire: its
+        pybullet world). The session calls it once, when it finishes, after
+        reading the metrics; :meth:`snapshot`, :meth:`metrics` and :attr:`score`
+        still answer afterwards, and a later :meth:`reset` starts afresh. The
+        default does nothing."""
+        return  # noqa: B027 - an optional hook: most levels hold nothing to free
+
     @property
     def best_score(self) -> float:
         return self.score

@@ -668,6 +668,7 @@ class Session:
             finally:
                 self.device.close()
             metrics = jsonable(self.level.metrics())
+            self.level.close()  # frees what the level holds (ring-wire's pybullet world)
             self._save_subject_state(ended_normally=status == "complete")
             ok = True
         finally:
