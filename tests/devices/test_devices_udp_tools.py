@@ -23,6 +23,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from devices.base import Command, DeviceProfile, DeviceStatus, rotvec_to_quat
+from devices.clock import ManualClock
 from devices.safety import SafetyLimits
 from devices.udp import (
     COMMAND_GRASP,
@@ -41,7 +42,6 @@ from devices.udp import (
     pose_grasp,
     pose_tools,
 )
-from devices.clock import ManualClock
 from levels.ring_wire.device import PER_DOF_MAX_FORCE, default_profile
 
 N = 14  # two tools, [x, y, z, rx, ry, rz, grasp] each
@@ -397,10 +397,11 @@ def test_an_open_device_bounds_the_interpreters_switch_interval() -> None:
     other = UDPDevice(RING, port=0, rate_hz=240.0, control_hz=240.0)
     dev.open()
     other.open()
+    bound = pytest.approx(min(before, SWITCH_PERIODS / 480.0), abs=1e-6)  # µs resolution
     try:
-        assert sys.getswitchinterval() == pytest.approx(min(before, SWITCH_PERIODS / 480.0), abs=1e-6)
+        assert sys.getswitchinterval() == bound
         other.close()  # the other one still open: still bounded
-        assert sys.getswitchinterval() == pytest.approx(min(before, SWITCH_PERIODS / 480.0), abs=1e-6)
+        assert sys.getswitchinterval() == bound
     finally:
         dev.close()
         other.close()

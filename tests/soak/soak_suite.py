@@ -25,6 +25,11 @@
   (``wire_harness.py``). Passes when no command with force or stiffness
   arrives more than 3 control periods after the robot's last sample; the row
   also gives when the safe command arrived (median and worst, in periods).
+- **on the wire, two tools**: ring-wire (UDP v2, two tool poses with a grasp
+  DOF each, 480 Hz) against ``wire_tools_robot.py``, which follows the
+  scripted demonstration on springs, over the same 100 stops, quiet and
+  loaded (``wire_tools_harness.py``); the same pass rule, and the ring must
+  have gone along the wire.
 
 ``tests/soak/test_soak_fast.py`` runs the fast sizes (10⁴ datagrams, 3 kills,
 3 cycles) and ``tests/soak/test_soak_wire.py`` 6 stops per rate, quiet, in
@@ -395,6 +400,40 @@ def on_the_wire(stops: int, rates: tuple[int, ...] = (240, 300, 480)) -> list[It
     return items
 
 
+def on_the_wire_tools(stops: int) -> list[Item]:
+    """The two-tool wire measurement (module docstring): one row per load."""
+    import wire_tools_harness
+
+    items = []
+    seconds = wire_harness_seconds(stops)
+    for loaded in (False, True):
+        run = wire_tools_harness.play(
+            "wire", stops=stops, seconds=seconds, repetitions=40, loaded=loaded
+        )
+        res = run.wire
+        assert res is not None
+        load = "loaded (2 busy processes)" if loaded else "quiet"
+        figure = (
+            f"{res.stops} stops, {res.active} commands with force, {res.late} of them more "
+            f"than 3 periods after the robot's last sample (worst "
+            f"{res.worst_active_periods:.2f}); safe command after {res.median_safe:.2f} "
+            f"periods (median), worst {res.worst_safe:.2f}; ring carried to "
+            f"{1000 * run.farthest_m:.0f} mm of {1000 * run.wire_length:.0f} mm, "
+            f"{run.metrics.get('repetitions', 0)} repetitions"
+        )
+        ok = res.late == 0 and res.stops == stops and res.active > 0
+        ok = ok and run.farthest_m > run.s_end
+        items.append(Item(f"on the wire, two tools (ring-wire, 480 Hz), {load}", figure, ok))
+    return items
+
+
+def wire_harness_seconds(stops: int) -> float:
+    """Session length for ``stops`` two-tool stops: the plan and a repetition after it."""
+    import wire_tools_harness
+
+    return wire_tools_harness.plan_seconds_for(stops) + 10.5
+
+
 # ------------------------------------------------------------------ table
 def table(items: list[Item]) -> str:
     rows = [("item", "figure", "result")] + [
@@ -420,6 +459,7 @@ def main(argv: list[str] | None = None) -> int:
         ("kills", lambda: [sigkill_sessions(args.kills)]),
         ("cycles", lambda: [stale_resume(args.cycles)]),
         ("wire", lambda: on_the_wire(args.stops)),
+        ("wire, two tools", lambda: on_the_wire_tools(args.stops)),
     ):
         t0 = time.perf_counter()
         items.extend(run())

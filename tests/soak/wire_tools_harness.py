@@ -65,6 +65,7 @@ class RingRun:
     wire: wire_harness.WireResult | None = None
     wrench: list[list[float]] = field(default_factory=list)  # (arrival, max |value|)
     events: dict[str, int] = field(default_factory=dict)
+    malformed_reasons: dict[str, int] = field(default_factory=dict)  # the game's UDP device
 
     @property
     def metrics(self) -> dict[str, Any]:
@@ -112,6 +113,11 @@ def stop_plan(stops: int, tail_s: float) -> str:
     return ",".join([f"stream:{LEAD_S:g}", *cycle, f"stream:{tail_s:g}"])
 
 
+def plan_seconds_for(stops: int) -> float:
+    """How long the lead-in and ``stops`` stops and resumes of :func:`stop_plan` take, s."""
+    return wire_harness.plan_seconds(stop_plan(stops, 0.0))
+
+
 def _trace(session: Any, run: RingRun) -> None:
     """Record the level's progress on every step (the session calls ``level.step``)."""
     level = session.level
@@ -153,8 +159,7 @@ def play(
         raise ValueError(f"robot must be 'stand-in' or 'wire', got {robot!r}")
     text = ""
     if robot == "wire":
-        lead = wire_harness.plan_seconds(stop_plan(stops, 0.0))
-        text = stop_plan(stops, max(1.0, seconds - lead))
+        text = stop_plan(stops, max(1.0, seconds - plan_seconds_for(stops)))
         seconds = wire_harness.plan_seconds(text) + 0.8
     options = {"port": "0"}
     if key_file is not None:
@@ -222,9 +227,10 @@ def play(
                 proc.communicate(timeout=10)
             wire_harness._stop(busy)
             session.finish("aborted")  # idempotent: a no-op after run_session
+    run.malformed_reasons = dict(session.device.unwrapped.malformed_reasons)
     if run.wire is not None:
         run.wire.summary = run.summary
-        run.wire.malformed_reasons = dict(session.device.unwrapped.malformed_reasons)
+        run.wire.malformed_reasons = run.malformed_reasons
     for _t, kind, _data in session.events:
         run.events[kind] = run.events.get(kind, 0) + 1
     if run.wire is not None:
@@ -248,8 +254,8 @@ def main(argv: list[str] | None = None) -> int:
             key = wire_harness.write_key(Path(tmp)) if args.key else None
             plain = play("stand-in", loaded=loaded, key_file=key)
             print(("loaded " if loaded else "quiet ") + plain.line(), flush=True)
-            # 10.5 s per repetition; stops cycle through every phase of them
-            seconds = max(14.0, wire_harness.plan_seconds(stop_plan(args.stops, 1.0)) + 1.0)
+            # the stops fall on every phase of the repetitions (10.5 s each); then one more
+            seconds = plan_seconds_for(args.stops) + 10.5
             res = play("wire", stops=args.stops, seconds=seconds, repetitions=40,
                        loaded=loaded, key_file=key)  # fmt: skip
         assert res.wire is not None
