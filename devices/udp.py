@@ -31,6 +31,18 @@ periods after the robot's last sample, however late the game thread runs
 (docs/protocols.md has the figures measured at a robot's socket). A new
 command from the game wakes the thread, which sends it at once.
 
+The thread's check-to-send window also needs the GIL: while a device is
+open the interpreter's thread switch interval is at most
+:data:`SWITCH_PERIODS` control periods (:class:`_SwitchInterval`), so a game
+thread that computes for long stretches cannot keep the device thread
+waiting past the wire limit's margin (CPython's default is 5 ms).
+
+Version 2's pose form carries k tools (``n_dof = 6·k``, or ``7·k`` with a
+grasp DOF per tool: :func:`pose_tools`, :func:`pose_grasp`), each tool's
+position block as x, y, z and a unit quaternion (and the grasp in [0, 1]);
+commands answer a robot in the form of its samples (ring-wire's two tools:
+14 DOF, a wrench per tool).
+
 Peer pinning: samples are accepted from one address and port only, the
 robot's: ``robot=(host, port)`` when given, else the sender of the first
 well-formed sample after :meth:`UDPDevice.open` (logged, and reported once
