@@ -59,7 +59,6 @@ from devices.udp import (
     decode_command_info,
     encode_sample,
     load_key,
-    pose_grasp,
 )
 
 
@@ -81,6 +80,9 @@ class LoopbackRobot:
         key: the shared secret (:func:`devices.udp.load_key`): samples are
             signed and only commands with a valid tag are obeyed; None: none.
     """
+
+    #: the DOF counts its pose form integrates (a single free tool)
+    pose_dofs: tuple[int, ...] = (POSE_DOF,)
 
     def __init__(
         self,
@@ -104,7 +106,7 @@ class LoopbackRobot:
             raise ValueError("need 1 <= n_dof <= 32, rate_hz > 0 and watchdog_s > 0")
         if version not in VERSIONS:
             raise ValueError(f"version must be one of {VERSIONS}, got {version}")
-        if pose and (version < 2 or n_dof != POSE_DOF) and type(self) is LoopbackRobot:
+        if pose and (version < 2 or n_dof not in self.pose_dofs):
             raise ValueError(f"a pose robot speaks version 2 with {POSE_DOF} DOF")
         self.version = version
         self.pose = pose
@@ -387,6 +389,8 @@ class ToolsRobot(LoopbackRobot):
     still (:meth:`ScriptedPath.rest`).
     """
 
+    pose_dofs = tuple(GRASP_DOF * k for k in range(1, 5))
+
     def __init__(
         self,
         game: tuple[str, int],
@@ -410,7 +414,6 @@ class ToolsRobot(LoopbackRobot):
         if not 1 <= tools <= 4:
             raise ValueError(f"tools must be in [1, 4], got {tools}")
         n = GRASP_DOF * tools
-        assert pose_grasp(n)
         super().__init__(
             game, n, rate_hz, safe_damping=0.0, watchdog_s=watchdog_s, host=host,
             version=2, pose=True, port=port, key=key,

@@ -405,7 +405,7 @@ def on_the_wire_tools(stops: int) -> list[Item]:
     import wire_tools_harness
 
     items = []
-    seconds = wire_harness_seconds(stops)
+    seconds = _two_tool_seconds(stops)
     for loaded in (False, True):
         run = wire_tools_harness.play(
             "wire", stops=stops, seconds=seconds, repetitions=40, loaded=loaded
@@ -427,7 +427,7 @@ def on_the_wire_tools(stops: int) -> list[Item]:
     return items
 
 
-def wire_harness_seconds(stops: int) -> float:
+def _two_tool_seconds(stops: int) -> float:
     """Session length for ``stops`` two-tool stops: the plan and a repetition after it."""
     import wire_tools_harness
 
