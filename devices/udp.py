@@ -168,6 +168,11 @@ LATE_SAMPLE_PERIODS = 2.0
 #: control periods: how long a busy game thread can hold the device thread off the GIL
 #: between its age check and the send (CPython's default is 5 ms, 2.4 periods at 480 Hz)
 SWITCH_PERIODS = 0.2
+#: the realtime−monotonic offset for the kernel's receive stamps is measured again after
+#: this long, s, in up to OFFSET_TRIES tries for a bracket of OFFSET_BRACKET_S or less
+OFFSET_REFRESH_S = 0.05  # an NTP slew (at most 500 ppm) moves the offset by 25 µs in it
+OFFSET_TRIES = 5
+OFFSET_BRACKET_S = 20e-6
 #: a spell of backward or repeated packets ends after this long without one, s
 SPELL_QUIET_S = 1.0
 #: a key file holds at least this many bytes of secret (as hexadecimal text)
@@ -954,6 +959,8 @@ class UDPDevice:
         self._wake_r: socket.socket | None = None
         self._wake_w: socket.socket | None = None
         self._kernel_stamps = False
+        self._offset = 0.0  # realtime − monotonic, s (:meth:`_realtime_offset`)
+        self._offset_at = -math.inf
         self._safe = safe_command(profile)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -1039,6 +1046,7 @@ class UDPDevice:
             raise
         sock.setblocking(False)
         self._kernel_stamps = False
+        self._offset_at = -math.inf  # measure the realtime offset afresh
         if SO_TIMESTAMPNS is not None and hasattr(sock, "recvmsg"):
             try:
                 sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
@@ -1141,6 +1149,32 @@ class UDPDevice:
         self._status = DeviceStatus.CLOSED
 
     # -------------------------------------------------------------- thread
+    def _realtime_offset(self, now: float) -> float:
+        """``time.time() − time.monotonic()``, s, to turn the kernel's stamps (realtime)
+        into the monotonic clock: measured between two monotonic readings, the
+        tightest of a few tries, again every :data:`OFFSET_REFRESH_S`.
+
+        It is the upper bound ``realtime − (monotonic before it)``, so a stamp
+        can only come out early (a sample looks older, never younger), by at most
+        the bracket. Measured per datagram instead, a thread preempted between
+        the two readings (a loaded machine, a busy game thread holding the GIL)
+        made a datagram look milliseconds older than the one before it.
+        """
+        if now - self._offset_at < OFFSET_REFRESH_S:
+            return self._offset
+        best = math.inf
+        offset = self._offset
+        for _ in range(OFFSET_TRIES):
+            m0 = time.monotonic()
+            r = time.time()
+            m1 = time.monotonic()
+            if m1 - m0 < best:
+                best, offset = m1 - m0, r - m0
+            if best <= OFFSET_BRACKET_S:
+                break
+        self._offset, self._offset_at = offset, now
+        return offset
+
     def _receive(self, sock: socket.socket) -> tuple[bytes, Any, float]:
         """One datagram, its sender and its receive time (s, monotonic): the kernel's
         stamp when there is one (never later than now), else now."""
@@ -1155,7 +1189,7 @@ class UDPDevice:
                     and len(raw) >= TIMESPEC.size
                 ):
                     sec, nsec = TIMESPEC.unpack_from(raw)
-                    stamp = sec + nsec * 1e-9 - (time.time() - now)  # realtime -> monotonic
+                    stamp = sec + nsec * 1e-9 - self._realtime_offset(now)
                     if stamp < rx:
                         rx = stamp
             return data, addr, rx

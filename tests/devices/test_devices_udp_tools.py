@@ -406,3 +406,28 @@ def test_an_open_device_bounds_the_interpreters_switch_interval() -> None:
         dev.close()
         other.close()
     assert sys.getswitchinterval() == before
+
+
+def test_receive_stamps_use_the_tightest_realtime_offset(monkeypatch) -> None:
+    """A thread preempted between its clock readings must not make a datagram look older
+    than the next by the preemption: of a few tries the tightest bracket wins, and it
+    is the side that makes stamps early (older), never late."""
+    import devices.udp as udp
+
+    true_offset = 1000.0  # realtime = monotonic + 1000 s
+    # (monotonic, the monotonic instant realtime is read at, monotonic) per try; try 1 is
+    # preempted for 5 ms between its first two readings
+    tries = [(10.0, 10.005, 10.005001), (10.006, 10.006001, 10.006002),
+             (10.1, 10.100001, 10.100002)]  # fmt: skip
+    mono = iter([x for m0, _r, m1 in tries for x in (m0, m1)])
+    real = iter([r + true_offset for _m0, r, _m1 in tries])
+    monkeypatch.setattr(udp.time, "monotonic", lambda: next(mono))
+    monkeypatch.setattr(udp.time, "time", lambda: next(real))
+    dev = UDPDevice(RING, port=0)
+    offset = dev._realtime_offset(10.0)
+    # try 2 (2 µs bracket) won over try 1 (5 ms, which would put stamps 5 ms early):
+    # within 1 µs of the truth, and not below it (stamps early, never late)
+    assert true_offset <= offset <= true_offset + 2e-6
+    assert dev._realtime_offset(10.0 + 0.5 * udp.OFFSET_REFRESH_S) == offset  # cached
+    again = dev._realtime_offset(10.1)  # measured again after OFFSET_REFRESH_S
+    assert true_offset <= again <= true_offset + 2e-6
