@@ -722,6 +722,7 @@ class Session:
                     # last events) is the session's too, recorded before the recorder closes
                     self._record_closing_events()
             metrics = jsonable(self.level.metrics())
+            self.level.close()  # frees what the level holds (ring-wire's pybullet world)
             self._save_subject_state(ended_normally=status == "complete")
             ok = True
         finally:
