@@ -14,16 +14,23 @@ schedule, changes ``u``:
      is stepped exactly for a constant error: ``x <- A^k x + B d (1 - A^k)/(1 - A)``,
      so two half trials equal one trial.
 (H2) the error the subject experiences. Its own error is ``e_self = 1 - u``.
-     A visible cursor lets it correct a share ``k_fb v`` online, so the
-     residual is ``e_fb = e_self (1 - k_fb v)`` (visibility v in [0, 1]): the
-     guidance hypothesis (Salmoni, Schmidt and Walter 1984) - feedback improves
-     performance now and leaves less error to learn from. The robot's gain g
-     (>0 guidance, <0 error augmentation) scales what remains:
-     ``e = (1 - g) e_fb``.
+     The robot's gain g (>0 guidance, <0 error augmentation) takes a share
+     of it off the subject: ``(1 - g) e_self``. Concurrent augmented feedback
+     (a display of the error the task does not give by itself, like the
+     tunnels cursor; visibility v in [0, 1]) lets the subject correct a share
+     ``k_fb v`` of it online, so the error it makes is
+     ``e = (1 - k_fb v)(1 - g) e_self``, and it breeds reliance: the subject
+     leaves that share to the display and learns from ``e_l = (1 - k_fb v) e``
+     only. This is the guidance hypothesis (Salmoni, Schmidt and Walter 1984;
+     Winstein and Schmidt 1990): feedback improves performance now, leaves
+     less error to learn from and less of it learned, so frequent feedback
+     does worse once it is withdrawn. When the game measures e (with the
+     robot's and the online correction's effects already in it), the
+     reliance share is taken off the measurement all the same.
 (H3) the challenge point (Guadagnoli and Lee 2004): the learning drive is
-     ``d(e) = e exp(-(e / e_c)^2 / 2)``, which rises with the error, peaks at
-     ``e = e_c`` and falls beyond it; performance also breaks down there:
-     motor noise grows by ``max(0, |e| / e_c - 1)``.
+     ``d(e_l) = e_l exp(-(e_l / e_c)^2 / 2)``, which rises with the error,
+     peaks at ``e_l = e_c`` and falls beyond it; performance also breaks down
+     there: motor noise grows by ``max(0, |e| / e_c - 1)``.
 (H4) slacking (Emken, Benitez, Sideris, Bobrow and Reinkensmeyer 2007): a
      greedy trade of error against effort makes the internal model decay
      when a robot removes the error; the effort term adds
@@ -54,8 +61,10 @@ class LearnerParams:
         a_fast, b_fast: fast process retention and learning rate, (0, 1);
             Smith et al. 2006's force-field fit: 0.92, 0.03.
         a_slow, b_slow: slow process, 0.996 and 0.004 in the same fit.
-        feedback_gain: k_fb of (H2), share of the error a fully visible
-            cursor lets the subject correct online, [0, 1).
+        feedback_gain: k_fb of (H2), share of its error a fully visible
+            augmented display lets the subject correct online, and the share
+            of what is left that it then leaves to the display instead of
+            learning it, [0, 1).
         challenge_error: e_c of (H3), experienced error (fraction of the task
             demand) at which learning peaks, > 0.
         effort_weight: lambda_u of (H4), per trial, [0, 0.1].
@@ -66,7 +75,7 @@ class LearnerParams:
     b_fast: float = 0.03
     a_slow: float = 0.996
     b_slow: float = 0.004
-    feedback_gain: float = 0.7
+    feedback_gain: float = 0.15
     challenge_error: float = 1.2
     effort_weight: float = 0.004
     tau_fast_h: float = 0.05
@@ -102,21 +111,29 @@ _RANGES = (
 )
 
 
+def _unit(v: float) -> float:
+    """``v`` clipped to [0, 1]."""
+    return 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+
+
 @dataclass(frozen=True)
 class Trial:
     """What one trial (or part of one) looked like to the subject.
 
     Attributes:
-        error: e of (H2), the error the subject experienced, fraction of the
-            task demand (signed; 1 = nothing of the task done).
-        own_error: e_self, the error its own command leaves, before feedback
-            and robot.
-        drive: d(e) of (H3), what the learner integrates.
+        error: e of (H2), the error the subject made, fraction of the task
+            demand (signed; 1 = nothing of the task done): predicted, or the
+            game's measurement.
+        own_error: e_self of (H2), ``1 - u`` (the error its own command would
+            leave without robot and display); the measurement when measured.
+        learned: e_l of (H2), the share of e it learns from, ``(1 - k_fb v) e``.
+        drive: d(e_l) of (H3), what the learner integrates.
         noise_scale: >= 1, the motor-noise multiplier of (H3)'s breakdown.
     """
 
     error: float
     own_error: float
+    learned: float
     drive: float
     noise_scale: float
 
@@ -146,14 +163,22 @@ class MotorLearner:
 
     def preview(self, assistance: float = 0.0, visibility: float = 0.0) -> Trial:
         """The error a trial would give now, without learning from it (H2, H3)."""
-        p = self.params
         own = 1.0 - self.u
-        v = 0.0 if visibility < 0.0 else (1.0 if visibility > 1.0 else visibility)
-        e = (1.0 - assistance) * own * (1.0 - p.feedback_gain * v)
-        ratio = e / p.challenge_error
-        drive = e * math.exp(-0.5 * ratio * ratio)
-        noise = 1.0 + max(0.0, abs(ratio) - 1.0)
-        return Trial(error=e, own_error=own, drive=drive, noise_scale=noise)
+        keep = 1.0 - self.params.feedback_gain * _unit(visibility)
+        return self._trial((1.0 - assistance) * own * keep, own, keep)
+
+    def _trial(self, error: float, own: float, keep: float) -> Trial:
+        """(H2, H3) for the error ``error`` made, ``keep`` = 1 − k_fb v."""
+        e_c = self.params.challenge_error
+        learned = keep * error
+        ratio = learned / e_c
+        return Trial(
+            error=error,
+            own_error=own,
+            learned=learned,
+            drive=learned * math.exp(-0.5 * ratio * ratio),
+            noise_scale=1.0 + max(0.0, abs(error) / e_c - 1.0),
+        )
 
     def experience(
         self,
@@ -167,29 +192,28 @@ class MotorLearner:
 
         Args:
             assistance: robot gain g, (H2): 1 removes all error, 0 none,
-                negative amplifies it (error augmentation). [-5, 1].
-            visibility: cursor visibility v in [0, 1] (H2).
-            error: the experienced error as measured by the game (fraction of
-                the task demand), when the game measures it; else (H2)'s
-                prediction is used. A NaN measurement is ignored (no learning).
+                negative amplifies it (error augmentation). [-5, 1]. With a
+                measured ``error`` it only sets the slacking (H4).
+            visibility: visibility v in [0, 1] of the augmented concurrent
+                feedback (H2); 0 where the subject sees only the task itself.
+            error: the subject's own error as measured by the game (fraction
+                of the task demand), with what the robot and the online
+                correction did to it already in it; the learner takes the
+                reliance share off it (H2). Without it (H2)'s prediction is
+                used. A NaN measurement is ignored (no learning).
             trials: how much of a trial this update covers, (0, 100].
         """
         if not (0.0 < trials <= 100.0):
             raise ValueError(f"learner: trials={trials!r} is outside (0, 100]")
         if not (-5.0 <= assistance <= 1.0):
             raise ValueError(f"learner: assistance={assistance!r} is outside [-5, 1]")
-        trial = self.preview(assistance, visibility)
         p = self.params
-        if error is not None:
-            if not math.isfinite(error):
-                return trial
-            ratio = error / p.challenge_error
-            trial = Trial(
-                error=error,
-                own_error=trial.own_error,
-                drive=error * math.exp(-0.5 * ratio * ratio),
-                noise_scale=1.0 + max(0.0, abs(ratio) - 1.0),
-            )
+        if error is None:
+            trial = self.preview(assistance, visibility)
+        elif not math.isfinite(error):
+            return self.preview(assistance, visibility)
+        else:
+            trial = self._trial(error, error, 1.0 - p.feedback_gain * _unit(visibility))
         d = trial.drive
         slack = p.effort_weight * max(assistance, 0.0)
         for name, a, b in (("x_fast", p.a_fast, p.b_fast), ("x_slow", p.a_slow, p.b_slow)):

@@ -513,8 +513,9 @@ class ImpairedPlayer:
         if self._k_felt == self._k_felt and k_ref > 1e-3:
             g = max(-5.0, min(1.0, 1.0 - self._k_felt / k_ref))
         if math.isfinite(e_c) and math.isfinite(e_e):
-            trial = self.coordination.experience(error=e_c, assistance=g, visibility=1.0)
-            self.effort.experience(error=e_e, assistance=g, visibility=1.0)
+            # no augmented display of the error: the hands and the square are the task (H2's v = 0)
+            trial = self.coordination.experience(error=e_c, assistance=g, visibility=0.0)
+            self.effort.experience(error=e_e, assistance=g, visibility=0.0)
             self._breakdown = trial.noise_scale
         self.last_trial = {"error": e_c, "lag_error": e_e, "assistance": g, "k_felt": self._k_felt}
         self._trial = [0.0] * 8

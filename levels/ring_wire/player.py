@@ -371,7 +371,8 @@ class VirtualRingPlayer:
         n = self._err_n
         e = 0.5 * (self._err_t / n / self.trans_ref_mm + self._err_r / n / self.rot_ref_deg)
         alpha = min(max(self._alpha_sum / n, 0.0), 1.0)
-        trial = self.learner.experience(error=e, assistance=alpha, visibility=1.0, trials=trials)
+        # no augmented display of the error: the subject sees the ring and the wire (H2's v = 0)
+        trial = self.learner.experience(error=e, assistance=alpha, visibility=0.0, trials=trials)
         self._breakdown = trial.noise_scale
         self._err_t = self._err_r = self._alpha_sum = self._trial_s = 0.0
         self._err_n = 0

@@ -9,9 +9,9 @@ assistance gain it feels through the exoskeleton.
 Per joint, every tick of ``dt`` s (P1–P5):
 
 (P1) perception: (y_d, y) reach the controller after a reaction delay τ_r;
-     the cursor is seen with weight v = 0.25 + 0.75·visibility (proprioception
-     keeps a quarter of the feedback when the cursor is hidden) and with
-     perception noise growing as visibility falls.
+     the feedback acts on the error with weight 0.25 + 0.75·visibility
+     (proprioception keeps a quarter of the online correction when the
+     cursor is hidden) and with perception noise growing as visibility falls.
 (P2) feed-forward: m_j · y_d(t − τ_r + h), h = (0.5 + 0.5 s)·(τ_r + τ_a): the
      tunnel is seen late and the part ahead is anticipated, better with skill.
 (P3) feedback: PI on the delayed perceived error, gains growing with skill.
@@ -22,25 +22,35 @@ Per joint, every tick of ``dt`` s (P1–P5):
 
 Learning (P6) comes from what the player experiences, through the shared
 motor-learning model (levels/human/learning.py, H1–H5). Every 2 s of a run
-(a trial; rests teach nothing) the perceived errors of that trial update
+(a trial; rests teach nothing) the errors of that trial, as they happened
+(y_d − y at full size whatever the cursor's visibility: the subject knows its
+error from the cursor, from its force sense and from where the walls end its
+runs), update
 
 - the internal model of each joint's amplitude, m_j = m0 + x_j with the
   prior m0 = 0.6 + 0.4·s0 and x_j a two-rate learner per joint adapting to
-  the signed amplitude error Σ v(y_d − y)·sgn(y_d) / Σ|y_d|;
+  the signed amplitude error Σ (y_d − y)·sgn(y_d) / Σ|y_d|: the effort. Under
+  guidance the robot's torque adds to the subject's, the cursor overshoots
+  and the effort falls (slacking); a resistance (g < 0) raises it;
 - the skill s = s0 + (1 − s0)·clip(x_s, 0, 1) (the timing and shape of the
   movement and the feedback controller: the anticipation, the PI gains and
-  the noise), x_s a two-rate learner driven by the RMS perceived error over
-  RMS y_d.
+  the noise), x_s a two-rate learner driven by the subject's own share of
+  the error, RMS e_own over RMS y_d with
+  e_own = (1 − g)·y_d − (1 − g⁺)·(y − g·y_d): y − g·y_d is the torque the
+  subject made itself; guidance (g > 0) takes a share g of its own error
+  off it (H2), so full guidance leaves nothing to learn however much the
+  unslacked effort overshoots; a resistance (g < 0) leaves the whole task
+  error, the cursor falling short of a raised demand.
 
-s0 is what the subject brings (it does not fade); what the learners hold is
-what this task taught, and that is what forgets.
-
-Guidance removes error, so less is learned and the effort term slacks the
-model (H4); error augmentation adds error up to the challenge point (H3); a
-bright cursor lets the PI feedback correct online, leaving less to learn
-from, while a hidden one leaves only proprioception (P1). Between sessions
-the learners forget over the gap ``rest_h`` hours (H5). τ_r and τ_a are set
-from s at the start of a session.
+Both learners take the trial's mean gain g and cursor visibility v. The
+learner learns from (1 − k_fb·v) of the error (H2's reliance): a bright
+cursor lets the PI feedback correct online (P1, P3), which lowers the error
+during training, and what it corrected the internal model does not learn,
+so training with the cursor does worse once it is hidden (the guidance
+hypothesis). s0 is what the subject brings (it does not fade); what the
+learners hold is what this task taught, and that is what forgets. Between
+sessions the learners forget over the gap ``rest_h`` hours (H5). τ_r and τ_a
+are set from s at the start of a session.
 """
 
 from __future__ import annotations
@@ -55,7 +65,17 @@ from levels.human.impairment import Impairment
 from levels.human.learning import LearnerParams, MotorLearner
 
 TRIAL_S = 2.0  # s of a run per learning trial (about one movement of the pattern)
-LEARNER_OPTIONS = ("a_fast", "b_fast", "a_slow", "b_slow", "effort_weight", "tau_slow_h")
+_NO_GAIN = (0.0, 0.0)
+PROPRIOCEPTION = 0.25  # weight of the online correction with the cursor hidden (P1)
+LEARNER_OPTIONS = (
+    "a_fast",
+    "b_fast",
+    "a_slow",
+    "b_slow",
+    "feedback_gain",
+    "effort_weight",
+    "tau_slow_h",
+)
 IMPAIRMENT_OPTIONS = ("force_limit", "noise", "slowness")
 
 
@@ -157,9 +177,12 @@ class TorqueTrackerPlayer:
         self._lim = self.impairment.force_limit * self.strength
 
     def _gains(self, s: float) -> None:
-        # the loop has the reaction delay in it: kp < 1 and ki·τ_r < 1 keep it stable
-        self.kp = 0.2 + 0.4 * s
-        self.ki = 1.5 + 2.5 * s
+        # the loop has the reaction delay in it: kp < 1 keeps it stable, and the
+        # integrator only trims the slow drift of the held torque (a fast one, ki·τ_r
+        # near 1, rings at the pattern's 0.5 Hz and made a visible cursor track worse
+        # than a hidden one)
+        self.kp = 0.3 + 0.6 * s
+        self.ki = 0.15 + 0.25 * s
         self.sigma0 = 0.006 - 0.005 * s
         self.sigma_sd = 0.15 - 0.11 * s + self.impairment.noise
         self.anticipation = 0.5 + 0.5 * s  # even novices anticipate a rhythm partly
@@ -176,7 +199,9 @@ class TorqueTrackerPlayer:
         self._nz: list[float] = []
         self._ni = 0
         self._breakdown = 1.0
-        self._trial = [0.0] * 7  # run time, Σ per joint of v·e·sgn(y_d), Σ|y_d|, Σ(v e)², Σ y_d²
+        # run time, Σ e·sgn(y_d) and Σ|y_d| per joint, Σ e_own², Σ y_d², Σ g and Σ v per
+        # joint, ticks (P6)
+        self._trial = [0.0] * 12
         self.trials = 0
 
     def _start(self) -> None:
@@ -229,14 +254,12 @@ class TorqueTrackerPlayer:
         tr = self._trial
         in_run = observation.get("in_run", True)
         breakdown = self._breakdown
-        for j, v, g in ((0, 0.25 + 0.75 * vis0, nz[ni + 2]), (1, 0.25 + 0.75 * vis1, nz[ni + 3])):
+        wp = PROPRIOCEPTION
+        w0 = wp + (1.0 - wp) * vis0
+        w1 = wp + (1.0 - wp) * vis1
+        for j, v, g in ((0, w0, nz[ni + 2]), (1, w1, nz[ni + 3])):
             ydj = old[j]
             err = v * (ydj - old[2 + j])
-            if in_run:  # (P6) the trial's perceived errors; rests teach nothing
-                tr[1 + j] += err if ydj >= 0.0 else -err
-                tr[3 + j] += ydj if ydj >= 0.0 else -ydj
-                tr[5] += err * err
-                tr[6] += ydj * ydj
             # (P3) PI feedback
             ij = integ[j] + ki_dt * err
             ij = lim if ij > lim else (-lim if ij < -lim else ij)
@@ -251,32 +274,44 @@ class TorqueTrackerPlayer:
             uj = lim if uj > lim else (-lim if uj < -lim else uj)
             u[j] = uj
             out[j] = uj
-        if in_run:
+        if in_run:  # (P6) what this tick of the trial taught; rests teach nothing
+            gains = observation.get("assistance", _NO_GAIN)
+            for j, vj in ((0, vis0), (1, vis1)):
+                ydj = yd[j]
+                e = ydj - y[j]
+                gj = gains[j]
+                tr[1 + j] += e if ydj >= 0.0 else -e
+                tr[3 + j] += ydj if ydj >= 0.0 else -ydj
+                # the subject's own share: y − g·y_d is its own torque; guidance takes a
+                # share g⁺ of its error off it, a resistance (g < 0) raises its demand
+                own = (1.0 - gj) * ydj - (1.0 - (gj if gj > 0.0 else 0.0)) * (y[j] - gj * ydj)
+                tr[5] += own * own
+                tr[6] += ydj * ydj
+                tr[7 + j] += gj
+                tr[9 + j] += vj
+            tr[11] += 1.0
             tr[0] += dt
             if tr[0] >= TRIAL_S - 1e-9:
-                self._learn(observation)
+                self._learn()
         self.practice_min += dt / 60.0
         return np.array(out)
 
-    def _learn(self, observation: Mapping[str, Any]) -> None:
+    def _learn(self) -> None:
         """(P6): one trial's errors update the learners (levels/human, H1–H4)."""
         tr = self._trial
-        vis = observation["visibility"]
-        gains = observation.get("assistance", (0.0, 0.0))
+        n = tr[11]
         for j, learner in enumerate(self.amp):
             if tr[3 + j] > 1e-12:
-                g = float(gains[j]) if j < len(gains) else 0.0
                 learner.experience(
                     error=tr[1 + j] / tr[3 + j],
-                    assistance=max(-5.0, min(1.0, g)),
-                    visibility=float(vis[j] if j < len(vis) else vis[0]),
+                    assistance=max(-5.0, min(1.0, tr[7 + j] / n)),
+                    visibility=tr[9 + j] / n,
                 )
         if tr[6] > 1e-12:
-            g_mean = float(np.mean(gains)) if len(gains) else 0.0
             trial = self.skill_model.experience(
                 error=math.sqrt(tr[5] / tr[6]),
-                assistance=max(-5.0, min(1.0, g_mean)),
-                visibility=float(np.mean(vis)),
+                assistance=max(-5.0, min(1.0, 0.5 * (tr[7] + tr[8]) / n)),
+                visibility=0.5 * (tr[9] + tr[10]) / n,
             )
             self._breakdown = trial.noise_scale
         s = self._skill()
@@ -285,7 +320,7 @@ class TorqueTrackerPlayer:
         self.m[0], self.m[1] = self._amplitude(0), self._amplitude(1)
         self._k = (*self._k[:3], self.ki * self._dt, self.kp)
         self._horizon = self.anticipation * (self.delay_s + self.tau_a) - self.delay_s
-        self._trial = [0.0] * 7
+        self._trial = [0.0] * 12
         self.trials += 1
 
     def _setup(self, dt: float, yd, y) -> None:

@@ -75,14 +75,36 @@ def test_guidance_makes_an_already_learned_model_decay_slacking():
 def test_no_feedback_and_no_internal_model_gives_large_errors():
     naive = MotorLearner()
     assert naive.preview(visibility=0.0).error == pytest.approx(1.0)
-    # the visible cursor hides most of it (H2): performance now, less to learn from
-    assert naive.preview(visibility=1.0).error == pytest.approx(0.3)
+    # (H2) a visible display corrects k_fb of it online: performance now ...
+    seen_trial = naive.preview(visibility=1.0)
+    assert seen_trial.error == pytest.approx(0.85)
+    # ... and the subject leaves that share to the display: it learns from 0.85 of 0.85
+    assert seen_trial.learned == pytest.approx(0.85 * 0.85)
     seen, blind = MotorLearner(), MotorLearner()
     for _ in range(200):
         seen.experience(visibility=1.0)
         blind.experience(visibility=0.0)
     assert blind.u > seen.u  # the guidance hypothesis
     assert seen.preview(visibility=0.0).error > blind.preview(visibility=0.0).error
+
+
+def test_a_measured_error_loses_the_reliance_share_by_hand():
+    """The game's measurement already holds the online correction; the reliance share
+    (1 - k_fb v) comes off it, and the breakdown (H3) follows the error made."""
+    p = LearnerParams(feedback_gain=0.2, challenge_error=0.5, effort_weight=0.0)
+    learner = MotorLearner(p)
+    trial = learner.experience(error=0.8, visibility=0.5)
+    e_l = (1.0 - 0.2 * 0.5) * 0.8  # 0.72
+    assert trial.learned == pytest.approx(e_l)
+    assert trial.drive == pytest.approx(e_l * math.exp(-0.5 * (e_l / 0.5) ** 2))
+    assert trial.noise_scale == pytest.approx(0.8 / 0.5)  # 1 + (|e|/e_c - 1)
+    assert learner.x_fast == pytest.approx(0.03 * trial.drive)
+    assert learner.x_slow == pytest.approx(0.004 * trial.drive)
+    # below the challenge point the same error with the display hidden teaches more
+    seen, hidden = MotorLearner(), MotorLearner()
+    seen.experience(error=0.4, visibility=1.0)
+    hidden.experience(error=0.4, visibility=0.0)
+    assert hidden.u > seen.u > 0.0
 
 
 def test_a_longer_gap_forgets_more():

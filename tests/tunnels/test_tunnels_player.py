@@ -9,6 +9,7 @@ import pytest
 
 from adaptation.state import AdaptState
 from levels.base import NO_INPUT
+from levels.human import LearnerParams
 from levels.tunnels import SPEC
 from levels.tunnels.player import TorqueTrackerPlayer, make_player
 
@@ -176,3 +177,150 @@ def test_a_restored_player_starts_like_the_one_that_stored_its_state():
     a = [fresh.act(obs, DT).tolist() for _ in range(300)]
     b = [restored.act(obs, DT).tolist() for _ in range(300)]
     assert a == b
+
+
+def _trial_obs(yd, y, gain, vis):
+    return {
+        "yd": list(yd),
+        "y": list(y),
+        "visibility": (vis, vis),
+        "in_run": True,
+        "assistance": (gain, gain),
+        "preview": lambda h: list(yd),
+    }
+
+
+def _one_trial(skill, yd, y, gain, vis):
+    p = TorqueTrackerPlayer(skill=skill, learner=LearnerParams(effort_weight=0.0))
+    p.reset(np.random.default_rng(0))
+    for _ in range(round(2.0 / DT)):  # one 2 s trial (P6)
+        p.act(_trial_obs(yd, y, gain, vis), DT)
+    assert p.trials == 1
+    return p
+
+
+def test_the_skill_learns_from_the_subjects_own_share_by_hand():
+    """(P6) e_own = (1 − g) y_d − (1 − g⁺)(y − g y_d), RMS over RMS y_d, then H2's reliance
+    share (1 − k_fb v): the learner's first step is B·d(e_l) with d of H3."""
+    yd = (0.05, 0.04)
+    k_fb = LearnerParams().feedback_gain
+    e_c = LearnerParams().challenge_error
+    cases = [
+        # unassisted: the task error; full guidance: y − y_d is the subject's own overshoot,
+        # none of it its own share; half guidance halves its own error; a resistance
+        # (g < 0) leaves the whole task error
+        (0.0, (0.03, 0.03), 1.0),
+        (1.0, (0.08, 0.06), 1.0),
+        (0.5, (0.045, 0.035), 0.0),
+        (-0.5, (0.02, 0.01), 0.5),
+    ]
+    for g, y, vis in cases:
+        own = [(1 - g) * d - (1 - max(g, 0.0)) * (v - g * d) for d, v in zip(yd, y, strict=True)]
+        e = math.sqrt(sum(o * o for o in own) / sum(d * d for d in yd))
+        e_l = (1.0 - k_fb * vis) * e
+        drive = e_l * math.exp(-0.5 * (e_l / e_c) ** 2)
+        p = _one_trial(0.3, yd, y, g, vis)
+        assert p.skill_model.x_slow == pytest.approx(0.004 * drive, rel=1e-9, abs=1e-15), g
+        assert p.skill_model.x_fast == pytest.approx(0.03 * drive, rel=1e-9, abs=1e-15), g
+    # full guidance: nothing of its own to learn however far the cursor overshoots
+    assert _one_trial(0.3, yd, (0.09, 0.07), 1.0, 1.0).skill_model.u == 0.0
+
+
+def test_a_hidden_cursor_learns_from_the_whole_error():
+    """The error is perceived at full size whatever the visibility (force sense, walls);
+    only H2's reliance share depends on it: the same trial teaches more with the cursor
+    hidden."""
+    seen = _one_trial(0.3, (0.05, 0.04), (0.03, 0.02), 0.0, 1.0)
+    hidden = _one_trial(0.3, (0.05, 0.04), (0.03, 0.02), 0.0, 0.0)
+    ratio = hidden.skill_model.u / seen.skill_model.u
+    assert ratio == pytest.approx(1.0 / (1.0 - LearnerParams().feedback_gain), rel=0.02)
+    for a, b in zip(hidden.amp, seen.amp, strict=True):
+        assert a.u > b.u > 0.0
+
+
+def _frozen(config, skill, vis, seconds=40.0, seed=7):
+    """RMS error of a player that does not learn (B ≈ 0), cursor visibility ``vis``."""
+    level = SPEC.make_model(config)
+    dev = SPEC.make_device(config)
+    dev.reseed(np.random.default_rng(seed))
+    dev.open()
+    player = make_player(config, {"skill": str(skill), "b_fast": "1e-9", "b_slow": "1e-10"})
+    player.reset(np.random.default_rng(seed))
+    level.reset(seed)
+    st = AdaptState((1.0, level.task.k_demo), (vis, vis), (0.0, 0.0), ())
+    sq, n = 0.0, 0
+    for _ in range(int(seconds / DT)):
+        e = level.human_effort(NO_INPUT, player.act(level.observation(), DT))
+        dev.drive(e)
+        dev.advance(DT)
+        r = level.step(dev.read(), NO_INPUT, st, DT)
+        dev.command(level.device_command())
+        if r.perf.error:
+            sq += r.perf.error[0] ** 2 + r.perf.error[1] ** 2
+            n += 2
+    return math.sqrt(sq / n)
+
+
+@pytest.mark.parametrize("skill", [0.2, 0.6])
+def test_a_visible_cursor_helps_now_by_about_the_share_h2_says(config, skill):
+    """Learning frozen: the cursor lowers the error (online correction, P1/P3), by a share
+    of the order of H2's k_fb (the share the learner then leaves to the display)."""
+    seen, hidden = _frozen(config, skill, 1.0), _frozen(config, skill, 0.0)
+    share = 1.0 - seen / hidden
+    assert 0.5 * LearnerParams().feedback_gain < share < 2.0 * LearnerParams().feedback_gain
+
+
+def test_training_with_the_cursor_does_worse_once_it_is_hidden(config):
+    """The guidance hypothesis through the physics: the same subject trained 3 min with
+    the cursor visible tracks better while training, learns less, and tracks worse on
+    a test without it the next day than when trained without it."""
+    train, test = {}, {}
+    for vis in (1.0, 0.0):
+        closed_loop_vis(config, None, vis, 180.0, seed=3)
+        train[vis] = closed_loop_vis.rms
+        state = closed_loop_vis.player.persistent_state()
+        closed_loop_vis(config, state, 0.0, 40.0, seed=4, rest_h=24.0)
+        test[vis] = closed_loop_vis.rms
+    assert train[1.0] < train[0.0]  # feedback helps performance during training
+    assert test[1.0] > test[0.0]  # and breeds reliance
+
+
+def closed_loop_vis(config, state, vis, seconds, seed, rest_h=0.0):
+    level = SPEC.make_model(config)
+    dev = SPEC.make_device(config)
+    dev.reseed(np.random.default_rng(seed))
+    dev.open()
+    player = make_player(config, {"skill": "0.35", "rest_h": str(rest_h)})
+    player.reset(np.random.default_rng(seed))
+    if state is not None:
+        player.restore_state(state)
+    level.reset(seed)
+    st = AdaptState((1.0, level.task.k_demo), (vis, vis), (0.0, 0.0), ())
+    sq, n = 0.0, 0
+    for _ in range(int(seconds / DT)):
+        e = level.human_effort(NO_INPUT, player.act(level.observation(), DT))
+        dev.drive(e)
+        dev.advance(DT)
+        r = level.step(dev.read(), NO_INPUT, st, DT)
+        dev.command(level.device_command())
+        if r.perf.error:
+            sq += r.perf.error[0] ** 2 + r.perf.error[1] ** 2
+            n += 2
+    closed_loop_vis.player = player
+    closed_loop_vis.rms = math.sqrt(sq / n)
+
+
+def test_full_guidance_learns_no_skill_and_slacks_the_effort(config):
+    """(P6, H2, H4) through the physics: under full guidance the cursor overshoots (the
+    effort has not slacked yet), yet the skill learns nothing of it; the effort falls.
+    Half guidance learns less skill than none."""
+    skills, efforts = {}, {}
+    for gain in (0.0, 0.5, 1.0):
+        closed_loop(config, 0.35, gain=gain, seconds=60.0)
+        p = closed_loop.player
+        skills[gain] = p.skill
+        efforts[gain] = p.m
+    assert skills[1.0] == pytest.approx(0.35)
+    assert skills[1.0] < skills[0.5] < skills[0.0]
+    m0 = 0.6 + 0.4 * 0.35
+    assert all(m < m0 for m in efforts[1.0])
