@@ -29,8 +29,11 @@ a continuous law, and adapting there makes δ̂ drift up for ever), and all
 adaptation frozen while the command saturates (conditional integration).
 Adaptation is integrated with explicit Euler over the control period dt.
 
-The source's sign convention for e is not known to us; with e = q − q_d the
-laws above are the ones the Lyapunov argument gives.
+The source (paper 004) defines e = y_d − y, so its s is our −s; with that
+substitution its eq 13–19 are the laws above term by term. Its robust term
+(eq 20: u_r = sB/(σ0 s² + δ) with a δ that only falls) is replaced by ours;
+:class:`SourceRobustAfsmc` runs the printed one for the measured comparison
+in docs/emg-trigger.md.
 
 Both controllers implement :class:`JointController`: ``reset()``,
 ``command(q, dq, q_d, dq_d, ddq_d, dt) -> torque`` (N·m, clipped to the
@@ -290,6 +293,97 @@ class AdaptiveFuzzySlidingMode:
             "u_r": o[kernels.O_UR],
             "saturated": o[kernels.O_SAT],
         }
+
+
+# -- the source's robust term (eq 20 as printed), for comparison -------------------
+
+
+@dataclass(frozen=True)
+class SourceRobustTerm:
+    """Constants of the source's robust term (paper 004, eq 20), which it does not give.
+
+    ``eps_f`` ε̄_f (N·m) and ``eps_g`` ε̄_g (dimensionless) bound the fuzzy models'
+    errors, ``eps0`` ε0 is the generalized inverse's regulariser of u_0 (as τ₀),
+    ``sigma0`` σ0 (s/rad), ``eta0`` η0 (rad/s per N·m·s), ``delta0`` δ(0) (rad/s),
+    ``delta_floor`` the smallest δ the step keeps (the printed law reaches 0 in
+    finite time, and u_r = sB/(σ0 s² + δ) is then unbounded as s → 0).
+    """
+
+    eps_f: float = 1.5
+    eps_g: float = 0.5
+    eps0: float = 1e-3
+    sigma0: float = 1.0
+    eta0: float = 1.0
+    delta0: float = 1.0
+    delta_floor: float = 1e-6
+
+
+class SourceRobustAfsmc(AdaptiveFuzzySlidingMode):
+    """The AFSMC with the source's robust term in place of ours: a measurement aid.
+
+    In the source's sign convention (e = y_d − y, so its s is our −s) eq 20 reads
+    ``u = u_c + u_r``, ``u_r = s B / (σ0 s² + δ)``,
+    ``B = ε̄_f + ε̄_g |u_c| + |u_0|``, ``u_0 = ε0 (ε0 + ĝ²)⁻¹ (−f̂ + ζ + K0 s)`` and
+    ``δ̇ = −η0 |s B| / (σ0 s² + δ)``, δ(0) > 0. Everything else (eq 12–19, the
+    projection, leakage of Θ and conditional integration) is as in
+    :class:`AdaptiveFuzzySlidingMode`. Plain Python (not the game's kernel): it
+    exists to measure the departure listed in docs/emg-trigger.md.
+    """
+
+    name = "adaptive-source-eq20"
+
+    def __init__(self, config: AfsmcConfig, robust: SourceRobustTerm | None = None) -> None:
+        self.robust = robust or SourceRobustTerm()
+        super().__init__(config)
+
+    def reset(self) -> None:
+        super().reset()
+        self._delta = float(self.robust.delta0)
+        self._out[kernels.O_DELTA] = self._delta
+
+    @property
+    def delta(self) -> float:
+        """δ of the source's eq 20, rad/s."""
+        return self._delta
+
+    def command(
+        self, q: float, dq: float, q_d: float, dq_d: float, ddq_d: float, dt: float
+    ) -> float:
+        c, r = self.config, self.robust
+        if not all(math.isfinite(v) for v in (q, dq, q_d, dq_d, ddq_d)) or dt <= 0:
+            self._out[kernels.O_U], self._out[kernels.O_SAT] = 0.0, 1.0
+            return 0.0
+        s = (dq - dq_d) + c.lam * (q - q_d)  # ours; the source's is −s
+        xi = self.config.basis(q, dq)
+        f_hat = float(self._theta_f @ xi)
+        g_hat = float(self._theta_g @ xi)
+        v = -f_hat + ddq_d - c.lam * (dq - dq_d) - c.k * s  # −f̂ + ζ + K0 s_source
+        u_c = g_hat / (g_hat * g_hat + c.tau0) * v  # eq 19
+        u_0 = r.eps0 / (r.eps0 + g_hat * g_hat) * v
+        b = r.eps_f + r.eps_g * abs(u_c) + abs(u_0)
+        den = r.sigma0 * s * s + self._delta
+        u_r = -s * b / den  # the source's s_source·B/(σ0 s² + δ)
+        u = u_c + u_r
+        lim = c.torque_limit
+        saturated = abs(u) > lim
+        u = max(-lim, min(lim, u))
+        if not saturated:
+            keep = 1.0 - c.leakage * dt
+            g_lo, g_hi = c.g_lo * self._g0, c.g_hi * self._g0
+            self._theta_f = np.clip(
+                (self._theta_f + c.gamma_f * s * dt * xi) * keep, -c.f_max, c.f_max
+            )
+            self._theta_g = np.clip(
+                self._theta_g * keep + c.leakage * dt * self._g0 + c.gamma_g * s * u * dt * xi,
+                g_lo,
+                g_hi,
+            )
+        self._delta = max(r.delta_floor, self._delta - r.eta0 * abs(s * b) / den * dt)
+        o = self._out
+        o[kernels.O_S], o[kernels.O_FHAT], o[kernels.O_GHAT] = s, f_hat, g_hat
+        o[kernels.O_U], o[kernels.O_UR], o[kernels.O_SAT] = u, u_r, 1.0 if saturated else 0.0
+        o[kernels.O_DELTA] = self._delta
+        return u
 
 
 # -- PD ----------------------------------------------------------------------------

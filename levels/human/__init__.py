@@ -3,11 +3,19 @@
 Shared by every game's virtual player; never imports pygame or the games.
 """
 
-from levels.human.cohort import Cohort, ParamDistribution, subject_seeds
+from levels.human.cohort import (
+    CALIBRATION_ROOT,
+    Cohort,
+    ParamDistribution,
+    calibration_seeds,
+    subject_seeds,
+)
 from levels.human.impairment import Impairment
 from levels.human.learning import LearnerParams, MotorLearner, Trial
 
 __all__ = [
+    "CALIBRATION_ROOT",
+    "calibration_seeds",
     "Cohort",
     "Impairment",
     "LearnerParams",

@@ -106,3 +106,24 @@ def subject_seeds(study_seed: int, n: int) -> list[int]:
         raise ValueError("subject count must be >= 0")
     children = np.random.SeedSequence(int(study_seed)).spawn(n)
     return [int(c.generate_state(1, dtype=np.uint64)[0] >> 1) for c in children]
+
+
+#: Root entropy of calibration cohorts. A constant that a game derives from its
+#: virtual subjects' errors (tunnels' e0, κ_m) is measured on subjects drawn from this
+#: root, never on a study's own: a study's subject i of group g is spawned from
+#: ``SeedSequence(study_seed, spawn_key=(g, i))``, a calibration subject i from
+#: ``SeedSequence(CALIBRATION_ROOT, spawn_key=(CALIBRATION_KEY, i))``. No study has
+#: 2**31 − 1 groups, so the two never share a stream, whatever the study seed.
+CALIBRATION_ROOT = 0xCA11B4A7E
+CALIBRATION_KEY = 2**31 - 1
+
+
+def calibration_seeds(n: int) -> list[int]:
+    """Seeds of calibration subjects 0 .. n-1 (see :data:`CALIBRATION_ROOT`)."""
+    if n < 0:
+        raise ValueError("subject count must be >= 0")
+    out = []
+    for i in range(n):
+        ss = np.random.SeedSequence(CALIBRATION_ROOT, spawn_key=(CALIBRATION_KEY, i))
+        out.append(int(ss.generate_state(1, dtype=np.uint64)[0] >> 1))
+    return out

@@ -132,20 +132,21 @@ class TunnelsConfig:
     k0: float = param(3.6, min=0.3, max=12.0, unit="rad/s", help="maximum task frequency k0")
     g_guide: float = param(1.0, min=0.01, max=1.0, help="largest guidance gain k_ff")
     g_aug: float = param(0.5, min=0.01, max=1.0, help="largest error-augmentation gain |k_ff|")
-    # e0, kappa_m, kappa_t are derived from the virtual players' unassisted errors
-    # (docs/tunnels.md, "Deriving e0, κ_m and κ_t"; bench/tunnels.py --errors)
+    # e0, kappa_m, kappa_t are derived from a calibration cohort's unassisted errors, never
+    # from a study's own subjects (docs/tunnels.md, "Deriving e0, κ_m and κ_t";
+    # bench/tunnels_calibration.py --errors)
     e0: float = param(
-        7e-5,
+        3.5e-4,
         min=0.0,
         max=1.0,
         unit="(N·m)²",
-        help="mean squared error where k_ff = 0 (a trained player's typical window)",
+        help="mean squared error where k_ff = 0 (the calibration cohort's median window)",
     )
     kappa_m: float = param(
-        1600.0, min=1e-3, max=1e6, unit="1/(N·m)²", help="slope of the k_ff law (mtanh)"
+        640.0, min=1e-3, max=1e6, unit="1/(N·m)²", help="slope of the k_ff law (mtanh)"
     )
     kappa_t: float = param(
-        16.5, min=0.0, max=1e4, unit="1/(N·m)²", help="visibility t = k_t (1 − exp(−κ_t Σe²))"
+        3.3, min=0.0, max=1e4, unit="1/(N·m)²", help="visibility t = k_t (1 − exp(−κ_t Σe²))"
     )
     k_t: float = param(1.0, min=0.0, max=1.0, help="largest visibility")
     direction: str = param(
@@ -161,7 +162,7 @@ class TunnelsConfig:
         help="evaluation: χ1, χ2 = 1 stand for this mean squared error (χ·scale in eq. 2.2–2.4)",
     )
     eval_gain_scale: float = param(
-        0.0012,
+        0.003,
         min=1e-6,
         max=1.0,
         unit="(N·m)²",

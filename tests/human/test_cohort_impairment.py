@@ -61,3 +61,26 @@ def test_impairment_terms():
         Impairment(force_limit=0.0)
     with pytest.raises(ValueError):
         Impairment.from_dict({"strength": 1})
+
+
+def test_calibration_subjects_are_never_a_studys_subjects():
+    """A calibration cohort (levels.human.calibration_seeds) draws from a stream no shipped
+    study's subject gets: subject i of group g has SeedSequence(seed, spawn_key=(g, i))."""
+    import tomllib
+    from pathlib import Path
+
+    import numpy as np
+
+    from levels.human import calibration_seeds
+
+    cal = calibration_seeds(64)
+    assert len(set(cal)) == 64 and cal == calibration_seeds(64)  # distinct, reproducible
+    specs = sorted((Path(__file__).resolve().parents[2] / "assets" / "studies").glob("*.toml"))
+    assert specs
+    for path in specs:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        seed = data["study"]["seed"]
+        for g in range(len(data.get("groups", [])) or 1):
+            for i in range(64):
+                ss = np.random.SeedSequence(seed, spawn_key=(g, i))
+                assert int(ss.generate_state(1, dtype=np.uint64)[0] >> 1) not in cal, path.name

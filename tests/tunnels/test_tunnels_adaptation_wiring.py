@@ -133,9 +133,9 @@ def test_therapist_pin_overrides_the_law(rig):
 
 def test_evaluation_gain_is_resistive(config):
     """Eq. 2.7 with the source's resistive gain: χ2 stands for the error e0 + χ2·S on the
-    augmentation side of eq. 2.4 (S = eval_gain_scale = 0.0012 (N·m)²). By hand, with
-    κ_m = 1600, g_guide = 1, g_aug = 0.5 (m = 0.75, d = 0.25, ρ = 1/3):
-    χ2 = 0.5: k_ff = 0.75·tanh(−1600·0.0012·0.5 − atanh(1/3)) + 0.25
+    augmentation side of eq. 2.4 (S = eval_gain_scale = 0.003 (N·m)²). By hand, with
+    κ_m = 640, g_guide = 1, g_aug = 0.5 (m = 0.75, d = 0.25, ρ = 1/3):
+    χ2 = 0.5: k_ff = 0.75·tanh(−640·0.003·0.5 − atanh(1/3)) + 0.25
                    = 0.75·tanh(−0.96 − 0.346574) + 0.25 = −0.397554; χ2 = 0 gives 0."""
     from adaptation.torque_tracking import mtanh
     from levels.tunnels import eval_params
@@ -155,24 +155,32 @@ def test_evaluation_gain_is_resistive(config):
 
 
 def test_derived_law_constants_golden(config):
-    """The defaults of e0, κ_m, κ_t follow the derivation in docs/tunnels.md (D1-D3), from
-    the measured unassisted medians (trained 0.66·10⁻⁴, intermediate 3.6·10⁻⁴ (N·m)²):
-    (D2) k_ff(3.6e-4) = 0.75·tanh(1600·(7e-5 − 3.6e-4) − atanh(1/3)) + 0.25 = −0.2524 ≈ −g_aug/2;
-    (D3) t(e0) = 1 − exp(−16.5·600·7e-5) = 1 − exp(−0.693) = 0.49993 ≈ 1/2 (600 ticks)."""
+    """The defaults of e0, κ_m, κ_t follow the derivation in docs/tunnels.md (D1-D3) from
+    the calibration cohort (bench/tunnels_calibration.py --errors, n = 16): median window
+    error 3.52·10⁻⁴ (N·m)², median sensitivity dē_j/dk_ff = −11.24·10⁻⁴ per unit gain.
+    (D2) slope at e0 = κ_m·m·(1 − ρ²) = 640·0.75·8/9 = 426.67, loop gain 0.480 ≈ 1/2;
+    (D3) t(e0) = 1 − exp(−3.3·600·3.5e-4) = 1 − exp(−0.693) = 0.49993 (600 ticks);
+    evaluation: κ_m·eval_gain_scale = 640·0.003 = 1.92 as before, so k_ff(χ2 = 1) =
+    0.75·tanh(−1.92 − atanh(1/3)) + 0.25 = −0.48405, the same resistive range."""
     from adaptation.torque_tracking import mtanh, visibility
-    from levels.tunnels import law_params
+    from levels.tunnels import eval_params, law_params
 
     p = law_params(config)
-    assert config.e0 == 7e-5 and mtanh(config.e0, p) == pytest.approx(0.0, abs=1e-12)
-    assert mtanh(3.6e-4, p) == pytest.approx(-0.252430, abs=1e-6)
+    assert config.e0 == 3.5e-4 and mtanh(config.e0, p) == pytest.approx(0.0, abs=1e-12)
+    h = 1e-7
+    slope = (mtanh(config.e0 - h, p) - mtanh(config.e0 + h, p)) / (2 * h)
+    assert slope == pytest.approx(426.667, rel=1e-4)
+    assert slope * 11.24e-4 == pytest.approx(0.480, abs=1e-3)
     n = round(config.window_s * SPEC.control_hz)
     assert visibility(n * config.e0, config.k_t, config.kappa_t) == pytest.approx(0.499926, 1e-5)
+    assert mtanh(1.0, eval_params(config)) == pytest.approx(-0.48405, abs=1e-5)
 
 
-def test_a_trained_player_is_pushed_into_augmentation_not_locked_in_guidance(config):
-    """Issue 12.1: with e0 at a trained player's typical window error, a trained virtual
-    player's gain takes both signs and stays near zero, and its cursor neither stays
-    fully visible nor fades out; an intermediate player is held in error augmentation."""
+def test_players_sit_on_both_sides_of_the_crossing_not_at_a_bound(config):
+    """With e0 at the calibration cohort's median window error and a loop gain of 1/2, a
+    weaker player than the median trains in error augmentation and a stronger one in
+    guidance (the source's direction), neither locked at a bound; the weaker one's
+    cursor stays brighter."""
     from game.session import SessionOptions, build_session
 
     def trace(skill):
@@ -188,14 +196,11 @@ def test_a_trained_player_is_pushed_into_augmentation_not_locked_in_guidance(con
                 rows.append((*st.assistance, *st.transparency))
         return np.array(rows)
 
-    trained = trace(0.8)
-    assert (trained[:, :2] < 0).mean() > 0.2 and (trained[:, :2] > 0).mean() > 0.1
-    assert trained[:, :2].max() < 0.3  # guidance stays small: no lock-in
-    assert 0.2 < np.median(trained[:, 2:]) < 0.9
-    mid = trace(0.5)
-    assert np.all(mid[:, :2] < 0) and np.median(mid[:, 2:]) > 0.9
-    # the less trained player is pushed harder into augmentation
-    assert np.median(np.abs(trained[:, :2])) < np.median(np.abs(mid[:, :2]))
+    weak, strong = trace(0.2), trace(0.5)
+    assert np.median(weak[:, :2]) < 0.0 < np.median(strong[:, :2])
+    for tr in (weak, strong):
+        assert tr[:, :2].min() > -0.9 * config.g_aug and tr[:, :2].max() < 0.9 * config.g_guide
+    assert np.median(weak[:, 2:]) > np.median(strong[:, 2:])
 
 
 def test_evaluation_trials_end_at_a_wall_not_at_the_cap(config):
@@ -214,4 +219,5 @@ def test_evaluation_trials_end_at_a_wall_not_at_the_cap(config):
     )
     (trial,) = run_session(build_session(opts))["metrics"]["run_log"]
     assert trial["reason"] == "wall"
-    assert 30.0 < trial["survival_s"] < 0.5 * config.trial_max_s
+    # a long trial (the tunnel narrows for 65 s), far below the cap
+    assert 20.0 < trial["survival_s"] < 0.5 * config.trial_max_s
