@@ -42,13 +42,14 @@ runs), update
   unslacked effort overshoots; a resistance (g < 0) leaves the whole task
   error, the cursor falling short of a raised demand.
 
-Both learners take the trial's mean gain g and cursor visibility v. The
-learner learns from (1 − k_fb·v) of the error (H2's reliance): a bright
-cursor lets the PI feedback correct online (P1, P3), which lowers the error
-during training, and what it corrected the internal model does not learn,
-so training with the cursor does worse once it is hidden (the guidance
-hypothesis). s0 is what the subject brings (it does not fade); what the
-learners hold is what this task taught, and that is what forgets. Between
+Both learners take the trial's mean gain g and cursor visibility v, and
+learn from (1 − k_fb·v) of the error (H2's reliance): a bright cursor lets
+the PI feedback correct online (P1, P3), which lowers the error during
+training and leaves less to learn, and the subject leaves a share k_fb·v of
+the rest to the display instead of learning it, so training with the cursor
+does worse once it is hidden (the guidance hypothesis). s0 is what the
+subject brings (it does not fade); what the learners hold is what this task
+taught, and that is what forgets. Between
 sessions the learners forget over the gap ``rest_h`` hours (H5). τ_r and τ_a
 are set from s at the start of a session.
 """
