@@ -27,6 +27,7 @@ through :meth:`ViewKit.set_palette` (a view without one uses
 from __future__ import annotations
 
 import importlib.util
+import weakref
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -222,7 +223,7 @@ class TextCache:
         if img is None:
             if len(self._cache) >= self.limit:
                 self._cache.clear()
-            img = self._cache[key] = font(px, bold).render(text, True, colour)
+            img = self._cache[key] = render_text(font(px, bold), text, colour)
             self.renders += 1
         return img
 
@@ -308,3 +309,146 @@ def fit_text(font: Any, text: str, width: int, ellipsis: str = "…") -> str:
         else:
             hi = mid - 1
     return text[:lo].rstrip() + ellipsis if lo else ""
+
+
+# -- text probe: where every text went (the screenshots command's checks) ---------------
+#: while a probe runs: text images rendered by :func:`render_text`, by identity -> (text, px)
+_PROBE_TEXTS: weakref.WeakKeyDictionary[Any, tuple[str, int]] | None = None
+
+
+@dataclass(frozen=True)
+class TextDraw:
+    """One text image blitted while a probe ran, in the probed root surface's pixels.
+
+    Attributes:
+        text: the text.
+        height: the font's line height, px.
+        rect: where the whole image was meant to go (x, y, w, h).
+        ink: the part of ``rect`` its glyphs cover (x, y, w, h).
+        box: the surface (or clip) it was drawn into (x, y, w, h): text outside it is cut.
+    """
+
+    text: str
+    height: int
+    rect: tuple[int, int, int, int]
+    ink: tuple[int, int, int, int]
+    box: tuple[int, int, int, int]
+
+
+def render_text(
+    font_: Any, text: str, colour: RGB | tuple[int, ...], background: Any = None
+) -> Any:
+    """``font_.render(text, True, colour)``: the one way text is rasterised (views, charts,
+    the HUD), so that a :func:`text_probe` can tell where every text went."""
+    img = font_.render(text, True, colour, background)
+    if _PROBE_TEXTS is not None:
+        _PROBE_TEXTS[img] = (text, int(font_.get_height()))
+    return img
+
+
+_PROBE_CLASS: Any = None
+
+
+def _probe_class() -> Any:
+    """A ``pygame.Surface`` that records the text blitted onto it (made once, lazily)."""
+    global _PROBE_CLASS
+    if _PROBE_CLASS is not None:
+        return _PROBE_CLASS
+    import pygame
+
+    class ProbeSurface(pygame.Surface):
+        """Records every :func:`render_text` image blitted onto it (or onto a subsurface
+        of it), and takes over the records of another probe surface blitted onto it
+        (a chart drawn once into a cached surface)."""
+
+        def _root_texts(self) -> list[TextDraw]:
+            root = self.get_abs_parent()
+            texts = root.__dict__.get("_texts")
+            if texts is None:
+                texts = root.__dict__["_texts"] = []
+            return texts
+
+        def blit(self, source: Any, dest: Any, area: Any = None, special_flags: int = 0) -> Any:
+            rect = super().blit(source, dest, area, special_flags)
+            probe = _PROBE_TEXTS
+            if probe is None:
+                return rect
+            ox, oy = self.get_abs_offset()
+            clip = self.get_clip().move(ox, oy)
+            if isinstance(dest, pygame.Rect):
+                x, y = dest.topleft
+            else:
+                x, y = int(dest[0]), int(dest[1])
+            src = pygame.Rect(area) if area is not None else source.get_rect()
+            info = probe.get(source)
+            if info is not None:
+                text, height = info
+                whole = pygame.Rect(x + ox, y + oy, src.width, src.height)
+                ink = source.get_bounding_rect().clip(src).move(x + ox - src.x, y + oy - src.y)
+                self._root_texts().append(
+                    TextDraw(text, height, tuple(whole), tuple(ink), tuple(clip))
+                )
+            elif isinstance(source, ProbeSurface):
+                texts = source.get_abs_parent().__dict__.get("_texts") or []
+                sx, sy = source.get_abs_offset()
+                dx, dy = x + ox - src.x - sx, y + oy - src.y - sy
+                shown = src.move(sx, sy)
+                for t in texts:
+                    if not shown.colliderect(t.rect):
+                        continue
+                    box = pygame.Rect(t.box).clip(shown).move(dx, dy).clip(clip)
+                    self._root_texts().append(
+                        TextDraw(
+                            t.text,
+                            t.height,
+                            tuple(pygame.Rect(t.rect).move(dx, dy)),
+                            tuple(pygame.Rect(t.ink).move(dx, dy)),
+                            tuple(box),
+                        )
+                    )
+            return rect
+
+    _PROBE_CLASS = ProbeSurface
+    return ProbeSurface
+
+
+def probing() -> bool:
+    """True while a :func:`text_probe` runs."""
+    return _PROBE_TEXTS is not None
+
+
+def new_surface(size: tuple[int, int], flags: int = 0) -> Any:
+    """A ``pygame.Surface`` for a cached drawing (a chart, a table); a probe surface while a
+    :func:`text_probe` runs, so its texts are followed onto the screen."""
+    import pygame
+
+    cls = _probe_class() if _PROBE_TEXTS is not None else pygame.Surface
+    return cls(size, flags)
+
+
+class text_probe:  # noqa: N801 - used as a context manager, like contextlib's
+    """``with text_probe() as probe: ...``: texts rendered meanwhile are followed;
+    ``probe.surface(size)`` makes a surface to draw a frame into and ``probe.texts(s)``
+    lists the :class:`TextDraw` records of that surface."""
+
+    def __enter__(self) -> text_probe:
+        global _PROBE_TEXTS
+        self._before = _PROBE_TEXTS
+        _PROBE_TEXTS = weakref.WeakKeyDictionary()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        global _PROBE_TEXTS
+        _PROBE_TEXTS = self._before
+
+    @staticmethod
+    def surface(size: tuple[int, int]) -> Any:
+        return _probe_class()(size)
+
+    @staticmethod
+    def texts(surface: Any) -> list[TextDraw]:
+        return list(surface.get_abs_parent().__dict__.get("_texts") or [])
+
+    @staticmethod
+    def clear(surface: Any) -> None:
+        surface.get_abs_parent().__dict__["_texts"] = []

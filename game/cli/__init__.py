@@ -8,6 +8,8 @@ Commands::
     export SESSION_ID --out DIR write a session as CSV
     subjects add ID | list      manage pseudonymous subjects
     check GAME                  check a game against the level contract
+    screenshots --size WxH --out DIR
+                                every screen as a PNG, and what does not fit
     db check [--db PATH]        full integrity check of the session database
     emg evaluate --train DIR [DIR ...] --test DIR
                                 cross-session evaluation of the EMG pipeline
@@ -24,6 +26,7 @@ every refused input into one line.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Sequence
 
@@ -102,6 +105,12 @@ def _usage_errors() -> tuple[type[BaseException], ...]:
     return tuple(errors)
 
 
+def _cmd_screenshots(args: argparse.Namespace) -> int:
+    from game.cli.screenshots import cmd_screenshots  # pygame is loaded only for this command
+
+    return cmd_screenshots(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code."""
     parser = build_parser()
@@ -127,6 +136,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "report": cmd_report,
         "plan": cmd_plan,
         "preset": cmd_preset,
+        "screenshots": _cmd_screenshots,
     }
     try:
         if args.command is None:

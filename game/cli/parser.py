@@ -255,6 +255,34 @@ def build_parser() -> argparse.ArgumentParser:
         help="multiply every session's duration by F, 0 < F <= 1",
     )  # fmt: skip
     study.add_argument("--quiet", action="store_true", help="no progress line")
+    shots = sub.add_parser(
+        "screenshots",
+        help="every screen of every game as PNGs, and a layout check (problems.json)",
+        description="Drive every screen of every game off-screen with the virtual player "
+        "and save one PNG each, plus problems.json: what does not fit ({screen, size, "
+        "widget, problem}). Exit 1 when anything was found.",
+    )
+    shots.add_argument("--size", default="1280x720", metavar="WxH", help="window size")
+    shots.add_argument("--high-contrast", action="store_true", help="the high-contrast palette")
+    shots.add_argument(
+        "--text-size",
+        default="normal",
+        metavar="NAME",
+        help="text size: small, normal, large or huge (the settings' choices)",
+    )
+    shots.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    shots.add_argument(
+        "--game", action="append", metavar="GAME", help="only this game (repeatable)"
+    )
+    shots.add_argument(
+        "--seconds", type=_positive_float, default=6.0, metavar="S",
+        help="session time per session played (default 6)",
+    )  # fmt: skip
+    shots.add_argument(
+        "--history", type=int, default=1, metavar="N",
+        help="earlier sessions per game, played headless first (default 1)",
+    )  # fmt: skip
+    shots.add_argument("--seed", type=_seed, default=7, metavar="N", help="seed of the sessions")
     db = sub.add_parser("db", help="check the session database")
     dsub = db.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser)
     dsub.required = True

@@ -18,13 +18,23 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from levels.view import fit_text
 
-__all__ = ["Layout", "fit_text", "layout_problems", "scaled_theme", "ui_scale"]
+__all__ = [
+    "Layout",
+    "fit_text",
+    "ink_findings",
+    "layout_findings",
+    "layout_problems",
+    "min_text_height",
+    "scaled_theme",
+    "text_findings",
+    "ui_scale",
+]
 
 DESIGN_SIZE = (1280, 720)
 #: below this the default font is no longer readable (15 px hint text -> 11 px)
@@ -105,12 +115,41 @@ def _scale_px(text: Any, scale: float) -> Any:
         return text
 
 
+#: the pygame_gui element types that draw text. pygame_gui 0.6.14 never reads the
+#: theme's ``defaults.font`` for them (each falls back to its own built-in 14 pt font),
+#: so :func:`scaled_theme` gives every one of them the default font explicitly.
+TEXT_ELEMENTS: tuple[str, ...] = (
+    "button",
+    "label",
+    "text_box",
+    "text_entry_line",
+    "text_entry_box",
+    "drop_down_menu",
+    "selection_list",
+    "tool_tip",
+    "panel",
+    "window",
+    "horizontal_slider",
+)
+
+
 def scaled_theme(theme: Mapping[str, Any], scale: float) -> dict[str, Any]:
     """A copy of a pygame_gui theme dict with every font size × ``scale``.
 
-    Borders and shadows stay as they are (1-2 px lines look right at any size).
+    Every element type of :data:`TEXT_ELEMENTS` without a font of its own gets
+    the theme's ``defaults.font`` (pygame_gui would not use it otherwise), so
+    buttons, labels, drop-downs, text entries, selection lists and text boxes
+    scale with the titles. Borders and shadows stay as they are (1-2 px lines
+    look right at any size).
     """
     out = copy.deepcopy(dict(theme))
+    defaults = out.get("defaults")
+    default_font = defaults.get("font") if isinstance(defaults, dict) else None
+    if isinstance(default_font, dict):
+        for kind in TEXT_ELEMENTS:
+            block = out.setdefault(kind, {})
+            if isinstance(block, dict) and "font" not in block:
+                block["font"] = dict(default_font)
     for block in out.values():
         if isinstance(block, dict):
             font = block.get("font")
@@ -168,17 +207,25 @@ def _text_size(el: Any, text: str) -> tuple[int, int]:
 
 
 def layout_problems(manager: Any, window_size: tuple[int, int]) -> list[str]:
-    """What does not fit on a built pygame_gui screen of ``window_size`` px.
+    """What does not fit on a built pygame_gui screen of ``window_size`` px, one line each
+    (``widget problem``; see :func:`layout_findings`)."""
+    return [f"{widget} {problem}" for widget, problem in layout_findings(manager, window_size)]
+
+
+def layout_findings(manager: Any, window_size: tuple[int, int]) -> list[tuple[str, str]]:
+    """(widget, problem) pairs of a built pygame_gui screen of ``window_size`` px:
 
     - a widget that reaches outside the window (widgets in a scrolling container:
       outside the container's width; vertical overflow is what it scrolls);
     - a label whose text is wider or taller than its rect (pygame_gui cuts it);
+    - a button, text entry or drop-down whose text is taller than its rect, or a
+      button whose text is wider (pygame_gui cuts both);
     - a text box whose text needs a scroll bar (the help texts must show whole),
       unless it was made with ``#scrolling`` in its object id.
     """
-    from pygame_gui.elements import UIDropDownMenu, UILabel, UITextBox
+    from pygame_gui.elements import UIButton, UIDropDownMenu, UILabel, UITextBox, UITextEntryLine
 
-    problems: list[str] = []
+    problems: list[tuple[str, str]] = []
     w, h = window_size
     for el in _visible_elements(manager):
         r = el.rect
@@ -186,20 +233,150 @@ def layout_problems(manager: Any, window_size: tuple[int, int]) -> list[str]:
         area = _scroll_view(el)
         if area is not None:
             if r.left < area.left - 1 or r.right > area.right + 1:
-                problems.append(f"{name} at {tuple(r)} sticks out of its scroll area {tuple(area)}")
+                problems.append(
+                    (name, f"at {tuple(r)} sticks out of its scroll area {tuple(area)}")
+                )
         elif r.width > 0 and (r.left < 0 or r.top < 0 or r.right > w or r.bottom > h):
-            problems.append(f"{name} at {tuple(r)} lies outside the {w}x{h} window")
+            problems.append((name, f"at {tuple(r)} lies outside the {w}x{h} window"))
         if isinstance(el, UILabel):
             tw, th = _text_size(el, el.text)
             if tw > el.relative_rect.width or th > el.relative_rect.height:
                 problems.append(
-                    f"{name} is too small: text {tw}x{th} px in {el.relative_rect.size}"
+                    (name, f"is too small: text {tw}x{th} px in {tuple(el.relative_rect.size)}")
+                )
+        elif isinstance(el, UIButton) and isinstance(getattr(el, "text", None), str):
+            tw, th = _text_size(el, el.text)
+            if th > el.relative_rect.height or tw > el.relative_rect.width - 4:
+                problems.append(
+                    (name, f"cuts its text: {tw}x{th} px in {tuple(el.relative_rect.size)}")
+                )
+        elif isinstance(el, UITextEntryLine):
+            _tw, th = _text_size(el, "Ag")
+            if th > el.relative_rect.height - 2:
+                problems.append(
+                    (name, f"is lower than its text: {th} px in {el.relative_rect.height} px")
                 )
         elif isinstance(el, UITextBox) and not isinstance(el, UIDropDownMenu):
             ids = getattr(el, "object_ids", None) or []
             if getattr(el, "scroll_bar", None) is not None and "#scrolling" not in ids:
-                problems.append(f"{name} at {tuple(r)} needs scrolling: its text is cut off")
+                problems.append((name, f"at {tuple(r)} needs scrolling: its text is cut off"))
     return problems
+
+
+# -- text as drawn: what a captured frame shows --------------------------------------
+#: the smallest text a screen may draw, in design px (Noto Sans size at scale 1)
+MIN_FONT_PX = 12
+#: Noto Sans: line height / size, and capital height / size
+LINE_PER_PX = 1.36
+CAP_PER_PX = 0.72
+
+
+def min_text_height(scale: float) -> int:
+    """The smallest line height (px) a text may have at UI ``scale`` (:data:`MIN_FONT_PX`)."""
+    return math.floor(MIN_FONT_PX * LINE_PER_PX * scale * 0.9)
+
+
+def text_findings(
+    texts: Sequence[Any], window_size: tuple[int, int], scale: float
+) -> list[tuple[str, str]]:
+    """(text, problem) pairs of the texts one scene drew (``levels.view.TextDraw`` records):
+
+    - a text smaller than :func:`min_text_height` at this scale;
+    - a text cut by the surface or clip it was drawn into, or outside the window;
+    - two texts whose glyphs overlap (a shadow under its own text excepted).
+    """
+    import pygame
+
+    out: list[tuple[str, str]] = []
+    window = pygame.Rect(0, 0, *window_size)
+    least = min_text_height(scale)
+    seen: set[tuple[str, str]] = set()
+
+    def add(widget: str, problem: str) -> None:
+        if (widget, problem) not in seen:
+            seen.add((widget, problem))
+            out.append((widget, problem))
+
+    for t in texts:
+        if not t.text.strip():
+            continue
+        name = f"text({t.text[:40]!r})"
+        ink = pygame.Rect(t.ink)
+        if ink.width == 0 or ink.height == 0:
+            continue
+        if t.height < least:
+            add(name, f"is too small: {t.height} px high, at least {least} px at scale {scale:g}")
+        box = pygame.Rect(t.box)
+        if not window.contains(ink):
+            add(name, f"at {tuple(ink)} lies outside the {window_size[0]}x{window_size[1]} window")
+        elif not box.inflate(2, 2).contains(ink):
+            add(name, f"at {tuple(ink)} is cut by its box {tuple(box)}")
+    inks = [(t, pygame.Rect(t.ink)) for t in texts if t.text.strip()]
+    for i, (a, ra) in enumerate(inks):
+        for b, rb in inks[i + 1 :]:
+            if not ra.colliderect(rb):
+                continue
+            both = ra.clip(rb)
+            if both.width < 2 or both.height < 2:
+                continue
+            if a.text == b.text and abs(ra.x - rb.x) <= 8 * scale and abs(ra.y - rb.y) <= 8 * scale:
+                continue  # a shadow or outline under its own text
+            add(f"text({a.text[:40]!r})", f"overlaps text({b.text[:40]!r}) at {tuple(both)}")
+    return out
+
+
+def _has_cap(text: str) -> bool:
+    return any(c.isdigit() or (c.isalpha() and c.isupper()) for c in text)
+
+
+def ink_findings(
+    manager: Any,
+    frame: Any,
+    window_size: tuple[int, int],
+    scale: float,
+    offset: tuple[int, int] = (0, 0),
+) -> list[tuple[str, str]]:
+    """(widget, problem) pairs from the glyphs the widgets left in a captured ``frame``.
+
+    For every visible label, button and text entry whose text has a capital or a
+    digit, the height of what its text drew (pixels unlike the widget's own
+    background, inside its border) must reach a capital letter's height at
+    :data:`MIN_FONT_PX` × ``scale``: this catches a font the theme did not reach.
+    """
+    import numpy as np
+    import pygame
+    from pygame_gui.elements import UIButton, UILabel, UITextEntryLine
+
+    out: list[tuple[str, str]] = []
+    least = math.floor(MIN_FONT_PX * CAP_PER_PX * scale * 0.85)
+    bounds = frame.get_rect()
+    for el in _visible_elements(manager):
+        if not isinstance(el, UILabel | UIButton | UITextEntryLine):
+            continue
+        text = el.get_text() if isinstance(el, UITextEntryLine) else getattr(el, "text", "")
+        if not isinstance(text, str) or not _has_cap(text):
+            continue
+        inset = 3 if isinstance(el, UIButton | UITextEntryLine) else 0
+        r = el.rect.move(offset).inflate(-2 * inset, -2 * inset).clip(bounds)
+        if r.width < 4 or r.height < 4:
+            continue
+        pixels = pygame.surfarray.pixels3d(frame.subsurface(r)).astype(np.int16)
+        flat = pixels.reshape(-1, 3)
+        packed = (flat[:, 0].astype(np.int32) << 16) | (flat[:, 1] << 8) | flat[:, 2]
+        values, counts = np.unique(packed, return_counts=True)
+        bg = values[np.argmax(counts)]
+        bg_rgb = np.array([(bg >> 16) & 255, (bg >> 8) & 255, bg & 255], dtype=np.int16)
+        ink = np.abs(pixels - bg_rgb).max(axis=2) > 60
+        rows = np.flatnonzero(ink.any(axis=0))
+        if rows.size == 0:
+            continue
+        height = int(rows[-1] - rows[0] + 1)
+        if height < least:
+            name = f"{type(el).__name__}({_describe(el)!r})"
+            out.append(
+                (name, f"draws its text {height} px high, at least {least} px at scale {scale:g}")
+            )
+    return out
 
 
 def _describe(el: Any) -> str:
@@ -208,5 +385,3 @@ def _describe(el: Any) -> str:
         return text[:40]
     ids = getattr(el, "object_ids", None)
     return str(ids[-1]) if ids else ""
-
-
