@@ -175,6 +175,49 @@ class Player(Protocol):
 
 
 @dataclass(frozen=True)
+class Metric:
+    """One session metric as every screen, report, export note and ``--json`` doc names it.
+
+    Attributes:
+        name: its key in :meth:`Level.metrics` (``"score"``: the session's score).
+        label: the words for it, without the unit (``"Position error"``).
+        unit: its unit (``"mm"``, ``"s"``, ``"N·s/mm"``); ``""`` for a count or a pure number.
+        description: one sentence: what it measures (docs, CSV notes, ``--json`` docs).
+        elements: labels of a dict or list metric's elements by key
+            (``{"mcp": "knuckle (MCP)"}``); a list's elements are numbered from 1.
+        digits: significant digits a screen shows.
+        lower, upper: the values it can take (None: unbounded); chart axes stay inside.
+        per: a total over the session that charts across sessions divide by
+            ``"minute"`` (of session time) or by a count metric (``"laps"``), so that
+            sessions of different lengths compare.
+        needs: a count metric that must be above 0 for this one to mean anything (a mean
+            over repetitions needs ``"repetitions"``); otherwise the value is missing.
+        live: worth a live trend on the therapist console (False for a number that does
+            not change during a session, such as the session's index).
+    """
+
+    name: str
+    label: str
+    unit: str = ""
+    description: str = ""
+    elements: Mapping[str, str] = field(default_factory=dict)
+    digits: int = 3
+    lower: float | None = None
+    upper: float | None = None
+    per: str | None = None
+    needs: str | None = None
+    live: bool = True
+
+    def __hash__(self) -> int:  # ``elements`` is a dict: hash by name
+        return hash(self.name)
+
+    @property
+    def title(self) -> str:
+        """The label with its unit: ``Position error (mm)``."""
+        return f"{self.label} ({self.unit})" if self.unit else self.label
+
+
+@dataclass(frozen=True)
 class LevelSpec:
     """Registry entry of one game.
 
@@ -216,6 +259,9 @@ class LevelSpec:
             progress charts draw one series per condition (default: the protocol).
         is_calibration: optional stored session dict -> True for a calibration
             run (mirror-square's pre-train sweep), which trends leave out.
+        metrics: the game's table of :class:`Metric` (label, unit, description, range)
+            for the score and every metric it reports; the results screen, the console,
+            the report, the CSV notes and the ``--json`` docs name them from here.
     """
 
     name: str
@@ -239,6 +285,14 @@ class LevelSpec:
     score_label: str = "Score"
     session_condition: Callable[[StoredSession], str] | None = None
     is_calibration: Callable[[StoredSession], bool] | None = None
+    metrics: tuple[Metric, ...] = ()
+
+    def metric(self, name: str) -> Metric | None:
+        """The table entry of metric ``name`` (``"score"`` included), or None."""
+        for m in self.metrics:
+            if m.name == name:
+                return m
+        return None
 
     def parameters(self) -> dict[str, Parameter]:
         return table(self.config_cls)

@@ -276,23 +276,50 @@ class Sounds:
         return True
 
 
+#: the UI is designed at this window size (scale 1)
+DESIGN_SIZE = (1280, 720)
+#: the window's own scale is clamped to this range (below, text is unreadable; 4K is 3)
+MIN_SCALE, MAX_SCALE = 0.75, 4.0
+
+
+def view_scale(size: tuple[int, int], text_scale: float = 1.0) -> float:
+    """The drawing scale of a surface of ``size`` px: ``min(w/1280, h/720)`` clamped to
+    [:data:`MIN_SCALE`, :data:`MAX_SCALE`], × the user's text size ``text_scale`` (the
+    same rule as the app's ``game.ui.layout.ui_scale``, which views may not import)."""
+    w, h = size
+    base = min(w / DESIGN_SIZE[0], h / DESIGN_SIZE[1])
+    return min(MAX_SCALE, max(MIN_SCALE, base)) * text_scale
+
+
 class ViewKit:
-    """What a view holds of the theme: its palette, text cache and sounds.
+    """What a view holds of the theme: its palette, text cache, sounds and text size.
 
     The app calls :meth:`set_palette` when the subject's settings ask for
-    another palette (high contrast); the view reads ``kit.palette`` each frame.
+    another palette (high contrast) and :meth:`set_text_scale` with the user's
+    text size; the view reads ``kit.palette`` each frame and sizes its text with
+    :meth:`scale`.
     """
 
     def __init__(self, palette: Palette = STANDARD) -> None:
         self.palette = palette
         self.text = TextCache()
         self.sounds = Sounds()
-        self.version = 0  # bumped on every palette change: pre-rendered layers redraw
+        self.text_scale = 1.0
+        self.version = 0  # bumped on every palette or text-size change: layers redraw
 
     def set_palette(self, palette: Palette) -> None:
         if palette != self.palette:
             self.palette = palette
             self.version += 1
+
+    def set_text_scale(self, factor: float) -> None:
+        if factor != self.text_scale:
+            self.text_scale = float(factor)
+            self.version += 1
+
+    def scale(self, size: tuple[int, int]) -> float:
+        """The scale to draw at on a surface of ``size`` px (:func:`view_scale`)."""
+        return view_scale(size, self.text_scale)
 
 
 def fit_text(font: Any, text: str, width: int, ellipsis: str = "…") -> str:
@@ -335,6 +362,10 @@ class TextDraw:
     box: tuple[int, int, int, int]
 
 
+def _xywh(rect: Any) -> tuple[int, int, int, int]:
+    return (int(rect[0]), int(rect[1]), int(rect[2]), int(rect[3]))
+
+
 def render_text(
     font_: Any, text: str, colour: RGB | tuple[int, ...], background: Any = None
 ) -> Any:
@@ -368,7 +399,9 @@ def _probe_class() -> Any:
                 texts = root.__dict__["_texts"] = []
             return texts
 
-        def blit(self, source: Any, dest: Any, area: Any = None, special_flags: int = 0) -> Any:
+        def blit(
+            self, source: Any, dest: Any = (0, 0), area: Any = None, special_flags: int = 0
+        ) -> Any:
             rect = super().blit(source, dest, area, special_flags)
             probe = _PROBE_TEXTS
             if probe is None:
@@ -386,7 +419,7 @@ def _probe_class() -> Any:
                 whole = pygame.Rect(x + ox, y + oy, src.width, src.height)
                 ink = source.get_bounding_rect().clip(src).move(x + ox - src.x, y + oy - src.y)
                 self._root_texts().append(
-                    TextDraw(text, height, tuple(whole), tuple(ink), tuple(clip))
+                    TextDraw(text, height, _xywh(whole), _xywh(ink), _xywh(clip))
                 )
             elif isinstance(source, ProbeSurface):
                 texts = source.get_abs_parent().__dict__.get("_texts") or []
@@ -401,9 +434,9 @@ def _probe_class() -> Any:
                         TextDraw(
                             t.text,
                             t.height,
-                            tuple(pygame.Rect(t.rect).move(dx, dy)),
-                            tuple(pygame.Rect(t.ink).move(dx, dy)),
-                            tuple(box),
+                            _xywh(pygame.Rect(t.rect).move(dx, dy)),
+                            _xywh(pygame.Rect(t.ink).move(dx, dy)),
+                            _xywh(box),
                         )
                     )
             return rect

@@ -175,7 +175,14 @@ class Shooter:
         """pygame_gui's "Label Rect is too small" warnings become problems of the screen
         being built when they are raised."""
 
-        def show(message: Any, category: Any, filename: str, lineno: int, *rest: Any) -> None:
+        def show(
+            message: Warning | str,
+            category: type[Warning],
+            filename: str,
+            lineno: int,
+            file: Any = None,
+            line: str | None = None,
+        ) -> None:
             text = " ".join(str(message).split())
             self.problems.append(Problem(screen(), self.size_text, "pygame_gui", text))
 
@@ -226,10 +233,15 @@ def run(
     seed: int = 7,
 ) -> list[Problem]:
     """Shoot every screen (module docstring) into ``out``; returns the problems found."""
-    out.mkdir(parents=True, exist_ok=True)
-    factor = text_size_factor(text_size)
     from levels.base import get, registered
 
+    factor = text_size_factor(text_size)
+    out.mkdir(parents=True, exist_ok=True)
+    for old in [
+        out / "plan.png",
+        *(out / f"{g}-{s}.png" for g in registered() for s in GAME_SCREENS),
+    ]:
+        old.unlink(missing_ok=True)  # the shots of an earlier run, never anything else
     names = list(games) or sorted(registered())
     for name in names:
         get(name)  # an unknown game: the error lists the valid names

@@ -4,11 +4,16 @@
   condition (results and history screens);
 - :func:`polyline`, :func:`nice_limits`: a live trace in a plot cell (the
   therapist console);
-- :func:`draw_rows`: label/value rows in up to three columns (results).
+- :func:`draw_rows`: label/value rows in up to three columns (results);
+  :func:`draw_table`: a small table with a header row (results' comparisons).
 
 Axis rules: :func:`nice_range` puts a progress axis on round numbers that
-include 0; :func:`nice_limits` pads a live trace's band around its values.
-Colours come from the palette (:class:`levels.view.Palette`).
+include 0, labelled with the decimals its step needs (:func:`tick_labels`);
+progress charts count sessions on the x axis with their days as labels
+(:func:`session_ticks`); :func:`nice_limits` pads a live trace's band around
+its values and never past what the quantity can take. Colours come from the
+palette (:class:`levels.view.Palette`), sizes from the caller's scaled font;
+every text goes through :func:`levels.view.render_text`.
 """
 
 from __future__ import annotations
@@ -19,8 +24,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any  # Any: pygame surfaces, rects and fonts
 
 from game.programs.progress import ABORTED, CALIBRATION, Point, trend
-from game.ui.format import format_score
-from levels.view import STANDARD, Palette, fit_text
+from levels.view import STANDARD, Palette, fit_text, render_text
 
 
 def nice_step(span: float, ticks: int = 4) -> float:
@@ -46,23 +50,84 @@ def nice_range(lo: float, hi: float, ticks: int = 4) -> tuple[float, float]:
     return lo_n, lo_n + ticks * step
 
 
+def tick_decimals(lo: float, step: float, n: int) -> int:
+    """Decimals that write the ``n + 1`` ticks ``lo + k·step`` exactly and all different
+    (0, 0.25, 0.5 needs 2; 0.2, 0.4 needs 1; 150, 200 needs 0)."""
+    for decimals in range(0, 10):
+        texts = [f"{lo + k * step:.{decimals}f}" for k in range(n + 1)]
+        exact = all(
+            abs(float(t) - (lo + k * step)) <= abs(step) * 1e-6 for k, t in enumerate(texts)
+        )
+        if exact and len(set(texts)) == len(texts):
+            return decimals
+    return 9
+
+
+def tick_labels(lo: float, hi: float, n: int) -> list[tuple[float, str]]:
+    """(value, text) of the ``n + 1`` grid lines from ``lo`` to ``hi``: enough decimals for
+    the step (:func:`tick_decimals`), ``-0`` written as ``0``."""
+    step = (hi - lo) / n
+    decimals = tick_decimals(lo, step, n)
+    out = []
+    for k in range(n + 1):
+        v = lo + k * step
+        text = f"{v:.{decimals}f}"
+        if text.lstrip("-").strip("0.") == "":
+            text = "0"
+        out.append((v, text))
+    return out
+
+
 def date_ticks(times: Sequence[_dt.datetime], n: int = 4) -> list[tuple[_dt.datetime, str]]:
-    """Up to ``n`` evenly spaced x-axis labels between the first and last time: the hour
-    within one day, else the day (``15 Dec``)."""
+    """Ticks on day boundaries (local midnight) between the first and the last time, at
+    most ``n``, labelled with the day (``15 Dec``); within one day the hours (``14:00``)."""
     if not times:
         return []
     lo, hi = min(times), max(times)
-    span = (hi - lo).total_seconds()
-    fmt = "%H:%M" if span < 86400 and lo.date() == hi.date() else "%d %b"
-    if span <= 0:
-        return [(lo, lo.strftime(fmt))]
-    out: list[tuple[_dt.datetime, str]] = []
-    for k in range(n):
-        t = lo + _dt.timedelta(seconds=span * k / (n - 1))
-        text = t.strftime(fmt)
-        if not out or out[-1][1] != text:
-            out.append((t, text))
-    return out
+    if lo.date() == hi.date():
+        start = lo.replace(minute=0, second=0, microsecond=0)
+        hours = max(1, math.ceil((hi - start).total_seconds() / 3600 / max(1, n - 1)))
+        out: list[tuple[_dt.datetime, str]] = []
+        t = start
+        while t <= hi and len(out) < n:
+            if t >= lo:
+                out.append((t, t.strftime("%H:%M")))
+            t += _dt.timedelta(hours=hours)
+        return out or [(lo, lo.strftime("%H:%M"))]
+    first = (lo + _dt.timedelta(days=1)).replace(hour=0, minute=0, second=0, microsecond=0)
+    days = (hi.date() - first.date()).days + 1
+    every = max(1, math.ceil(days / max(1, n)))
+    return [
+        (d, d.strftime("%d %b"))
+        for k in range(0, days, every)
+        for d in [first + _dt.timedelta(days=k)]
+        if d <= hi
+    ]
+
+
+def session_ticks(
+    points: Sequence[Point], n: int
+) -> tuple[dict[int, int], list[tuple[int, str, str]]]:
+    """Sessions by number: (x index of each point by ``id``, ticks ``(index, number,
+    day)``). Every point gets its own place in start order (1 = the first session shown);
+    at most ``n`` ticks are labelled, and a tick names its day (``02 Dec``) when it is the
+    first labelled session of that day."""
+    order = sorted(
+        points,
+        key=lambda p: (p.when is None, p.when or _dt.datetime.min.replace(tzinfo=_dt.UTC),
+                       p.session_id or 0),
+    )  # fmt: skip
+    index = {id(p): i for i, p in enumerate(order)}
+    every = max(1, math.ceil(len(order) / max(1, n)))
+    ticks: list[tuple[int, str, str]] = []
+    last_day = None
+    for i, p in enumerate(order):
+        if i % every and i != len(order) - 1:
+            continue
+        day = p.when.strftime("%d %b") if p.when is not None else ""
+        ticks.append((i, str(i + 1), day if day != last_day else ""))
+        last_day = day or last_day
+    return index, ticks
 
 
 def draw_series_chart(
@@ -75,137 +140,169 @@ def draw_series_chart(
     title: str = "",
     unit_label: str = "",
     palette: Palette = STANDARD,
+    empty_text: str = "No sessions to chart yet.",
 ) -> None:
-    """A measure over time in ``rect``: one coloured, labelled line per condition.
+    """A measure across sessions in ``rect``: one coloured, labelled line per condition.
 
-    Points are placed at their session's start time (local dates on the x
-    axis); complete points are joined, aborted ones drawn as hollow rings and
-    calibration runs as hollow squares, never joined. The current session is
-    ringed in the palette's highlight colour.
+    The x axis counts sessions (1 = the first shown) in the order they started, and
+    names the day under the first session of each day, so every session has a place
+    of its own and a date reads true. Complete points are joined, aborted ones drawn
+    as hollow rings and calibration runs as hollow squares, never joined; a session
+    without a value (NaN: no data) keeps its place but has no point, so missing never
+    reads as 0. The current session is ringed in the palette's highlight colour. The
+    y axis includes 0 and is labelled with as many decimals as its step
+    needs. Sizes follow ``font`` (a layout's scaled font).
     """
     import pygame
 
-    pygame.draw.rect(surface, palette.panel, rect, border_radius=8)
-    pygame.draw.rect(surface, palette.line, rect, 1, border_radius=8)
+    line_h = font.get_linesize()
+    u = max(1, line_h // 14)  # one "line unit": marks and gaps scale with the text
+    pygame.draw.rect(surface, palette.panel, rect, border_radius=4 * u)
+    pygame.draw.rect(surface, palette.line, rect, 1, border_radius=4 * u)
     fg, grid, dim = palette.text, palette.grid, palette.dim
     colours = palette.series
-    line_h = font.get_linesize()
+    pad = line_h // 2
     if title:
-        surface.blit(font.render(title, True, fg), (rect.x + 12, rect.y + 6))
+        img = render_text(font, fit_text(font, title, rect.width - 2 * pad), fg)
+        surface.blit(img, (rect.x + pad, rect.y + pad // 2))
     points = [p for pts in lines.values() for p in pts]
     finite = [p for p in points if math.isfinite(p.value)]
-    legend_h = line_h + 4
-    small = rect.height < 200  # no axis-name line; two grid steps
-    below = (1 if small else 2) * line_h + 8
-    plot = pygame.Rect(
-        rect.x + 60,
-        rect.y + 12 + line_h,
-        rect.width - 76,
-        rect.height - 16 - line_h - below - legend_h,
-    )
+    legend_h = line_h + pad // 2
+    small = rect.height < 10 * line_h  # no axis-name line; two grid steps
     steps = 2 if small else 4
-    if not finite or plot.height < 20 or plot.width < 40:
-        msg = font.render("No sessions to chart yet.", True, fg)
+    if not finite:
+        text = empty_text if not points else "No data yet: no session produced this measure."
+        msg = render_text(font, fit_text(font, text, rect.width - 2 * pad), fg)
         surface.blit(msg, msg.get_rect(center=rect.center))
         return
     ys = [p.value for p in finite]
     lo, hi = nice_range(min(ys), max(ys), steps)
-    dated = [p.when for p in finite if p.when is not None]
-    t0 = min(dated) if dated else None
-    span = (max(dated) - t0).total_seconds() if t0 is not None else 0.0
-    order = {
-        id(p): i for i, p in enumerate(sorted(finite, key=lambda q: (q.when is None, q.when or 0)))
-    }  # noqa: E501
+    ticks_y = tick_labels(lo, hi, steps)
+    label_w = max(font.size(t)[0] for _, t in ticks_y)
+    below = (1 if small else 2) * line_h + pad
+    plot = pygame.Rect(
+        rect.x + pad + label_w + pad,
+        rect.y + pad + line_h + pad // 2,
+        rect.width - 3 * pad - label_w - pad,
+        rect.height - 2 * pad - line_h - below - legend_h,
+    )
+    if plot.height < 2 * line_h or plot.width < 4 * line_h:
+        msg = render_text(font, fit_text(font, "Too small for a chart", rect.width - 8), dim)
+        surface.blit(msg, msg.get_rect(center=rect.center))
+        return
+    tick_w = max(font.size("00 Mmm")[0], 1)
+    index, ticks_x = session_ticks(points, max(1, plot.width // (tick_w + pad)))
+    n = len(points)
 
     def x_of(p: Point) -> int:
-        if p.when is None or t0 is None or span <= 0:
-            n = len(finite)
-            return plot.centerx if n == 1 else plot.x + round(order[id(p)] * plot.width / (n - 1))
-        return plot.x + round((p.when - t0).total_seconds() / span * plot.width)
+        return plot.centerx if n == 1 else plot.x + round(index[id(p)] * plot.width / (n - 1))
+
+    def x_at(i: int) -> int:
+        return plot.centerx if n == 1 else plot.x + round(i * plot.width / (n - 1))
 
     def y_of(v: float) -> int:
         return plot.bottom - round((v - lo) / (hi - lo) * plot.height)
 
-    for k in range(steps + 1):  # horizontal grid with value labels
-        v = lo + (hi - lo) * k / steps
+    for k, (_v, text) in enumerate(ticks_y):  # horizontal grid with value labels
         y = plot.bottom - round(k * plot.height / steps)
         pygame.draw.line(surface, grid, (plot.x, y), (plot.right, y))
-        lab = font.render(format_score(v), True, fg)
-        surface.blit(lab, (plot.x - lab.get_width() - 6, y - lab.get_height() // 2))
+        lab = render_text(font, text, fg)
+        surface.blit(lab, (plot.x - lab.get_width() - pad, y - lab.get_height() // 2))
     pygame.draw.line(surface, fg, plot.bottomleft, plot.bottomright)
     pygame.draw.line(surface, fg, plot.bottomleft, plot.topleft)
-    if t0 is not None:
-        for when, text in date_ticks(dated, 4 if plot.width > 300 else 2):
-            x = plot.x + (round((when - t0).total_seconds() / span * plot.width) if span else 0)
-            if span <= 0:
-                x = plot.centerx
-            lab = font.render(text, True, fg)
-            lx = min(max(x - lab.get_width() // 2, rect.x + 4), rect.right - lab.get_width() - 4)
-            surface.blit(lab, (lx, plot.bottom + 4))
-            pygame.draw.line(surface, fg, (x, plot.bottom), (x, plot.bottom + 3))
+    right_edge = rect.x + pad
+    for i, number, day in ticks_x:
+        x = x_at(i)
+        pygame.draw.line(surface, fg, (x, plot.bottom), (x, plot.bottom + u * 3))
+        for row, text, colour in ((0, number, fg), (1, day, dim)):
+            if not text or (row == 1 and small):
+                continue
+            lab = render_text(font, text, colour)
+            lx = min(max(x - lab.get_width() // 2, rect.x + 2), rect.right - lab.get_width() - 2)
+            if row == 1:
+                if lx < right_edge:
+                    continue  # this day's name would run into the last one
+                right_edge = lx + lab.get_width() + pad
+            surface.blit(lab, (lx, plot.bottom + u * 3 + row * line_h))
     if not small:
-        axis = font.render(unit_label or "date (local time)", True, dim)
-        surface.blit(axis, (plot.right - axis.get_width(), plot.bottom + 4 + line_h))
+        axis_text = unit_label or "session (day of the first session that day)"
+        axis = render_text(font, fit_text(font, axis_text, plot.width // 2), dim)
+        surface.blit(axis, (plot.right - axis.get_width(), plot.bottom + u * 3 + 2 * line_h))
     legend: list[tuple[str, tuple[int, int, int], str]] = []
+    r = 2 * u + 2
     for i, (condition, pts) in enumerate(lines.items()):
         colour = colours[i % len(colours)]
         joined = trend(pts)
         if len(joined) > 1:
-            coords = [(x_of(p), y_of(p.value)) for p in sorted(joined, key=lambda q: x_of(q))]
-            pygame.draw.lines(surface, colour, False, coords, 2)
+            coords = [(x_of(p), y_of(p.value)) for p in sorted(joined, key=x_of)]
+            pygame.draw.lines(surface, colour, False, coords, max(2, u))
         for p in pts:
             if not math.isfinite(p.value):
                 continue
             c = (x_of(p), y_of(p.value))
             if p.kind == CALIBRATION:
-                pygame.draw.rect(surface, colour, pygame.Rect(c[0] - 4, c[1] - 4, 9, 9), 2)
+                side = 2 * r + 1
+                pygame.draw.rect(surface, colour, pygame.Rect(c[0] - r, c[1] - r, side, side), u)
             else:
-                pygame.draw.circle(surface, colour, c, 4, 2 if p.kind == ABORTED else 0)
+                pygame.draw.circle(surface, colour, c, r, u if p.kind == ABORTED else 0)
             if current_id is not None and p.session_id == current_id:
-                pygame.draw.circle(surface, palette.highlight, c, 8, 2)
+                pygame.draw.circle(surface, palette.highlight, c, 2 * r, u)
         legend.append((condition, colour, "square" if condition == CALIBRATION else "dot"))
     if any(p.kind == ABORTED for p in points):
         legend.append(("aborted (not in trend)", dim, "ring"))
-    x, y = rect.x + 12, rect.bottom - legend_h
+    x, y = rect.x + pad, rect.bottom - legend_h
     for text, colour, mark in legend:
         if mark == "square":
             text += " (not in trend)"
-        img = font.render(text, True, fg)
-        if x + 18 + img.get_width() > rect.right - 8 and x > rect.x + 12:
+        img = render_text(font, text, fg)
+        if x + 3 * r + img.get_width() > rect.right - pad and x > rect.x + pad:
             break  # the legend ends where the box does
         cy = y + line_h // 2
         if mark == "square":
-            pygame.draw.rect(surface, colour, pygame.Rect(x, cy - 4, 9, 9), 2)
+            side = 2 * r + 1
+            pygame.draw.rect(surface, colour, pygame.Rect(x, cy - r, side, side), u)
         else:
-            pygame.draw.circle(surface, colour, (x + 4, cy), 4, 2 if mark == "ring" else 0)
-        surface.blit(img, (x + 14, y))
-        x += 14 + img.get_width() + 16
+            pygame.draw.circle(surface, colour, (x + r, cy), r, u if mark == "ring" else 0)
+        surface.blit(img, (x + 3 * r, y))
+        x += 3 * r + img.get_width() + 2 * pad
 
 
 def rows_layout(
-    rows: Sequence[tuple[str, str]], width: int, height: int, font_for: Any, max_columns: int = 3
+    rows: Sequence[tuple[str, str]],
+    width: int,
+    height: int,
+    font_for: Any,
+    max_columns: int = 3,
+    *,
+    largest: int = 24,
+    smallest: int = 14,
 ) -> tuple[int, int, int]:
-    """(font px, columns, rows per column) for the largest font from 24 px down to 14 px
-    at which every row fits in ``width`` x ``height``, using up to ``max_columns`` columns."""
-    px = 24
+    """(font px, columns, rows per column) for the largest font from ``largest`` px down to
+    ``smallest`` px at which every row fits in ``width`` x ``height``, in up to
+    ``max_columns`` columns (the screen passes its layout's scaled sizes)."""
+    px = largest
+    step = max(1, round(largest / 12))
     while True:
         font = font_for(px)
         row_h = font.get_linesize() + 2
         per_col = max(1, height // row_h)
         columns = math.ceil(len(rows) / per_col) if rows else 1
-        label_w = max((font.size(a)[0] for a, _ in rows), default=0) + 12
-        value_w = max((font.size(b)[0] for _, b in rows), default=0) + 16
+        label_w = max((font.size(a)[0] for a, _ in rows), default=0) + font.size("  ")[0]
+        value_w = max((font.size(b)[0] for _, b in rows), default=0) + font.size("   ")[0]
         fits = columns <= max_columns and columns * (label_w + value_w) <= width
-        if fits or px <= 14:
+        if fits or px <= smallest:
             return px, columns, per_col
-        px -= 2
+        px = max(smallest, px - step)
 
 
-def rows_height(rows: Sequence[tuple[str, str]], width: int, font_for: Any) -> int:
-    """The height the rows need at 16 px in up to three columns that fit ``width``."""
-    font = font_for(16)
+def rows_height(
+    rows: Sequence[tuple[str, str]], width: int, font_for: Any, px: int = 16
+) -> int:
+    """The height the rows need at ``px`` in up to three columns that fit ``width``."""
+    font = font_for(px)
     row_h = font.get_linesize() + 2
-    pair_w = max((font.size(a)[0] + font.size(b)[0] for a, b in rows), default=0) + 28
+    pair_w = max((font.size(a)[0] + font.size(b)[0] for a, b in rows), default=0)
+    pair_w += font.size("     ")[0]
     columns = max(1, min(3, width // max(1, pair_w)))
     return math.ceil(len(rows) / columns) * row_h + 4
 
@@ -216,37 +313,90 @@ def draw_rows(
     rows: Sequence[tuple[str, str]],
     font_for: Any,
     palette: Palette = STANDARD,
+    *,
+    largest: int = 24,
+    smallest: int = 14,
 ) -> int:
     """The (label, value) rows in ``rect`` (:func:`rows_layout`); a label too long for its
     column is cut with an ellipsis. Returns the font size used."""
     if not rows:
         return 0
-    px, columns, per_col = rows_layout(rows, rect.width, rect.height, font_for)
+    px, columns, per_col = rows_layout(
+        rows, rect.width, rect.height, font_for, largest=largest, smallest=smallest
+    )
     font = font_for(px)
     row_h = font.get_linesize() + 2
     col_w = rect.width // max(1, columns)
-    label_w = max(font.size(a)[0] for a, _ in rows) + 12
+    gap = font.size("  ")[0]
+    label_w = max(font.size(a)[0] for a, _ in rows) + gap
     lw = min(label_w, col_w * 3 // 5)
     for i, (label, value) in enumerate(rows):
         c, r = divmod(i, per_col)
         x, y = rect.x + c * col_w, rect.y + r * row_h
+        if y + font.get_height() > rect.bottom:
+            continue  # no room (a smallest font that still does not fit)
         first = i == 0
-        text = fit_text(font, label, lw - 8)
-        surface.blit(font.render(text, True, palette.dim), (x, y))
+        text = fit_text(font, label, lw - gap)
+        surface.blit(render_text(font, text, palette.dim), (x, y))
         colour = palette.emphasis if first else palette.text
-        surface.blit(font.render(fit_text(font, value, col_w - lw - 8), True, colour), (x + lw, y))
+        value_text = fit_text(font, value, col_w - lw - gap)
+        surface.blit(render_text(font, value_text, colour), (x + lw, y))
     return px
 
 
-def nice_limits(lo: float, hi: float) -> tuple[float, float]:
-    """Axis limits around [lo, hi] with a margin; a flat line gets a ±0.5 (or ±5 %) band."""
+def draw_table(
+    surface: Any,
+    rect: Any,
+    rows: Sequence[tuple[str, Sequence[str]]],
+    font: Any,
+    palette: Palette = STANDARD,
+) -> int:
+    """A table (first row: the header) in ``rect``, one line per row at ``font``'s line
+    pitch; cells are cut with an ellipsis. Returns the height used."""
+    if not rows:
+        return 0
+    row_h = font.get_linesize()
+    ncol = 1 + max(len(cells) for _label, cells in rows)
+    label_w = max(font.size(str(label))[0] for label, _ in rows) + font.size("  ")[0]
+    label_w = min(label_w, rect.width * 2 // (ncol + 1))
+    col_w = (rect.width - label_w) // max(1, ncol - 1)
+    y = rect.y
+    for r, (label, cells) in enumerate(rows):
+        if y + row_h > rect.bottom:
+            break
+        colour = palette.text if r == 0 else palette.dim
+        text = fit_text(font, str(label), label_w - 6)
+        surface.blit(render_text(font, text, colour), (rect.x, y))
+        for c, cell in enumerate(cells):
+            img = render_text(font, fit_text(font, str(cell), col_w - 6), palette.text)
+            surface.blit(img, (rect.x + label_w + c * col_w, y))
+        y += row_h
+    return y - rect.y
+
+
+def nice_limits(
+    lo: float, hi: float, lower: float | None = None, upper: float | None = None
+) -> tuple[float, float]:
+    """Axis limits around [lo, hi] with a margin; a flat line gets a ±0.5 (or ±5 %) band.
+
+    ``lower`` and ``upper`` are the values the quantity can take (a score or an error
+    is never below 0, an accuracy never above 1): the limits never pass them.
+    """
     if not (math.isfinite(lo) and math.isfinite(hi)):
-        return 0.0, 1.0
-    if hi - lo < 1e-12:
+        lo_, hi_ = 0.0, 1.0
+    elif hi - lo < 1e-12:
         pad = max(abs(hi) * 0.05, 0.5)
-        return lo - pad, hi + pad
-    pad = (hi - lo) * 0.08
-    return lo - pad, hi + pad
+        lo_, hi_ = lo - pad, hi + pad
+    else:
+        pad = (hi - lo) * 0.08
+        lo_, hi_ = lo - pad, hi + pad
+    if lower is not None and lo_ < lower:
+        lo_ = lower
+        hi_ = max(hi_, lower + 1e-9)
+    if upper is not None and hi_ > upper:
+        hi_ = upper
+        lo_ = min(lo_, upper - 1e-9)
+    return lo_, hi_
 
 
 def polyline(

@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any  # Any: metrics and parameter values (JSON)
 
 from game.programs.progress import format_local, metric_rows
+from levels.base import LevelSpec
 
 
 def format_clock(seconds: float) -> str:
@@ -41,22 +42,29 @@ def format_duration(seconds: float) -> str:
     return format_clock(seconds)
 
 
-def key_metrics(metrics: Mapping[str, Any], names: Sequence[str] = ()) -> list[tuple[str, str]]:
-    """(label, text) rows of the game's key metrics ``names`` (every metric when empty)."""
-    return metric_rows(metrics, names)
+def key_metrics(
+    metrics: Mapping[str, Any], names: Sequence[str] = (), spec: LevelSpec | None = None
+) -> list[tuple[str, str]]:
+    """(label, text) rows of the game's key metrics ``names`` (every metric when empty),
+    named from ``spec``'s metric table."""
+    return metric_rows(metrics, names, spec)
 
 
-def session_line(row: Mapping[str, Any]) -> str:
-    """One line of the history list: id, start (local time), game, status, score, duration."""
+def session_line(row: Mapping[str, Any], *, with_game: bool = True) -> str:
+    """One line of the history list: id, start (local time), game (unless ``with_game`` is
+    False: a list of one game's sessions), status, score, duration."""
     started = format_local(row.get("started_at")) or str(row.get("started_at") or "")[:16]
     score = row.get("score")
     score_text = format_score(float(score)) if score is not None else "–"
     duration = row.get("duration_s")
     dur = format_duration(float(duration)) if duration is not None else "–"
-    return (
-        f"#{row['id']}  {started}  {row.get('game', '')}  {row.get('status', '')}"
-        f"  score {score_text}  {dur}"
-    )
+    game = f"  {row.get('game', '')}" if with_game else ""
+    return f"#{row['id']}  {started}{game}  {row.get('status', '')}  score {score_text}  {dur}"
+
+
+def short_title(title: str) -> str:
+    """A game title without its parenthesised explanation ("Tunnels and coins (finger…)")."""
+    return title.split(" (")[0].strip() or title
 
 
 def show_value(value: Any) -> str:

@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from game.ui.format import format_clock, format_countdown, format_score
-from levels.view import STANDARD, Palette
+from game.ui.format import format_clock, format_countdown, format_score, short_title
+from levels.view import STANDARD, Palette, render_text
 
 __all__ = ["Hud", "format_clock", "format_countdown", "format_score", "short_title"]
 
@@ -30,11 +30,6 @@ HUD_DIM = STANDARD.dim
 HUD_BG = STANDARD.hud_bg
 WARN_BG = (*STANDARD.banner_bg, 225)
 GAP = 20  # px between HUD items at 720 px
-
-
-def short_title(title: str) -> str:
-    """A game title without its parenthesised explanation ("Tunnels and coins (finger…)")."""
-    return title.split(" (")[0].strip() or title
 
 
 class TextCache:
@@ -49,7 +44,7 @@ class TextCache:
         cached = self._slots.get(slot)
         if cached is not None and cached[0] == text:
             return cached[1]
-        img = self.font.render(text, True, self.colour)
+        img = render_text(self.font, text, self.colour)
         self._slots[slot] = (text, img)
         return img
 
@@ -72,7 +67,10 @@ class Hud:
         self.dim = TextCache(font, palette.dim)
         self.big = TextCache(big_font, palette.text)
         self._small: TextCache | None = None
-        self.bar_height = font.get_height() + 12
+        fh = font.get_height()
+        #: the bar's padding and the items' margin: a fraction of the text height
+        self.pad = max(6, round(fh * 0.4))
+        self.bar_height = fh + self.pad
         self._banner_bg: dict[tuple[int, int], Any] = {}
         #: where the last frame put each item (x, width): tests check nothing overlaps
         self.placed: dict[str, tuple[int, int]] = {}
@@ -125,12 +123,12 @@ class Hud:
         # centred score; the title must end before it, the time start after it
         score_x = (w - score_img.get_width()) // 2
         score_x = max(gap, min(score_x, w - time_w - 2 * gap - score_img.get_width()))
-        if 12 + left.get_width() + gap > score_x:
+        if self.pad + left.get_width() + gap > score_x:
             left = self.text.get("title", short_title(title))
-            if 12 + left.get_width() + gap > score_x:
+            if self.pad + left.get_width() + gap > score_x:
                 from game.ui.layout import fit_text  # cut with an ellipsis, or no title at all
 
-                cut = fit_text(self.text.font, short_title(title), score_x - gap - 12)
+                cut = fit_text(self.text.font, short_title(title), score_x - gap - self.pad)
                 left = self.text.get("title", cut) if cut.strip() else None
         surface.fill(self.palette.hud_bg, (0, 0, w, h))
         self.placed = {}
@@ -144,13 +142,13 @@ class Hud:
             self.last_rects[name] = self.pg.Rect(x, y, img.get_width(), img.get_height())
 
         if left is not None:
-            put("title", left, 12)
+            put("title", left, self.pad)
         else:
-            self.last_rects["title"] = self.pg.Rect(12, h // 2, 0, 0)
+            self.last_rects["title"] = self.pg.Rect(self.pad, h // 2, 0, 0)
         put("score", score_img, score_x)
         score_end = score_x + score_img.get_width()
         if time_img is not None:
-            x_time = w - time_w - 12
+            x_time = w - time_w - self.pad
             put("time", time_img, x_time)
             hint_img = self.dim.get("hint", hint)
             x_hint = x_time - hint_img.get_width() - gap
@@ -162,7 +160,7 @@ class Hud:
     def draw_banner(self, surface: Any, text: str) -> None:
         img = self.big.get("banner", text)
         rect = img.get_rect(center=(surface.get_width() // 2, surface.get_height() // 3))
-        box = rect.inflate(40, 24)
+        box = rect.inflate(2 * self.pad * 2, 2 * self.pad)
         bg = self._banner_bg.get(box.size)
         if bg is None:
             bg = self.pg.Surface(box.size, self.pg.SRCALPHA)

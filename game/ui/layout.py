@@ -22,7 +22,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from levels.view import fit_text
+# the design size (scale 1) and the clamp of a window's own scale: below 0.75 the default
+# font is no longer readable (15 px hint text -> 11 px); 4K (3840×2160) is scale 3
+from levels.view import DESIGN_SIZE, MAX_SCALE, MIN_SCALE, fit_text
 
 __all__ = [
     "Layout",
@@ -36,11 +38,6 @@ __all__ = [
     "ui_scale",
 ]
 
-DESIGN_SIZE = (1280, 720)
-#: below this the default font is no longer readable (15 px hint text -> 11 px)
-MIN_SCALE = 0.75
-#: 4K (3840×2160) is scale 3
-MAX_SCALE = 4.0
 #: the user's ``ui_scale`` setting multiplies the window's scale
 SETTING_RANGE = (0.75, 2.0)
 #: the choices the settings offer, as (label, factor)
@@ -133,14 +130,19 @@ TEXT_ELEMENTS: tuple[str, ...] = (
 )
 
 
+#: lengths in a theme block's ``misc`` that hold text, so they scale with the fonts
+SCALED_MISC: tuple[str, ...] = ("list_item_height",)
+
+
 def scaled_theme(theme: Mapping[str, Any], scale: float) -> dict[str, Any]:
     """A copy of a pygame_gui theme dict with every font size × ``scale``.
 
     Every element type of :data:`TEXT_ELEMENTS` without a font of its own gets
     the theme's ``defaults.font`` (pygame_gui would not use it otherwise), so
     buttons, labels, drop-downs, text entries, selection lists and text boxes
-    scale with the titles. Borders and shadows stay as they are (1-2 px lines
-    look right at any size).
+    scale with the titles; the rows of lists (:data:`SCALED_MISC`) scale with
+    them. Borders and shadows stay as they are (1-2 px lines look right at any
+    size).
     """
     out = copy.deepcopy(dict(theme))
     defaults = out.get("defaults")
@@ -155,6 +157,11 @@ def scaled_theme(theme: Mapping[str, Any], scale: float) -> dict[str, Any]:
             font = block.get("font")
             if isinstance(font, dict) and "size" in font:
                 font["size"] = _scale_px(font["size"], scale)
+            misc = block.get("misc")
+            if isinstance(misc, dict):
+                for key in SCALED_MISC:
+                    if key in misc:
+                        misc[key] = _scale_px(misc[key], scale)
     return out
 
 
@@ -356,6 +363,9 @@ def ink_findings(
         text = el.get_text() if isinstance(el, UITextEntryLine) else getattr(el, "text", "")
         if not isinstance(text, str) or not _has_cap(text):
             continue
+        view = _scroll_view(el)
+        if view is not None and not view.contains(el.rect):
+            continue  # scrolled partly out of sight: its text is meant to be cut
         inset = 3 if isinstance(el, UIButton | UITextEntryLine) else 0
         r = el.rect.move(offset).inflate(-2 * inset, -2 * inset).clip(bounds)
         if r.width < 4 or r.height < 4:

@@ -35,6 +35,7 @@ from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.frame_stats import FrameStats
 from game.ui.layout import Layout, scaled_theme
 from levels.base import InputState, LevelSpec
+from levels.view import STANDARD, Palette
 
 
 class Playing(Protocol):
@@ -49,6 +50,12 @@ class Playing(Protocol):
     @property
     def summary(self) -> dict[str, Any] | None:
         """The finished session's summary, None while it runs."""
+        ...
+
+    @property
+    def therapist_notices(self) -> list[str]:
+        """What the session told the therapist on starting (a default model in use, a
+        decoder to calibrate): shown on the console, never on the subject's screen."""
         ...
 
     def open_therapist(self) -> Scene | None:
@@ -455,6 +462,20 @@ def base_theme() -> dict[str, Any]:
     return _BASE_THEME
 
 
+_THEMES: dict[tuple[str, float], dict[str, Any]] = {}
+
+
+def themed(palette: Palette, scale: float) -> dict[str, Any]:
+    """The pygame_gui theme for ``palette`` at UI ``scale`` (colours and fonts), made once."""
+    key = (palette.name, scale)
+    theme = _THEMES.get(key)
+    if theme is None:
+        from game.ui.theme import gui_theme
+
+        theme = _THEMES[key] = scaled_theme(gui_theme(palette, base_theme()), scale)
+    return theme
+
+
 class GuiScene(Scene):
     """A scene whose widgets are pygame_gui elements in its own ``UIManager``.
 
@@ -464,7 +485,8 @@ class GuiScene(Scene):
     ``UI_BUTTON_PRESSED`` and friends).
     """
 
-    background: tuple[int, int, int] | None = (24, 26, 34)
+    #: fill the window with the palette's background before drawing (overlays never do)
+    fills_background: bool = True
     #: keep the built UI when popped, so that pushing the scene again is instant
     keep_ui: bool = False
 
@@ -479,6 +501,22 @@ class GuiScene(Scene):
         self.el: dict[str, Any] = {}
         self.message = ""
         self.message_is_error = False
+        #: the user's palette (standard or high contrast), set before :meth:`build`
+        self.palette: Palette = STANDARD
+
+    @property
+    def background(self) -> tuple[int, int, int]:
+        """The window's background colour: the palette's."""
+        return self.palette.bg
+
+    def user_palette(self) -> Palette:
+        """The palette the user's settings ask for (high contrast or standard)."""
+        from game.ui.theme import palette_for
+
+        try:
+            return palette_for(self.app.settings)
+        except Exception:  # an unreadable settings file: the standard look
+            return STANDARD
 
     def say(self, text: str, *, error: bool = False) -> None:
         """Show ``text`` in the scene's message area (red when ``error``), now or once built."""
@@ -499,14 +537,17 @@ class GuiScene(Scene):
 
         size = self.ui_size()
         layout = Layout.for_window(size, self.app.ui_scale_setting)
-        if self.manager is not None and self._ui_size == size and self._ui_scale == layout.scale:
+        palette = self.user_palette()
+        same_look = self._ui_scale == layout.scale and palette == self.palette
+        if self.manager is not None and self._ui_size == size and same_look:
             return False
         self.layout = layout
-        if self.manager is None or self._ui_scale != layout.scale:
+        if self.manager is None or not same_look:
             if self.manager is not None:
                 self.manager.clear_and_reset()
-            # the theme's fonts follow the UI scale: a new manager per scale
-            self.manager = pygame_gui.UIManager(size, scaled_theme(base_theme(), layout.scale))
+            self.palette = palette
+            # the theme's fonts follow the UI scale, its colours the palette: a new manager
+            self.manager = pygame_gui.UIManager(size, themed(palette, layout.scale))
             manager = self.manager
 
             def mouse_here() -> None:
@@ -597,7 +638,7 @@ class GuiScene(Scene):
         self.manager.update(frame_dt)
 
     def draw(self, surface: Any, alpha: float) -> None:
-        if self.background is not None and not self.overlay:
+        if self.fills_background and not self.overlay:
             surface.fill(self.background)
         self.draw_content(surface, alpha)
         self.manager.draw_ui(surface)

@@ -49,6 +49,7 @@ __all__ = [
     "Palette",
     "TextCache",
     "apply_palette",
+    "apply_text_scale",
     "contrast_ratio",
     "font",
     "font_path",
@@ -98,6 +99,15 @@ def apply_palette(view: LevelView, palette: Palette) -> bool:
     if not callable(setter):
         return False
     setter(palette)
+    return True
+
+
+def apply_text_scale(view: LevelView, factor: float) -> bool:
+    """Give ``view`` the user's text size (``ui_scale``) when it takes one; True when it did."""
+    setter = getattr(view, "set_text_scale", None)
+    if not callable(setter):
+        return False
+    setter(factor)
     return True
 
 

@@ -122,6 +122,11 @@ class TherapistControls(GuiScene):
             raise RuntimeError(f"{self.name}: no running game is shown")
         return session
 
+    def notices_text(self) -> str:
+        """The shown game's notices for the therapist, one sentence each ("" when none)."""
+        notices = list(self.play.therapist_notices) if self.play is not None else []
+        return " ".join(n.rstrip(".") + "." for n in notices if n)
+
     def captures_keyboard(self) -> bool:
         return self.manager is not None and self.text_focused()
 

@@ -19,6 +19,7 @@ from typing import Any
 from levels.base import LevelSpec, register
 from levels.emg_trigger.config import CONTROL_HZ, EmgTriggerConfig
 from levels.emg_trigger.laws import channel_specs, make_laws
+from levels.emg_trigger.metrics import METRICS
 
 NAME = "emg-trigger"
 
@@ -86,5 +87,6 @@ SPEC = register(
             "decision_latency_ms",
             "tracking_rmse_rad",
         ),
+        metrics=METRICS,
     )
 )

@@ -528,7 +528,7 @@ class EmgTriggerLevel(Level):
             cue["false"] = True
         if kind in ("false", "wrong"):
             self.false_triggers += 1
-            self._score -= PENALTY
+            self._score = max(0.0, self._score - PENALTY)  # a score never goes below 0
             if cue is not None and kind == "wrong":
                 cue["wrong"] = True
         direction = 1 if label == 1 else -1
@@ -743,7 +743,7 @@ class EmgTriggerLevel(Level):
             kind = "wrong" if cue["wrong"] else "missed"
             if kind == "missed":
                 self.missed += 1
-                self._score -= PENALTY
+                self._score = max(0.0, self._score - PENALTY)
             value = 0.0
         cue["status"] = kind
         self.outcome = kind

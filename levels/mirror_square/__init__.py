@@ -7,6 +7,7 @@ from typing import Any
 from levels.base import LevelSpec, register
 from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.laws import channel_specs, make_laws
+from levels.mirror_square.metrics import METRICS
 
 
 def _make_model(config: MirrorSquareConfig, protocol: str = "training") -> Any:
@@ -102,6 +103,7 @@ SPEC = register(
         score_label="Score (symmetry + laps)",
         session_condition=_condition,
         is_calibration=_is_calibration,
+        metrics=METRICS,
         input_help=(
             "impaired handle: mouse (virtual spring, capped force) or left stick",
             "healthy handle: W/A/S/D or arrow keys, or right stick",

@@ -14,6 +14,7 @@ from typing import Any
 from levels.base import LevelSpec, register
 from levels.ring_wire.config import RingWireConfig
 from levels.ring_wire.laws import channel_specs, make_laws
+from levels.ring_wire.metrics import METRICS
 
 NAME = "ring-wire"
 CONTROL_HZ = 480  # a multiple of 60 Hz, >= 480 Hz (the source's guidance ran at 500 Hz)
@@ -104,5 +105,6 @@ SPEC = register(
         input_help=INPUT_HELP,
         key_metrics=KEY_METRICS,
         score_label="Mean performance",
+        metrics=METRICS,
     )
 )

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -144,23 +145,28 @@ def transform(quads: np.ndarray, rotation: np.ndarray, position: Sequence[float]
 # -- shading and order -------------------------------------------------------------------
 
 
-def shade_and_sort(quads: np.ndarray, colours: np.ndarray, camera: Camera) -> tuple[list, list]:
+def shade_and_sort(
+    quads: np.ndarray, colours: np.ndarray, camera: Camera, *, with_depth: bool = False
+) -> Any:
     """Screen polygons and their shaded colours, far to near, back faces dropped.
 
     Args:
         quads: ``(n, 4, 3)`` world points, m, wound counter-clockwise seen
             from outside.
         colours: ``(n, 3)`` base colours, 0..255.
+        with_depth: also return each polygon's mean depth (m), for merging two
+            sorted sets (the view's static layer and its moving parts).
 
     Returns:
-        ``(polygons, colours)``: lists of 4 ``(x, y)`` pixel tuples and of RGB tuples.
+        ``(polygons, colours)`` (plus ``depths`` with ``with_depth``): lists of 4
+        ``(x, y)`` pixel tuples, of RGB tuples and of floats.
     """
     if len(quads) == 0:
-        return [], []
+        return ([], [], []) if with_depth else ([], [])
     e1 = quads[:, 2] - quads[:, 0]
     e2 = quads[:, 3] - quads[:, 1]
     normal = np.cross(e1, e2)
-    length = np.linalg.norm(normal, axis=1)
+    length = np.sqrt(np.einsum("ij,ij->i", normal, normal))
     ok = length > 1e-15
     normal[ok] /= length[ok, None]
     centre = quads.mean(axis=1)
@@ -173,8 +179,83 @@ def shade_and_sort(quads: np.ndarray, colours: np.ndarray, camera: Camera) -> tu
     screen, depth = camera.project(q)
     front = (depth > 1e-3).all(axis=1)
     screen, depth, n, c = screen[front], depth[front], n[front], c[front]
-    order = np.argsort(-depth.mean(axis=1), kind="stable")
+    mean_depth = depth.mean(axis=1)
+    order = np.argsort(-mean_depth, kind="stable")
     light = AMBIENT + (1.0 - AMBIENT) * np.clip(n @ LIGHT, 0.0, 1.0)
     shaded = np.clip(c * light[:, None], 0, 255).astype(np.int32)
     polys = np.round(screen[order]).astype(np.int32).tolist()
-    return polys, [tuple(col) for col in shaded[order].tolist()]
+    cols = [tuple(col) for col in shaded[order].tolist()]
+    if with_depth:
+        return polys, cols, mean_depth[order].tolist()
+    return polys, cols
+
+
+class RigidParts:
+    """Meshes that move as rigid bodies (the ring, the tools), shaded and sorted per frame
+    in one batch: local normals and centres are computed once and turned with each
+    part's rotation, so a frame costs a few array operations, not one per part.
+
+    Args:
+        parts: each part's quads ``(n_k, 4, 3)`` in its local frame (m).
+    """
+
+    def __init__(self, parts: Sequence[np.ndarray]) -> None:
+        self.local = np.concatenate([np.asarray(p, dtype=float) for p in parts])
+        self.part = np.concatenate([np.full(len(p), k) for k, p in enumerate(parts)])
+        e1 = self.local[:, 2] - self.local[:, 0]
+        e2 = self.local[:, 3] - self.local[:, 1]
+        normal = np.cross(e1, e2)
+        length = np.linalg.norm(normal, axis=1)
+        self.ok = length > 1e-15
+        normal[self.ok] /= length[self.ok, None]
+        self.normal = normal
+        self.centre = self.local.mean(axis=1)
+        self.n_parts = len(parts)
+
+    def shade_and_sort(
+        self,
+        poses: Sequence[tuple[np.ndarray, Sequence[float]] | None],
+        colours: np.ndarray,
+        camera: Camera,
+    ) -> tuple[list[Any], list[Any], list[float]]:
+        """``(polygons, colours, depths)`` far to near (see :func:`shade_and_sort`) of the
+        parts at ``poses`` (``(R, p)`` per part, None: not drawn), ``colours`` ``(P, 3)``
+        each part's base colour."""
+        shown = [k for k, pose in enumerate(poses) if pose is not None]
+        if not shown:
+            return [], [], []
+        R = np.zeros((self.n_parts, 3, 3))
+        t = np.zeros((self.n_parts, 3))
+        for k in shown:
+            rot, pos = poses[k]  # type: ignore[misc]  # None was left out above
+            R[k] = rot
+            t[k] = pos
+        sel = np.isin(self.part, shown) & self.ok
+        part = self.part[sel]
+        Rq = R[part]
+        normal = np.matmul(Rq, self.normal[sel][:, :, None])[:, :, 0]
+        centre = np.matmul(Rq, self.centre[sel][:, :, None])[:, :, 0] + t[part]
+        eye, rot = camera.basis()
+        facing = np.einsum("ij,ij->i", normal, eye - centre) > 0.0
+        idx = np.flatnonzero(facing)
+        if not len(idx):
+            return [], [], []
+        Rf = Rq[idx]
+        world = np.matmul(self.local[sel][idx], Rf.transpose(0, 2, 1)) + t[part[idx]][:, None, :]
+        cam = (world - eye) @ rot.T
+        depth = -cam[..., 2]
+        front = (depth > 1e-3).all(axis=1)
+        cam, depth = cam[front], depth[front]
+        n = normal[idx][front]
+        f = 0.5 * camera.height / math.tan(math.radians(camera.fov_deg) / 2.0)
+        sx = 0.5 * camera.width + f * cam[..., 0] / depth
+        sy = 0.5 * camera.height - f * cam[..., 1] / depth
+        mean_depth = depth.mean(axis=1)
+        order = np.argsort(-mean_depth, kind="stable")
+        light = AMBIENT + (1.0 - AMBIENT) * np.clip(n @ LIGHT, 0.0, 1.0)
+        base = np.asarray(colours, dtype=float)[part[idx][front]]
+        shaded = np.clip(base * light[:, None], 0, 255).astype(np.int32)
+        screen = np.stack([sx, sy], axis=-1)
+        polys = np.round(screen[order]).astype(np.int32).tolist()
+        cols = [tuple(c) for c in shaded[order].tolist()]
+        return polys, cols, mean_depth[order].tolist()

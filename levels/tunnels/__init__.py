@@ -22,6 +22,7 @@ import numpy as np
 from adaptation.state import ChannelSpec, ChannelSpecs
 from levels.base import LevelSpec, register
 from levels.tunnels.config import CONTROL_HZ, PROTOCOLS, TunnelsConfig
+from levels.tunnels.metrics import METRICS
 
 NAME = "tunnels"
 K_MIN = 0.3  # rad/s, slowest task frequency the channel allows
@@ -193,5 +194,6 @@ SPEC = register(
         key_metrics=KEY_METRICS,
         score_label="Best run (s + coins)",
         session_condition=_condition,
+        metrics=METRICS,
     )
 )

@@ -34,7 +34,7 @@ from game.runtime.settings import CONSOLE_MODES, parse_console_mode
 from game.ui.charts import nice_limits, polyline
 from game.ui.scenes import Host, MessageArea, Playing
 from game.ui.therapist_controls import CHANNEL_TITLES, TherapistControls
-from levels.view import STANDARD, Palette
+from levels.view import render_text
 
 if TYPE_CHECKING:
     from game.runtime.session import Session
@@ -52,6 +52,9 @@ class Series:
     group: str
     label: str
     unit: str = ""
+    #: the values the quantity can take (a score, an error: never below 0); None: unbounded
+    lower: float | None = None
+    upper: float | None = None
     t: deque[float] = field(default_factory=deque)
     v: deque[float] = field(default_factory=deque)
 
@@ -103,6 +106,7 @@ class TrendRecorder:
         period_s: float = 0.25,
         metrics_period_s: float = 1.0,
         max_metrics: int = 6,
+        signals: Callable[[], Sequence[tuple[str, str, str, float, float | None]]] | None = None,
     ) -> None:
         if not (window_s > 0 and period_s > 0 and metrics_period_s > 0):
             raise ValueError("window_s, period_s and metrics_period_s must be > 0")
@@ -118,14 +122,30 @@ class TrendRecorder:
         self.channels = [c for c in CHANNELS if specs.get(c).labels]
         names = tuple(session.spec.key_metrics)
         self.metric_names: tuple[str, ...] | None = names or None
+        #: the game's live signals (its view's ``console_signals``): (group, label, unit,
+        #: value, lower) sampled with the channels
+        self.signals = signals
+        self._metric_groups: list[str] = []
         self.version = 0
 
-    def _series(self, group: str, label: str, unit: str = "") -> Series:
+    def _series(
+        self,
+        group: str,
+        label: str,
+        unit: str = "",
+        lower: float | None = None,
+        upper: float | None = None,
+    ) -> Series:
         g = self.groups.setdefault(group, {})
         s = g.get(label)
         if s is None:
-            s = g[label] = Series(group, label, unit)
+            s = g[label] = Series(group, label, unit, lower, upper)
         return s
+
+    def _metric(self, name: str) -> Any:
+        """The game's table entry of metric ``name`` (label, unit, range), or None."""
+        lookup = getattr(self.session.spec, "metric", None)
+        return lookup(name) if callable(lookup) else None
 
     def sample(self) -> bool:
         """Add the samples that are due at the session's time; True when any was added."""
@@ -139,9 +159,21 @@ class TrendRecorder:
             for channel in self.channels:
                 spec = specs.get(channel)
                 title = CHANNEL_TITLES.get(channel, channel)
+                lower = min(spec.lower) if spec.lower else None
+                upper = max(spec.upper) if spec.upper else None
                 for label, v in zip(spec.labels, state.get(channel), strict=False):
-                    self._series(title, label, spec.unit).add(t, float(v), self.window_s)
-            self._series("Score", "").add(t, float(session.score), self.window_s)
+                    series = self._series(title, label, spec.unit, lower, upper)
+                    series.add(t, float(v), self.window_s)
+            score = self._metric("score")
+            score_lower = score.lower if score is not None else None
+            self._series("Score", "", "", score_lower).add(t, float(session.score), self.window_s)
+            if self.signals is not None:
+                try:
+                    signals = list(self.signals())
+                except Exception:  # a signal that cannot be read now must not stop the console
+                    signals = []
+                for group, label, unit, value, low in signals:
+                    self._series(group, label, unit, low).add(t, float(value), self.window_s)
             added = True
         if t >= self._next_metrics_t:
             self._next_metrics_t = t + self.metrics_period_s
@@ -157,17 +189,25 @@ class TrendRecorder:
         except Exception:  # a metric that cannot be computed yet must not stop the console
             return
         names = self.metric_names or tuple(metrics)
-        groups = 0
         for name in names:
-            if groups >= self.max_metrics:
-                break
+            info = self._metric(name)
+            if info is not None and not info.live:
+                continue  # constant during a session (a session index): no trend
             items = _numeric_items(name, metrics.get(name))
             if not items:
                 continue
-            groups += 1
-            title = name.replace("_", " ")
+            if name not in self._metric_groups:
+                # a metric once plotted stays (one that appears later never pushes it out)
+                if len(self._metric_groups) >= self.max_metrics:
+                    continue
+                self._metric_groups.append(name)
+            title = info.label if info is not None else name.replace("_", " ")
+            unit = info.unit if info is not None else ""
+            lower = info.lower if info is not None else None
+            upper = info.upper if info is not None else None
             for label, v in items:
-                self._series(title, label).add(t, v, self.window_s)
+                element = info.elements.get(label, label) if info is not None else label
+                self._series(title, element, unit, lower, upper).add(t, v, self.window_s)
 
     def plot_groups(self) -> list[tuple[str, list[Series]]]:
         """Every group to plot, channels first, then the score, then the metrics."""
@@ -183,8 +223,6 @@ class ConsoleScene(TherapistControls):
     """
 
     name = "console"
-    background = STANDARD.bg
-    palette: Palette = STANDARD
 
     def __init__(self, window: ConsoleWindow) -> None:
         super().__init__(None)
@@ -255,8 +293,14 @@ class ConsoleScene(TherapistControls):
     def attach(self, play: Playing | None) -> None:
         self.play = play
         session = play.session if play is not None else None
-        self.trends = TrendRecorder(session) if session is not None else None
-        self.message, self.message_is_error = "", False
+        self.trends = None
+        if session is not None:
+            signals = getattr(getattr(play, "view", None), "console_signals", None)
+            self.trends = TrendRecorder(
+                session,
+                signals=(lambda: signals(session.snapshot())) if callable(signals) else None,
+            )
+        self.message, self.message_is_error = self.notices_text(), False
         if self.manager is not None:
             self.rebuild()
 
@@ -275,19 +319,26 @@ class ConsoleScene(TherapistControls):
         if img is None:
             if len(self._text) > 2000:  # values change: do not keep every text ever drawn
                 self._text.clear()
-            img = self._text[key] = self.app.font(px).render(text, True, colour)
+            img = self._text[key] = render_text(self.app.font(px), text, colour)
         return img
 
     def draw_content(self, surface: Any, alpha: float) -> None:
         trends, rect = self.trends, self.plot_rect
         if trends is None or rect is None:
             return
-        groups = trends.plot_groups()
-        if not groups:
-            return
         import pygame
 
         L = self.layout
+        view = getattr(self.play, "view", None)
+        panel = getattr(view, "draw_console", None)
+        if callable(panel) and trends.session is not None:  # the game's own (EMG traces)
+            top = pygame.Rect(rect.x, rect.y, rect.width, rect.height * 2 // 5)
+            panel(surface, top, trends.session.snapshot(), self.app.font(L.px(18)))
+            rect = pygame.Rect(rect.x, top.bottom + L.gap, rect.width, rect.bottom - top.bottom
+                               - L.gap)  # fmt: skip
+        groups = trends.plot_groups()
+        if not groups:
+            return
         cols = max(1, min(3, rect.width // L.px(300)))
         # as many plots as fit at a readable height; channels and the score come first
         fit_rows = max(1, rect.height // L.px(110))
@@ -326,7 +377,14 @@ class ConsoleScene(TherapistControls):
         title = f"{name} ({unit})" if unit else name
         surface.blit(self._render(title, px, fg), (cell.x + 6, cell.y + 3))
         values = [v for s in series for v in s.v if math.isfinite(v)]
-        lo, hi = nice_limits(min(values), max(values)) if values else (0.0, 1.0)
+        lows = [s.lower for s in series if s.lower is not None]
+        highs = [s.upper for s in series if s.upper is not None]
+        lower = min(lows) if lows else None
+        upper = max(highs) if highs else None
+        if values:
+            lo, hi = nice_limits(min(values), max(values), lower, upper)
+        else:
+            lo, hi = (lower if lower is not None else 0.0), 1.0
         th = self._render("0", px, fg).get_height()
         plot = pygame.Rect(cell.x + 6, cell.y + th + 6, cell.width - 12, cell.height - 2 * th - 12)
         if plot.width < 10 or plot.height < 10:
@@ -348,7 +406,8 @@ class ConsoleScene(TherapistControls):
             elif pts:
                 pygame.draw.circle(surface, colour, pts[0], 2)
             last = s.v[-1] if s.v else float("nan")
-            legend = f"{s.label + ' ' if s.label else ''}{last:.4g}"
+            value = f"{last:.4g}" if math.isfinite(last) else "–"
+            legend = f"{s.label + ' ' if s.label else ''}{value}"
             img = self._render(legend, px, colour)
             if x + img.get_width() <= cell.right - 4:
                 surface.blit(img, (x, y_leg))

@@ -10,11 +10,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any  # Any: pygame surfaces and events, pygame_gui widgets, stored rows
 
-from game.programs.progress import metric_label, series
+from game.programs.progress import Point, chart_series, measure_title
 from game.ui.charts import draw_series_chart
 from game.ui.format import session_line
 from game.ui.scenes import GuiScene, MessageArea
 from levels.base import find
+from levels.view import new_surface
+
+SRCALPHA = 0x00010000  # pygame.SRCALPHA, without importing pygame at import time
 
 
 class HistoryScene(GuiScene):
@@ -67,6 +70,7 @@ class HistoryScene(GuiScene):
         rows = [r for r in self.sessions if r["game"] == self.game]
         return chart_measures(find(self.game), rows)
 
+
     def export_dir(self, session_id: int) -> Path:
         """Default export folder: ``exports/session-ID`` beside the session database."""
         return self._out_dir() / f"session-{session_id}"
@@ -88,23 +92,24 @@ class HistoryScene(GuiScene):
         from pygame_gui.elements import UIButton, UIDropDownMenu, UILabel, UISelectionList
 
         m = self.manager
-        w, h = self.app.size
+        L = self.layout
+        w, h = L.size
+        M, gap = L.margin, L.gap
         el: dict[str, Any] = {}
         self.el = el
-        title_h = 50 if h >= 480 else 48
+        title = f"History · {self.subject}"
+        title_h = self.line_height("#title") + L.px(8)
         el["title"] = UILabel(
-            pygame.Rect(0, 8, w, title_h), f"History · {self.subject}", m, object_id="#title"
+            pygame.Rect(M, L.px(4), w - 2 * M, title_h), title, m, object_id="#title"
         )
-        x0 = max(12, min(40, w // 32))
-        y0 = 8 + title_h + 6
-        gap = 8
-        wide = w >= 1000
-        lw = min(560, w // 2 - x0) if wide else w - 2 * x0
-        bh = 44 if h >= 480 else 32
-        by = h - bh - 10
-        msg_h = 44 if h >= 480 else 28
+        y0 = L.px(4) + title_h + L.px(4)
+        wide = w >= L.px(1000)
+        lw = min(L.px(560), w // 2 - M) if wide else w - 2 * M
+        bh = L.row_h + L.px(8)
+        by = h - bh - L.px(8)
+        msg_h = self.line_height() * 2 + L.px(6)
         el["message"] = MessageArea(
-            pygame.Rect(x0, by - msg_h - 6, w - 2 * x0, msg_h),
+            pygame.Rect(M, by - msg_h - gap, w - 2 * M, msg_h),
             m,
             text=self.message,
             error=self.message_is_error,
@@ -113,37 +118,42 @@ class HistoryScene(GuiScene):
         options += [(g, g) for g in self.games()]
         start = self.game if self.game is not None else self.ALL
         half = (lw - gap) // 2
-        el["game"] = UIDropDownMenu(options, (start, start), pygame.Rect(x0, y0, half, 34), m)
+        row_h = L.row_h
+        el["game"] = UIDropDownMenu(options, (start, start), pygame.Rect(M, y0, half, row_h), m)
         measures = self.measures()
         if self.measure not in measures:
             self.measure = "score"
+        spec = find(self.game) if self.game is not None else None
         mopts: list[str | tuple[str, str]] = [
-            (metric_label(n) if n != "score" else "Score", n) for n in measures
+            (measure_title(n, spec, unit=False), n) for n in measures
         ]
         current = next(o for o in mopts if o[1] == self.measure)
         el["measure"] = UIDropDownMenu(
-            mopts, current, pygame.Rect(x0 + half + gap, y0, lw - half - gap, 34), m
+            mopts, current, pygame.Rect(M + half + gap, y0, lw - half - gap, row_h), m
         )
-        body_top = y0 + 34 + gap
-        body_bottom = by - msg_h - 12
+        body_top = y0 + row_h + gap
+        body_bottom = by - msg_h - 2 * gap
         rows = self.shown()
-        items: list[str | tuple[str, str]] = [(session_line(r), str(r["id"])) for r in rows]
+        items: list[str | tuple[str, str]] = [
+            (session_line(r, with_game=self.game is None), str(r["id"])) for r in rows
+        ]
         items = items or [("No sessions yet.", "")]
         if wide:
-            list_rect = pygame.Rect(x0, body_top, lw, body_bottom - body_top)
-            chart = pygame.Rect(x0 + lw + 24, y0, w - (x0 + lw + 24) - x0, body_bottom - y0)
+            list_rect = pygame.Rect(M, body_top, lw, body_bottom - body_top)
+            chart_x = M + lw + L.px(24)
+            chart = pygame.Rect(chart_x, y0, w - chart_x - M, body_bottom - y0)
         else:
             list_h = (body_bottom - body_top) // 3
-            list_rect = pygame.Rect(x0, body_top, lw, list_h)
+            list_rect = pygame.Rect(M, body_top, lw, list_h)
             chart_h = body_bottom - body_top - list_h - gap
-            chart = pygame.Rect(x0, body_top + list_h + gap, lw, chart_h)
+            chart = pygame.Rect(M, body_top + list_h + gap, lw, chart_h)
         el["list"] = UISelectionList(list_rect, items, m)
         labels = ("Export CSV", "Replay", "Report (PDF)", "Back (Esc)")
-        bw = min(240, (w - 2 * x0 - 3 * gap) // 4)
+        bw = min(L.px(240), (w - 2 * M - 3 * gap) // 4)
         for i, (key, text) in enumerate(
             zip(("export", "replay", "report", "back"), labels, strict=True)
         ):  # noqa: E501
-            x = x0 + i * (bw + gap) if key != "back" else w - x0 - bw
+            x = M + i * (bw + gap) if key != "back" else w - M - bw
             el[key] = UIButton(
                 pygame.Rect(x, by, bw, bh),
                 text,
@@ -159,19 +169,20 @@ class HistoryScene(GuiScene):
         self.render_chart(chart)
 
     def render_chart(self, rect: Any) -> None:
-        import pygame
-
         self.chart_rect = rect
-        surf = pygame.Surface(rect.size, pygame.SRCALPHA)
+        surf = new_surface(rect.size, SRCALPHA)
+        L = self.layout
+        lines: dict[str, list[Point]] = {}
         if self.game is None:
-            title, lines = "Choose a game to see its progress", {}
+            title = "Choose a game to see its progress"
         else:
             rows = [r for r in self.sessions if r["game"] == self.game]
-            label = "Score" if self.measure == "score" else metric_label(self.measure)
-            title = f"{label} of {self.subject} in {self.game}"
-            lines = series(rows, find(self.game), self.measure)
-        font = self.app.font(20 if rect.height > 240 else 16)
-        draw_series_chart(surf, surf.get_rect(), lines, font, title=title)
+            spec = find(self.game)
+            label, lines = chart_series(rows, spec, self.measure)
+            name = spec.title if spec is not None else self.game
+            title = f"{label} of {self.subject} in {name}"
+        font = self.app.font(L.px(20) if rect.height > L.px(240) else L.px(17))
+        draw_series_chart(surf, surf.get_rect(), lines, font, title=title, palette=self.palette)
         self.chart = surf
 
     def draw_content(self, surface: Any, alpha: float) -> None:

@@ -12,7 +12,7 @@ from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any  # Any: pygame events, pygame_gui widgets, values
 
 from game.ui.choice import MenuChoice
-from game.ui.format import session_line
+from game.ui.format import session_line, short_title
 from game.ui.scenes import GuiScene, MessageArea, escape_html
 
 if TYPE_CHECKING:
@@ -352,7 +352,7 @@ class MainMenu(GuiScene):
             elif key == "game":
                 if self.games:
                     titles: list[str | tuple[str, str]] = [
-                        (gspec.title, name) for name, gspec in self.games.items()
+                        (short_title(gspec.title), name) for name, gspec in self.games.items()
                     ]
                     start = next(t for t in titles if t[1] == c.game)
                     el["game"] = UIDropDownMenu(

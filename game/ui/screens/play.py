@@ -77,6 +77,8 @@ class PlayScene(Scene):
         self.instructions = instructions
         self.intro: InstructionsScene | None = None
         self.palette: Palette | None = None
+        #: what the session told the therapist on starting (shown on the console only)
+        self.therapist_notices: list[str] = []
 
     # -- lifecycle -------------------------------------------------------------
     @property
@@ -100,10 +102,11 @@ class PlayScene(Scene):
                 self._finish("aborted")
                 raise
         from game.ui.instructions import seen_before, wants_instructions
-        from game.ui.theme import apply_palette, palette_for
+        from game.ui.theme import apply_palette, apply_text_scale, palette_for
 
         self.palette = palette_for(self._settings())
         apply_palette(view, self.palette)
+        apply_text_scale(view, self.app.ui_scale_setting)
         self.hud = self._make_hud(self.app.size)
         self._tell_view_layout(self.app.size)
         # recorded for every session a person plays: "play again" goes straight to the 3-2-1
@@ -118,8 +121,9 @@ class PlayScene(Scene):
                 sounds=getattr(kit, "sounds", None),
                 countdown_only=played,
             )
-        for notice in self.session.notices:  # e.g. "no model of their own; using the default"
-            self.app.notify(notice, 8.0)
+        # "no model of their own; using the default" is the therapist's business: the
+        # console (window or side panel) shows it, never the subject's screen
+        self.therapist_notices = list(self.session.notices)
         self._listen_to_device_sources()
         mode = self.app.console_mode
         console = self.app.console
@@ -141,13 +145,29 @@ class PlayScene(Scene):
             return None
 
     def _make_hud(self, size: tuple[int, int]) -> Hud:
-        """HUD text scaled with the window height (30 px at 720 px, never below 20 px)."""
+        """HUD text at the UI's scale (window size × the user's text size)."""
+        from game.ui.layout import Layout
         from game.ui.theme import STANDARD
 
-        px = max(20, round(size[1] * 30 / 720))
+        L = Layout.for_window(size, self.app.ui_scale_setting)
+        px = L.px(30)
         return Hud(self.app.font(px), self.app.font(round(px * 1.5)), self.palette or STANDARD)
 
+    @property
+    def replay_of(self) -> int | None:
+        """The recorded session this one plays back (``--device replay``), or None."""
+        if self.options.device != "replay":
+            return None
+        try:
+            return int(self.options.device_options.get("session", ""))
+        except ValueError:
+            return None
+
     def resize(self, size: tuple[int, int]) -> None:
+        from game.ui.theme import apply_text_scale
+
+        if self.view is not None:  # Ctrl + / Ctrl − change the text size with a "resize"
+            apply_text_scale(self.view, self.app.ui_scale_setting)
         self.hud = self._make_hud(size)
         self._view_cache = None
         self._tell_view_layout(size)
@@ -197,7 +217,10 @@ class PlayScene(Scene):
 
     @property
     def title(self) -> str:
-        return self.session.spec.title if self.session is not None else ""
+        """The game's title; a replay says so first (``Replay of #12 · Ring and wire``)."""
+        title = self.session.spec.title if self.session is not None else ""
+        sid = self.replay_of
+        return f"Replay of #{sid} · {title}" if sid is not None else title
 
     # -- input -----------------------------------------------------------------
     def handle(self, events: Sequence[Any]) -> None:

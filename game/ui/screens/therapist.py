@@ -30,9 +30,13 @@ class TherapistOverlay(TherapistControls):
         super().__init__(play)
         self.collapsed = False
 
+    def prepare(self, app: Any) -> None:
+        super().prepare(app)
+        self.say(self.notices_text())  # the session's notices are the therapist's
+
     def reenter(self) -> None:
         self._since_refresh = 0.0
-        self.say("")
+        self.say(self.notices_text())
         for row in self.rows.values():
             row["entry"].set_text("")
         self.refresh()
