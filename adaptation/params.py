@@ -42,9 +42,16 @@ class Parameter:
             return "one of " + ", ".join(self.choices)
         if self.type is bool:
             return "true or false"
-        lo = "-inf" if self.min is None else f"{self.min:g}"
-        hi = "inf" if self.max is None else f"{self.max:g}"
-        return f"[{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
+        if self.type is str:
+            return "text (a file path where it names a file)"
+        unit = f" {self.unit}" if self.unit else ""
+        if self.min is None and self.max is None:
+            return "any number" + unit
+        if self.max is None:
+            return f"at least {self.min:g}{unit}"
+        if self.min is None:
+            return f"at most {self.max:g}{unit}"
+        return f"[{self.min:g}, {self.max:g}]{unit}"
 
     def parse(self, raw: Any) -> Any:
         """Convert ``raw`` (a string from the CLI/menu or a TOML value) and validate it."""

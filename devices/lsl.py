@@ -80,6 +80,9 @@ ResolveScope = machine
 ListenAddress = 127.0.0.1
 [lab]
 KnownPeers = {127.0.0.1}
+[log]
+; warnings and errors only: liblsl's INFO lines are not for the user's terminal
+level = -1
 """
 
 log = logging.getLogger(__name__)

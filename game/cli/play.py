@@ -99,20 +99,46 @@ def _print_summary(summary: dict[str, Any], as_json: bool) -> None:
 
 
 def _human_summary(s: dict[str, Any]) -> str:
+    """The plain summary: rounded numbers with their units, the game's names for its
+    metrics (``LevelSpec.metrics``), one line per element of a dict, file names instead
+    of paths; ``--json`` has every value in full."""
+    from game.programs.progress import format_metric, metric_rows
+    from levels.base import find
+
+    spec = find(s.get("game"))
     rtf = s.get("realtime_factor")
     sid = s.get("session_id")
     head = f"session {sid}" if sid is not None else "session (not recorded)"
+    info = spec.metric("score") if spec is not None else None
+    metrics = s.get("metrics") or {}
+    score = format_metric(float(s["score"]), info) or "–"
+    if info is not None and info.needs and not metrics.get(info.needs):
+        score = f"– (no {info.needs} completed)"
+    label = spec.score_label if spec is not None else "score"
+    unit = ""
+    if info is not None and info.unit and score[:1] != "–" and info.unit not in label:
+        unit = f" {info.unit}"
     lines = [
         f"{head} {s['status']}: {s['game']}, seed {s['seed']}, {s['duration_s']:.1f} s "
         f"in {s['wall_s']:.2f} s" + (f" ({rtf:.0f}x real time)" if rtf else ""),
-        f"score {s['score']:.1f}, {s['samples']} samples",
+        f"{label}: {score}{unit}; {s['samples']} samples",
     ]
     if "frame_ms" in s:
         fm = s["frame_ms"]
         lines.append(f"frames {fm['frames']}: median {fm['median']:.2f} ms, p99 {fm['p99']:.2f} ms")
-    for key, value in (s.get("metrics") or {}).items():
-        lines.append(f"  {key}: {value}")
+    names = list(spec.key_metrics) if spec is not None else []
+    if spec is not None:
+        names += [m.name for m in spec.metrics if m.name not in names and m.name != "score"]
+    for row_label, text in metric_rows(metrics, names or (), spec):
+        lines.append(f"  {row_label}: {_no_path(text)}")
     return "\n".join(lines)
+
+
+def _no_path(text: str) -> str:
+    """A file's name in place of a path (the summary shows no folders of this machine)."""
+    if "/" in text or "\\" in text:
+        return text.replace("\\", "/").rstrip("/").rsplit("/", 1)[-1]
+    return text
 
 
 def _saved_values(game: str) -> dict[str, Any]:

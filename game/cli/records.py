@@ -245,6 +245,7 @@ def cmd_preset(args: argparse.Namespace) -> int:
     subject = args.subject if _is_stored(args, args.subject) else _subject_arg(args.subject)
     store = open_db(args)
     try:
+        _known_subject(store, subject)  # as play and report: never adds a subject silently
         if args.action == "set":
             from game.programs.presets import save_subject_preset
 

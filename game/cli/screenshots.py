@@ -361,6 +361,7 @@ def _shoot_game(
         spec.input_help,
         palette=play.palette,
         sounds=getattr(kit, "sounds", None),
+        text_scale=app.ui_scale_setting,
     )
     frames(app, 2)
     shot("instructions")

@@ -322,7 +322,10 @@ def execute(
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            # None would still bind the HTTP server to 8787 (and warn when that is taken):
+            # an ephemeral loopback port, and no dashboard on it
+            dashboard_address="127.0.0.1:0",
+            scheduler_kwargs={"dashboard": False},
             silence_logs=40,
         )
         client = Client(cluster)

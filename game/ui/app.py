@@ -113,8 +113,6 @@ class App:
         self._windowed_size = (max(size[0], MIN_SIZE[0]), max(size[1], MIN_SIZE[1]))
         self.fullscreen = False
         self.surface = pygame.display.set_mode(self._windowed_size, pygame.RESIZABLE)
-        if fullscreen:
-            self.toggle_fullscreen()
         if input_hub is None:
             from devices.input_hub import InputHub
 
@@ -142,6 +140,8 @@ class App:
         self.console_mode: str
         self.console: ConsoleWindow | None
         self.console_mode, self.console = self._open_console(console)
+        if fullscreen:  # once the scene stack exists: a toggle lays every scene out again
+            self.toggle_fullscreen()
 
     def _open_console(self, asked: str | None) -> tuple[str, ConsoleWindow | None]:
         if asked is None:
@@ -191,20 +191,31 @@ class App:
             new = max((f for f in factors if f < now - 1e-9), default=factors[0])
         else:
             new = 1.0
-        label = next(name for name, f in SCALE_CHOICES if f == new)
+        return self.set_ui_scale(new)
+
+    def set_ui_scale(self, factor: float) -> float:
+        """Text and widget size ``factor`` (one of :data:`game.ui.layout.SCALE_CHOICES`, the
+        settings menu's choice): applied at once and kept in the settings file."""
+        new = float(factor)
+        label = next((name for name, f in SCALE_CHOICES if f == new), f"{new:g}")
         settings = self.settings
-        settings.set("ui_scale", float(new))
+        settings.set("ui_scale", new)
         try:
             settings.save()
             kept = ""
         except (SettingsError, OSError) as exc:
             kept = f" (not saved: {exc})"
-        self._resized()  # every screen lays itself out again at the new scale
-        if self.console is not None and self.console.scene.manager is not None:
-            self.console.scene._ensure_ui()  # the therapist console's window
+        self.relayout()  # every screen lays itself out again at the new scale
         self.notices = [n for n in self.notices if not n.text.startswith("Text size:")]
         self.notify(f"Text size: {label} ({round(new * 100)} %); Ctrl + / Ctrl − / Ctrl 0{kept}")
         return new
+
+    def relayout(self) -> None:
+        """Every screen (and the console window) lays itself out again: after a change of
+        the text size or the palette in the settings."""
+        self._resized()
+        if self.console is not None and self.console.scene.manager is not None:
+            self.console.scene._ensure_ui()  # the therapist console's window
 
     @property
     def ui_scale_setting(self) -> float:
@@ -512,8 +523,51 @@ def _describe_input_event(kind: str, data: dict[str, Any]) -> str:
 
 
 # -- CLI entry points ---------------------------------------------------------
+NO_DISPLAY_EXIT = 1
+
+
+def display_problem() -> str | None:
+    """Why no window can be seen here, or None.
+
+    With no display SDL falls back to its ``offscreen`` (or ``dummy``) driver and
+    the app would run invisibly; unless the user chose that driver
+    (``SDL_VIDEODRIVER``), say so instead.
+    """
+    import os
+
+    if os.environ.get("SDL_VIDEODRIVER"):
+        return None  # a driver the user asked for (tests, screenshots, a headless lab PC)
+    import pygame
+
+    try:
+        pygame.display.init()
+        driver = pygame.display.get_driver()
+    except pygame.error as exc:
+        return f"no display to open a window on ({exc})"
+    if driver in ("offscreen", "dummy"):
+        pygame.display.quit()
+        return (
+            f"no display to open a window on (SDL found none and chose its {driver} driver; "
+            "is DISPLAY set?); 'play GAME --headless' runs without one"
+        )
+    return None
+
+
+def _say_no_display() -> int | None:
+    import sys
+
+    problem = display_problem()
+    if problem is None:
+        return None
+    print(f"main.py: {problem}", file=sys.stderr)
+    return NO_DISPLAY_EXIT
+
+
 def run_menu(args: argparse.Namespace) -> int:
     """``python main.py``: open the window with the main menu. Returns the exit code."""
+    refused = _say_no_display()
+    if refused is not None:
+        return refused
     app = App(
         db=getattr(args, "db", None),
         fullscreen=bool(getattr(args, "fullscreen", False)),
@@ -538,6 +592,9 @@ def run_play(
     the summary of the last session played (``play --json``) once the window
     has closed.
     """
+    refused = _say_no_display()
+    if refused is not None:
+        return refused
     clock = RealClock()
     session = build_session(options, clock=clock)
     try:

@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any  # Any: pygame surfaces and fonts; a view's optional extras
 
 from levels.base import LevelView
-from levels.view import STANDARD, Palette, Sounds, TextCache
+from levels.view import STANDARD, Palette, Sounds, TextCache, view_scale
 
 if TYPE_CHECKING:
     from game.runtime.session import Session
@@ -90,6 +90,7 @@ class InstructionsScene:
         countdown_only: start at the 3-2-1 (the subject has read the page already).
         countdown: False for a game that counts down itself before each run (its
             view's ``counts_down``, as tunnels' rest does): no second 3-2-1.
+        text_scale: the user's text size, over the window's own scale.
     """
 
     def __init__(
@@ -104,6 +105,7 @@ class InstructionsScene:
         auto_start_s: float | None = AUTO_START_S,
         countdown_only: bool = False,
         countdown: bool = True,
+        text_scale: float = 1.0,
     ) -> None:
         self.title = title
         self.lines = tuple(lines)
@@ -112,6 +114,8 @@ class InstructionsScene:
         self.palette = palette
         self.sounds = sounds if sounds is not None else Sounds()
         self.auto_start_s = auto_start_s
+        #: the user's text size (``ui_scale``): the page's text follows it
+        self.text_scale = float(text_scale)
         self.text = TextCache()
         #: "instructions" -> "countdown" -> "go" -> "done"
         self.countdown = countdown
@@ -199,13 +203,13 @@ class InstructionsScene:
 
         p = self.palette
         w, h = surface.get_size()
-        u = min(w / 1280.0, h / 720.0)
+        u = view_scale((w, h), self.text_scale)
         surface.fill(p.bg)
         margin = max(12, int(40 * u))
-        title = self.text.fit(self.title, max(16, round(44 * u)), p.text, w - 2 * margin, bold=True)
+        title = self.text.fit(self.title, round(44 * u), p.text, w - 2 * margin, bold=True)
         surface.blit(title, ((w - title.get_width()) // 2, int(22 * u)))
         y = int(22 * u) + title.get_height() + int(14 * u)
-        prompt_px = max(12, round(26 * u))
+        prompt_px = round(26 * u)
         prompt = "Press Space or Enter, or click, to start"
         if self.auto_start_s is not None:
             prompt += f" (starts by itself in {max(0, math.ceil(self.auto_start_s - self.t))} s)"
@@ -226,14 +230,15 @@ class InstructionsScene:
             ty = y if wide else demo.bottom + int(12 * u)
         else:
             text_x, text_w, ty = margin, w - 2 * margin, y
-        body_px = max(12, round(26 * u))
-        small_px = max(11, round(20 * u))
+        body_px = round(26 * u)
+        small_px = round(20 * u)
         blocks = [(line, body_px, p.text) for line in self.lines]
         if self.controls:
             blocks.append(("How to control it", small_px, p.dim))
             blocks += [(c, small_px, p.dim) for c in self.controls]
-        # shrink the words until they fit above the prompt
-        for shrink in (1.0, 0.9, 0.8, 0.7, 0.6):
+        # shrink the words until they fit above the prompt (never below 12 px at scale 1)
+        floor = 12 / 20
+        for shrink in (1.0, 0.9, 0.8, 0.7, floor):
             rows = self._layout(blocks, text_w, shrink)
             height = sum(img.get_height() + gap for img, gap in rows)
             if ty + height <= bottom:
@@ -248,7 +253,7 @@ class InstructionsScene:
     def _layout(self, blocks, width: int, shrink: float) -> list[tuple[Any, int]]:
         rows: list[tuple[Any, int]] = []
         for text, px, colour in blocks:
-            size = max(11, round(px * shrink))
+            size = max(8, round(px * shrink))
             from levels.view import font
 
             f = font(size)
@@ -285,7 +290,7 @@ class InstructionsScene:
         p = self.palette
         w, h = surface.get_size()
         text = "Go!" if self.phase == "go" else str(self.count())
-        px = max(24, round(min(w / 1280.0, h / 720.0) * 200))
+        px = max(24, round(view_scale((w, h), self.text_scale) * 200))
         colour = p.good if self.phase == "go" else p.text
         img = self.text.render(text, px, colour, bold=True)
         shadow = self.text.render(text, px, p.bg, bold=True)

@@ -290,7 +290,8 @@ def text_findings(
 
     - a text smaller than :func:`min_text_height` at this scale;
     - a text cut by the surface or clip it was drawn into, or outside the window;
-    - two texts whose glyphs overlap (a shadow under its own text excepted).
+    - two texts whose glyphs overlap (a shadow under its own text, and a banner three
+      times the other's size over it, excepted).
     """
     import pygame
 
@@ -328,6 +329,8 @@ def text_findings(
                 continue
             if a.text == b.text and abs(ra.x - rb.x) <= 8 * scale and abs(ra.y - rb.y) <= 8 * scale:
                 continue  # a shadow or outline under its own text
+            if max(a.height, b.height) >= 3 * min(a.height, b.height):
+                continue  # a banner over the game (3, 2, 1): meant to cover what is under it
             add(f"text({a.text[:40]!r})", f"overlaps text({b.text[:40]!r}) at {tuple(both)}")
     return out
 

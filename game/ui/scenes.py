@@ -212,6 +212,13 @@ class Host(Protocol):
 
     def font(self, px: int) -> Any: ...
 
+    def set_ui_scale(self, factor: float) -> float:
+        """Apply and keep the user's text size ``factor``."""
+        ...
+
+    def relayout(self) -> None:
+        """Every screen lays itself out again (a text size or palette change)."""
+
     def inputs(self) -> InputState: ...
 
     def notify(self, text: str, seconds: float = 4.0) -> None: ...

@@ -98,6 +98,9 @@ class MirrorSquareView:
     def set_palette(self, palette: Palette) -> None:
         self.kit.set_palette(palette)
 
+    def set_text_scale(self, factor: float) -> None:
+        self.kit.set_text_scale(factor)
+
     def _positions(self, snap: Mapping[str, Any], alpha: float) -> tuple[float, ...]:
         h, i = snap["healthy"], snap["impaired"]
         cur = tuple(_num(v) for v in (h[0], h[1], i[0], i[1]))
@@ -125,10 +128,10 @@ class MirrorSquareView:
         p = self.kit.palette
         square_c, ring_c = _structure(p)
         w, h = surface.get_size()
-        u = min(w / 1280.0, h / 720.0)  # text and stroke unit
+        u = self.kit.scale((w, h))  # text and stroke unit: the window and the text size
 
         def px(size_720: float) -> int:
-            return max(11, round(size_720 * u))
+            return max(9, round(size_720 * u))
 
         laps = int(_num(snapshot.get("laps_impaired", snapshot.get("laps"))))
         if self._laps_seen is not None and laps > self._laps_seen:
@@ -204,7 +207,7 @@ class MirrorSquareView:
             frac = min(max(_num(speed) / SPEED_MAX, 0.0), 1.0)
             fill = int(frac * (bar_h - 2))
             pygame.draw.rect(surface, colour, (x0 + 1, top + bar_h - 1 - fill, bar_w - 2, fill))
-            img = self.text.fit("speed", px(18), p.dim, max(bar_w, 2 * gap + bar_w))
+            img = self.text.render("speed", px(18), p.dim)
             lx = min(max(x0 + bar_w // 2 - img.get_width() // 2, 2), w - img.get_width() - 2)
             # above the bar: below it sit the start corners, where the handles rest
             surface.blit(img, (lx, top - img.get_height() - max(2, round(4 * u))))
@@ -299,21 +302,33 @@ def comparison_rows(sessions: Sequence[Mapping[str, Any]]) -> list[tuple[str, li
     if len(latest) < 2:
         return []
     conds: list[str] = [c for c in ("unassisted", "fixed-step", "bls") if c in latest]
-    keys = (
-        ("dissimilarity_mean", "dissimilarity", "{:.2f}"),
-        ("adjustment_delay_s", "adjust. delay s", "{:.1f}"),
-        ("mean_velocity_error", "mean speed err mm/s", "{:.1f}"),
-        ("peak_velocity_error", "peak speed err mm/s", "{:.1f}"),
-        ("n_peaks_error", "peaks err", "{:.2f}"),
-        ("force_difference_n", "force diff N", "{:.2f}"),
-        ("position_error_mm", "mirror err mm", "{:.1f}"),
-        ("sparc_impaired", "SPARC impaired", "{:.2f}"),
-        ("sparc_healthy", "SPARC healthy", "{:.2f}"),
-        ("damping_impaired", "K_I N·s/mm", "{:.4f}"),
-        ("damping_healthy", "K_H N·s/mm", "{:.4f}"),
-        ("duration_s", "length s", "{:.0f}"),
+    from levels.mirror_square.metrics import METRICS
+
+    table = {m.name: m for m in METRICS}
+    digits = {"damping_impaired": "{:.4f}", "damping_healthy": "{:.4f}", "duration_s": "{:.0f}"}
+    names = (
+        "dissimilarity_mean",
+        "adjustment_delay_s",
+        "mean_velocity_error",
+        "peak_velocity_error",
+        "n_peaks_error",
+        "force_difference_n",
+        "position_error_mm",
+        "sparc_impaired",
+        "sparc_healthy",
+        "damping_impaired",
+        "damping_healthy",
+        "duration_s",
     )
-    rows: list[tuple[str, list[str]]] = [("metric", conds)]
+    keys = tuple(
+        (
+            n,
+            table[n].title if n in table else "Length (s)",
+            digits.get(n, "{:.1f}" if n in table and table[n].unit else "{:.2f}"),
+        )
+        for n in names
+    )
+    rows: list[tuple[str, list[str]]] = [("Condition", conds)]
     for key, label, fmt in keys:
         vals = []
         for c in conds:

@@ -271,9 +271,10 @@ class RingWireView:
         )
         out = []
         for group, label, unit, value in rows:
-            number = isinstance(value, int | float) and not isinstance(value, bool)
-            if number and math.isfinite(float(value)):
-                out.append((group, label, unit, float(value), 0.0))
+            if isinstance(value, int | float) and not isinstance(value, bool):
+                number = float(value)
+                if math.isfinite(number):
+                    out.append((group, label, unit, number, 0.0))
         return out
 
     # -- 2D overlays ----------------------------------------------------------------------

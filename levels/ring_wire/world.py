@@ -127,10 +127,11 @@ class World:
         return self._pb is not None
 
     def open(self) -> None:
-        import pybullet as pb
+        pb = _import_pybullet()
 
         self._pb = pb
-        self._cid = pb.connect(pb.DIRECT)
+        with _quiet():  # the banner is printed when the first client connects
+            self._cid = pb.connect(pb.DIRECT)
         c = self._cid
         # disconnects on close(), or when the world is collected while open
         self._disconnect = weakref.finalize(self, _disconnect, pb, c)
@@ -300,3 +301,33 @@ class World:
         if not pts:
             return margin
         return min(p[8] for p in pts)
+
+
+@contextlib.contextmanager
+def _quiet() -> Any:
+    """stdout and stderr of this process (the file descriptors: pybullet's C code writes
+    there) sent to the null device meanwhile."""
+    import os
+    import sys
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in saved:
+            os.close(fd)
+
+
+def _import_pybullet() -> Any:
+    """pybullet, imported without its banner ("pybullet build time: ..."): the user's
+    terminal (and ``play --json``'s one JSON object) stay clean."""
+    with _quiet():
+        import pybullet
+    return pybullet

@@ -77,12 +77,18 @@ class TunnelsView:
         self._state_seen: str | None = None
         self._runs_seen: int | None = None
         self._unit = 1.0
+        self._text_unit = 1.0
+        #: the rest between runs, s: a 3-2-1 only when it lasts 3 s or more
+        self.rest_s = float(getattr(config, "rest_s", 3.0))
         self._dot: dict[tuple[int, int, tuple[int, int, int]], Any] = {}
         self._box: dict[tuple[int, int], Any] = {}
 
     # -- theme and sounds ------------------------------------------------------
     def set_palette(self, palette: Palette) -> None:
         self.kit.set_palette(palette)
+
+    def set_text_scale(self, factor: float) -> None:
+        self.kit.set_text_scale(factor)
 
     @property
     def sounds_played(self) -> int:
@@ -154,8 +160,9 @@ class TunnelsView:
         pygame.draw.line(surface, p.dim, (cx, lanes[0].top), (cx, lanes[-1].bottom), 1)
 
     def _px(self, size_720: float) -> int:
-        """A text size given for a 720 px high window, scaled to this one (never below 11 px)."""
-        return max(11, round(size_720 * self._unit))
+        """A text size given for a 1280×720 window, scaled to this one and the user's text
+        size (``kit.scale``)."""
+        return max(9, round(size_720 * self._text_unit))
 
     # -- drawing ---------------------------------------------------------------
     def draw(self, surface: Any, snapshot: Mapping[str, Any], alpha: float) -> None:
@@ -165,6 +172,7 @@ class TunnelsView:
         adapt = snapshot.get("adapt") or {}
         vis = adapt.get("transparency") or [1.0, 1.0]
         self._unit = h / 720.0  # layout unit: sizes are set for 720 px of height
+        self._text_unit = self.kit.scale((w, h))  # text: the window and the text size
         self.scroll = self.scroll_1280 * w / 1280.0  # the same seconds ahead at any width
         joints = tuple(snapshot.get("joints", ("mcp", "pip")))
         self._draw_static(surface, (w, h), joints)
@@ -329,12 +337,16 @@ class TunnelsView:
                         p.text,
                     )
                 )
-                lines.append(("Next run in", small, p.dim))
-            else:
+                if self.rest_s >= 3.0:
+                    lines.append(("Next run in", small, p.dim))
+            elif self.rest_s >= 3.0:
                 lines.append(("Get ready", big, p.text))
-            count = math.ceil(_num(snap.get("countdown")) - 1e-9)
-            if count > 0:  # the game's own 3-2-1 before every run
+            left = _num(snap.get("countdown"))
+            count = math.ceil(left - 1e-9)
+            if self.rest_s >= 3.0 and count > 0:  # the game's own 3-2-1 before every run
                 lines.append((str(count), self._px(150), p.text))
+            elif left > 0:  # a rest shorter than 3 s: no count that would start at 2
+                lines.append(("Get ready…", self._px(60), p.text))
         elif state == "run" and _num(snap.get("survival_s")) < GO_S and self.counts_down:
             lines.append(("Go!", self._px(110), p.good))
         elif state == "done":

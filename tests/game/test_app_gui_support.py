@@ -103,8 +103,36 @@ def click(app: Any, element: Any) -> None:
     frame(app)
 
 
+def _scrolled_into_view(app: Any, entry: Any) -> None:
+    """Scroll the scrolling container holding ``entry`` (if any) until it shows whole."""
+    from pygame_gui.elements import UIScrollingContainer
+
+    manager = entry.ui_manager
+    holders = [
+        el
+        for el in manager.get_sprite_group().sprites()
+        if isinstance(el, UIScrollingContainer) and el.vert_scroll_bar is not None
+    ]
+    for box in holders:
+        inner = box.get_container()
+        if entry.ui_container is not inner:
+            continue
+        bar = box.vert_scroll_bar
+        for _ in range(200):
+            at_end = bar.start_percentage >= 1.0 - bar.visible_percentage
+            if box.rect.contains(entry.rect) or at_end:
+                break
+            step = 1 if entry.rect.bottom > box.rect.bottom else -1
+            bar.set_scroll_from_start_percentage(
+                min(1.0, max(0.0, bar.start_percentage + step * 0.02))
+            )
+            frame(app)
+        return
+
+
 def type_into(app: Any, entry: Any, text: str, *, enter: bool = False) -> None:
     """Click a text entry, select all, type ``text`` (TEXTINPUT events), optionally Enter."""
+    _scrolled_into_view(app, entry)
     click(app, entry)
     entry.set_text("")
     frame(app, [pygame.event.Event(pygame.TEXTINPUT, text=ch) for ch in text])

@@ -175,7 +175,7 @@ def test_human_summary_and_store_commands(
     code, out, _ = run(
         capsys, "play", GAME, "--headless", "--subject", "S01", "--seconds", "0.5", "--db", db
     )
-    assert code == 0 and "session 1 complete" in out and "score" in out
+    assert code == 0 and "session 1 complete" in out and "score" in out.lower()
     run(capsys, "play", GAME, "--headless", "--subject", "S02", "--seconds", "0.5", "--db", db)
     code, out, _ = run(capsys, "sessions", "--db", db)
     assert code == 0 and out.splitlines()[0].split()[:3] == ["id", "subject", "game"]

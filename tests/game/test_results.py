@@ -141,12 +141,14 @@ def test_metric_formatting() -> None:
     assert format_metric(None) == "–"
     assert format_metric(True) == "yes"
     assert format_metric(3) == "3"
-    assert format_metric(0.123456) == "0.1235"
+    assert format_metric(0.123456) == "0.1235"  # 4 significant digits without a table entry
+    assert format_metric(0.003078) == "0.003078" and format_metric(12345.6) == "12346"
     assert format_metric(float("nan")) == "–"
-    assert format_metric([1, 2.5]) == "1, 2.5"
-    assert format_metric(list(range(10))) is None
+    # a list of numbers (one per repetition) shows its mean and how many it averages
+    assert format_metric([1, 2.5]) == "1.75 (mean of 2)"
+    assert format_metric([4.0]) == "4" and format_metric([]) == "–"
     assert format_metric({"a": 1}) is None
-    rows = key_metrics({"mean_error_nm": 0.5, "trace": list(range(100)), "trials": 4})
+    rows = key_metrics({"mean_error_nm": 0.5, "trace": [{"t": 0}], "trials": 4})
     assert rows == [("Mean error (N·m)", "0.5"), ("Trials", "4")]
     assert len(key_metrics({f"m{i}": i for i in range(30)})) == 30  # nothing is capped
     # a dict metric shows one row per element, in the declared order
@@ -209,7 +211,7 @@ def test_history_lists_sessions_charts_and_exports(app, tmp_path) -> None:
     lst = history.el["list"]
     lines = [item["text"] for item in lst.item_list]
     assert len(lines) == 2 and lines[0].startswith(f"#{second.summary['session_id']} ")
-    assert "complete" in lines[0] and PROBE in lines[0]
+    assert "complete" in lines[0]  # the list is of one game: it is not named on every line
     click(app, history.el["export"])  # nothing selected yet
     assert history.message_is_error and "Select a session" in history.message
     click(app, lst.item_list[1]["button_element"])
@@ -385,8 +387,11 @@ def test_results_list_every_key_metric_of_the_game(app) -> None:
     frame(app)
     rows = dict(results.rows)
     assert rows["Best run (s + coins)"] == "16.8"  # the score says which score it is
-    assert rows["RMS error · PIP"] == "0.02" and rows["Gain · PIP"] == "-0.1"
-    assert rows["Visibility · PIP"] == "0.4" and rows["Amplitude"] == "0.7"
+    # the game's table names every metric, its elements and its unit
+    assert rows["RMS tracking error · middle joint (PIP) (N·m)"] == "0.02"
+    assert rows["Assistance gain · middle joint (PIP)"] == "-0.1"
+    assert rows["Cursor visibility · middle joint (PIP)"] == "0.4"
+    assert rows["Task amplitude r0"] == "0.7"
 
 
 def test_a_note_is_kept_with_the_session_where_free_text_is_allowed(app, tmp_path) -> None:

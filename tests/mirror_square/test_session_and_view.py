@@ -84,15 +84,16 @@ def test_conditions_side_by_side() -> None:
         {"metrics": {"condition": "fixed-step", "dissimilarity_mean": math.nan}},
     ]
     rows = comparison_rows(sessions)
-    assert rows[0] == ("metric", ["unassisted", "fixed-step", "bls"])
-    assert rows[1] == ("dissimilarity", ["8.00", "–", "3.00"])
+    assert rows[0] == ("Condition", ["unassisted", "fixed-step", "bls"])
+    # labels and units from the game's metric table, the same words as the results rows
+    assert rows[1] == ("Dissimilarity (mean)", ["8.00", "–", "3.00"])
     assert comparison_rows(sessions[:1]) == []
     # a pre-train sweep is not a condition to compare; the challenge level is shown
     sweep = {"metrics": {"condition": "sweep", "dissimilarity_mean": 20.0}}
     assert comparison_rows([sessions[0], sweep]) == []
     labelled = dict(comparison_rows(sessions + [sweep]))
-    assert labelled["metric"] == ["unassisted", "fixed-step", "bls"]
-    assert "K_H N·s/mm" in labelled and "length s" in labelled
+    assert labelled["Condition"] == ["unassisted", "fixed-step", "bls"]
+    assert "Damping, leading hand (N·s/mm)" in labelled and "Length (s)" in labelled
     # no measurable adjustment is said so, not shown as 0 s
     flat = {
         "metrics": {
@@ -104,7 +105,7 @@ def test_conditions_side_by_side() -> None:
     quick = {
         "metrics": {"condition": "bls", "adjustment_delay_s": 0.0, "adjustment_measurable": True}
     }
-    delay = dict(comparison_rows([flat, quick]))["adjust. delay s"]
+    delay = dict(comparison_rows([flat, quick]))["Adjustment delay (s)"]
     assert delay == ["no measurable adjustment", "0.0"]
     import pygame
 

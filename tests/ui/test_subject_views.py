@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import wave
 
@@ -87,7 +88,13 @@ def test_a_run_that_ends_on_a_wall_says_so_with_the_run_and_a_countdown(tunnels)
     texts = [t for t, _ in surf.texts]
     assert "You touched the wall" in texts
     assert "Run 2: 5.6 s, 4 coins, score 9.6" in texts
-    assert "3" in texts  # 2.4 s to the next run shows as 3, then 2, 1
+    # the default rest (1.5 s) is too short to count 3, 2, 1: no count that starts at 2
+    assert "Get ready…" in texts and not {"1", "2", "3"} & set(texts)
+    long_rest = dataclasses.replace(tunnels.config, rest_s=3.0)
+    texts = [t for t, _ in draw_recording(
+        tunnels.spec.make_view(long_rest), wall_rest(tunnels.snapshot()), (1280, 720)
+    ).texts]  # fmt: skip
+    assert "3" in texts  # a 3 s rest counts: 2.4 s to the next run shows as 3, then 2, 1
     timed_out = wall_rest(tunnels.snapshot())
     timed_out["last_run"] = {**timed_out["last_run"], "reason": "time"}
     texts = [t for t, _ in draw_recording(view, timed_out, (1280, 720)).texts]

@@ -29,13 +29,11 @@ def test_every_game_declares_key_metrics_that_its_sessions_produce(game: str) ->
     metrics = run(game)["metrics"]
     missing = [name for name in spec.key_metrics if name not in metrics]
     assert missing == []
-    rows = metric_rows(metrics, spec.key_metrics)
-    # one row per scalar, one per element of a dict or a short list of numbers (an empty
-    # list is one "–" row): nothing dropped, nothing capped
+    rows = metric_rows(metrics, spec.key_metrics, spec)
+    # one row per scalar and per list of numbers (its mean; an empty list is one "–" row),
+    # one per element of a dict: nothing dropped, nothing capped
     def rows_of(value):
         if isinstance(value, dict):
-            return len(value)
-        if isinstance(value, list) and 0 < len(value) <= 8:
             return len(value)
         return 1
 
@@ -44,21 +42,26 @@ def test_every_game_declares_key_metrics_that_its_sessions_produce(game: str) ->
 
 
 def test_tunnels_shows_rms_error_gain_and_visibility_per_joint() -> None:
+    spec = registered()["tunnels"]
     metrics = run("tunnels")["metrics"]
-    labels = [label for label, _ in metric_rows(metrics, registered()["tunnels"].key_metrics)]
-    for name in ("RMS error", "Gain", "Visibility"):
-        assert f"{name} · MCP" in labels and f"{name} · PIP" in labels
+    labels = [label for label, _ in metric_rows(metrics, spec.key_metrics, spec)]
+    # the game's table names the metrics and the joints in words, with the unit
+    for name in ("RMS tracking error", "Assistance gain", "Cursor visibility"):
+        unit = " (N·m)" if name == "RMS tracking error" else ""
+        assert f"{name} · knuckle (MCP){unit}" in labels
+        assert f"{name} · middle joint (PIP){unit}" in labels
     flat = measures(metrics, ("rms_error",))
     assert flat["rms_error mcp"] == pytest.approx(metrics["rms_error"]["mcp"])
 
 
 def test_mirror_square_shows_condition_laps_and_time_in_symmetry() -> None:
     metrics = run("mirror-square", condition="fixed-step")["metrics"]
-    rows = dict(metric_rows(metrics, registered()["mirror-square"].key_metrics))
+    spec = registered()["mirror-square"]
+    rows = dict(metric_rows(metrics, spec.key_metrics, spec))
     assert rows["Condition"] == "fixed-step"
     assert rows["Laps"] == str(metrics["laps"])
     assert float(rows["Time in symmetry (s)"]) == pytest.approx(
-        metrics["time_in_symmetry_s"], rel=1e-3
+        metrics["time_in_symmetry_s"], rel=5e-3  # 3 significant digits on screen
     )
 
 

@@ -269,7 +269,7 @@ class ConsoleScene(TherapistControls):
             self.plot_rect = None
             return
         line_h = self.line_height("#hint") + L.px(4)
-        msg_h = self.line_height() * 2 + L.px(8)
+        msg_h = self.line_height() * 3 + L.px(8)  # a notice for the therapist fits
         bottom_h = msg_h + 2 * line_h + pad
         scroll = UIScrollingContainer(
             pygame.Rect(pad, top, left_w, h - top - bottom_h), m, allow_scroll_x=False

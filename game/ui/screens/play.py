@@ -120,6 +120,7 @@ class PlayScene(Scene):
                 palette=self.palette,
                 sounds=getattr(kit, "sounds", None),
                 countdown_only=played,
+                text_scale=self.app.ui_scale_setting,
             )
         # "no model of their own; using the default" is the therapist's business: the
         # console (window or side panel) shows it, never the subject's screen

@@ -14,10 +14,35 @@ from __future__ import annotations
 from typing import Any  # Any: pygame rects and events, pygame_gui widgets, parameter values
 
 from game.ui.format import show_value
-from game.ui.scenes import GuiScene, MessageArea
+from game.ui.scenes import GuiScene, MessageArea, escape_html
 from levels.base import LevelSpec
+from levels.params import Parameter
 
 ROW_H = 62
+
+
+def param_label(name: str, row: Parameter) -> str:
+    """Words for a parameter, from its help text: ``training_s`` ("training protocol
+    length (runs repeat)") -> ``Training protocol length``; the identifier itself is
+    shown beside the range, for ``--set NAME=VALUE``."""
+    text = (row.help or "").strip()
+    head, sep, rest = text.partition(":")
+    if sep and len(head) <= 12 and rest.strip():
+        text = rest.strip()  # "λ: weight of ...", "view: tunnel scroll speed ..."
+    for stop in (" (", ";", " = ", ", empty", ": "):
+        text = text.split(stop)[0]
+    text = text.strip().rstrip(".")
+    if not text:
+        return name.replace("_", " ").capitalize()
+    return text[0].upper() + text[1:]
+
+
+def fit_label(text: str, fits: Any) -> str:
+    """``text`` cut at a word boundary, with an ellipsis, until ``fits(text)``."""
+    words = text.split()
+    while len(words) > 1 and not fits(" ".join(words) + "…"):
+        words.pop()
+    return " ".join(words) + ("…" if len(words) < len(text.split()) else "")
 
 
 class ChoiceField:
@@ -133,12 +158,18 @@ class SettingsMenu(GuiScene):
         if not self.rows:
             UILabel(pygame.Rect(8, 0, iw, line_h), "This game has no parameters.", m, scroll)
             y = line_h + L.gap
-        titles = {n: n + ("  (live)" if r.live else "") for n, r in self.rows.items()}
+        y = self._build_display(scroll, y, iw, line_h)
+        titles = {
+            n: param_label(n, r) + (" (live)" if r.live else "") for n, r in self.rows.items()
+        }
         name_w = min(
             max((self.text_width(t) for t in titles.values()), default=0) + L.px(16), iw // 2
         )
         for name, row in self.rows.items():
-            UILabel(pygame.Rect(8, y, name_w, line_h), titles[name], m, scroll)
+            title = titles[name]
+            if self.text_width(title) > name_w - L.px(8):
+                title = fit_label(title, lambda t: self.text_width(t) <= name_w - L.px(8))
+            UILabel(pygame.Rect(8, y, name_w, line_h), title, m, scroll)
             options = list(row.choices) or (["true", "false"] if row.type is bool else [])
             # a drop-down is as wide as its longest choice needs; a number field is narrow
             longest = max((self.text_width(o, kind="drop_down_menu") for o in options), default=0)
@@ -151,7 +182,9 @@ class SettingsMenu(GuiScene):
                 entry.set_text(show_value(self.values[name]))
             self.entries[name] = entry
             default = f"default {show_value(row.default)}"
-            info = default if options else f"{row.describe_range()} · {default}"
+            info = (
+                f"{name} · {default}" if options else f"{name} · {row.describe_range()} · {default}"
+            )
             info_x = 8 + name_w + fw + L.px(12)
             y_next = y + max(line_h, L.row_h)
             if info_x + self.text_width(info, "#hint") <= iw:
@@ -161,7 +194,7 @@ class SettingsMenu(GuiScene):
                 rect = pygame.Rect(24, y_next, iw - 24, hint_line)
                 UILabel(rect, info, m, scroll, object_id="#hint")
                 y_next += hint_line
-            help_text = row.help or " "
+            help_text = escape_html(row.help or " ")
             help_h = self.text_box_height(help_text, iw - 24, "#hint")
             UITextBox(
                 help_text,
@@ -188,6 +221,61 @@ class SettingsMenu(GuiScene):
         )
         el["back"] = UIButton(pygame.Rect(x0 + cw - bw, by, bw, btn_h), "Back (Esc)", m)
 
+    def _build_display(self, scroll: Any, y: int, iw: int, line_h: int) -> int:
+        """The display settings of this computer (text size, high contrast), applied at once."""
+        import pygame
+        from pygame_gui.elements import UILabel
+
+        from game.ui.layout import SCALE_CHOICES
+
+        m = self.manager
+        L = self.layout
+        UILabel(pygame.Rect(8, y, iw - 8, line_h), "Display (this computer)", m, scroll,
+                object_id="#heading")  # fmt: skip
+        y += self.line_height("#heading") + L.px(8)
+        label_w = max(self.text_width(t) for t in ("Text size", "High contrast")) + L.px(16)
+        fw = min(iw - label_w - 16, L.px(220))
+        now = self.app.ui_scale_setting
+        size_name = min(SCALE_CHOICES, key=lambda c: abs(c[1] - now))[0]
+        UILabel(pygame.Rect(8, y, label_w, line_h), "Text size", m, scroll)
+        self.el["text_size"] = ChoiceField(
+            [n for n, _ in SCALE_CHOICES], size_name,
+            pygame.Rect(8 + label_w, y, fw, L.row_h), m, scroll,
+        )  # fmt: skip
+        y += max(line_h, L.row_h) + L.gap
+        UILabel(pygame.Rect(8, y, label_w, line_h), "High contrast", m, scroll)
+        contrast = "on" if self.palette.name == "high-contrast" else "off"
+        self.el["high_contrast"] = ChoiceField(
+            ["off", "on"], contrast, pygame.Rect(8 + label_w, y, fw, L.row_h), m, scroll
+        )
+        y += max(line_h, L.row_h) + L.gap
+        UILabel(pygame.Rect(8, y, iw - 8, line_h), f"Parameters of {self.spec.title}", m, scroll,
+                object_id="#heading")  # fmt: skip
+        return y + self.line_height("#heading") + L.px(8)
+
+    def set_display(self, key: str, value: str) -> bool:
+        """Text size (a choice of :data:`game.ui.layout.SCALE_CHOICES`) or high contrast
+        (``on``/``off``): saved in the settings file and applied to every screen at once."""
+        from game.runtime.settings import SettingsError
+        from game.ui.layout import SCALE_CHOICES
+
+        settings = self.app.settings
+        if key == "text_size":
+            factor = dict(SCALE_CHOICES).get(value)
+            if factor is None:
+                return False
+            self.app.set_ui_scale(factor)  # saves, lays every screen out again, says so
+            return True
+        settings.set("high_contrast", value == "on")
+        try:
+            settings.save()
+            note = ""
+        except (SettingsError, OSError) as exc:
+            note = f" (not saved: {exc})"
+        self.message = f"High contrast {value}{note}."
+        self.app.relayout()  # every screen takes the new palette
+        return True
+
     # -- events ------------------------------------------------------------------
     def on_event(self, event: Any) -> None:
         import pygame
@@ -205,6 +293,11 @@ class SettingsMenu(GuiScene):
                 if event.ui_element is entry:
                     self.check(name, event.text)
         elif event.type == pygame_gui.UI_DROP_DOWN_MENU_CHANGED:
+            for key in ("text_size", "high_contrast"):
+                field = self.el.get(key)
+                if field is not None and event.ui_element is field.dropdown:
+                    self.set_display(key, field.get_text())
+                    return
             for name, entry in self.entries.items():
                 if isinstance(entry, ChoiceField) and event.ui_element is entry.dropdown:
                     self.check(name, entry.get_text())

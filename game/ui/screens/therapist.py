@@ -96,7 +96,7 @@ class TherapistOverlay(TherapistControls):
             pygame.Rect(pad, pad, title_w, row_h), "Therapist", m, panel, object_id="#heading"
         )
         line_h = self.line_height("#hint") + L.px(4)
-        bottom_h = 2 * line_h + self.line_height() * 2 + L.px(12)
+        bottom_h = 2 * line_h + self.line_height() * 3 + L.px(12)
         top = pad + row_h + gap
         scroll_h = h - top - bottom_h - pad
         scroll = UIScrollingContainer(
@@ -107,7 +107,7 @@ class TherapistOverlay(TherapistControls):
         y = self.build_controls(scroll, pad, 0, cw)
         scroll.set_scrollable_area_dimensions((iw - L.px(20), max(y + 10, 10)))
         y = h - bottom_h
-        msg_h = self.line_height() * 2 + L.px(8)
+        msg_h = self.line_height() * 3 + L.px(8)
         el["message"] = MessageArea(
             pygame.Rect(pad, y, iw - 2 * pad, msg_h),
             m,
