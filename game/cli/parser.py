@@ -283,6 +283,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="earlier sessions per game, played headless first (default 1)",
     )  # fmt: skip
     shots.add_argument("--seed", type=_seed, default=7, metavar="N", help="seed of the sessions")
+    shots.add_argument(
+        "--check-only", action="store_true", help="write problems.json only, no PNGs (faster)"
+    )
     db = sub.add_parser("db", help="check the session database")
     dsub = db.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser)
     dsub.required = True

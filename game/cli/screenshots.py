@@ -88,10 +88,12 @@ def text_size_factor(name: str) -> float:
 class Shooter:
     """Captures the app's frames (and the console window's) into PNGs and checks them."""
 
-    def __init__(self, app: Any, out: Path, probe: Any) -> None:
+    def __init__(self, app: Any, out: Path, probe: Any, *, save: bool = True) -> None:
         self.app = app
         self.out = out
         self.probe = probe
+        #: write the PNGs (False: only the checks, e.g. the test suite at 4K)
+        self.save = save
         self.problems: list[Problem] = []
         self.shots: list[Path] = []
         w, h = app.size
@@ -108,7 +110,6 @@ class Shooter:
 
     def shoot(self, screen: str) -> Any:
         """Draw the app's visible scenes into a probe surface, save it, check it."""
-        import pygame
 
         from game.ui.layout import ink_findings, layout_findings, text_findings
         from game.ui.scenes import GuiScene
@@ -134,9 +135,7 @@ class Shooter:
                 per_scene.append(self.probe.texts(frame)[before:])
         finally:
             app.surface = display
-        path = self.out / f"{screen}.png"
-        pygame.image.save(frame, str(path))
-        self.shots.append(path)
+        self._save(frame, screen)
         for texts in per_scene:
             self._add(screen, text_findings(texts, size, scale), self.size_text)
         for scene in visible:
@@ -147,7 +146,6 @@ class Shooter:
 
     def shoot_console(self, screen: str) -> None:
         """The console window's scene, drawn into a probe surface of the window's size."""
-        import pygame
 
         from game.ui.layout import ink_findings, layout_findings, text_findings
 
@@ -160,15 +158,21 @@ class Shooter:
         size = console.size
         frame = self.probe.surface(size)
         scene.draw(frame, 1.0)
-        path = self.out / f"{screen}.png"
-        pygame.image.save(frame, str(path))
-        self.shots.append(path)
+        self._save(frame, screen)
         scale = self._scale(size)
         label = f"{size[0]}x{size[1]}"
         self._add(screen, text_findings(self.probe.texts(frame), size, scale), label)
         if scene.manager is not None:
             self._add(screen, layout_findings(scene.manager, size), label)
             self._add(screen, ink_findings(scene.manager, frame, size, scale), label)
+
+    def _save(self, frame: Any, screen: str) -> None:
+        import pygame
+
+        path = self.out / f"{screen}.png"
+        self.shots.append(path)
+        if self.save:
+            pygame.image.save(frame, str(path))
 
     @contextmanager
     def warnings_as_problems(self, screen: Callable[[], str]) -> Iterator[None]:
@@ -231,6 +235,7 @@ def run(
     seconds: float = 6.0,
     history: int = 1,
     seed: int = 7,
+    save: bool = True,
 ) -> list[Problem]:
     """Shoot every screen (module docstring) into ``out``; returns the problems found."""
     from levels.base import get, registered
@@ -256,7 +261,7 @@ def run(
             encoding="utf-8",
         )
         _earlier_sessions(db, names, history, seconds, seed)
-        return _shoot_all(size, out, db, settings, names, seconds, seed)
+        return _shoot_all(size, out, db, settings, names, seconds, seed, save)
 
 
 def _earlier_sessions(db: Path, names: Sequence[str], n: int, seconds: float, seed: int) -> None:
@@ -282,6 +287,7 @@ def _shoot_all(
     names: Sequence[str],
     seconds: float,
     seed: int,
+    save: bool = True,
 ) -> list[Problem]:
     from game.runtime.loop import ManualClock
     from game.ui.app import App
@@ -296,7 +302,7 @@ def _shoot_all(
             console="window",
             max_frames_behind=30,
         )
-        shooter = Shooter(app, out, probe)
+        shooter = Shooter(app, out, probe, save=save)
         current = ["start"]
         try:
             with shooter.warnings_as_problems(lambda: current[0]):
@@ -447,6 +453,7 @@ def cmd_screenshots(args: argparse.Namespace) -> int:
             seconds=args.seconds,
             history=args.history,
             seed=args.seed,
+            save=not args.check_only,
         )
     except KeyError as exc:
         raise UsageError(str(exc.args[0]) if exc.args else str(exc)) from None
@@ -455,7 +462,8 @@ def cmd_screenshots(args: argparse.Namespace) -> int:
         encoding="utf-8",
     )
     shots = len(list(out.glob("*.png")))
-    print(f"{shots} screens in {out}; {len(problems)} problem(s) in {out / 'problems.json'}")
+    where = f"{shots} screens in {out}" if not args.check_only else "screens checked"
+    print(f"{where}; {len(problems)} problem(s) in {out / 'problems.json'}")
     for p in problems[:20]:
         print(f"  {p.screen}: {p.widget} {p.problem}", file=sys.stderr)
     if len(problems) > 20:

@@ -179,7 +179,7 @@ def draw_series_chart(
     lo, hi = nice_range(min(ys), max(ys), steps)
     ticks_y = tick_labels(lo, hi, steps)
     label_w = max(font.size(t)[0] for _, t in ticks_y)
-    below = (1 if small else 2) * line_h + pad
+    below = (1 if small else 3) * line_h + pad  # numbers, days and the axis' name
     plot = pygame.Rect(
         rect.x + pad + label_w + pad,
         rect.y + pad + line_h + pad // 2,
@@ -225,7 +225,7 @@ def draw_series_chart(
                 right_edge = lx + lab.get_width() + pad
             surface.blit(lab, (lx, plot.bottom + u * 3 + row * line_h))
     if not small:
-        axis_text = unit_label or "session (day of the first session that day)"
+        axis_text = unit_label or "session, by date"
         axis = render_text(font, fit_text(font, axis_text, plot.width // 2), dim)
         surface.blit(axis, (plot.right - axis.get_width(), plot.bottom + u * 3 + 2 * line_h))
     legend: list[tuple[str, tuple[int, int, int], str]] = []
@@ -329,7 +329,8 @@ def draw_rows(
     col_w = rect.width // max(1, columns)
     gap = font.size("  ")[0]
     label_w = max(font.size(a)[0] for a, _ in rows) + gap
-    lw = min(label_w, col_w * 3 // 5)
+    value_w = max(font.size(b)[0] for _, b in rows) + gap
+    lw = min(label_w, max(col_w * 3 // 5, col_w - value_w))  # labels whole when they fit
     for i, (label, value) in enumerate(rows):
         c, r = divmod(i, per_col)
         x, y = rect.x + c * col_w, rect.y + r * row_h

@@ -209,8 +209,8 @@ class MirrorSquareView:
             pygame.draw.rect(surface, colour, (x0 + 1, top + bar_h - 1 - fill, bar_w - 2, fill))
             img = self.text.render("speed", px(18), p.dim)
             lx = min(max(x0 + bar_w // 2 - img.get_width() // 2, 2), w - img.get_width() - 2)
-            # above the bar: below it sit the start corners, where the handles rest
-            surface.blit(img, (lx, top - img.get_height() - max(2, round(4 * u))))
+            # under the bar (above it the hands' names may reach over it in a narrow view)
+            surface.blit(img, (lx, top + bar_h + max(2, round(4 * u))))
         # symmetry meter, centred below the squares, with its word
         err = _num(snapshot.get("mirror_error_mm", 0.0), math.inf)
         tol = max(_num(snapshot.get("symmetry_tol_mm", self.config.symmetry_tol_mm)), 1e-9)

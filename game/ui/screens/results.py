@@ -36,7 +36,7 @@ from game.programs.progress import (
 from game.runtime.options import SessionOptions
 from game.ui.charts import draw_rows, draw_series_chart, draw_table, rows_height
 from game.ui.choice import MenuChoice, PlanReturn
-from game.ui.format import format_duration, key_metrics
+from game.ui.format import format_duration, key_metrics, short_title
 from game.ui.scenes import GuiScene, MessageArea
 from levels.base import LevelSpec, find
 from levels.view import new_surface
@@ -197,7 +197,7 @@ class ResultsScene(GuiScene):
         rows = [
             (label, score_text),
             ("Duration", format_duration(float(s.get("duration_s", 0.0)))),
-            ("Game", spec.title if spec is not None else str(s.get("game", ""))),
+            ("Game", short_title(spec.title) if spec is not None else str(s.get("game", ""))),
             ("Subject", str(s.get("subject") or "–")),
             ("Session", f"#{sid}" if sid is not None else "not recorded"),
         ]
@@ -304,7 +304,7 @@ class ResultsScene(GuiScene):
             error=bool(warn or self.history_error),
         )
         body = pygame.Rect(M, top, w - 2 * M, msg_y - L.px(4) - top)
-        wide = body.width >= L.px(760)
+        wide = body.width >= L.px(900)  # rows and chart side by side
         left_w = body.width * 9 // 20 if wide else body.width
         big, small = L.px(26), L.px(18)
         if wide:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any  # Any: pygame rects and events, pygame_gui widgets, parameter values
 
-from game.ui.format import show_value
+from game.ui.format import short_title, show_value
 from game.ui.scenes import GuiScene, MessageArea, escape_html
 from levels.base import LevelSpec
 from levels.params import Parameter
@@ -230,9 +230,10 @@ class SettingsMenu(GuiScene):
 
         m = self.manager
         L = self.layout
-        UILabel(pygame.Rect(8, y, iw - 8, line_h), "Display (this computer)", m, scroll,
+        head_h = self.line_height("#heading") + L.px(6)
+        UILabel(pygame.Rect(8, y, iw - 8, head_h), "Display (this computer)", m, scroll,
                 object_id="#heading")  # fmt: skip
-        y += self.line_height("#heading") + L.px(8)
+        y += head_h + L.px(4)
         label_w = max(self.text_width(t) for t in ("Text size", "High contrast")) + L.px(16)
         fw = min(iw - label_w - 16, L.px(220))
         now = self.app.ui_scale_setting
@@ -249,9 +250,10 @@ class SettingsMenu(GuiScene):
             ["off", "on"], contrast, pygame.Rect(8 + label_w, y, fw, L.row_h), m, scroll
         )
         y += max(line_h, L.row_h) + L.gap
-        UILabel(pygame.Rect(8, y, iw - 8, line_h), f"Parameters of {self.spec.title}", m, scroll,
+        UILabel(pygame.Rect(8, y, iw - 8, head_h), f"Parameters: {short_title(self.spec.title)}", m,
+                scroll,
                 object_id="#heading")  # fmt: skip
-        return y + self.line_height("#heading") + L.px(8)
+        return y + head_h + L.px(4)
 
     def set_display(self, key: str, value: str) -> bool:
         """Text size (a choice of :data:`game.ui.layout.SCALE_CHOICES`) or high contrast
