@@ -316,7 +316,7 @@ class RingWireView:
         r = px(18)
         step = 2 * r + px(10)
         x0 = w - margin - 4 * step + px(10)
-        title = text.render("Last 4 repetitions", px(16), p.dim)
+        title = text.render("Last 4 repetitions", px(18), p.dim)
         surface.blit(title, (w - margin - title.get_width(), margin))
         cy = margin + title.get_height() + r + px(4)
         for i in range(4):
@@ -324,7 +324,7 @@ class RingWireView:
             if i < len(perfs) and math.isfinite(float(perfs[i])):
                 col = performance_colour(perfs[i])
                 pygame.draw.circle(surface, col, (cx, cy), r)
-                value = text.render(f"{float(perfs[i]):.2f}", px(14), p.text)
+                value = text.render(f"{float(perfs[i]):.2f}", px(17), p.text)
                 surface.blit(value, (cx - value.get_width() // 2, cy + r + px(2)))
             else:
                 pygame.draw.circle(surface, p.dim, (cx, cy), r, max(1, px(2)))
