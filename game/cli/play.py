@@ -118,6 +118,8 @@ def _human_summary(s: dict[str, Any]) -> str:
     unit = ""
     if info is not None and info.unit and score[:1] != "–" and info.unit not in label:
         unit = f" {info.unit}"
+    if "(" in label:  # the game's name for its score says what it counts
+        unit = ""
     lines = [
         f"{head} {s['status']}: {s['game']}, seed {s['seed']}, {s['duration_s']:.1f} s "
         f"in {s['wall_s']:.2f} s" + (f" ({rtf:.0f}x real time)" if rtf else ""),

@@ -230,7 +230,9 @@ class RigidParts:
             rot, pos = poses[k]  # type: ignore[misc]  # None was left out above
             R[k] = rot
             t[k] = pos
-        sel = np.isin(self.part, shown) & self.ok
+        visible = np.zeros(self.n_parts, dtype=bool)
+        visible[shown] = True
+        sel = visible[self.part] & self.ok
         part = self.part[sel]
         Rq = R[part]
         normal = np.matmul(Rq, self.normal[sel][:, :, None])[:, :, 0]

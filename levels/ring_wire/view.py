@@ -107,7 +107,7 @@ class RingWireView:
         ]
         self._wire_quads = tube(wire.points, wire.tangents, 0.001, sides=6)
         self._post = box((0.0015, 0.012, 0.0015))
-        self._torus = torus(0.006, 0.001, 16, 6)
+        self._torus = torus(0.006, 0.001, 14, 5)  # fine enough at 4K, a third fewer faces
         self._jaw = box((0.0015, 0.0015, 0.004))
         self._shaft = transform(box((0.0008, 0.0008, 0.02)), np.eye(3), (0.0, 0.0, 0.024))
         self._cube = transform(box((0.006, 0.006, 0.006)), np.eye(3), CUBE_AT)

@@ -192,7 +192,7 @@ class ResultsScene(GuiScene):
         score = float(s.get("score", math.nan))
         score_text = "–" if self.no_data() is not None else format_metric(score, info) or "–"
         label = spec.score_label if spec is not None else "Score"
-        if info is not None and info.unit and info.unit not in label:
+        if info is not None and info.unit and info.unit not in label and "(" not in label:
             label = f"{label} ({info.unit})"
         rows = [
             (label, score_text),
