@@ -479,11 +479,11 @@ def results_figure_data(summary: Mapping[str, Any], sessions: Any) -> dict[str, 
     metrics = metrics if isinstance(metrics, Mapping) else {}
     perf = _finite(metrics.get("performance"))
     alpha = _finite(metrics.get("assistance"))
-    per_session = []
-    for n, s in enumerate(sessions or (), 1):
+    per_session: list[tuple[str, float, float]] = []
+    for s in sessions or ():
         m = s.get("metrics") if isinstance(s, Mapping) else None
         if isinstance(m, Mapping) and isinstance(m.get("assistance"), list):
-            label = m.get("session_index") or n
+            label = len(per_session) + 1  # by number, as every progress chart counts them
             p_mean, a_mean = _mean(m.get("performance")), _mean(m.get("assistance"))
             per_session.append(
                 (

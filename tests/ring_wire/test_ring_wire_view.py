@@ -111,7 +111,7 @@ def test_results_figure_data_is_this_session_and_one_point_per_session() -> None
     assert data["performance"][0] == 0.5 and math.isnan(data["performance"][1])
     assert data["assistance"][:2] == [0.5, 0.4] and math.isnan(data["assistance"][2])
     labels = [label for label, _p, _a in data["sessions"]]
-    assert labels == ["1", "2", "3"]
+    assert labels == ["1", "2", "3"]  # by number among the sessions with data
     # per session: the mean performance and mean α of its repetitions (hand-computed)
     assert data["sessions"][0][1:] == pytest.approx((0.25, 1.0))
     assert data["sessions"][2][1:] == pytest.approx((0.55, 0.45))
@@ -120,7 +120,7 @@ def test_results_figure_data_is_this_session_and_one_point_per_session() -> None
     (_label, p, a) = results_figure_data(now, [empty])["sessions"][0]
     assert math.isnan(p) and math.isnan(a)
     many = [_summary([0.5], [0.1], i) for i in range(1, 15)]
-    assert results_figure_data(now, many)["sessions"][0][0] == "5"  # the last 10
+    assert results_figure_data(now, many)["sessions"][0][0] == "5"  # the last 10 of 14
     assert results_figure_data({"metrics": {}}, []) is None
 
 
