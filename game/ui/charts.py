@@ -64,16 +64,16 @@ def tick_decimals(lo: float, step: float, n: int) -> int:
 
 
 def tick_labels(lo: float, hi: float, n: int) -> list[tuple[float, str]]:
-    """(value, text) of the ``n + 1`` grid lines from ``lo`` to ``hi``: enough decimals for
-    the step (:func:`tick_decimals`), ``-0`` written as ``0``."""
+    """(value, text) of the ``n + 1`` grid lines from ``lo`` to ``hi``: as many decimals as
+    the step needs (:func:`tick_decimals`), the same for every line; ``-0`` written ``0``."""
     step = (hi - lo) / n
     decimals = tick_decimals(lo, step, n)
     out = []
     for k in range(n + 1):
         v = lo + k * step
         text = f"{v:.{decimals}f}"
-        if text.lstrip("-").strip("0.") == "":
-            text = "0"
+        if float(text) == 0.0:
+            text = text.lstrip("-")
         out.append((v, text))
     return out
 

@@ -306,3 +306,35 @@ def test_cli_passes_console_to_the_app(monkeypatch, tmp_path) -> None:
     assert cli.main(["--console", "off", "--db", str(tmp_path / "s.db")]) == 0
     assert seen["menu"] == "off"
     assert cli.main(["--console", "nonsense"]) != 0
+
+
+def test_a_plotted_metric_keeps_being_sampled_when_another_appears() -> None:
+    """A metric that appears later (mirror-square's dissimilarity_final after the first
+    windows) never pushes an earlier one out of the plots: no plot freezes."""
+
+    class Growing(FakeLevel):
+        def metrics(self) -> dict:
+            self.calls += 1
+            out = {"a": 1.0 * self.calls, "c": 3.0}
+            if self.calls > 1:
+                out = {"a": 1.0 * self.calls, "b": 2.0, "c": 3.0}
+            return out
+
+    session = fake_session(key_metrics=("a", "b", "c"))
+    session.level = Growing()
+    trends = TrendRecorder(session, metrics_period_s=1.0, max_metrics=2)
+    for i in range(1, 6):
+        session.t = float(i)
+        trends.sample()
+    groups = dict(trends.plot_groups())
+    assert len(groups["c"][0].v) == 5  # chosen first, sampled every time since
+    assert "b" not in groups  # came later, past the cap
+
+
+def test_trends_know_the_bounds_of_what_they_plot() -> None:
+    session = fake_session()
+    trends = TrendRecorder(session)
+    session.t = 0.5
+    trends.sample()
+    (mcp, _pip) = dict(trends.plot_groups())["Assistance"]
+    assert (mcp.lower, mcp.upper) == (-1.0, 1.0)  # the channel's own range

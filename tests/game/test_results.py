@@ -409,3 +409,55 @@ def test_a_note_is_kept_with_the_session_where_free_text_is_allowed(app, tmp_pat
     assert results.el["message"].text == "Note saved."
     with SessionStore(tmp_path / "sessions.db") as store:
         assert store.note(results.summary["session_id"]) == "tired today, stopped twice"
+
+
+# -- what the results screen says around the numbers ----------------------------------
+def test_a_session_without_a_completed_repetition_says_no_data_not_zero(app) -> None:
+    metrics = {"repetitions": 0, "performance": [], "mean_performance": None}
+    summary = {"game": "ring-wire", "status": "complete", "score": 0.0, "duration_s": 40.0,
+               "subject": None, "session_id": None, "metrics": metrics}  # fmt: skip
+    results = app.stack.push(ResultsScene(summary))
+    frame(app)
+    assert results.el["title"].text == "Session over: no data"
+    assert results.rows[0] == ("Mean performance (%)", "–")  # the headline is missing, not 0
+    assert "No repetitions completed" in results.el["message"].text
+
+
+def test_a_replay_is_titled_with_its_source_session(app) -> None:
+    start_play(app)
+    first = run_until_results(app)
+    sid = first.summary["session_id"]
+    options = SessionOptions(game=PROBE, device="replay", device_options={"session": str(sid)},
+                             db=app.db_path, record=False)  # fmt: skip
+    play = app.stack.replace(PlayScene(options))
+    frame(app)
+    assert play.title.startswith(f"Replay of #{sid} · ")  # marked as a replay during play
+    results = run_until_results(app)
+    day = first.sessions[-1]["started_at"][:10] if first.sessions else ""
+    assert results.el["title"].text.startswith(f"Replay of #{sid} (S01, ")
+    assert day and day[:4] in results.el["title"].text
+    assert results.el["again"].text == "Replay again"
+
+
+def test_the_note_field_reminds_not_to_identify_anyone(app) -> None:
+    start_play(app)
+    results = run_until_results(app)
+    reminder = results.el["note_reminder"].text
+    assert "identif" in reminder and reminder in (
+        "Notes stay in this lab's database. Do not write names, dates of birth or anything "
+        "else that identifies the subject.",
+        "No names or identifying details in notes.",
+    )
+
+
+def test_a_sweep_on_too_few_samples_warns_with_its_own_block(app) -> None:
+    sweep = {"windows": 8, "samples": 8, "k_star": [0.004], "model_path": "/x/y/S01.npz"}
+    summary = {"game": "mirror-square", "status": "complete", "score": 10.0, "duration_s": 60.0,
+               "subject": None, "session_id": None,
+               "metrics": {"condition": "sweep", "sweep": sweep}}  # fmt: skip
+    results = app.stack.push(ResultsScene(summary))
+    frame(app)
+    assert results.el["title"].text == "Sweep: warning"
+    assert "only 8 samples" in results.el["message"].text and results.el["message"].error
+    rows = dict(results.rows)
+    assert rows["Samples trained on"] == "8" and rows["Model saved as"] == "S01.npz"

@@ -148,7 +148,7 @@ class ResultsScene(GuiScene):
         """``Replay of #12 (S01, 2026-12-02)``."""
         sid = self.replay_of
         row = self._source
-        subject = (row or {}).get("subject") or "no subject"
+        subject = (row or {}).get("subject_id") or (row or {}).get("subject") or "no subject"
         day = format_local((row or {}).get("started_at"), "%Y-%m-%d")
         return f"Replay of #{sid} ({subject}, {day})" if day else f"Replay of #{sid} ({subject})"
 
