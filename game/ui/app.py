@@ -461,20 +461,30 @@ class App:
     def _draw_notices(self, surface: Any) -> None:
         """The notices, newest at the bottom right, in the UI's scale; a notice wider
         than the window is wrapped at word boundaries, never cut."""
+        from game.ui.theme import palette_for
+        from levels.view import render_text
+
         L = Layout.for_window(surface.get_size(), self.ui_scale_setting)
-        font = self.font(max(12, L.px(22)))
+        try:
+            palette = palette_for(self.settings)
+        except Exception:  # an unreadable settings file: the standard colours
+            from levels.view import STANDARD as palette
+        font = self.font(L.px(22))
         pad, gap = L.px(12), L.px(8)
         width = surface.get_width() - 2 * pad - L.px(16)
         y = surface.get_height() - pad
         for notice in reversed(self.notices):
             lines = _wrap(notice.text, font, width)
-            imgs = [font.render(line, True, (255, 255, 255)) for line in lines]
+            imgs = [render_text(font, line, palette.text) for line in lines]
             w = max(img.get_width() for img in imgs)
             h = sum(img.get_height() for img in imgs)
             box = self.pg.Rect(0, 0, w, h)
             box.bottomright = (surface.get_width() - pad, y)
             self.pg.draw.rect(
-                surface, (40, 40, 60), box.inflate(L.px(16), L.px(10)), border_radius=L.px(6)
+                surface, palette.panel, box.inflate(L.px(16), L.px(10)), border_radius=L.px(6)
+            )
+            self.pg.draw.rect(
+                surface, palette.line, box.inflate(L.px(16), L.px(10)), 1, border_radius=L.px(6)
             )
             top = box.top
             for img in imgs:

@@ -140,11 +140,16 @@ def gui_theme(palette: Palette = STANDARD, base: Mapping[str, Any] | None = None
         "hovered_border": _hex(palette.accent),
         "text_cursor": _hex(palette.text),
     }
-    for block in theme.values():
+    #: text that carries a meaning keeps it: a message, an error, a hint
+    meaning = {"#message": palette.good, "#error": palette.warn, "#hint": palette.dim,
+               "#centre_hint": palette.dim}  # fmt: skip
+    for name, block in theme.items():
         if not isinstance(block, dict):
             continue
         own = block.setdefault("colours", {})
         for key in list(own) or list(colours):
             if key in colours and not str(own.get(key, "")).endswith("00000000"):
                 own[key] = colours[key]  # transparent backgrounds stay transparent
+        if name in meaning:
+            own["normal_text"] = _hex(meaning[name])
     return theme

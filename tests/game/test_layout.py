@@ -16,6 +16,7 @@ from game.ui.screens.main_menu import MainMenu
 from game.ui.screens.results import ResultsScene
 from game.ui.screens.settings_menu import SettingsMenu
 from levels.base import registered
+from levels.view import STANDARD
 
 SIZES = [(640, 360), (900, 600), (1280, 720)]
 GAMES = sorted(registered())
@@ -265,6 +266,6 @@ def test_a_long_notice_wraps_inside_a_small_window(tmp_path) -> None:
         app.notify(text)
         frame(app)  # drawn without error; the wrapped box stays on screen
         surf = app.surface
-        assert surf.get_at((8, surf.get_height() - 30))[:3] != (40, 40, 60)  # left margin kept
+        assert surf.get_at((8, surf.get_height() - 30))[:3] != STANDARD.panel  # left margin kept
     finally:
         app.close()

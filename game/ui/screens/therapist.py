@@ -128,9 +128,7 @@ class TherapistOverlay(TherapistControls):
         # the game leaves this strip to the panel: clear it (the panel is translucent)
         w, h = surface.get_size()
         pw = self.panel_width((w, h))
-        surface.fill(self.panel_background, (w - pw, 0, pw, h))
-
-    panel_background = (27, 29, 38)
+        surface.fill(self.palette.panel, (w - pw, 0, pw, h))
 
     def set_collapsed(self, collapsed: bool) -> None:
         """Collapse the panel to a strip (True) or expand it; the game is laid out again."""
