@@ -264,6 +264,7 @@ def cmd_preset(args: argparse.Namespace) -> int:
     store = open_db(args) if args.action == "set" else read_db(args)
     try:
         subject = store_subject(store, args.subject)
+        _known_subject(store, subject)  # as play and report: never adds a subject silently
         if args.action == "set":
             from game.programs.presets import save_subject_preset
 

@@ -49,6 +49,7 @@ __all__ = [
     "Palette",
     "TextCache",
     "apply_palette",
+    "apply_text_scale",
     "contrast_ratio",
     "font",
     "font_path",
@@ -101,6 +102,15 @@ def apply_palette(view: LevelView, palette: Palette) -> bool:
     return True
 
 
+def apply_text_scale(view: LevelView, factor: float) -> bool:
+    """Give ``view`` the user's text size (``ui_scale``) when it takes one; True when it did."""
+    setter = getattr(view, "set_text_scale", None)
+    if not callable(setter):
+        return False
+    setter(factor)
+    return True
+
+
 def _hex(rgb: tuple[int, int, int]) -> str:
     return "#{:02x}{:02x}{:02x}".format(*rgb)
 
@@ -130,11 +140,16 @@ def gui_theme(palette: Palette = STANDARD, base: Mapping[str, Any] | None = None
         "hovered_border": _hex(palette.accent),
         "text_cursor": _hex(palette.text),
     }
-    for block in theme.values():
+    #: text that carries a meaning keeps it: a message, an error, a hint
+    meaning = {"#message": palette.good, "#error": palette.warn, "#hint": palette.dim,
+               "#centre_hint": palette.dim}  # fmt: skip
+    for name, block in theme.items():
         if not isinstance(block, dict):
             continue
         own = block.setdefault("colours", {})
         for key in list(own) or list(colours):
             if key in colours and not str(own.get(key, "")).endswith("00000000"):
                 own[key] = colours[key]  # transparent backgrounds stay transparent
+        if name in meaning:
+            own["normal_text"] = _hex(meaning[name])
     return theme

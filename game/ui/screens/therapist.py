@@ -30,9 +30,13 @@ class TherapistOverlay(TherapistControls):
         super().__init__(play)
         self.collapsed = False
 
+    def prepare(self, app: Any) -> None:
+        super().prepare(app)
+        self.say(self.notices_text())  # the session's notices are the therapist's
+
     def reenter(self) -> None:
         self._since_refresh = 0.0
-        self.say("")
+        self.say(self.notices_text())
         for row in self.rows.values():
             row["entry"].set_text("")
         self.refresh()
@@ -92,7 +96,7 @@ class TherapistOverlay(TherapistControls):
             pygame.Rect(pad, pad, title_w, row_h), "Therapist", m, panel, object_id="#heading"
         )
         line_h = self.line_height("#hint") + L.px(4)
-        bottom_h = 2 * line_h + self.line_height() * 2 + L.px(12)
+        bottom_h = 2 * line_h + self.line_height() * 3 + L.px(12)
         top = pad + row_h + gap
         scroll_h = h - top - bottom_h - pad
         scroll = UIScrollingContainer(
@@ -103,7 +107,7 @@ class TherapistOverlay(TherapistControls):
         y = self.build_controls(scroll, pad, 0, cw)
         scroll.set_scrollable_area_dimensions((iw - L.px(20), max(y + 10, 10)))
         y = h - bottom_h
-        msg_h = self.line_height() * 2 + L.px(8)
+        msg_h = self.line_height() * 3 + L.px(8)
         el["message"] = MessageArea(
             pygame.Rect(pad, y, iw - 2 * pad, msg_h),
             m,
@@ -124,9 +128,7 @@ class TherapistOverlay(TherapistControls):
         # the game leaves this strip to the panel: clear it (the panel is translucent)
         w, h = surface.get_size()
         pw = self.panel_width((w, h))
-        surface.fill(self.panel_background, (w - pw, 0, pw, h))
-
-    panel_background = (27, 29, 38)
+        surface.fill(self.palette.panel, (w - pw, 0, pw, h))
 
     def set_collapsed(self, collapsed: bool) -> None:
         """Collapse the panel to a strip (True) or expand it; the game is laid out again."""
