@@ -13,6 +13,7 @@ Statistics (scipy.stats), each with an effect size and a 95 % bootstrap CI
 from __future__ import annotations
 
 import csv
+import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -24,6 +25,23 @@ from game.study.spec import Statistic, StudySpec, SubjectOutcome
 
 ALPHA = 0.05
 BOOTSTRAP = 2000
+
+
+def with_outcomes(spec: StudySpec, row: Mapping[str, Any]) -> dict[str, Any]:
+    """A session row with every session outcome of ``spec``: one the row lacks (a
+    spec's outcome added after its sessions ran) is read from the row's metrics."""
+    out = dict(row)
+    missing = [o for o in spec.session_outcomes if o not in out]
+    if missing:
+        from game.study.runner import flat_metric
+
+        try:
+            metrics = json.loads(str(row.get("metrics_json") or "{}"))
+        except ValueError:
+            metrics = {}
+        for name in missing:
+            out[name] = flat_metric(metrics if isinstance(metrics, dict) else {}, name)
+    return out
 
 
 def subject_values(
@@ -70,29 +88,66 @@ def _finite(values: Sequence[float]) -> np.ndarray:
     return arr[np.isfinite(arr)]
 
 
+#: the smallest sample a bootstrap CI is given for: below it a percentile
+#: interval is made of a handful of distinct resamples and means nothing
+MIN_CI_N = 5
+#: a CI is given only when at least this share of the resamples has an effect
+#: (a resample of identical values has no spread, and no d_z or g)
+MIN_CI_SHARE = 0.9
+
+
 def _boot_ci(
-    rng: np.random.Generator, samples: Sequence[np.ndarray], effect: Callable[..., float]
-) -> tuple[float, float]:
+    rng: np.random.Generator,
+    samples: Sequence[np.ndarray],
+    effect: Callable[..., float],
+    *,
+    needs_spread: bool = False,
+) -> tuple[tuple[float, float], str]:
+    """Percentile bootstrap 95 % CI of ``effect`` and a note when there is none.
+
+    Resamples without spread are dropped when ``needs_spread`` (an effect
+    divided by an SD: a resample of identical values has none, and rounding
+    would turn it into +-1e15); an interval needs every sample of at least
+    :data:`MIN_CI_N` and :data:`MIN_CI_SHARE` of the resamples kept.
+    """
+    nan = (math.nan, math.nan)
+    small = min(s.size for s in samples)
+    if small < MIN_CI_N:
+        return nan, f"n too small for a bootstrap CI (n = {small} < {MIN_CI_N})"
     draws = []
     for _ in range(BOOTSTRAP):
         resampled = [s[rng.integers(0, s.size, s.size)] for s in samples]
+        if needs_spread and any(_no_spread(r) for r in resampled):
+            continue
         v = effect(*resampled)
         if math.isfinite(v):
             draws.append(v)
-    if len(draws) < BOOTSTRAP // 2:
-        return (math.nan, math.nan)
+    if len(draws) < MIN_CI_SHARE * BOOTSTRAP:
+        kept = 100.0 * len(draws) / BOOTSTRAP
+        return nan, f"no CI: only {kept:.0f} % of the resamples have an effect"
     lo, hi = np.percentile(draws, [2.5, 97.5])
-    return (float(lo), float(hi))
+    return (float(lo), float(hi)), ""
+
+
+def _no_spread(x: np.ndarray) -> bool:
+    """True when the values are identical up to rounding (no SD to divide by)."""
+    if x.size < 2:
+        return True
+    scale = max(float(np.max(np.abs(x))), 1e-300)
+    return float(np.ptp(x)) <= 1e-12 * scale
 
 
 def _dz(diff: np.ndarray) -> float:
-    sd = float(np.std(diff, ddof=1)) if diff.size > 1 else 0.0
-    return float(np.mean(diff)) / sd if sd > 0 else math.nan
+    """Cohen's d_z = mean(diff) / sd(diff) (ddof 1); NaN without spread."""
+    if _no_spread(diff):
+        return math.nan
+    return float(np.mean(diff)) / float(np.std(diff, ddof=1))
 
 
 def _hedges_g(a: np.ndarray, b: np.ndarray) -> float:
+    """Hedges' g of b against a: J * (mean b - mean a) / pooled sd, J = 1 - 3/(4(na+nb) - 9)."""
     na, nb = a.size, b.size
-    if na < 2 or nb < 2:
+    if na < 2 or nb < 2 or (_no_spread(a) and _no_spread(b)):
         return math.nan
     pooled = math.sqrt(
         ((na - 1) * np.var(a, ddof=1) + (nb - 1) * np.var(b, ddof=1)) / (na + nb - 2)
@@ -104,6 +159,7 @@ def _hedges_g(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _rank_biserial(a: np.ndarray, b: np.ndarray) -> float:
+    """r = 2 U_b / (na nb) - 1: +1 when every b is above every a."""
     from scipy.stats import mannwhitneyu
 
     if a.size == 0 or b.size == 0:
@@ -112,7 +168,15 @@ def _rank_biserial(a: np.ndarray, b: np.ndarray) -> float:
     return 2.0 * float(u) / (a.size * b.size) - 1.0
 
 
+def _hodges_lehmann(a: np.ndarray, b: np.ndarray) -> float:
+    """The Hodges-Lehmann shift of b against a: median of every b_i - a_j."""
+    if a.size == 0 or b.size == 0:
+        return math.nan
+    return float(np.median(np.subtract.outer(b, a)))
+
+
 def _epsilon2(*groups: np.ndarray) -> float:
+    """epsilon^2 = (H - k + 1) / (n - k) of the Kruskal-Wallis H."""
     from scipy.stats import kruskal
 
     n = sum(g.size for g in groups)
@@ -144,7 +208,12 @@ def run_statistic(
     values: Mapping[tuple[str, int], Mapping[str, float]],
     rng: np.random.Generator,
 ) -> list[dict[str, Any]]:
-    """The rows of one statistic (a paired test gives one row per group)."""
+    """The rows of one statistic: a paired test gives one row per group it judges,
+    Kruskal-Wallis one row and its pairwise Mann-Whitney rows (``pairwise``: True).
+
+    Every row names its groups, its n per group, and what its estimate is in
+    words (``estimate_of``: e.g. "Hodges-Lehmann shift, adaptive minus pd").
+    """
     from scipy import stats as sps
 
     subject_level = st.outcome in {s.name for s in spec.subject_outcomes}
@@ -156,60 +225,88 @@ def run_statistic(
     rows: list[dict[str, Any]] = []
     if st.test == "paired_t":
         a_lab, b_lab = st.sessions
-        for group in st.groups or [g.name for g in spec.groups]:
+        for group in st.groups:
             a, b = np.asarray(column(group, a_lab)), np.asarray(column(group, b_lab))
             keep = np.isfinite(a) & np.isfinite(b)
             diff = b[keep] - a[keep]
-            row = _row(st, f"{group}: {b_lab} - {a_lab}", int(keep.sum()))
-            if diff.size >= 2 and np.std(diff) > 0:
+            row = _row(st, f"{group}: {b_lab} - {a_lab}", (group,), {group: int(keep.sum())})
+            row["estimate_of"] = f"mean of {b_lab} minus {a_lab}, {group}"
+            row["statistic_name"] = "t"
+            if diff.size >= 2 and not _no_spread(diff):
                 res = sps.ttest_rel(b[keep], a[keep])
+                ci, note = _boot_ci(rng, [diff], _dz, needs_spread=True)
                 row.update(
                     statistic=float(res.statistic),
                     p=float(res.pvalue),
                     effect=_dz(diff),
                     effect_name="d_z",
-                    ci=_boot_ci(rng, [diff], _dz),
+                    ci=ci,
+                    ci_note=note,
                     estimate=float(np.mean(diff)),
                 )
+            elif diff.size >= 2:
+                row["ci_note"] = "every difference is the same: no test"
             rows.append(row)
         return rows
     session = st.sessions[0] if st.sessions else None
     samples = [_finite(column(g, session)) for g in st.groups]
-    n = sum(s.size for s in samples)
+    ns = {g: int(x.size) for g, x in zip(st.groups, samples, strict=True)}
     where = f" at {session}" if session and not subject_level else ""
     if st.test in ("welch_t", "mann_whitney"):
         a, b = samples
-        row = _row(st, f"{st.groups[1]} vs {st.groups[0]}{where}", n)
+        g0, g1 = st.groups
+        row = _row(st, f"{g1} vs {g0}{where}", (g0, g1), ns)
+        if st.test == "welch_t":
+            row.update(statistic_name="t", estimate_of=f"difference of means, {g1} minus {g0}")
+        else:
+            row.update(
+                statistic_name="U",
+                estimate_of=f"Hodges-Lehmann shift, {g1} minus {g0}",
+            )
         if a.size >= 2 and b.size >= 2:
             if st.test == "welch_t":
+                if _no_spread(a) and _no_spread(b):
+                    row["ci_note"] = "no spread in either group: no test"
+                    return [row]
                 res = sps.ttest_ind(b, a, equal_var=False)
-                eff, name, fn = _hedges_g(a, b), "Hedges g", _hedges_g
+                eff, name = _hedges_g(a, b), "Hedges g"
+                ci, note = _boot_ci(rng, [a, b], _hedges_g, needs_spread=True)
+                est = float(np.mean(b) - np.mean(a))
             else:
                 res = sps.mannwhitneyu(b, a, alternative="two-sided")
-                eff, name, fn = _rank_biserial(a, b), "rank-biserial r", _rank_biserial
+                eff, name = _rank_biserial(a, b), "rank-biserial r"
+                ci, note = _boot_ci(rng, [a, b], _rank_biserial)
+                est = _hodges_lehmann(a, b)
             row.update(
                 statistic=float(res.statistic),
                 p=float(res.pvalue),
                 effect=eff,
                 effect_name=name,
-                ci=_boot_ci(rng, [a, b], fn),
-                estimate=float(np.median(b) - np.median(a)),
+                ci=ci,
+                ci_note=note,
+                estimate=est,
             )
         return [row]
     # kruskal + pairwise Mann-Whitney (Holm)
-    row = _row(st, f"{', '.join(st.groups)}{where}", n)
-    if all(s.size >= 2 for s in samples):
+    first, last = st.groups[0], st.groups[-1]
+    row = _row(st, f"{', '.join(st.groups)}{where}", tuple(st.groups), ns)
+    row.update(statistic_name="H", estimate_of=f"difference of medians, {last} minus {first}")
+    if all(x.size >= 2 for x in samples):
         try:
             res = sps.kruskal(*samples)
+        except ValueError:  # all values identical
+            row["ci_note"] = "every value is the same: no test"
+        else:
+            ci, note = _boot_ci(rng, samples, _epsilon2)
             row.update(
                 statistic=float(res.statistic),
                 p=float(res.pvalue),
                 effect=_epsilon2(*samples),
                 effect_name="epsilon^2",
-                ci=_boot_ci(rng, samples, _epsilon2),
+                ci=ci,
+                ci_note=note,
+                estimate=float(np.median(samples[-1]) - np.median(samples[0])),
             )
-        except ValueError:  # all values identical
-            pass
     rows.append(row)
     pairs = [(i, j) for i in range(len(samples)) for j in range(i + 1, len(samples))]
     raw, u_stats = [], []
@@ -223,53 +320,87 @@ def run_statistic(
         u_stats.append(u)
     finite = [p if math.isfinite(p) else 1.0 for p in raw]
     for (i, j), p, u, adj in zip(pairs, raw, u_stats, holm(finite), strict=True):
-        pair = _row(
-            st, f"  {st.groups[j]} vs {st.groups[i]} (Holm)", samples[i].size + samples[j].size
-        )
+        gi, gj = st.groups[i], st.groups[j]
+        pair = _row(st, f"{gj} vs {gi} (Holm)", (gi, gj), {gi: ns[gi], gj: ns[gj]}, pairwise=True)
+        ci, note = _boot_ci(rng, [samples[i], samples[j]], _rank_biserial)
         pair.update(
             test="mann_whitney",
+            statistic_name="U",
             statistic=u,
             p=adj if math.isfinite(p) else math.nan,
             effect=_rank_biserial(samples[i], samples[j]),
             effect_name="rank-biserial r",
-            ci=_boot_ci(rng, [samples[i], samples[j]], _rank_biserial),
-            estimate=float(np.median(samples[j]) - np.median(samples[i]))
-            if samples[i].size and samples[j].size
-            else math.nan,
+            ci=ci,
+            ci_note=note,
+            estimate=_hodges_lehmann(samples[i], samples[j]),
+            estimate_of=f"Hodges-Lehmann shift, {gj} minus {gi}",
         )
         rows.append(pair)
     return rows
 
 
-def _row(st: Statistic, what: str, n: int) -> dict[str, Any]:
+def _row(
+    st: Statistic,
+    what: str,
+    groups: tuple[str, ...],
+    ns: Mapping[str, int],
+    *,
+    pairwise: bool = False,
+) -> dict[str, Any]:
     return {
         "name": st.name,
         "test": st.test,
         "outcome": st.outcome,
         "what": what,
-        "n": n,
+        "groups": list(groups),
+        "sessions": list(st.sessions),
+        "pairwise": pairwise,
+        "n_per_group": dict(ns),
+        "n": int(sum(ns.values())),
+        "statistic_name": "",
         "statistic": math.nan,
         "p": math.nan,
         "effect": math.nan,
         "effect_name": "",
         "ci": (math.nan, math.nan),
+        "ci_note": "",
         "estimate": math.nan,
+        "estimate_of": "",
     }
 
 
+def observed(row: Mapping[str, Any]) -> str:
+    """What one row shows: ``increase`` or ``decrease`` (p < 0.05, by the sign of its
+    estimate), ``difference`` (p < 0.05, estimate 0), ``no difference`` (p >= 0.05)
+    or ``not testable`` (too few finite values)."""
+    p, est = row["p"], row["estimate"]
+    if not math.isfinite(p):
+        return "not testable"
+    if p >= ALPHA:
+        return "no difference"
+    if math.isfinite(est) and est > 0:
+        return "increase"
+    if math.isfinite(est) and est < 0:
+        return "decrease"
+    return "difference"
+
+
 def verdict(expect: str, rows: Sequence[Mapping[str, Any]]) -> tuple[bool, str]:
-    """Whether the in-silico result reproduces the source's (direction and p < 0.05)."""
-    main = [r for r in rows if not str(r["what"]).startswith("  ")]
-    if not main or not all(math.isfinite(r["p"]) for r in main):
+    """Whether the in-silico result reproduces the source's.
+
+    Judged on the statistic's main rows (one per group a paired test judges;
+    never the pairwise rows of Kruskal-Wallis): each must show what the source
+    did: ``increase``/``decrease`` a significant estimate of that sign,
+    ``difference`` a significant one of either sign, ``no difference`` p >= 0.05.
+    """
+    main = [r for r in rows if not r.get("pairwise", str(r["what"]).startswith("  "))]
+    seen = [observed(r) for r in main]
+    if not main or "not testable" in seen:
         return False, "not testable (too few finite values)"
-    sig = all(r["p"] < ALPHA for r in main)
-    if expect == "no difference":
-        ok = all(r["p"] >= ALPHA for r in main)
-    elif expect == "difference":
-        ok = sig
+    if expect == "difference":
+        ok = all(o in ("increase", "decrease", "difference") for o in seen)
     else:
-        sign = 1.0 if expect == "increase" else -1.0
-        ok = sig and all(sign * r["estimate"] > 0 for r in main if math.isfinite(r["estimate"]))
+        ok = all(o == expect for o in seen)
     return ok, "reproduces" if ok else "does not reproduce"
 
 
@@ -310,6 +441,26 @@ def _fmt(v: float, digits: int = 3) -> str:
     if v != 0 and (abs(v) < 1e-3 or abs(v) >= 1e5):
         return f"{v:.{digits}g}" if abs(v) >= 1e-300 else "0"
     return f"{v:.{digits}g}"
+
+
+def _ns(r: Mapping[str, Any]) -> str:
+    per = r.get("n_per_group") or {}
+    return str(r["n"]) if len(per) < 2 else " + ".join(str(v) for v in per.values())
+
+
+def _effect(r: Mapping[str, Any]) -> str:
+    if not r["effect_name"]:
+        return r.get("ci_note") or "n/a"
+    lo, hi = r["ci"]
+    head = f"{r['effect_name']} = {_fmt(r['effect'])}"
+    if math.isfinite(lo) and math.isfinite(hi):
+        return f"{head} [{_fmt(lo)}, {_fmt(hi)}]"
+    return f"{head} ({r.get('ci_note') or 'no CI'})"
+
+
+def _duration_h(seconds: float) -> str:
+    m = int(round(seconds / 60.0))
+    return f"{m // 60} h {m % 60:02d} min" if m >= 60 else f"{seconds / 60.0:.1f} min"
 
 
 def _p(v: float) -> str:
@@ -373,8 +524,14 @@ def write_outputs(
     *,
     n_per_group: int,
     duration_scale: float,
+    runs: Sequence[Mapping[str, Any]] = (),
 ) -> dict[str, Any]:
-    """Write sessions.csv, subjects.csv, the figures and report.md; return a summary."""
+    """Write sessions.csv, subjects.csv, the figures, report.md and results.json.
+
+    ``runs``: the runs that made the sessions (workers, wall time), as the
+    study file keeps them. Returns a summary (also what the CLI prints).
+    """
+    rows = [with_outcomes(spec, r) for r in rows]
     write_csv(spec, rows, out / "sessions.csv")
     values = subject_values(spec, rows)
     rng = np.random.default_rng(spec.seed)
@@ -386,8 +543,14 @@ def write_outputs(
         w.writerow(["group", "subject", *cols])
         for (g, i), v in sorted(values.items()):
             w.writerow([g, i, *(_cell(v.get(c, math.nan)) for c in cols)])
-    report = _report(spec, rows, values, stat_rows, figs, n_per_group, duration_scale)
+    report = _report(spec, rows, values, stat_rows, figs, n_per_group, duration_scale, runs)
     (out / "report.md").write_text(report, encoding="utf-8")
+    results = results_json(
+        spec, rows, stat_rows, n_per_group=n_per_group, duration_scale=duration_scale, runs=runs
+    )
+    (out / "results.json").write_text(
+        json.dumps(results, indent=1, allow_nan=False) + "\n", encoding="utf-8"
+    )
     return {
         "sessions": len(rows),
         "subjects": len(values),
@@ -404,6 +567,105 @@ def write_outputs(
     }
 
 
+def _num(v: Any) -> float | None:
+    """A JSON number: NaN and infinities become null."""
+    return float(v) if isinstance(v, int | float) and math.isfinite(v) else None
+
+
+def results_json(
+    spec: StudySpec,
+    rows: Sequence[Mapping[str, Any]],
+    stat_rows: Mapping[str, list[dict[str, Any]]],
+    *,
+    n_per_group: int,
+    duration_scale: float,
+    runs: Sequence[Mapping[str, Any]] = (),
+) -> dict[str, Any]:
+    """results.json: the design as run, every statistic's rows, every published row.
+
+    Per statistic row: name, test, outcome, groups, sessions, n (per group and in
+    all), statistic, p, estimate with its direction in words, and the effect size
+    with its CI (null with a note when there is none). Per published row: the
+    source's result, what was expected, what was observed, the verdict. Values
+    that are not finite are null.
+    """
+    statistics = []
+    for st in spec.statistics:
+        out_rows = []
+        for r in stat_rows[st.name]:
+            lo, hi = r["ci"]
+            out_rows.append(
+                {
+                    "comparison": str(r["what"]).strip(),
+                    "test": r["test"],
+                    "groups": list(r["groups"]),
+                    "sessions": list(r["sessions"]),
+                    "pairwise": bool(r["pairwise"]),
+                    "n": r["n"],
+                    "n_per_group": dict(r["n_per_group"]),
+                    "statistic_name": r["statistic_name"],
+                    "statistic": _num(r["statistic"]),
+                    "p": _num(r["p"]),
+                    "estimate": _num(r["estimate"]),
+                    "estimate_of": r["estimate_of"],
+                    "observed": observed(r),
+                    "effect": {
+                        "name": r["effect_name"] or None,
+                        "value": _num(r["effect"]),
+                        "ci95": [_num(lo), _num(hi)]
+                        if _num(lo) is not None and _num(hi) is not None
+                        else None,
+                        "ci_note": r["ci_note"] or None,
+                    },
+                }
+            )
+        statistics.append(
+            {
+                "name": st.name,
+                "test": st.test,
+                "outcome": st.outcome,
+                "groups": list(st.groups),
+                "sessions": list(st.sessions),
+                "direction": st.direction(),
+                "rows": out_rows,
+            }
+        )
+    published = []
+    for pub in spec.published:
+        ok, word = verdict(pub.expect, stat_rows[pub.statistic])
+        main = [r for r in stat_rows[pub.statistic] if not r["pairwise"]]
+        published.append(
+            {
+                "statistic": pub.statistic,
+                "source": pub.source,
+                "direction": pub.direction,
+                "expected": pub.expect,
+                "observed": "; ".join(f"{str(r['what']).strip()}: {observed(r)}" for r in main),
+                "reproduces": ok,
+                "verdict": word,
+            }
+        )
+    return {
+        "study": spec.name,
+        "game": spec.game,
+        "spec": spec.path_name,
+        "sha256": spec.digest,
+        "seed": spec.seed,
+        "n_per_group": n_per_group,
+        "spec_n_per_group": spec.n_per_group,
+        "duration_scale": duration_scale,
+        "full_design": n_per_group == spec.n_per_group and duration_scale == 1.0,
+        "groups": [g.name for g in spec.groups],
+        "sessions": len(rows),
+        "incomplete_sessions": sum(1 for r in rows if r.get("status") != "complete"),
+        "runs": [dict(r) for r in runs],
+        "alpha": ALPHA,
+        "bootstrap_resamples": BOOTSTRAP,
+        "statistics": statistics,
+        "published": published,
+    }
+
+
 def _report(
     spec: StudySpec,
     rows: Sequence[Mapping[str, Any]],
@@ -412,6 +674,7 @@ def _report(
     figs: Sequence[str],
     n_per_group: int,
     duration_scale: float,
+    runs: Sequence[Mapping[str, Any]] = (),
 ) -> str:
     lines = [f"# In-silico study: {spec.name}", ""]
     if spec.description:
@@ -424,6 +687,13 @@ def _report(
         f"- groups: {', '.join(g.name for g in spec.groups)}; "
         f"{len(spec.schedule)} sessions per subject",
     ]
+    if runs:
+        wall = sum(float(r.get("wall_s", 0.0)) for r in runs)
+        workers = sorted({int(r.get("workers", 0)) for r in runs})
+        lines.append(
+            f"- run time {_duration_h(wall)} on {'/'.join(map(str, workers))} Dask worker(s)"
+            f" in {len(runs)} run(s)"
+        )
     aborted = sum(1 for r in rows if r.get("status") != "complete")
     if aborted:
         lines.append(f"- {aborted} session(s) did not complete and are left out of every statistic")
@@ -433,6 +703,16 @@ def _report(
             f"**Quick look**: run with `--subjects {n_per_group}` and `--duration-scale "
             f"{duration_scale:g}`, not the spec's full design; its statistics are not the study's.",
         ]
+        if duration_scale != 1.0:
+            kept = [f"{v.label} ({v.unscaled_s:g} s)" for v in spec.schedule if v.unscaled_s]
+            lines += [
+                "",
+                "Sessions are scaled, the rests between them are the design's (forgetting "
+                "is a fraction of what was learned per hour of rest, so scaled rests would "
+                "remove most of it)"
+                + (f"; kept whole at the start of {', '.join(kept)}" if kept else "")
+                + ".",
+            ]
     lines += ["", "## Sessions (median [25-75 %])", ""]
     header = "| outcome | group | " + " | ".join(v.label for v in spec.schedule) + " |"
     lines += [header, "|" + "---|" * (2 + len(spec.schedule))]
@@ -474,31 +754,35 @@ def _report(
     if stat_rows:
         lines += ["", "## Statistics", ""]
         lines += [
-            "| statistic | test | comparison | n | statistic | p | effect [95 % CI] |",
-            "|---|---|---|---|---|---|---|",
+            "| statistic | test | comparison | n | statistic | p | estimate | effect [95 % CI] |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for name, srows in stat_rows.items():
             for r in srows:
-                lo, hi = r["ci"]
-                eff = (
-                    f"{r['effect_name']} = {_fmt(r['effect'])} [{_fmt(lo)}, {_fmt(hi)}]"
-                    if r["effect_name"]
-                    else "n/a"
-                )
                 lines.append(
-                    f"| {name} | {r['test']} | {r['what'].strip()} | {r['n']} | "
-                    f"{_fmt(r['statistic'])} | {_p(r['p'])} | {eff} |"
+                    f"| {name} | {r['test']} | {r['what'].strip()} | {_ns(r)} | "
+                    f"{r['statistic_name'] or 'statistic'} = {_fmt(r['statistic'])} | "
+                    f"{_p(r['p'])} | {_fmt(r['estimate'])} ({r['estimate_of'] or 'n/a'}) | "
+                    f"{_effect(r)} |"
                 )
     if spec.published:
         lines += ["", "## Beside the source", ""]
-        lines += ["| statistic | the source | expected | in silico |", "|---|---|---|---|"]
+        lines += [
+            "| statistic | the source | expected | observed | verdict |",
+            "|---|---|---|---|---|",
+        ]
         for pub in spec.published:
             ok, word = verdict(pub.expect, stat_rows[pub.statistic])
-            main = [r for r in stat_rows[pub.statistic] if not str(r["what"]).startswith("  ")]
+            main = [r for r in stat_rows[pub.statistic] if not r["pairwise"]]
             got = "; ".join(
-                f"{r['what'].strip()}: p {_p(r['p'])}, estimate {_fmt(r['estimate'])}" for r in main
+                f"{r['what'].strip()}: {observed(r)} (p {_p(r['p'])}, {r['estimate_of']} "
+                f"{_fmt(r['estimate'])})"
+                for r in main
             )
-            lines.append(f"| {pub.statistic} | {pub.source} | {pub.expect} | {word}: {got} |")
+            lines.append(
+                f"| {pub.statistic} | {pub.source} | {pub.expect} ({pub.direction}) | {got} "
+                f"| **{word}** |"
+            )
         lines.append("")
         bad = [
             p.statistic for p in spec.published if not verdict(p.expect, stat_rows[p.statistic])[0]

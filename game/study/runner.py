@@ -6,6 +6,20 @@ subject's seed comes from the study seed through ``SeedSequence`` with the
 spawn key (group, subject), so results are identical whatever the worker
 count or the order the subjects finish in. Every finished subject is written
 at once to the study's SQLite file; ``--resume`` skips those.
+
+A subject's sessions are not drawn and not recorded: each keeps only what the
+study needs (its summary and metrics, the subject's learned state and the
+laws' per-subject state, which carry over to its next session). With
+``record="full"`` every session is recorded too, tick by tick, in one session
+store per subject under ``OUT/recordings/`` (a local cluster, or workers that
+share that folder).
+
+Under ``--duration-scale`` the sessions are shorter, but the rests between
+them are the design's: forgetting in the virtual subjects is a fraction of
+what was learned per hour of rest (levels/human/learning.py, H5), so the
+design's rests take the same fraction of a shorter session's learning as
+the full design's would, whereas scaled rests (a day's gap as 2.4 h at 0.1)
+would remove most of the overnight forgetting the design has.
 """
 
 from __future__ import annotations
@@ -42,9 +56,12 @@ class SubjectTask:
     params: dict[str, str]
     player: dict[str, str]
     pins: dict[str, tuple[float, ...] | str]
-    visits: tuple[tuple[str, str, float], ...]  # (label, protocol, seconds)
+    #: (label, protocol, seconds, the session's own pins or None for the group's)
+    visits: tuple[tuple[str, str, float, dict[str, tuple[float, ...] | str] | None], ...]
     gaps_h: tuple[float, ...]
     outcomes: tuple[str, ...]
+    #: a folder for every session's recording (``record="full"``); None: not recorded
+    recordings: str | None = None
 
     @property
     def key(self) -> str:
@@ -57,15 +74,32 @@ def subject_seed(study_seed: int, group_index: int, index: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint64)[0] >> 1)
 
 
-def plan_tasks(spec: StudySpec, n_per_group: int, duration_scale: float) -> list[SubjectTask]:
-    """The subjects of a study, group by group, with their drawn parameters."""
+RECORD_MODES = ("study", "full")
+
+
+def plan_tasks(
+    spec: StudySpec,
+    n_per_group: int,
+    duration_scale: float,
+    *,
+    recordings: Path | None = None,
+) -> list[SubjectTask]:
+    """The subjects of a study, group by group, with their drawn parameters.
+
+    Each session lasts :meth:`Visit.seconds` under ``duration_scale``; the rests
+    between sessions are the design's (the module docstring says why).
+    ``recordings``: a folder for full recordings, or None.
+    """
     if not (0.0 < duration_scale <= 1.0):
         raise StudySpecError(f"--duration-scale {duration_scale!r} is not in (0, 1]")
     if not (1 <= n_per_group <= 10_000):
         raise StudySpecError(f"--subjects {n_per_group!r} is not in [1, 10000]")
     tasks = []
     gaps = tuple(spec.gaps_h())
-    visits = tuple((v.label, v.protocol, v.minutes * 60.0 * duration_scale) for v in spec.schedule)
+    visits = tuple(
+        (v.label, v.protocol, v.seconds(duration_scale), None if v.pins is None else dict(v.pins))
+        for v in spec.schedule
+    )
     for gi, group in enumerate(spec.groups):
         merged = dict(spec.cohort.params)
         merged.update(group.cohort.params)
@@ -87,6 +121,7 @@ def plan_tasks(spec: StudySpec, n_per_group: int, duration_scale: float) -> list
                     visits=visits,
                     gaps_h=gaps,
                     outcomes=spec.session_outcomes,
+                    recordings=None if recordings is None else str(recordings),
                 )
             )
     return tasks
@@ -95,12 +130,16 @@ def plan_tasks(spec: StudySpec, n_per_group: int, duration_scale: float) -> list
 def flat_metric(metrics: Mapping[str, Any], name: str) -> float:
     """A session outcome as one number: a scalar, ``name.key`` of a dict, or a list's mean.
 
+    ``name.key`` of a list of dicts is the mean of each element's ``key``
+    (tunnels' ``run_log.score``: the mean score of the session's trials).
     A metric that is missing or not numeric gives NaN (reported, never invented).
     """
     head, _, key = name.partition(".")
     value: Any = metrics.get(name, metrics.get(head) if key else None)
     if key and isinstance(value, Mapping):
         value = value.get(key)
+    elif key and isinstance(value, list | tuple):
+        value = [v.get(key) for v in value if isinstance(v, Mapping)]
     if isinstance(value, Mapping):  # a dict metric without a key: the mean of its elements
         value = [v for v in value.values() if isinstance(v, int | float)]
     if isinstance(value, list | tuple):
@@ -114,17 +153,31 @@ def flat_metric(metrics: Mapping[str, Any], name: str) -> float:
 def resolve_pins(
     game: str, params: Mapping[str, str], pins: Mapping[str, tuple[float, ...] | str]
 ) -> dict[str, tuple[float, ...]]:
-    """Pins with ``"initial"`` replaced by the channel's value at session start."""
+    """Pins with ``"initial"`` replaced by the channel's value at session start
+    (``"free"``, a session's release of a group's pin, is left out)."""
     from levels import base as levels_base
     from levels.params import apply_overrides
 
     spec = levels_base.get(game)
     specs = spec.channel_specs(apply_overrides(spec.default_config(), dict(params)))
     return {
-        # the only text a study's pin may hold is "initial" (game.study.spec)
         ch: tuple(specs.get(ch).initial) if isinstance(v, str) else tuple(v)
         for ch, v in pins.items()
+        if v != "free"
     }
+
+
+def session_pins(
+    protocol: str,
+    group_pins: Mapping[str, tuple[float, ...] | str],
+    own: Mapping[str, tuple[float, ...] | str] | None,
+) -> dict[str, tuple[float, ...] | str]:
+    """What one session holds: the group's pins in training sessions (evaluations are
+    the same for every group), and a session's own pins over them, whatever its protocol."""
+    held = dict(group_pins) if protocol == "training" else {}
+    if own is not None:
+        held.update(own)
+    return {ch: v for ch, v in held.items() if v != "free"}
 
 
 def _pin_script(path: Path, pins: Mapping[str, tuple[float, ...]], seconds: float) -> Path:
@@ -143,7 +196,8 @@ def run_subject(task: SubjectTask) -> list[dict[str, Any]]:
     Runs in a worker process: BLAS is limited to one thread, the subject's
     sessions share a private session store in a temporary folder (its
     learned state and the laws' per-subject state carry over), and nothing is
-    left behind.
+    left behind; no session is drawn, and none is recorded unless
+    ``task.recordings`` names a folder for them.
     """
     from threadpoolctl import threadpool_limits
 
@@ -152,23 +206,31 @@ def run_subject(task: SubjectTask) -> list[dict[str, Any]]:
     from game.store import SessionStore
 
     rows: list[dict[str, Any]] = []
-    pins = resolve_pins(task.game, task.params, task.pins) if task.pins else {}
     subject = f"{SUBJECT_PREFIX}{task.group_index:02d}{task.index:04d}"
     seeds = np.random.SeedSequence(task.seed).spawn(len(task.visits))
     with threadpool_limits(1), tempfile.TemporaryDirectory(prefix="study-") as tmp:
-        db = Path(tmp) / "sessions.sqlite"
+        if task.recordings is not None:
+            folder = Path(task.recordings)
+            folder.mkdir(parents=True, exist_ok=True)
+            db = folder / f"{subject}.sqlite"
+            for old in folder.glob(f"{subject}.sqlite*"):  # a subject run again starts afresh
+                old.unlink()
+        else:
+            db = Path(tmp) / "sessions.sqlite"
         store = SessionStore(db)
         try:
             store.add_subject(subject)
         finally:
             store.close()
-        for n, ((label, protocol, seconds), gap) in enumerate(
+        for n, ((label, protocol, seconds, own_pins), gap) in enumerate(
             zip(task.visits, task.gaps_h, strict=True)
         ):
             player = dict(task.player)
             player["rest_h"] = f"{gap:.9g}"
             script = None
-            if pins and protocol == "training":
+            held = session_pins(protocol, task.pins, own_pins)
+            pins = resolve_pins(task.game, task.params, held) if held else {}
+            if pins:
                 script = _pin_script(Path(tmp) / f"pins{n}.toml", pins, seconds)
             options = SessionOptions(
                 game=task.game,
@@ -180,7 +242,7 @@ def run_subject(task: SubjectTask) -> list[dict[str, Any]]:
                 player="virtual:" + ",".join(f"{k}={v}" for k, v in sorted(player.items())),
                 seconds=seconds,
                 script=script,
-                record=True,
+                record=task.recordings is not None,
             )
             summary = run_headless(options)
             metrics = summary.get("metrics", {})
@@ -244,6 +306,18 @@ class StudyDB:
             raise StudySpecError(
                 f"{path.name} was started with another spec or other --subjects/"
                 "--duration-scale; resume needs the same ones"
+            )
+
+    def runs(self) -> list[dict[str, Any]]:
+        """Every run into this file: workers, scheduler, subjects run, wall time (s)."""
+        found = self.con.execute("SELECT value FROM meta WHERE key='runs'").fetchone()
+        return list(json.loads(found[0])) if found else []
+
+    def add_run(self, run: Mapping[str, Any]) -> None:
+        with self.con:
+            self.con.execute(
+                "INSERT OR REPLACE INTO meta VALUES ('runs', ?)",
+                (json.dumps([*self.runs(), dict(run)]),),
             )
 
     def done(self) -> dict[str, list[dict[str, Any]]]:
@@ -313,6 +387,7 @@ def execute(
         return results
     from dask.distributed import Client, LocalCluster, as_completed
 
+    t0 = time.perf_counter()
     os.environ.update(_blas_env())  # inherited by the worker processes
     cluster = None
     if scheduler is None:
@@ -331,6 +406,8 @@ def execute(
         client = Client(cluster)
     else:
         client = Client(scheduler)
+    n_workers = len(client.scheduler_info().get("workers", {})) or (workers or 0)
+    ran = 0
     try:
         futures = {client.submit(runner, t, key=f"subject-{t.key}", pure=False): t for t in todo}
         for fut in as_completed(futures):
@@ -338,12 +415,22 @@ def execute(
             rows = fut.result()
             db.save(task.key, rows)
             results[task.key] = rows
+            ran += 1
             if progress is not None:
                 progress.step()
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+        db.add_run(
+            {
+                "workers": n_workers,
+                "scheduler": "local" if scheduler is None else "remote",
+                "subjects": ran,
+                "wall_s": round(time.perf_counter() - t0, 3),
+                "cores": os.cpu_count(),
+            }
+        )
     return results
 
 
@@ -364,13 +451,21 @@ def run_study(
     n_per_group: int | None = None,
     duration_scale: float = 1.0,
     show_progress: bool = True,
+    record: str = "study",
     runner: Callable[[SubjectTask], list[dict[str, Any]]] = run_subject,
 ) -> dict[str, Any]:
-    """Run (or resume) a study into ``out``; write the CSV, figures and report."""
+    """Run (or resume) a study into ``out``; write the CSV, figures, report and results.json.
+
+    ``record``: ``"study"`` keeps what the study needs; ``"full"`` records every
+    session too, in ``out/recordings/`` (one session store per subject).
+    """
     from game.study.report import write_outputs
 
+    if record not in RECORD_MODES:
+        raise StudySpecError(f"--record {record!r}: choose {', '.join(RECORD_MODES)}")
     n = spec.n_per_group if n_per_group is None else int(n_per_group)
-    tasks = plan_tasks(spec, n, duration_scale)
+    recordings = (out / "recordings").resolve() if record == "full" else None
+    tasks = plan_tasks(spec, n, duration_scale, recordings=recordings)
     out.mkdir(parents=True, exist_ok=True)
     db = StudyDB(out / STUDY_DB, spec_key(spec, n, duration_scale), resume=resume)
     try:
@@ -381,7 +476,8 @@ def run_study(
         results = execute(
             tasks, db, workers=workers, scheduler=scheduler, progress=progress, runner=runner
         )
+        runs = db.runs()
     finally:
         db.close()
     rows = ordered_rows(tasks, results)
-    return write_outputs(spec, rows, out, n_per_group=n, duration_scale=duration_scale)
+    return write_outputs(spec, rows, out, n_per_group=n, duration_scale=duration_scale, runs=runs)

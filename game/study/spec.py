@@ -7,16 +7,24 @@ A spec is a TOML file::
     [player]     fixed virtual-player options
     [cohort]     per-subject parameter distributions (levels.human.cohort), n_per_group
     [[groups]]   name, params, player, cohort, pins (channel -> held values)
-    [[schedule]] label, protocol, minutes, day, time ("HH:MM")
+    [[schedule]] label, protocol, minutes, day, time ("HH:MM"), pins, unscaled_s
     [outcomes]   session (metric names), subject (derived per-subject outcomes)
     [[statistics]] name, test, outcome, sessions | session, groups
-    [[published]] statistic, source, expect
+    [[published]] statistic, source, expect, direction
+
+Every statistic judges the groups it names, and its estimate has a direction
+in words (:meth:`Statistic.direction`): ``paired_t`` is the second session
+minus the first, within each group; ``welch_t`` and ``mann_whitney`` the second
+group minus the first; ``kruskal`` the last group minus the first. A
+published row may repeat that direction (``direction = "adaptive minus pd"``),
+and the spec is refused when it does not match.
 
 Every error is one line naming the file and the entry; nothing runs.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -52,15 +60,34 @@ class Group:
     pins: Mapping[str, tuple[float, ...] | str] = field(default_factory=dict)
 
 
+Pins = Mapping[str, "tuple[float, ...] | str"]
+
+
 @dataclass(frozen=True)
 class Visit:
-    """One session of the schedule. ``start_h``: hours from day 1, 00:00."""
+    """One session of the schedule. ``start_h``: hours from day 1, 00:00.
+
+    ``pins``: channel -> held values, ``"initial"`` or ``"free"`` for this
+    session only, over the group's (a retention or transfer test); ``None``:
+    the group's pins (training sessions only). ``unscaled_s``: the first
+    seconds of the session that ``--duration-scale`` never shortens (a
+    calibration the game needs before it plays), s >= 0.
+    """
 
     label: str
     protocol: str
     minutes: float
     day: int
     time: str
+    pins: Pins | None = None
+    unscaled_s: float = 0.0
+
+    def seconds(self, duration_scale: float = 1.0) -> float:
+        """The session's length under ``duration_scale``, s: ``unscaled_s`` kept whole,
+        the rest scaled (never longer than the design's)."""
+        full = self.minutes * 60.0
+        fixed = min(self.unscaled_s, full)
+        return fixed + (full - fixed) * duration_scale
 
     @property
     def start_h(self) -> float:
@@ -89,11 +116,24 @@ class SubjectOutcome:
 
 @dataclass(frozen=True)
 class Statistic:
+    """One test. ``groups``: the groups it judges (a paired test: one row per group).
+
+    The estimate's sign follows :meth:`direction`: a paired test's is the
+    second session minus the first, a two-group test's the second group minus
+    the first, Kruskal-Wallis' the last group minus the first.
+    """
+
     name: str
     test: str
     outcome: str
     sessions: tuple[str, ...] = ()
     groups: tuple[str, ...] = ()
+
+    def direction(self) -> str:
+        """The estimate's direction in words, e.g. ``"adaptive minus pd"``."""
+        if self.test == "paired_t":
+            return f"{self.sessions[1]} minus {self.sessions[0]}"
+        return f"{self.groups[-1]} minus {self.groups[0]}"
 
 
 @dataclass(frozen=True)
@@ -101,6 +141,7 @@ class Published:
     statistic: str
     source: str
     expect: str
+    direction: str = ""
 
 
 @dataclass(frozen=True)
@@ -158,6 +199,34 @@ def _cohort(where: str, value: Any) -> Cohort:
         return Cohort.parse({k: v for k, v in value.items() if k != "n_per_group"})
     except ValueError as exc:
         raise StudySpecError(f"{where}.{exc}") from None
+
+
+def _pins(where: str, value: Any, *, allow_free: bool) -> dict[str, tuple[float, ...] | str]:
+    """Channel -> held values, ``"initial"`` (and ``"free"`` for a session's own pins)."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise StudySpecError(f"{where}: expected a table of channel = values")
+    words = ("initial", "free") if allow_free else ("initial",)
+    pins: dict[str, tuple[float, ...] | str] = {}
+    for ch, val in value.items():
+        if ch not in CHANNELS:
+            raise StudySpecError(f"{where}: unknown channel {ch!r}")
+        if isinstance(val, str) and val in words:
+            pins[ch] = val
+            continue
+        vals = val if isinstance(val, list) else [val]
+        try:
+            if any(isinstance(v, bool | str) for v in vals):
+                raise TypeError
+            floats = tuple(float(v) for v in vals)
+        except (TypeError, ValueError):
+            said = " or ".join(f'"{w}"' for w in words)
+            raise StudySpecError(f"{where}.{ch}: expected numbers or {said}") from None
+        if not floats or not all(math.isfinite(v) for v in floats):
+            raise StudySpecError(f"{where}.{ch}: expected finite numbers")
+        pins[ch] = floats
+    return pins
 
 
 def _name(where: str, value: Any) -> str:
@@ -230,21 +299,7 @@ def parse_spec(data: Mapping[str, Any], path_name: str = "spec", digest: str = "
                 raise StudySpecError(f"{w}: expected a table")
             _known(w, g, ("name", "params", "player", "cohort", "pins"))
             gname = _name(f"{w}.name", g.get("name"))
-            pins: dict[str, tuple[float, ...] | str] = {}
-            for ch, val in (g.get("pins") or {}).items():
-                if ch not in CHANNELS:
-                    raise StudySpecError(f"{w}.pins: unknown channel {ch!r}")
-                if val == "initial":
-                    pins[ch] = "initial"
-                    continue
-                vals = val if isinstance(val, list) else [val]
-                try:
-                    floats = tuple(float(v) for v in vals)
-                except (TypeError, ValueError):
-                    raise StudySpecError(f'{w}.pins.{ch}: expected numbers or "initial"') from None
-                if not floats or not all(math.isfinite(v) for v in floats):
-                    raise StudySpecError(f"{w}.pins.{ch}: expected finite numbers")
-                pins[ch] = floats
+            pins = _pins(f"{w}.pins", g.get("pins"), allow_free=False)
             groups.append(
                 Group(
                     name=gname,
@@ -265,7 +320,7 @@ def parse_spec(data: Mapping[str, Any], path_name: str = "spec", digest: str = "
             w = f"schedule #{i}"
             if not isinstance(v, Mapping):
                 raise StudySpecError(f"{w}: expected a table")
-            _known(w, v, ("label", "protocol", "minutes", "day", "time"))
+            _known(w, v, ("label", "protocol", "minutes", "day", "time", "pins", "unscaled_s"))
             label = _name(f"{w}.label", v.get("label", f"s{i}"))
             protocol = v.get("protocol", "training")
             if protocol not in spec.protocols:
@@ -285,7 +340,21 @@ def parse_spec(data: Mapping[str, Any], path_name: str = "spec", digest: str = "
             time_s = v.get("time", "09:00")
             if not isinstance(time_s, str) or not _TIME.match(time_s):
                 raise StudySpecError(f"{w}.time: {time_s!r} is not HH:MM")
-            visits.append(Visit(label, str(protocol), float(minutes), day, time_s))
+            vpins = None
+            if "pins" in v:
+                vpins = _pins(f"{w}.pins", v["pins"], allow_free=True)
+            unscaled = v.get("unscaled_s", 0.0)
+            if (
+                not isinstance(unscaled, int | float)
+                or isinstance(unscaled, bool)
+                or not (0.0 <= unscaled <= minutes * 60.0)
+            ):
+                raise StudySpecError(
+                    f"{w}.unscaled_s: {unscaled!r} is not in [0, the session's {minutes * 60:g} s]"
+                )
+            visits.append(
+                Visit(label, str(protocol), float(minutes), day, time_s, vpins, float(unscaled))
+            )
         if len({v.label for v in visits}) != len(visits):
             raise StudySpecError("[[schedule]]: labels must be unique")
         for a, b in zip(visits, visits[1:], strict=False):
@@ -358,7 +427,14 @@ def parse_spec(data: Mapping[str, Any], path_name: str = "spec", digest: str = "
                 raise StudySpecError(f"{w}: paired_t compares two sessions within a group")
             if test != "paired_t" and not is_subject and len(sessions) != 1:
                 raise StudySpecError(f"{w}: {test} compares groups at one session")
-            sgroups = st.get("groups", sorted(gnames) if test != "paired_t" else [])
+            # the groups judged, in the spec's order unless named (the order gives the sign)
+            sgroups = st.get("groups", [g.name for g in groups])
+            if not isinstance(sgroups, list) or not all(isinstance(g, str) for g in sgroups):
+                raise StudySpecError(f"{w}.groups: expected a list of group names")
+            if len(set(sgroups)) != len(sgroups):
+                raise StudySpecError(f"{w}.groups: a group is named twice")
+            if not sgroups:
+                raise StudySpecError(f"{w}.groups: names no group")
             for g in sgroups:
                 if g not in gnames:
                     raise StudySpecError(f"{w}.groups: no group {g!r}")
@@ -381,13 +457,25 @@ def parse_spec(data: Mapping[str, Any], path_name: str = "spec", digest: str = "
             w = f"published #{i}"
             if not isinstance(pub, Mapping):
                 raise StudySpecError(f"{w}: expected a table")
-            _known(w, pub, ("statistic", "source", "expect"))
+            _known(w, pub, ("statistic", "source", "expect", "direction"))
             if pub.get("statistic") not in snames:
                 raise StudySpecError(f"{w}.statistic: no statistic {pub.get('statistic')!r}")
             if pub.get("expect") not in EXPECT:
                 raise StudySpecError(f"{w}.expect: choose {', '.join(EXPECT)}")
+            judged = next(s for s in stats if s.name == pub["statistic"])
+            direction = str(pub.get("direction", ""))
+            if direction and direction != judged.direction():
+                raise StudySpecError(
+                    f"{w}.direction: {direction!r}, but {judged.name} estimates "
+                    f"{judged.direction()!r} (list its groups the other way round)"
+                )
             published.append(
-                Published(str(pub["statistic"]), str(pub.get("source", "")), str(pub["expect"]))
+                Published(
+                    str(pub["statistic"]),
+                    str(pub.get("source", "")),
+                    str(pub["expect"]),
+                    direction or judged.direction(),
+                )
             )
         # every game parameter must exist and be in range (nothing partly applied)
         from levels.params import ParameterError, apply_overrides
@@ -438,6 +526,46 @@ def load_spec(path: Path) -> StudySpec:
     return parse_spec(data, name, hashlib.sha256(text.encode("utf-8")).hexdigest())
 
 
+def design(spec: StudySpec) -> dict[str, Any]:
+    """What the subjects' sessions depend on: game, seed, parameters, cohort, groups, schedule.
+
+    Not the outcomes, statistics or published rows, which are computed from
+    the sessions afterwards (a report can be written again with other ones).
+    """
+
+    def cohort(c: Cohort) -> dict[str, Any]:
+        return {k: dataclasses.asdict(v) for k, v in sorted(c.params.items())}
+
+    def pins(p: Pins | None) -> Any:
+        return None if p is None else {k: list(v) if isinstance(v, tuple) else v
+                                       for k, v in sorted(p.items())}  # fmt: skip
+
+    return {
+        "game": spec.game,
+        "seed": spec.seed,
+        "params": dict(sorted(spec.params.items())),
+        "player": dict(sorted(spec.player.items())),
+        "cohort": cohort(spec.cohort),
+        "groups": [
+            {
+                "name": g.name,
+                "params": dict(sorted(g.params.items())),
+                "player": dict(sorted(g.player.items())),
+                "cohort": cohort(g.cohort),
+                "pins": pins(g.pins),
+            }
+            for g in spec.groups
+        ],
+        "schedule": [{**dataclasses.asdict(v), "pins": pins(v.pins)} for v in spec.schedule],
+    }
+
+
 def spec_key(spec: StudySpec, n_per_group: int, duration_scale: float) -> str:
-    """Identifies a study run for resume: the spec's content and the quick-look options."""
-    return json.dumps([spec.digest, n_per_group, duration_scale])
+    """Identifies a study run for resume: the spec's design and the quick-look options.
+
+    Two specs that differ only in outcomes, statistics or published rows share
+    a key: resuming a finished study with them writes its report again.
+    """
+    text = json.dumps(design(spec), sort_keys=True)  # unbounded draws: Infinity
+    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    return json.dumps(["design", digest, n_per_group, duration_scale])

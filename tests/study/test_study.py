@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import json
+import math
 import os
 import signal
 import sqlite3
@@ -16,8 +18,15 @@ import pytest
 
 from game.cli import main
 from game.study.report import holm, run_statistic
-from game.study.runner import plan_tasks, run_study, subject_seed
-from game.study.spec import StudySpecError, load_spec, parse_spec
+from game.study.runner import (
+    StudyDB,
+    flat_metric,
+    plan_tasks,
+    run_study,
+    session_pins,
+    subject_seed,
+)
+from game.study.spec import StudySpecError, load_spec, parse_spec, spec_key
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((ROOT / "assets" / "studies").glob("*.toml"))
@@ -86,6 +95,19 @@ def test_shipped_specs_are_valid(path):
         (('kind = "uniform"', 'kind = "beta"'), "[cohort].skill"),
         (("[study]", "[studdy]\n[study]"), "unknown key(s) studdy"),
         (("pins = { assistance", "pins = { speed = 1, assistance"), "unknown channel 'speed'"),
+        (
+            ('difficulty = "initial" }', 'difficulty = "free" }'),
+            'group #2.pins.difficulty: expected numbers or "initial"',
+        ),
+        (
+            ('label = "a"', 'label = "a"\npins = { transparency = "off" }'),
+            'schedule #1.pins.transparency: expected numbers or "initial" or "free"',
+        ),
+        (('label = "a"', 'label = "a"\nunscaled_s = 31'), "schedule #1.unscaled_s: 31"),
+        (
+            ('sessions = ["a", "b"]', 'sessions = ["a", "b"]\ngroups = ["pinned", "pinned"]'),
+            "statistic #1.groups: a group is named twice",
+        ),
     ],
 )
 def test_bad_specs_get_one_line_naming_the_entry(tmp_path, change, message):
@@ -112,6 +134,82 @@ def test_bad_files_and_the_cli_refuse_with_exit_2_and_run_nothing(tmp_path, caps
     assert main(["study", str(bad), "--duration-scale", "1.5"]) == 2
 
 
+def test_a_session_carries_its_own_pins_over_the_groups():
+    text = SMALL.replace(
+        'label = "b"',
+        'label = "b"\nprotocol = "evaluation"\n'
+        'pins = { transparency = [0.0, 0.0], difficulty = "free" }',
+    )
+    spec = parse_spec(__import__("tomllib").loads(text))
+    tasks = plan_tasks(spec, 1, 1.0)
+    pinned = next(t for t in tasks if t.group == "pinned")
+    (_, _, _, own_a), (_, proto_b, _, own_b) = pinned.visits
+    assert own_a is None and proto_b == "evaluation"
+    assert own_b == {"transparency": (0.0, 0.0), "difficulty": "free"}
+    # training: the group's pins; the session's own over them, "free" releasing one
+    assert session_pins("training", pinned.pins, own_a) == pinned.pins
+    assert session_pins("evaluation", pinned.pins, own_a) == {}
+    assert session_pins("evaluation", pinned.pins, own_b) == {"transparency": (0.0, 0.0)}
+    assert session_pins("training", pinned.pins, own_b) == {
+        "assistance": (0.0, 0.0), "transparency": (0.0, 0.0)
+    }  # fmt: skip
+
+
+def test_duration_scale_keeps_the_design_rests_and_the_unscaled_start():
+    spec = load_spec(ROOT / "assets" / "studies" / "emg_trigger.toml")
+    full, quick = plan_tasks(spec, 1, 1.0)[0], plan_tasks(spec, 1, 0.1)[0]
+    assert quick.gaps_h == full.gaps_h == tuple(spec.gaps_h())
+    assert full.gaps_h[1] == pytest.approx(24.0 - 3.0 / 60.0)
+    # s1 calibrates for its first 60 s at any scale: 60 + 0.1 * 120 s; s2 offers for 4 s
+    assert [v[2] for v in full.visits] == [180.0, 180.0]
+    assert [v[2] for v in quick.visits] == pytest.approx([72.0, 4.0 + 17.6])
+
+
+def test_resume_key_is_the_design_not_the_statistics():
+    spec = parse_spec(__import__("tomllib").loads(SMALL))
+    other_stats = parse_spec(__import__("tomllib").loads(
+        SMALL.replace('name = "b-vs-a"', 'name = "renamed"') + '[[published]]\n'
+        'statistic = "renamed"\nexpect = "increase"\n'))  # fmt: skip
+    other_design = parse_spec(__import__("tomllib").loads(SMALL.replace("seed = 3", "seed = 4")))
+    assert spec_key(spec, 2, 1.0) == spec_key(other_stats, 2, 1.0)
+    assert spec_key(spec, 2, 1.0) != spec_key(other_design, 2, 1.0)
+    assert spec_key(spec, 2, 1.0) != spec_key(spec, 3, 1.0) != spec_key(spec, 2, 0.5)
+
+
+def test_a_finished_study_resumed_with_other_statistics_writes_its_report_again(tmp_path):
+    spec = parse_spec(__import__("tomllib").loads(SMALL))
+    tasks = plan_tasks(spec, 2, 1.0)
+    db = StudyDB(tmp_path / "study.sqlite", spec_key(spec, 2, 1.0), resume=False)
+
+    def fake(task):
+        return [{"group": task.group, "subject": task.index, "subject_seed": task.seed,
+                 "session": n + 1, "label": v[0], "protocol": v[1], "rest_h": 0.0,
+                 "duration_s": v[2], "status": "complete", "score": 10.0 * n + task.index,
+                 "rms_error": 1.0, "latent_skill": 0.5,
+                 "metrics_json": json.dumps({"best_score": 1.0 + n})}
+                for n, v in enumerate(task.visits)]  # fmt: skip
+
+    for t in tasks:
+        db.save(t.key, fake(t))
+    db.close()
+    more = SMALL.replace('session = ["score", "rms_error"]',
+                         'session = ["score", "rms_error", "best_score"]')  # fmt: skip
+    spec2 = parse_spec(__import__("tomllib").loads(more))
+    run_study(spec2, tmp_path, resume=True, show_progress=False, n_per_group=2, runner=fake)
+    rows = list(csv.DictReader((tmp_path / "sessions.csv").open(encoding="utf-8")))
+    assert [r["best_score"] for r in rows[:2]] == ["1.0", "2.0"]  # from the stored metrics
+    assert json.loads((tmp_path / "results.json").read_text())["runs"] == []
+
+
+def test_flat_metric_reads_scalars_dict_keys_and_the_mean_of_a_list_of_dicts():
+    m = {"a": 2, "d": {"x": 1.5, "y": 3}, "runs": [{"score": 1.0}, {"score": 4.0}, {"no": 1}],
+         "flag": True, "text": "x"}  # fmt: skip
+    assert flat_metric(m, "a") == 2.0 and flat_metric(m, "d.y") == 3.0
+    assert flat_metric(m, "d") == pytest.approx(2.25)
+    assert flat_metric(m, "runs.score") == pytest.approx(2.5)
+    assert all(math.isnan(flat_metric(m, k)) for k in ("flag", "text", "missing", "runs.no2"))
+
+
 def test_subject_seeds_come_from_the_study_seed_by_group_and_index():
     spec = parse_spec(__import__("tomllib").loads(SMALL))
     tasks = plan_tasks(spec, 2, 1.0)
@@ -124,10 +222,11 @@ def test_subject_seeds_come_from_the_study_seed_by_group_and_index():
 def test_statistics_match_scipy_and_hand_values():
     spec = parse_spec(__import__("tomllib").loads(SMALL))
     a = {("adaptive", i): {"score@a": v, "score@b": v + d}
-         for i, (v, d) in enumerate([(1, 2), (2, 3), (3, 1), (4, 4)])}  # fmt: skip
+         for i, (v, d) in enumerate([(1, 2), (2, 3), (3, 1), (4, 4), (5, 2.5)])}  # fmt: skip
     rows = run_statistic(spec.statistics[0], spec, a, np.random.default_rng(0))
-    diff = np.array([2.0, 3.0, 1.0, 4.0])
-    t = diff.mean() / (diff.std(ddof=1) / 2.0)
+    assert [r["groups"] for r in rows] == [["adaptive"], ["pinned"]]
+    diff = np.array([2.0, 3.0, 1.0, 4.0, 2.5])
+    t = diff.mean() / (diff.std(ddof=1) / math.sqrt(5))
     assert rows[0]["statistic"] == pytest.approx(t)
     assert rows[0]["effect"] == pytest.approx(diff.mean() / diff.std(ddof=1))
     lo, hi = rows[0]["ci"]
