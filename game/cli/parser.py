@@ -254,6 +254,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration-scale", type=_scale, default=1.0, metavar="F",
         help="multiply every session's duration by F, 0 < F <= 1",
     )  # fmt: skip
+    study.add_argument(
+        "--record", choices=("study", "full"), default="study",
+        help="study: keep what the study needs (default); full: record every session "
+        "too, in OUT/recordings/",
+    )  # fmt: skip
+    study.add_argument(
+        "--report-only", action="store_true",
+        help="run nothing: write the report from the subjects finished so far",
+    )  # fmt: skip
     study.add_argument("--quiet", action="store_true", help="no progress line")
     shots = sub.add_parser(
         "screenshots",

@@ -44,6 +44,8 @@ def cmd_study(args: argparse.Namespace) -> int:
         n_per_group=args.subjects,
         duration_scale=args.duration_scale,
         show_progress=not args.quiet,
+        record=args.record,
+        report_only=args.report_only,
     )
     print(f"{result['subjects']} subjects, {result['sessions']} sessions -> {out}/report.md")
     for name, word in result["verdicts"].items():

@@ -525,8 +525,12 @@ def write_outputs(
     n_per_group: int,
     duration_scale: float,
     runs: Sequence[Mapping[str, Any]] = (),
+    subjects_planned: int | None = None,
 ) -> dict[str, Any]:
     """Write sessions.csv, subjects.csv, the figures, report.md and results.json.
+
+    ``subjects_planned``: the design's subject count when ``rows`` hold fewer
+    (a report of a study stopped part way says so at its top).
 
     ``runs``: the runs that made the sessions (workers, wall time), as the
     study file keeps them. Returns a summary (also what the CLI prints).
@@ -543,11 +547,17 @@ def write_outputs(
         w.writerow(["group", "subject", *cols])
         for (g, i), v in sorted(values.items()):
             w.writerow([g, i, *(_cell(v.get(c, math.nan)) for c in cols)])
-    report = _report(spec, rows, values, stat_rows, figs, n_per_group, duration_scale, runs)
+    planned = len(values) if subjects_planned is None else subjects_planned
+    report = _report(
+        spec, rows, values, stat_rows, figs, n_per_group, duration_scale, runs, planned
+    )
     (out / "report.md").write_text(report, encoding="utf-8")
     results = results_json(
         spec, rows, stat_rows, n_per_group=n_per_group, duration_scale=duration_scale, runs=runs
     )
+    results["subjects"] = len(values)
+    results["subjects_planned"] = planned
+    results["full_design"] = results["full_design"] and len(values) == planned
     (out / "results.json").write_text(
         json.dumps(results, indent=1, allow_nan=False) + "\n", encoding="utf-8"
     )
@@ -675,6 +685,7 @@ def _report(
     n_per_group: int,
     duration_scale: float,
     runs: Sequence[Mapping[str, Any]] = (),
+    planned: int | None = None,
 ) -> str:
     lines = [f"# In-silico study: {spec.name}", ""]
     if spec.description:
@@ -697,6 +708,12 @@ def _report(
     aborted = sum(1 for r in rows if r.get("status") != "complete")
     if aborted:
         lines.append(f"- {aborted} session(s) did not complete and are left out of every statistic")
+    if planned is not None and len(values) < planned:
+        lines += [
+            "",
+            f"**Part way**: {len(values)} of the {planned} subjects have finished; the "
+            "statistics are of those (`--resume` runs the rest).",
+        ]
     if quick:
         lines += [
             "",

@@ -452,12 +452,15 @@ def run_study(
     duration_scale: float = 1.0,
     show_progress: bool = True,
     record: str = "study",
+    report_only: bool = False,
     runner: Callable[[SubjectTask], list[dict[str, Any]]] = run_subject,
 ) -> dict[str, Any]:
     """Run (or resume) a study into ``out``; write the CSV, figures, report and results.json.
 
     ``record``: ``"study"`` keeps what the study needs; ``"full"`` records every
     session too, in ``out/recordings/`` (one session store per subject).
+    ``report_only``: run nothing; write the outputs from the subjects ``out``
+    holds so far (a study stopped part way: the report says how many).
     """
     from game.study.report import write_outputs
 
@@ -466,18 +469,35 @@ def run_study(
     n = spec.n_per_group if n_per_group is None else int(n_per_group)
     recordings = (out / "recordings").resolve() if record == "full" else None
     tasks = plan_tasks(spec, n, duration_scale, recordings=recordings)
+    if report_only and not (out / STUDY_DB).is_file():
+        raise StudySpecError(f"--report-only: {out.name} holds no study ({STUDY_DB})")
     out.mkdir(parents=True, exist_ok=True)
-    db = StudyDB(out / STUDY_DB, spec_key(spec, n, duration_scale), resume=resume)
+    key = spec_key(spec, n, duration_scale)
+    db = StudyDB(out / STUDY_DB, key, resume=resume or report_only)
     try:
-        progress = None
-        if show_progress:
-            progress = Progress(len(tasks), len(db.done()))
-            progress.show()
-        results = execute(
-            tasks, db, workers=workers, scheduler=scheduler, progress=progress, runner=runner
-        )
+        if report_only:
+            results = db.done()
+        else:
+            progress = None
+            if show_progress:
+                progress = Progress(len(tasks), len(db.done()))
+                progress.show()
+            results = execute(
+                tasks, db, workers=workers, scheduler=scheduler, progress=progress, runner=runner
+            )
         runs = db.runs()
     finally:
         db.close()
-    rows = ordered_rows(tasks, results)
-    return write_outputs(spec, rows, out, n_per_group=n, duration_scale=duration_scale, runs=runs)
+    finished = [t for t in tasks if t.key in results]
+    if not finished:
+        raise StudySpecError(f"{out.name}: no subject has finished yet; nothing to report")
+    rows = ordered_rows(finished, results)
+    return write_outputs(
+        spec,
+        rows,
+        out,
+        n_per_group=n,
+        duration_scale=duration_scale,
+        runs=runs,
+        subjects_planned=len(tasks),
+    )

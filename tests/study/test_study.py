@@ -307,3 +307,64 @@ def test_resume_after_a_kill_skips_finished_subjects_and_ends_the_same(tmp_path)
     resumed = (out / "sessions.csv").read_text(encoding="utf-8")
     assert resumed == (fresh / "sessions.csv").read_text(encoding="utf-8")
     assert len(resumed.splitlines()) == 1 + 6 * 2
+
+
+def _fake_rows(task):
+    return [
+        {"group": task.group, "subject": task.index, "subject_seed": task.seed,
+         "session": n + 1, "label": v[0], "protocol": v[1], "rest_h": 0.0,
+         "duration_s": v[2], "status": "complete", "score": 10.0 * n + task.index,
+         "rms_error": 1.0, "latent_skill": 0.5, "metrics_json": "{}"}
+        for n, v in enumerate(task.visits)
+    ]  # fmt: skip
+
+
+def test_report_only_reports_the_subjects_finished_so_far(tmp_path):
+    spec = parse_spec(__import__("tomllib").loads(SMALL))
+    with pytest.raises(StudySpecError, match="holds no study"):
+        run_study(spec, tmp_path / "none", report_only=True, show_progress=False)
+    assert not (tmp_path / "none").exists()
+    tasks = plan_tasks(spec, 2, 1.0)
+    db = StudyDB(tmp_path / "study.sqlite", spec_key(spec, 2, 1.0), resume=False)
+    for t in tasks[:3]:
+        db.save(t.key, _fake_rows(t))
+    db.close()
+
+    def never(task):  # report_only runs nothing
+        raise AssertionError(task.key)
+
+    result = run_study(spec, tmp_path, report_only=True, show_progress=False, runner=never)
+    assert result["subjects"] == 3
+    report = (tmp_path / "report.md").read_text(encoding="utf-8")
+    assert "**Part way**: 3 of the 4 subjects have finished" in report
+    res = json.loads((tmp_path / "results.json").read_text(encoding="utf-8"))
+    assert res["subjects"] == 3 and res["subjects_planned"] == 4 and not res["full_design"]
+
+
+@pytest.mark.slow
+def test_record_full_keeps_every_session_and_gives_the_same_rows(tmp_path):
+    from game.study.runner import run_subject
+
+    text = SMALL.replace("minutes = 0.5", "minutes = 0.2").replace(
+        'label = "b"', 'label = "b"\npins = { transparency = [0.25, 0.25] }'
+    )
+    spec = parse_spec(__import__("tomllib").loads(text))
+    (plain,) = [t for t in plan_tasks(spec, 1, 1.0) if t.group == "adaptive"]
+    (full,) = [
+        t for t in plan_tasks(spec, 1, 1.0, recordings=tmp_path / "rec") if t.group == "adaptive"
+    ]
+    rows = run_subject(plain)
+    assert run_subject(full) == rows
+    (db,) = (tmp_path / "rec").glob("*.sqlite")
+    con = sqlite3.connect(db)
+    try:
+        sessions = con.execute("SELECT count(*) FROM sessions").fetchone()[0]
+        samples = con.execute("SELECT count(*) FROM samples").fetchone()[0]
+        batches = con.execute("SELECT count(*) FROM sample_batches").fetchone()[0]
+    finally:
+        con.close()
+    assert sessions == 2 and samples + batches > 0
+    # the session's own pins held the cursor's visibility at 0.25 in the adaptive arm too
+    vis_a = json.loads(rows[0]["metrics_json"])["visibility"]
+    vis_b = json.loads(rows[1]["metrics_json"])["visibility"]
+    assert set(vis_b.values()) == {0.25} and set(vis_a.values()) != {0.25}
