@@ -1,17 +1,22 @@
-"""Study runner: scaling over workers and overhead against a plain loop (issue 13).
+"""Study runner: overhead against a plain loop, scaling over workers, the cost of recording.
 
-    python bench/study.py                       # 8 subjects x 3 sessions x 5 min (tunnels)
-    python bench/study.py --subjects 4 --minutes 1
+    python bench/study.py                          # 4 subjects x 3 sessions x 2 min (tunnels)
+    python bench/study.py --subjects 8 --minutes 5 --repeats 1
 
-Prints, from one run:
-- the plain loop: the same subjects' sessions run one after another in this
-  process with ``game.study.runner.run_subject`` (the baseline);
-- the runner with 1 worker and with 2 (a LocalCluster each): wall time,
-  speed-up over 1 worker and efficiency (speed-up / workers, target >= 0.8);
-- the runner's overhead per subject against the plain loop (target <= 5 %),
-  from the 1-worker run (cluster start-up included and shown apart).
+Prints, from one run (every figure a ratio of times measured in it):
+- the plain loop: the same subjects' sessions one after another in this
+  process with ``game.study.runner.run_subject`` (the baseline), unrecorded as
+  a study runs them, and recorded (``--record full``);
+- the runner with 1 worker and with 2 (a LocalCluster each): wall time, the
+  speed-up of 2 workers over 1 and the scaling efficiency (speed-up / 2;
+  target >= 0.9), with and without the cluster's start and stop;
+- the runner's overhead per subject against the plain loop (target <= 3 %),
+  from the 1-worker run with the cluster's start-up apart.
 
-Figures to read, not timed tests.
+The configurations run in ABBA order (``--repeats`` rounds, the second
+reversed) and each figure is the median of its runs, so that a load that
+changes during the run weighs on every configuration alike. Figures to read,
+not timed tests.
 """
 
 from __future__ import annotations
@@ -22,15 +27,17 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import statistics  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 import tomllib  # noqa: E402
+from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from game.study.runner import StudyDB, execute, plan_tasks, run_subject  # noqa: E402
+from game.study.runner import StudyDB, SubjectTask, execute, plan_tasks, run_subject  # noqa: E402
 from game.study.spec import parse_spec, spec_key  # noqa: E402
 
 SPEC = """
@@ -63,59 +70,117 @@ time = "09:00"
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--subjects", type=int, default=8)
-    ap.add_argument("--minutes", type=float, default=5.0)
+    ap.add_argument("--subjects", type=int, default=4)
+    ap.add_argument("--minutes", type=float, default=2.0)
+    ap.add_argument("--repeats", type=int, default=2, help="ABBA rounds (1: one pass)")
     args = ap.parse_args()
     spec = parse_spec(tomllib.loads(SPEC.format(n=args.subjects, m=args.minutes)), "bench")
     tasks = plan_tasks(spec, args.subjects, 1.0)
     session_s = args.subjects * 3 * args.minutes * 60.0
     print(
         f"study bench: {args.subjects} subjects x 3 sessions x {args.minutes:g} min of tunnels "
-        f"({session_s / 60:.0f} session-minutes), {os.cpu_count()} cores"
+        f"({session_s / 60:.0f} session-minutes), {os.cpu_count()} cores, "
+        f"load average {os.getloadavg()[0]:.1f} at the start"
     )
-
-    t0 = time.perf_counter()
-    plain_rows = [run_subject(t) for t in tasks]
-    plain = time.perf_counter() - t0
-    print(f"  plain loop (baseline)  {plain:7.1f} s   {session_s / plain:6.1f}x real time")
-
-    startup = {}
     from dask.distributed import Client, LocalCluster
 
-    for workers in (1, 2):  # what a cluster costs to start and stop, apart from the work
-        t0 = time.perf_counter()
-        with LocalCluster(
-            n_workers=workers, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
-        ) as cluster, Client(cluster):
-            pass
-        startup[workers] = time.perf_counter() - t0
-    walls = {}
-    for workers in (1, 2):
-        with tempfile.TemporaryDirectory() as tmp:
-            db = StudyDB(Path(tmp) / "s.sqlite", spec_key(spec, args.subjects, 1.0), resume=False)
-            try:
+    rows_seen: dict[str, list[list[dict[str, object]]]] = {}
+
+    def plain(recorded: bool) -> Callable[[], float]:
+        def run() -> float:
+            with tempfile.TemporaryDirectory() as tmp:
+                todo: list[SubjectTask] = (
+                    plan_tasks(spec, args.subjects, 1.0, recordings=Path(tmp))
+                    if recorded
+                    else tasks
+                )
                 t0 = time.perf_counter()
-                results = execute(tasks, db, workers=workers, scheduler=None, progress=None)
-                walls[workers] = time.perf_counter() - t0
-            finally:
-                db.close()
-        same = [results[t.key] for t in tasks] == plain_rows
-        print(
-            f"  runner, {workers} worker{'s' if workers > 1 else ' '} {walls[workers]:7.1f} s   "
-            f"{session_s / walls[workers]:6.1f}x real time   rows identical to the loop: {same}"
-            f"   (cluster start and stop alone {startup[workers]:.1f} s)"
-        )
-    speedup = walls[1] / walls[2]
-    work = {w: walls[w] - startup[w] for w in walls}
+                out = [run_subject(t) for t in todo]
+                wall = time.perf_counter() - t0
+            rows_seen["plain, recorded" if recorded else "plain"] = out
+            return wall
+
+        return run
+
+    def runner(workers: int) -> Callable[[], float]:
+        def run() -> float:
+            with tempfile.TemporaryDirectory() as tmp:
+                db = StudyDB(
+                    Path(tmp) / "s.sqlite", spec_key(spec, args.subjects, 1.0), resume=False
+                )
+                try:
+                    t0 = time.perf_counter()
+                    results = execute(tasks, db, workers=workers, scheduler=None, progress=None)
+                    wall = time.perf_counter() - t0
+                finally:
+                    db.close()
+            rows_seen[f"runner {workers}"] = [results[t.key] for t in tasks]
+            return wall
+
+        return run
+
+    def startup(workers: int) -> Callable[[], float]:
+        def run() -> float:  # what a cluster costs to start and stop, apart from the work
+            t0 = time.perf_counter()
+            with (
+                LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    host="127.0.0.1",
+                    dashboard_address="127.0.0.1:0",
+                    scheduler_kwargs={"dashboard": False},
+                    silence_logs=40,
+                ) as cluster,
+                Client(cluster),
+            ):
+                pass
+            return time.perf_counter() - t0
+
+        return run
+
+    configs: dict[str, Callable[[], float]] = {
+        "plain": plain(False),
+        "plain, recorded": plain(True),
+        "start-up 1": startup(1),
+        "start-up 2": startup(2),
+        "runner 1": runner(1),
+        "runner 2": runner(2),
+    }
+    order = list(configs)
+    times: dict[str, list[float]] = {k: [] for k in configs}
+    for r in range(max(1, args.repeats)):
+        for name in order if r % 2 == 0 else order[::-1]:
+            times[name].append(configs[name]())
+    t = {k: statistics.median(v) for k, v in times.items()}
+    same = all(rows == rows_seen["plain"] for rows in rows_seen.values())
+
+    def line(name: str) -> str:
+        runs = ", ".join(f"{v:.1f}" for v in times[name])
+        return f"  {name:17s} {t[name]:7.1f} s  ({runs})   {session_s / t[name]:6.1f}x real time"
+
+    print(line("plain") + "   <- baseline")
+    print(line("plain, recorded"))
+    print(line("runner 1"))
+    print(line("runner 2"))
+    print(f"  cluster start and stop alone: {t['start-up 1']:.1f} s (1 worker), "
+          f"{t['start-up 2']:.1f} s (2)")  # fmt: skip
+    print(f"  every configuration gave the same rows: {same}")
     print(
-        f"  speed-up 2 vs 1 workers {speedup:.2f}, efficiency {speedup / 2:.2f}; "
-        f"without the start-up {work[1] / work[2] / 2:.2f} (target >= 0.8)"
+        f"  recording every session costs {t['plain, recorded'] / t['plain']:.3f}x "
+        "the study's own (unrecorded) sessions"
     )
-    over = (work[1] - plain) / plain
+    speedup = t["runner 1"] / t["runner 2"]
+    work = {w: t[f"runner {w}"] - t[f"start-up {w}"] for w in (1, 2)}
     print(
-        f"  runner overhead per subject (1 worker, start-up apart): {100 * over:+.1f} % "
-        f"({(work[1] - plain) / args.subjects:+.2f} s per subject; target <= 5 %); "
-        f"start-up {startup[1]:.1f} s per study"
+        f"  scaling 1 -> 2 workers: speed-up {speedup:.2f}, efficiency {speedup / 2:.2f}; "
+        f"without the start-up {work[1] / work[2] / 2:.2f} (target >= 0.9)"
+    )
+    over = (work[1] - t["plain"]) / t["plain"]
+    print(
+        f"  runner overhead against the plain loop (1 worker, start-up apart): "
+        f"{100 * over:+.1f} % ({(work[1] - t['plain']) / args.subjects:+.2f} s per subject; "
+        f"target <= 3 %); with the start-up "
+        f"{100 * (t['runner 1'] - t['plain']) / t['plain']:+.1f} %"
     )
 
 

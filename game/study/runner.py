@@ -382,7 +382,11 @@ def execute(
 ) -> dict[str, list[dict[str, Any]]]:
     """Run the tasks not yet in ``db`` on Dask; return every subject's rows by key."""
     results = db.done()
-    todo = [t for t in tasks if t.key not in results]
+    # subject by subject across the groups, so that a study stopped part way has every
+    # group about equally far (the results do not depend on the order)
+    todo = sorted(
+        (t for t in tasks if t.key not in results), key=lambda t: (t.index, t.group_index)
+    )
     if not todo:
         return results
     from dask.distributed import Client, LocalCluster, as_completed
