@@ -26,6 +26,7 @@ Per-user settings file (written by the settings menu, at
     protocol = "training"
     fullscreen = false
     store_free_text = false  # privacy: store typed pause reasons (game/store/privacy.py)
+    store_notes = true      # keep therapist notes in the database (game/store/therapy.py)
     high_contrast = false   # true: the high-contrast palette (game/ui/theme.py)
 
     [games.tunnels]
@@ -60,6 +61,8 @@ APP_KEYS: dict[str, type] = {
     "db": str,
     # privacy (game/store/privacy.py): store free text typed by a person, e.g. script pause reasons
     "store_free_text": bool,
+    # therapist notes are kept in the lab's database unless this is false (game/store/therapy.py)
+    "store_notes": bool,
     # UI size factor over the window's own scale (game.ui.layout.SETTING_RANGE)
     "ui_scale": float,
     # therapist console: window, overlay or off (CONSOLE_MODES)
@@ -67,6 +70,8 @@ APP_KEYS: dict[str, type] = {
 }
 #: ``1`` or ``0`` overrides ``app.store_free_text``
 FREE_TEXT_ENV = "MOTORTRAIN_STORE_FREE_TEXT"
+#: ``1`` or ``0`` overrides ``app.store_notes``
+NOTES_ENV = "MOTORTRAIN_STORE_NOTES"
 
 
 def override_text(value: Any) -> str:
@@ -313,10 +318,25 @@ def store_free_text_allowed() -> bool:
     return settings.error is None and settings.get("store_free_text", False) is True
 
 
+def store_notes_allowed() -> bool:
+    """Whether therapist notes are stored (default: yes, in the lab's database).
+
+    ``$MOTORTRAIN_STORE_NOTES`` (``1``/``0``) wins over the per-user setting
+    ``app.store_notes``; an unreadable settings file keeps the default.
+    """
+    env = os.environ.get(NOTES_ENV)
+    if env is not None and env.strip():
+        return env.strip().lower() in ("1", "true", "yes", "on")
+    settings = UserSettings.load()
+    return settings.error is not None or settings.get("store_notes", True) is not False
+
+
 def open_store(path: str | os.PathLike[str] | None = None, **options: Any) -> SessionStore:
     """The session store at ``path`` (None: the default location) with the lab's free-text
-    policy (:func:`store_free_text_allowed`); ``options`` as :class:`SessionStore`'s."""
+    policy (:func:`store_free_text_allowed`, :func:`store_notes_allowed`); ``options`` as
+    :class:`SessionStore`'s."""
     options.setdefault("keep_free_text", store_free_text_allowed())
+    options.setdefault("keep_notes", store_notes_allowed())
     return SessionStore(Path(path) if path is not None else default_db_path(), **options)
 
 

@@ -137,9 +137,13 @@ class StoreTables:
             (mode 0444, a read-only directory or medium). A missing file is
             never created read-only.
         check: ``"auto"`` (above), ``"full"`` or ``"quick"``.
-        keep_free_text: store free text a person typed (therapist notes, a script's
-            pause reasons); off by default (:mod:`game.store.privacy`). The caller
-            decides, e.g. from the user setting ``app.store_free_text``.
+        keep_free_text: store free text a person typed into a script or a session
+            (a script's pause reasons); off by default (:mod:`game.store.privacy`).
+            The caller decides, e.g. from the user setting ``app.store_free_text``.
+        keep_notes: store the therapist's session notes (on by default: the notes
+            stay in this database and leave it only when an export asks for them,
+            :mod:`game.store.therapy`). The caller decides, e.g. from the user
+            setting ``app.store_notes``.
     """
 
     def __init__(
@@ -151,10 +155,13 @@ class StoreTables:
         read_only: bool | None = False,
         check: str = "auto",
         keep_free_text: bool = False,
+        keep_notes: bool = True,
     ) -> None:
         self.path = Path(path)
         #: whether free text typed by a person is stored (see ``keep_free_text``)
         self.keep_free_text = bool(keep_free_text)
+        #: whether the therapist's session notes are stored (see ``keep_notes``)
+        self.keep_notes = bool(keep_notes)
         self._now = now
         self.busy_timeout_ms = max(0, int(busy_timeout_s * 1000))
         self._conn: sqlite3.Connection | None = None

@@ -75,6 +75,14 @@ def batch_table(store: StoreTables, session_id: int) -> tuple[list[str], Iterato
     return header, rows()
 
 
+def _note(store: StoreTables, session_id: int) -> str:
+    """The session's therapist note ("" when none, or in a database without notes)."""
+    row = store.conn.execute(
+        "SELECT note FROM session_notes WHERE session_id=?", (int(session_id),)
+    ).fetchone()
+    return "" if row is None else str(row[0])
+
+
 # -- CSV export ------------------------------------------------------------------
 def export_csv(
     store: StoreTables,
@@ -89,7 +97,8 @@ def export_csv(
     Exports leave the lab: IP addresses other than loopback are replaced
     by ``[address]``, and free text that a setting allowed to be stored is
     replaced by a placeholder unless ``free_text`` is True
-    (:mod:`game.store.privacy`).
+    (:mod:`game.store.privacy`). The therapist's note of the session is
+    written (as ``note`` in ``session.json``) only with ``free_text``.
 
     Columns are documented in ``docs/data-format.md``. All four files are
     written under temporary names and renamed only once every one is
@@ -222,7 +231,11 @@ def export_csv(
                 for c in store.read_param_changes(session_id)
             ),
         )
-        meta = privacy.redact_addresses({**session, "schema_version": SCHEMA_VERSION})
+        meta: dict[str, Any] = {**session, "schema_version": SCHEMA_VERSION}
+        note = _note(store, session_id) if free_text else ""
+        if note:
+            meta["note"] = note
+        meta = privacy.redact_addresses(meta)
         tmps[3].write_text(json.dumps(meta, indent=2, default=str) + "\n", encoding="utf-8")
     except BaseException:
         for tmp in tmps:

@@ -2,6 +2,12 @@
 
 These tables (schema 4) record what the therapist decided for a subject; the
 session tables themselves are in :class:`~game.store.db.StoreTables`.
+
+Therapist notes are stored by default (:attr:`~game.store.db.StoreTables.keep_notes`,
+the setting ``app.store_notes``): they stay in the lab's database, next to the
+sessions they describe, and leave it only when asked (an export with
+``--with-free-text``, the subject's PDF report). Wherever a note is typed the
+screen shows :data:`NOTE_REMINDER`.
 """
 
 from __future__ import annotations
@@ -13,6 +19,11 @@ from typing import Any  # Any: JSON-like values and SQLite row values
 from game.store.db import StoreTables
 from game.store.errors import FreeTextRefused
 from game.store.records import dumps
+
+#: shown wherever a note is typed: the note is kept, so it must not identify anyone
+NOTE_REMINDER = "No names, birth dates or other details that identify the person"
+#: the longest note kept, characters
+MAX_NOTE_CHARS = 4000
 
 
 class TherapyTables(StoreTables):
@@ -86,19 +97,26 @@ class TherapyTables(StoreTables):
     def set_note(self, session_id: int, note: str) -> None:
         """Keep the therapist's note of a session (an empty note deletes it).
 
-        A note is free text a person typed: it is stored only where
-        :attr:`keep_free_text` allows it (the setting ``app.store_free_text``),
-        else :class:`FreeTextRefused` says so and nothing is written.
+        Notes are stored unless :attr:`keep_notes` is off (the setting
+        ``app.store_notes = false``); then :class:`FreeTextRefused` says so and
+        nothing is written. A note longer than :data:`MAX_NOTE_CHARS` is refused
+        (ValueError), as is text with control characters other than newlines and tabs.
         """
         self.get_session(session_id)  # KeyError for an unknown session
         if not isinstance(note, str):
             raise TypeError("a note is text")
         note = note.strip()
-        if note and not self.keep_free_text:
+        if note and not self.keep_notes:
             raise FreeTextRefused(
-                "notes are free text, which this computer does not store "
-                "(allow it with store_free_text = true in the settings file's [app])"
+                "notes are not stored on this computer "
+                "(store_notes = false in the settings file's [app])"
             )
+        if len(note) > MAX_NOTE_CHARS:
+            raise ValueError(
+                f"a note is at most {MAX_NOTE_CHARS} characters, this one has {len(note)}"
+            )
+        if any(not c.isprintable() and c not in "\n\t" for c in note):
+            raise ValueError("a note may not contain control characters")
         if not note:
             self._write("DELETE FROM session_notes WHERE session_id=?", (int(session_id),))
             return

@@ -389,18 +389,23 @@ def test_results_list_every_key_metric_of_the_game(app) -> None:
     assert rows["Visibility · PIP"] == "0.4" and rows["Amplitude"] == "0.7"
 
 
-def test_a_note_is_kept_with_the_session_where_free_text_is_allowed(app, tmp_path) -> None:
+def test_a_note_is_kept_with_the_session_by_default(app, tmp_path) -> None:
+    from game.store.therapy import NOTE_REMINDER
+
     start_play(app)
     results = run_until_results(app)
     from test_app_gui_support import type_into
 
+    # the field itself reminds the therapist not to type identifying details
+    assert NOTE_REMINDER.lower() in results.el["note"].placeholder_text
     type_into(app, results.el["note"], "tired today, stopped twice")
-    click(app, results.el["save_note"])  # free text is off by default (privacy): refused
-    assert results.el["message"].text.startswith("Note not saved: notes are free text")
+    click(app, results.el["save_note"])  # notes are kept by default, in the lab's database
+    assert results.el["message"].text.startswith("Note saved in this lab's database")
     with SessionStore(tmp_path / "sessions.db") as store:
-        assert store.note(results.summary["session_id"]) == ""
-    app.store.keep_free_text = True  # the setting app.store_free_text allows it
+        assert store.note(results.summary["session_id"]) == "tired today, stopped twice"
+    app.store.keep_notes = False  # the setting app.store_notes = false: refused, nothing kept
+    type_into(app, results.el["note"], " again")
     click(app, results.el["save_note"])
-    assert results.el["message"].text == "Note saved."
+    assert results.el["message"].text.startswith("Note not saved: notes are not stored")
     with SessionStore(tmp_path / "sessions.db") as store:
         assert store.note(results.summary["session_id"]) == "tired today, stopped twice"

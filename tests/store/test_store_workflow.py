@@ -24,10 +24,16 @@ def test_a_schema_3_file_gains_the_workflow_tables_and_keeps_its_sessions(tmp_pa
     with SessionStore(db) as store:
         assert store.schema_version == SCHEMA_VERSION == len(MIGRATIONS) >= 4
         (row,) = store.list_sessions("S01")
-        with pytest.raises(FreeTextRefused):  # free text is off unless a setting allows it
+        assert not store.keep_free_text and store.keep_notes  # notes are kept by default
+        store.keep_notes = False  # a lab that keeps none (app.store_notes = false)
+        with pytest.raises(FreeTextRefused, match="store_notes = false"):
             store.set_note(row["id"], "first session")
         assert store.note(row["id"]) == ""
-        store.keep_free_text = True
+        store.keep_notes = True
+        with pytest.raises(ValueError, match="at most 4000 characters"):
+            store.set_note(row["id"], "x" * 4001)
+        with pytest.raises(ValueError, match="control characters"):
+            store.set_note(row["id"], "bell\x07")
         store.set_note(row["id"], "  first session  ")
         assert store.note(row["id"]) == "first session"
         assert store.notes("S01") == {row["id"]: "first session"}

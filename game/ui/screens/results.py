@@ -18,6 +18,7 @@ from typing import Any  # Any: pygame surfaces and events, pygame_gui widgets, s
 
 from game.programs.progress import Point, format_metric, series, sweep_problem
 from game.runtime.options import SessionOptions
+from game.store.therapy import NOTE_REMINDER
 from game.ui.charts import draw_rows, draw_series_chart, rows_height
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.format import format_duration, format_score, key_metrics
@@ -188,7 +189,7 @@ class ResultsScene(GuiScene):
         el["note"] = UITextEntryLine(
             pygame.Rect(margin, ny, w - 2 * margin - sw - gap, 36),
             m,
-            placeholder_text="Therapist note for this session",
+            placeholder_text=f"Therapist note ({NOTE_REMINDER.lower()})",
         )
         if self.note:
             el["note"].set_text(self.note)
@@ -340,7 +341,11 @@ class ResultsScene(GuiScene):
             self.el["message"].show(f"Note not saved: {exc}", error=True)
             return False
         self.note = note.strip()
-        self.el["message"].show("Note saved." if self.note else "Note removed.")
+        self.el["message"].show(
+            "Note saved in this lab's database (left out of exports unless asked)."
+            if self.note
+            else "Note removed."
+        )
         return True
 
     def to_menu(self) -> None:
