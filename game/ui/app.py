@@ -37,9 +37,31 @@ from levels.base import InputState
 
 __all__ = ["App", "FrameInfo", "FrameStats", "Notice", "run_menu", "run_play"]
 
+#: SDL's hint for how a window's pixels reach the screen (``0``: the driver's own framebuffer)
+FRAMEBUFFER_HINT = "SDL_FRAMEBUFFER_ACCELERATION"
 DEFAULT_SIZE = (1280, 720)
 MIN_SIZE = (640, 360)
 TITLE = "motortrain"
+
+
+def software_framebuffer() -> bool:
+    """On Linux and the BSDs, present the windows' pixels through the video driver's own
+    framebuffer (X11 shared memory, Wayland shm) unless the environment says otherwise.
+
+    SDL may otherwise present them through an OpenGL texture, which without a GPU
+    is Mesa's software rasteriser: two worker threads and 9 ms of CPU for each
+    flip of a 1280x720 window, against 0.1 ms through shared memory (measured
+    under Xvfb). Windows and macOS keep SDL's choice (Direct3D, Metal).
+    Returns True when the hint was set here.
+    """
+    import os
+    import sys
+
+    unix = sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd"))
+    if FRAMEBUFFER_HINT in os.environ or not unix:
+        return False
+    os.environ[FRAMEBUFFER_HINT] = "0"
+    return True
 
 
 @dataclass(frozen=True)
@@ -101,6 +123,7 @@ class App:
         if max_frames_behind < 1:
             raise ValueError("max_frames_behind must be >= 1")
         self.pg = pygame
+        software_framebuffer()
         pygame.display.init()
         pygame.font.init()  # pygame_gui needs it before the first UIManager
         pygame.display.set_caption(TITLE)
@@ -113,8 +136,6 @@ class App:
         self._windowed_size = (max(size[0], MIN_SIZE[0]), max(size[1], MIN_SIZE[1]))
         self.fullscreen = False
         self.surface = pygame.display.set_mode(self._windowed_size, pygame.RESIZABLE)
-        if fullscreen:
-            self.toggle_fullscreen()
         if input_hub is None:
             from devices.input_hub import InputHub
 
@@ -124,7 +145,11 @@ class App:
         #: builds and shows every screen (:mod:`game.ui.navigation`)
         self.nav = Navigator(self)
         self.loop: FixedStepLoop | None = None
-        self.stats = FrameStats()
+        #: whole-frame times (game, console, both flips) and dropped frames (frame_stats)
+        self.stats = FrameStats(frame_hz=frame_hz)
+        #: sessions whose game was drawn in this frame (:meth:`record_game_frame`)
+        self._drawn: list[Session] = []
+        self._timed_session: Session | None = None
         self.running = True
         self.notices: list[Notice] = []
         #: the summary of the last session finished in this app (see PlayScene)
@@ -139,8 +164,10 @@ class App:
         #: sleeps between frames; tests with a ManualClock pass its ``advance``
         self._sleep: Callable[[float], None] = sleep or time.sleep
         self.mouse_window: Any = None
+        self.console: ConsoleWindow | None = None
+        if fullscreen:  # before the console opens: it is placed beside (or away from) the game
+            self.toggle_fullscreen()
         self.console_mode: str
-        self.console: ConsoleWindow | None
         self.console_mode, self.console = self._open_console(console)
 
     def _open_console(self, asked: str | None) -> tuple[str, ConsoleWindow | None]:
@@ -282,6 +309,8 @@ class App:
     def _resized(self) -> None:
         for scene in self.stack.scenes:
             scene.resize(self.size)
+        if self.console is not None:
+            self.console.keep_clear(self.size)  # never over the play area
 
     # -- frames ------------------------------------------------------------
     def _loop_for(self, control_hz: int) -> FixedStepLoop:
@@ -348,6 +377,9 @@ class App:
         if events is None:
             events = self.pg.event.get()
         now = self.clock.now()
+        # a late start after a change of screen (a session being built) drops no game frame
+        self.stats.start(now, count=not self._stack_changed)
+        self._drawn.clear()
         if elapsed is None:
             elapsed = 0.0 if self._last is None else now - self._last
         self._last = now
@@ -379,7 +411,20 @@ class App:
         self._stack_changed = self.stack.version != version
         work_ms = (self._timer() - t0) * 1000.0
         self.stats.add(work_ms)
+        for session in self._drawn:  # the whole frame: game, console and both flips
+            session.record_frame(work_ms)
         return FrameInfo(steps, alpha, work_ms)
+
+    def record_game_frame(self, session: Session) -> None:
+        """A play scene drew ``session``'s game in this frame: the frame's whole time
+        (events, steps, drawing, the console, the flips of both windows) goes into the
+        session's ``frame_ms`` when the frame ends. A new session starts the frame
+        statistics (and their dropped-frame count) afresh."""
+        if session is not self._timed_session:
+            self._timed_session = session
+            self.stats.restart()
+        if session not in self._drawn:
+            self._drawn.append(session)
 
     def _run_steps(self, elapsed: float) -> tuple[int, float]:
         """Advance the fixed-step loop by ``elapsed`` s and run the steps due; (steps, alpha)."""

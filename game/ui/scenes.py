@@ -209,6 +209,10 @@ class Host(Protocol):
 
     def notify(self, text: str, seconds: float = 4.0) -> None: ...
 
+    def record_game_frame(self, session: Session) -> None:
+        """A play scene drew ``session``'s game this frame: the app adds the whole
+        frame's time (console and both flips included) to the session's ``frame_ms``."""
+
     def start_session(
         self,
         options: SessionOptions,

@@ -222,7 +222,8 @@ class TherapistControls(GuiScene):
         return y
 
     def performance_lines(self) -> tuple[str, str]:
-        """Device state and safety counts; frame times (ms) and dropped fixed steps."""
+        """Device state and safety counts; whole-frame times (ms), dropped frames and
+        dropped fixed steps (game time the loop gave up after a stall)."""
         stats = self.app.stats
         loop = self.app.loop
         dropped = loop.dropped_steps if loop is not None else 0
@@ -232,7 +233,8 @@ class TherapistControls(GuiScene):
         ramp = float(device.assistance_scale)
         return (
             f"device {state} · assist {ramp:.0%} · clamps {clamps}",
-            f"frame {stats.median:.1f}/{stats.p99:.1f} ms · dropped {dropped}",
+            f"frame {stats.median:.1f}/{stats.p99:.1f} ms · dropped {stats.dropped} frames, "
+            f"{dropped} steps",
         )
 
     def performance_text(self) -> str:

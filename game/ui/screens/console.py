@@ -368,15 +368,20 @@ class ConsoleWindow:
         draw_hz: redraw rate of the console, Hz (the game runs at 60).
     """
 
-    def __init__(self, app: Host, window: Any, draw_hz: float = 10.0) -> None:
+    def __init__(
+        self, app: Host, window: Any, draw_hz: float = 10.0, place: ConsolePlace | None = None
+    ) -> None:
         self.app = app
         self.window = window
+        #: where :func:`open_console` put the window (None: where SDL put it, no screen)
+        self.place = place
         self.draw_hz = float(draw_hz)
         self.scene = ConsoleScene(self)
         self.scene.app = app
         self._since_draw = math.inf
         self.frames_drawn = 0
-        self._draw_next = False
+        #: the next step of a redraw in progress: "draw", "flip" or "" (none)
+        self._phase = ""
         self.closed = False
         self._play: Playing | None = None
 
@@ -421,6 +426,39 @@ class ConsoleWindow:
         self.window.hide()
         self.closed = True
 
+    def box(self) -> Box:
+        """The console window on the desktop (x, y, w, h), px."""
+        x, y = self.window.position
+        w, h = self.window.size
+        return (int(x), int(y), int(w), int(h))
+
+    def keep_clear(self, game_size: tuple[int, int]) -> bool:
+        """Move the console off the game window if it covers any of it; True if moved.
+
+        Called once the windows exist (the driver may not have put them where
+        asked) and when the game window changes size. Without a screen
+        (``dummy``) nothing moves. When no place leaves the game free (the
+        game went fullscreen on the only display) the console is hidden until
+        F2 shows it again.
+        """
+        import pygame
+
+        if self.place is None or pygame.display.get_driver() in HEADLESS_DRIVERS:
+            return False
+        game = game_window_box(game_size)
+        if not _overlap(self.box(), game):
+            return False
+        place = place_console(display_bounds(), game, CONSOLE_SIZE)
+        if place.rect is None or place.game_pos is not None or _overlap(place.rect, game):
+            self.place = place
+            self.hide()
+            return True
+        x, y, w, h = place.rect
+        self.window.position = (x, y)
+        self.window.size = (w, h)
+        self.place = place
+        return True
+
     def handle(self, event: Any) -> None:
         """One event of this window (the app routes them here)."""
         import pygame
@@ -440,29 +478,35 @@ class ConsoleWindow:
             scene.on_event(event)
 
     def frame(self, elapsed: float) -> bool:
-        """Called once per app frame: sample the trends; redraw at ``draw_hz``. True if drawn.
+        """Called once per app frame: sample the trends; redraw at ``draw_hz``. True if flipped.
 
-        A redraw is split over two app frames (UI update and refresh in one,
-        drawing and flip in the next), so no single game frame pays for both.
+        A redraw is spread over three app frames (the UI's update and refresh,
+        then the drawing, then the flip of the window), so that no single game
+        frame pays for more than one of them.
         """
         scene = self.scene
         if scene.trends is not None and scene.play is not None and scene.play.session is not None:
             scene.trends.sample()
-        if self._draw_next:
-            self._draw_next = False
-            self._since_draw += max(0.0, float(elapsed))  # the redraw period runs on
+        self._since_draw += max(0.0, float(elapsed))  # the redraw period runs on meanwhile
+        phase = self._phase
+        if phase == "draw":
+            self._phase = "flip"
             scene.draw(self.surface, 1.0)
-            self.window.flip()
-            self.frames_drawn += 1
-            return True
-        self._since_draw += max(0.0, float(elapsed))
+            return False
+        if phase == "flip":
+            self._phase = ""
+            if not self.closed:
+                self.window.flip()
+                self.frames_drawn += 1
+                return True
+            return False
         if self.closed or self._since_draw < 1.0 / self.draw_hz - 1e-9:
             return False
         dt = 0.0 if math.isinf(self._since_draw) else self._since_draw
         self._since_draw = 0.0
         scene._ensure_ui()
         scene.update(dt)
-        self._draw_next = True
+        self._phase = "draw"
         return False
 
     def close(self) -> None:
@@ -473,18 +517,203 @@ class ConsoleWindow:
             self.window.destroy()
 
 
-def console_position(num_displays: int, desktop_sizes: Sequence[tuple[int, int]]) -> Any:
-    """Where to open the console: on the second display when there is one.
+# -- where the console window goes ---------------------------------------------------
+#: a rectangle on the desktop: x, y, width, height in pixels (SDL's global coordinates)
+Box = tuple[int, int, int, int]
+#: smallest console the therapist can work with, px
+CONSOLE_MIN_SIZE = (640, 360)
+#: space kept between the game window and a console beside it, and from a display's edge, px
+CONSOLE_GAP = 16
 
-    SDL numbers displays left to right in the common layouts, so the second
-    display starts at the first one's width; with one display the window
-    manager decides (``WINDOWPOS_UNDEFINED``).
+
+def _overlap(a: Box, b: Box) -> bool:
+    return a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]
+
+
+@dataclass(frozen=True)
+class ConsolePlace:
+    """Where :func:`place_console` puts the console.
+
+    Attributes:
+        where: ``display`` (a display of its own), ``beside`` (next to the game
+            window on the game's display) or ``none`` (no room that leaves the
+            play area free: the console becomes the side-panel overlay).
+        display: SDL's index of the console's display (None with ``none``).
+        rect: the console window, desktop px (None with ``none``).
+        game_pos: where the game window moves to make room (None: it stays).
+        reason: one line saying why, for the log and the tests.
+    """
+
+    where: str
+    display: int | None
+    rect: Box | None
+    game_pos: tuple[int, int] | None
+    reason: str
+
+
+def game_display(displays: Sequence[Box], game: Box) -> int:
+    """The display holding the game window's centre (else the one it overlaps most, else 0)."""
+    cx, cy = game[0] + game[2] // 2, game[1] + game[3] // 2
+    for i, d in enumerate(displays):
+        if d[0] <= cx < d[0] + d[2] and d[1] <= cy < d[1] + d[3]:
+            return i
+
+    def area(d: Box) -> int:
+        w = min(d[0] + d[2], game[0] + game[2]) - max(d[0], game[0])
+        h = min(d[1] + d[3], game[1] + game[3]) - max(d[1], game[1])
+        return max(0, w) * max(0, h)
+
+    best = max(range(len(displays)), key=lambda i: area(displays[i]), default=0)
+    return best
+
+
+def place_console(
+    displays: Sequence[Box],
+    game: Box,
+    want: tuple[int, int] = CONSOLE_SIZE,
+    minimum: tuple[int, int] = CONSOLE_MIN_SIZE,
+    gap: int = CONSOLE_GAP,
+) -> ConsolePlace:
+    """Where the console window goes so that it never covers the game window.
+
+    1. On a display of its own: the first display (in SDL's order) that does
+       not overlap the game's display, the console centred on it and at most
+       the display's size. Displays that SDL reports at overlapping places
+       (separate X screens, which SDL numbers but opens every window on the
+       first of) do not count as a display of its own.
+    2. Otherwise beside the game window on the game's display: right of it,
+       else left, at up to ``want`` px; if neither side has ``minimum`` px free,
+       the game window moves so that the two fit side by side, centred.
+    3. Otherwise nowhere (``none``): the display is too small for both.
+
+    Args:
+        displays: every display's bounds (x, y, w, h), desktop px, SDL's order.
+        game: the game window's client area (x, y, w, h), desktop px.
+        want: the console's preferred size, px.
+        minimum: the smallest console worth opening, px.
+        gap: px between the two windows and from the display's edges.
+    """
+    if not displays:
+        return ConsolePlace("none", None, None, None, "no display")
+    gi = game_display(displays, game)
+    home = displays[gi]
+    for i, d in enumerate(displays):
+        if i == gi or _overlap(d, home) or d[2] < minimum[0] or d[3] < minimum[1]:
+            continue
+        w, h = min(want[0], d[2]), min(want[1], d[3])
+        x, y = d[0] + (d[2] - w) // 2, d[1] + (d[3] - h) // 2
+        return ConsolePlace("display", i, (x, y, w, h), None, f"display {i} of {len(displays)}")
+    dx, dy, dw, dh = home
+    h = min(want[1], dh - 2 * gap)
+    if h < minimum[1]:
+        return ConsolePlace("none", None, None, None, f"display {gi} is too short for the console")
+
+    def at_y(top: int) -> int:
+        return max(dy + gap, min(top, dy + dh - gap - h))
+
+    right = dx + dw - gap - (game[0] + game[2] + gap)  # free width right of the game
+    left = game[0] - gap - (dx + gap)
+    free, side = max((right, "right"), (left, "left"), key=lambda p: p[0])
+    if free >= minimum[0]:
+        w = min(want[0], free)
+        x = game[0] + game[2] + gap if side == "right" else game[0] - gap - w
+        rect = (x, at_y(game[1]), w, h)
+        return ConsolePlace("beside", gi, rect, None, f"{side} of the game on display {gi}")
+    room = dw - 2 * gap - game[2] - gap
+    if room < minimum[0] or game[3] > dh:
+        return ConsolePlace(
+            "none", None, None, None,
+            f"display {gi} ({dw}x{dh}) has no room beside a {game[2]}x{game[3]} game window",
+        )  # fmt: skip
+    w = min(want[0], room)
+    gx = dx + (dw - (game[2] + gap + w)) // 2
+    gy = max(dy, min(game[1], dy + dh - game[3]))
+    rect = (gx + game[2] + gap, at_y(gy), w, h)
+    return ConsolePlace("beside", gi, rect, (gx, gy), f"right of the game on display {gi}")
+
+
+def display_bounds() -> list[Box]:
+    """Every display's bounds from SDL (desktop px), in SDL's order.
+
+    pygame has no call for them, so SDL's own ``SDL_GetDisplayBounds`` is
+    called in the SDL library pygame loaded; where that library cannot be
+    found the displays are taken as laid out left to right at their desktop
+    sizes (SDL's usual numbering), and :func:`open_console` checks where the
+    windows really went.
     """
     import pygame
 
-    if num_displays >= 2 and desktop_sizes:
-        return (int(desktop_sizes[0][0]) + 40, 40)
-    return pygame.WINDOWPOS_UNDEFINED
+    sizes = [tuple(map(int, s)) for s in pygame.display.get_desktop_sizes()]
+    bounds = _sdl_display_bounds(len(sizes))
+    if bounds is not None:
+        return bounds
+    out: list[Box] = []
+    x = 0
+    for w, h in sizes:
+        out.append((x, 0, w, h))
+        x += w
+    return out
+
+
+def _sdl_library() -> Any:
+    """pygame's SDL2 as a ctypes library (the copy already loaded), or None."""
+    import ctypes
+    import glob
+    import os
+    import sys
+
+    import pygame
+
+    candidates: list[str] = []
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError), open("/proc/self/maps", encoding="utf-8") as fh:
+            for line in fh:
+                path = line.rsplit(" ", 1)[-1].strip()
+                if "libSDL2-2" in os.path.basename(path) or "libSDL2.so" in path:
+                    candidates.append(path)
+    here = os.path.dirname(pygame.__file__)
+    for pattern in ("SDL2.dll", ".dylibs/libSDL2*.dylib", "../pygame_ce.libs/libSDL2-*"):
+        candidates += sorted(glob.glob(os.path.join(here, pattern)))
+    for path in dict.fromkeys(candidates):
+        try:
+            lib = ctypes.CDLL(path)
+            lib.SDL_GetDisplayBounds  # noqa: B018 - the symbol must be there
+            return lib
+        except (OSError, AttributeError):
+            continue
+    return None
+
+
+def _sdl_display_bounds(n: int) -> list[Box] | None:
+    import ctypes
+
+    lib = _sdl_library()
+    if lib is None or n < 1:
+        return None
+
+    class Rect(ctypes.Structure):
+        _fields_ = [("x", ctypes.c_int), ("y", ctypes.c_int), ("w", ctypes.c_int),
+                    ("h", ctypes.c_int)]  # fmt: skip
+
+    out: list[Box] = []
+    for i in range(n):
+        r = Rect()
+        if lib.SDL_GetDisplayBounds(ctypes.c_int(i), ctypes.byref(r)) != 0:
+            return None
+        out.append((int(r.x), int(r.y), int(r.w), int(r.h)))
+    return out
+
+
+#: video drivers without a screen: window positions mean nothing there
+HEADLESS_DRIVERS = ("dummy", "offscreen")
+
+
+def game_window_box(size: tuple[int, int]) -> Box:
+    """The game window's client area on the desktop (x, y, w, h), px."""
+    import pygame
+
+    x, y = pygame.display.get_window_position()
+    return (int(x), int(y), int(size[0]), int(size[1]))
 
 
 def open_console(
@@ -492,24 +721,39 @@ def open_console(
 ) -> tuple[str, ConsoleWindow | None, str | None]:
     """Resolve ``--console`` for this app: (mode, console window or None, notice or None).
 
-    ``None`` (auto) and ``window`` try to open the second window; when the
-    video driver refuses, the mode falls back to ``overlay`` (with a notice
-    when ``window`` was asked for). ``make_window`` makes the ``pygame.Window``
-    (tests pass a failing one).
+    ``None`` (auto) and ``window`` try to open the second window where
+    :func:`place_console` finds room that leaves the game window free (a
+    display of its own, else beside the game window, which may move aside
+    for it); when there is none, or the video driver refuses a second
+    window, the mode falls back to ``overlay`` (with a notice when
+    ``window`` was asked for). Under a driver without a screen (``dummy``)
+    the window opens where SDL puts it. ``make_window`` makes the
+    ``pygame.Window`` (tests pass a failing one).
     """
     import pygame
 
     if mode in ("overlay", "off"):
         return mode, None, None
     make = make_window or pygame.Window
-    try:
+    place: ConsolePlace | None = None
+    size: tuple[int, int] = CONSOLE_SIZE
+    pos: int | tuple[int, int] = pygame.WINDOWPOS_UNDEFINED
+    if pygame.display.get_driver() not in HEADLESS_DRIVERS:
         try:
-            pos = console_position(
-                pygame.display.get_num_displays(), pygame.display.get_desktop_sizes()
-            )
+            place = place_console(display_bounds(), game_window_box(app.size))
         except pygame.error:
-            pos = pygame.WINDOWPOS_UNDEFINED
-        size = CONSOLE_SIZE
+            place = None
+        if place is not None and place.rect is None:
+            notice = None
+            if mode == "window":
+                notice = f"No room for the console window ({place.reason}); it is an overlay (F2)."
+            return "overlay", None, notice
+        if place is not None and place.rect is not None:
+            if place.game_pos is not None:
+                pygame.display.set_window_position(place.game_pos)
+            x, y, w, h = place.rect
+            pos, size = (x, y), (w, h)
+    try:
         window = make("motortrain · therapist console", size, pos, resizable=True)
     except Exception as exc:  # pygame.error, or a driver with a single window
         notice = None
@@ -517,5 +761,7 @@ def open_console(
             notice = f"No second window ({exc}); the therapist console is an overlay (F2)."
         return "overlay", None, notice
     with contextlib.suppress(Exception):  # not every driver takes a minimum size
-        window.minimum_size = (640, 360)
-    return "window", ConsoleWindow(app, window), None
+        window.minimum_size = CONSOLE_MIN_SIZE
+    console = ConsoleWindow(app, window, place=place)
+    console.keep_clear(app.size)  # where the window really went: move it if it covers the game
+    return "window", console, None

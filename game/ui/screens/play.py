@@ -365,4 +365,4 @@ class PlayScene(Scene):
             time_text=status.get("time"),
         )
         self.draw_ms = (time.perf_counter() - t0) * 1000.0
-        session.record_frame(self.draw_ms)
+        self.app.record_game_frame(session)  # the app times the whole frame for frame_ms
