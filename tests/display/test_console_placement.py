@@ -68,6 +68,13 @@ def test_x_screens_at_one_origin_are_not_displays_of_their_own() -> None:
     assert place.where == "beside" and place.display == 0
 
 
+def test_a_display_the_game_spills_onto_is_not_free() -> None:
+    # a 640x360 game from (0, 0) covers all of a 321x240 display and part of the one below
+    displays = [(0, 240, 640, 360), (0, 0, 321, 240)]
+    place = place_console(displays, (0, 0, 640, 360))
+    assert place.where == "none"
+
+
 def test_the_game_display_is_the_one_holding_its_centre() -> None:
     displays = [(0, 0, 1920, 1080), (1920, 0, 1920, 1080)]
     assert game_display(displays, (1800, 0, 400, 300)) == 1  # centre at x=2000

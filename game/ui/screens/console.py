@@ -576,8 +576,9 @@ def place_console(
 ) -> ConsolePlace:
     """Where the console window goes so that it never covers the game window.
 
-    1. On a display of its own: the first display (in SDL's order) that does
-       not overlap the game's display, the console centred on it and at most
+    1. On a display of its own: the first display (in SDL's order) that
+       overlaps neither the game's display nor the game window (a window larger
+       than its display spills over), the console centred on it and at most
        the display's size. Displays that SDL reports at overlapping places
        (separate X screens, which SDL numbers but opens every window on the
        first of) do not count as a display of its own.
@@ -598,7 +599,9 @@ def place_console(
     gi = game_display(displays, game)
     home = displays[gi]
     for i, d in enumerate(displays):
-        if i == gi or _overlap(d, home) or d[2] < minimum[0] or d[3] < minimum[1]:
+        if i == gi or _overlap(d, home) or _overlap(d, game):  # a game spilling over counts
+            continue
+        if d[2] < minimum[0] or d[3] < minimum[1]:
             continue
         w, h = min(want[0], d[2]), min(want[1], d[3])
         x, y = d[0] + (d[2] - w) // 2, d[1] + (d[3] - h) // 2
