@@ -307,6 +307,58 @@ class PlanProgress:
         }
 
 
+# -- the plan by weeks -------------------------------------------------------------------
+@dataclass(frozen=True)
+class PlanDay:
+    """One plan day in the week view.
+
+    Attributes:
+        day: plan day, from 1.
+        scheduled: the calendar date it was meant for (None: no assignment date).
+        steps: its steps with their status (empty: a rest day).
+    """
+
+    day: int
+    scheduled: _dt.date | None
+    steps: tuple[StepState, ...]
+
+    def adherence(self, today: _dt.date | None = None) -> str:
+        """``rest`` (no steps), ``done`` (every step done, the last on the scheduled date
+        or before), ``done late``, ``missed`` (its date has passed with a step not done),
+        ``today``, ``upcoming`` (``today``: the local date, by default today's)."""
+        if not self.steps:
+            return "rest"
+        today = today or _dt.date.today()
+        if all(s.status == DONE for s in self.steps):
+            last = max((s.done_at for s in self.steps if s.done_at is not None), default=None)
+            late = self.scheduled is not None and last is not None and last > self.scheduled
+            return "done late" if late else "done"
+        if self.scheduled is None:
+            return "upcoming"
+        if self.scheduled < today:
+            return "missed"
+        return "today" if self.scheduled == today else "upcoming"
+
+
+@dataclass(frozen=True)
+class PlanWeek:
+    """Seven plan days (the last week may be shorter)."""
+
+    number: int
+    days: tuple[PlanDay, ...]
+
+
+def week_view(state: PlanProgress) -> list[PlanWeek]:
+    """The plan a week per row: plan days 1-7, 8-14, ...; days without steps are rest days."""
+    days = [
+        PlanDay(d, state.scheduled_date(d), tuple(s for s in state.steps if s.step.day == d))
+        for d in range(1, state.plan.days + 1)
+    ]
+    return [
+        PlanWeek(i // 7 + 1, tuple(days[i : i + 7])) for i in range(0, len(days), 7)
+    ]
+
+
 def progress(store: SessionStore, subject: str) -> PlanProgress | None:
     """The subject's active plan and what was done of it; None without a plan."""
     from game.programs.progress import local_time

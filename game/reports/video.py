@@ -4,9 +4,15 @@ The session is played back through the one :class:`~game.runtime.session.Session
 with the replay device (its recorded samples, its recorded parameters and
 seed), and the game's own view draws every ``control_hz / fps``-th tick into
 an off-screen surface; opencv's ``VideoWriter`` encodes the frames (``mp4v``
-for ``.mp4``, ``MJPG`` for ``.avi``). With ``traces`` the bottom quarter of
-each frame is a panel with the session's adaptation channels over the whole
-session (drawn once) and a cursor at the frame's session time.
+for ``.mp4``, ``MJPG`` for ``.avi``).
+
+Every frame carries a caption a clinic can file it by: the subject's code,
+the session number and date, the session time (of its length) and the
+score at that moment. With ``traces`` the bottom quarter of each frame is
+the session's traces, one strip per panel of the PDF report's adaptation
+page (:mod:`game.reports.traces`), each with its unit and a scale (its
+range at the top and bottom), a time axis in seconds, and a cursor at the
+frame's session time.
 
 Nothing here opens a window: the SDL video driver is the dummy one unless
 pygame was already set up by the caller.
@@ -59,16 +65,29 @@ def replay_options(session_row: Mapping[str, Any], db: str | os.PathLike[str]) -
     )
 
 
+def _nice_step(span: float, ticks: int) -> float:
+    """A 1, 2 or 5 times a power of ten step giving about ``ticks`` ticks over ``span``."""
+    raw = max(span, 1e-9) / max(1, ticks)
+    power = 10.0 ** math.floor(math.log10(raw))
+    return next(m * power for m in (1.0, 2.0, 5.0, 10.0) if m * power >= raw)
+
+
+def _scale_text(value: float) -> str:
+    return f"{value:.3g}" if abs(value) < 1e4 else f"{value:.2e}"
+
+
 def trace_panel(
     size: tuple[int, int],
-    trace: Mapping[str, Any],
+    panels: Sequence[Mapping[str, Any]],
     font: Any,
     duration_s: float,
 ) -> tuple[Any, Any]:
-    """The adaptation-trace panel (a pygame Surface) and its plot rect.
+    """The traces (a pygame Surface of ``size``) and the time axis' plot rect in it.
 
-    One line per channel element, each scaled to its own range over the
-    session (labelled with it), x = session time over ``duration_s``.
+    One strip per panel of :func:`game.reports.traces.session_traces`, its
+    lines over the session's time on a shared y scale in the panel's unit:
+    the range is written at the strip's top and bottom edge and the unit at
+    its left. Under the strips a time axis with ticks in seconds.
     """
     import pygame
 
@@ -76,41 +95,95 @@ def trace_panel(
     surf = pygame.Surface(size)
     surf.fill(PALETTE.bg)
     pygame.draw.line(surf, PALETTE.line, (0, 0), (w, 0))
-    t = list(trace.get("t") or [])
-    channels: dict[str, Sequence[float]] = dict(trace.get("channels") or {})
-    legend_w = min(300, w // 3)
-    plot = pygame.Rect(legend_w + 8, 8, w - legend_w - 20, h - 16)
-    pygame.draw.rect(surf, PALETTE.grid, plot, 1)
-    span = duration_s if duration_s > 0 else (t[-1] if t else 1.0)
     line_h = font.get_linesize()
-    for i, (name, values) in enumerate(channels.items()):
-        colour = TRACE_COLOURS[i % len(TRACE_COLOURS)]
-        finite = [v for v in values if math.isfinite(v)]
-        if not finite or len(values) != len(t):
-            continue
-        lo, hi = min(finite), max(finite)
-        text = f"{name}  {lo:.3g}..{hi:.3g}"
+    label_w = min(260, w // 4)
+    axis_h = line_h + 4
+    plot = pygame.Rect(label_w + 8, 4, w - label_w - 16, h - 8 - axis_h)
+    if not panels or plot.height < 8 or plot.width < 20:
+        msg = font.render("no traces recorded", True, PALETTE.dim)
+        surf.blit(msg, msg.get_rect(center=(w // 2, h // 2)))
+        return surf, plot
+    span = duration_s if duration_s > 0 else max(max(p["t"] or [1.0]) for p in panels)
+    n = len(panels)
+    strip_h = plot.height // n
+    for k, panel in enumerate(panels):
+        strip = pygame.Rect(plot.x, plot.y + k * strip_h, plot.width, strip_h - 2)
+        pygame.draw.rect(surf, PALETTE.grid, strip, 1)
+        values = [v for vs in panel["lines"].values() for v in vs if math.isfinite(v)]
+        lo, hi = (min(values), max(values)) if values else (0.0, 1.0)
+        if panel.get("nonnegative"):
+            lo = min(lo, 0.0)
+        if panel.get("top") is not None:
+            hi = max(hi, float(panel["top"]))
         if hi - lo < 1e-12:
-            text = f"{name}  {lo:.3g} (constant)"
             lo, hi = lo - 0.5, hi + 0.5
-        pts = [
-            (
-                plot.x + round(min(max(tt / span, 0.0), 1.0) * plot.width),
-                plot.bottom - round((v - lo) / (hi - lo) * plot.height),
-            )
-            for tt, v in zip(t, values, strict=True)
-            if math.isfinite(v)
-        ]
-        if len(pts) > 1:
-            pygame.draw.lines(surf, colour, False, pts, 2)
-        y = 6 + i * line_h
-        if y + line_h < h:
-            text = fit_text(font, text, legend_w)
-            surf.blit(font.render(text, True, colour), (8, y))
-    if not channels:
-        msg = font.render("no adaptation channels recorded", True, PALETTE.dim)
-        surf.blit(msg, msg.get_rect(center=plot.center))
-    return surf, plot
+        t = panel["t"]
+        x_label = 6
+        for i, (label, vs) in enumerate(panel["lines"].items()):
+            colour = TRACE_COLOURS[i % len(TRACE_COLOURS)]
+            pts = [
+                (strip.x + round(max(tt / span, 0.0) * (strip.width - 1)),
+                 strip.bottom - 1 - round((v - lo) / (hi - lo) * (strip.height - 2)))
+                for tt, v in zip(t, vs, strict=False)
+                if math.isfinite(v) and tt <= span  # a video of the first seconds only
+            ]  # fmt: skip
+            if len(pts) > 1:
+                pygame.draw.lines(surf, colour, False, pts, 1)
+            if strip_h >= 2 * line_h and x_label < label_w:
+                img = font.render(fit_text(font, label, label_w - x_label), True, colour)
+                surf.blit(img, (x_label, strip.y + line_h))
+                x_label += img.get_width() + 8
+        unit = f" ({panel['unit']})" if panel.get("unit") else ""
+        title = fit_text(font, str(panel["title"]) + unit, label_w - 6)
+        surf.blit(font.render(title, True, PALETTE.text), (6, strip.y))
+        # the scale: the strip's range at its edges, in the panel's unit
+        top_img = font.render(_scale_text(hi), True, PALETTE.dim)
+        surf.blit(top_img, (strip.x + 3, strip.y + 1))
+        if strip_h >= 2 * line_h:
+            low_img = font.render(_scale_text(lo), True, PALETTE.dim)
+            surf.blit(low_img, (strip.x + 3, strip.bottom - low_img.get_height()))
+        if lo < 0 < hi:
+            y0 = strip.bottom - 1 - round((0 - lo) / (hi - lo) * (strip.height - 2))
+            pygame.draw.line(surf, PALETTE.grid, (strip.x, y0), (strip.right - 1, y0))
+    # the time axis
+    axis_y = plot.y + n * strip_h
+    step = _nice_step(span, max(2, plot.width // 120))
+    tick = 0.0
+    while tick <= span + 1e-9:
+        x = plot.x + round(tick / span * (plot.width - 1))
+        pygame.draw.line(surf, PALETTE.dim, (x, axis_y), (x, axis_y + 3))
+        img = font.render(f"{tick:g} s", True, PALETTE.dim)
+        surf.blit(img, (min(x - img.get_width() // 2, w - img.get_width()), axis_y + 3))
+        tick += step
+    return surf, pygame.Rect(plot.x, plot.y, plot.width, n * strip_h)
+
+
+def caption_text(row: Mapping[str, Any], t: float, duration_s: float, score: float) -> str:
+    """The frame's caption: subject, session, date, time (of the length) and score."""
+    from game.programs.progress import format_local
+
+    def clock(s: float) -> str:
+        m, sec = divmod(max(0, int(s)), 60)
+        return f"{m}:{sec:02d}"
+
+    subject = row.get("subject_id") or "no subject"
+    when = format_local(row.get("started_at")) or "date unknown"
+    length = f" / {clock(duration_s)}" if duration_s > 0 else ""
+    return (
+        f"{subject} · session #{row.get('id')} · {when} · time {clock(t)}{length} · "
+        f"score {score:.1f}"
+    )
+
+
+def draw_caption(surface: Any, text: str, font: Any) -> None:
+    """The caption in a dark band along the top edge of ``surface``."""
+    import pygame
+
+    img = font.render(fit_text(font, text, surface.get_width() - 16), True, PALETTE.text)
+    band = pygame.Surface((img.get_width() + 16, img.get_height() + 8), pygame.SRCALPHA)
+    band.fill((*PALETTE.bg, 215))
+    surface.blit(band, (0, 0))
+    surface.blit(img, (8, 4))
 
 
 def bgr_frame(surface: Any, cv2: Any, np: Any) -> Any:
@@ -169,7 +242,7 @@ def render_video(
     import pygame
 
     from devices.input import NO_INPUT
-    from game.reports.pdf import adaptation_trace
+    from game.reports.traces import session_traces
     from game.runtime.build import build_session
     from game.store import SessionStore
 
@@ -187,7 +260,7 @@ def render_video(
             raise VideoError(f"no session {session_id} in {Path(str(db)).name}") from None
         if not row.get("n_samples"):
             raise VideoError(f"session {session_id} has no recorded samples to render")
-        trace = adaptation_trace(store, session_id) if traces else None
+        trace = session_traces(store, session_id) if traces else None
     t0 = time.perf_counter()
     session = build_session(replay_options(row, db))
     pygame.display.init()
@@ -201,9 +274,10 @@ def render_video(
         duration = min(duration, seconds) if duration else seconds
     panel: Any = None  # the trace panel (a pygame Surface) and its plot rect
     plot: Any = None
+    font = pygame.font.Font(None, max(14, round(h / 36)))
     if trace is not None:
-        font = pygame.font.Font(None, 20 if w >= 1000 else 16)
-        panel, plot = trace_panel((w, panel_h), trace, font, duration)
+        panel, plot = trace_panel((w, panel_h), trace, pygame.font.Font(None, max(12, h // 48)),
+                                  duration)  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
     writer = cv2.VideoWriter(str(out), cv2.VideoWriter.fourcc(*codec), float(fps), (w, h))
     if not writer.isOpened():
@@ -220,7 +294,10 @@ def render_video(
             ticks += 1
             if ticks % per_frame:
                 continue
-            view.draw(game_surface, session.snapshot(), 1.0)
+            snap = session.snapshot()
+            view.draw(game_surface, snap, 1.0)
+            score = float(snap.get("score", session.score))
+            draw_caption(game_surface, caption_text(row, session.t, duration, score), font)
             if panel is not None:
                 canvas.blit(panel, (0, h - panel_h))
                 x = plot.x + round(min(session.t / duration, 1.0) * plot.width) if duration else 0
