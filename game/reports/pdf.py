@@ -172,7 +172,7 @@ def _cover(pdf: Any, store: SessionStore, subject: str,
     y = _table(fig, 0.07, 0.84, 0.86,
                ("Game", "Sessions", "Complete", "Ended early", "Calibration", "Time trained",
                 "First", "Last"), rows,
-               widths=(0.27, 0.09, 0.09, 0.1, 0.1, 0.13, 0.11, 0.11))  # fmt: skip
+               widths=(0.25, 0.09, 0.09, 0.1, 0.12, 0.13, 0.11, 0.11))  # fmt: skip
     y -= 0.035
     fig.text(0.07, y, "Adherence", fontsize=12, weight="bold", va="top", color=INK)
     for line in _adherence_lines(store, subject):

@@ -13,7 +13,9 @@ def overlap(a, b) -> bool:
 
 
 def inside(a, b) -> bool:
-    return b[0] <= a[0] and b[1] <= a[1] and a[0] + a[2] <= b[0] + b[2] and a[1] + a[3] <= b[1] + b[3]
+    return (
+        b[0] <= a[0] and b[1] <= a[1] and a[0] + a[2] <= b[0] + b[2] and a[1] + a[3] <= b[1] + b[3]
+    )
 
 
 def test_a_second_monitor_gets_the_console_centred() -> None:

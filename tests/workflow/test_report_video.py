@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -13,10 +12,8 @@ import pytest
 from workflow_support import record
 
 from game.programs.plans import load_plan
-from game.programs.progress import chart_measures
 from game.reports.pdf import write_report
 from game.store import SessionStore
-from levels.base import registered
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,7 +30,6 @@ def history(db: Path) -> Path:
         store.end_session(sid, "aborted", score=1.0, duration_s=0.5)
         plan = load_plan("mirror-square-conditions")
         store.assign_plan("S01", plan.name, plan.to_dict())
-        store.keep_free_text = True  # the therapist's computer allows notes
         store.set_note(first["session_id"], "Reached the corners without help today")
     return db
 
@@ -43,26 +39,37 @@ def pdf_text(path: Path) -> tuple[int, str]:
     return len(reader.pages), "\n".join(page.extract_text() for page in reader.pages)
 
 
+def pages_text(path: Path) -> list[str]:
+    return [page.extract_text() for page in pypdf.PdfReader(str(path)).pages]
+
+
 def test_report_pages_and_text(history: Path, tmp_path: Path) -> None:
     out = tmp_path / "out" / "report.pdf"
     with SessionStore(history) as store:
         pages = write_report(store, "S01", out)
-        sessions = store.list_sessions("S01")
     n_pages, text = pdf_text(out)
-    assert n_pages == pages
-    # head + per game (table, progress charts six a page, one trace page per condition
-    # with a complete session) + notes
-    expected = 1 + 1
-    for game, conditions in (("mirror-square", 2), ("tunnels", 1)):
-        rows = [r for r in sessions if r["game"] == game]
-        expected += 1 + math.ceil(len(chart_measures(registered()[game], rows)) / 6) + conditions
-    assert n_pages == expected
-    assert "S01" in text and "Progress report" in text
-    for label in ("Dissimilarity mean", "Time in symmetry (s)", "RMS error · MCP", "Gain · PIP"):
+    by_page = pages_text(out)
+    assert n_pages == pages == len(by_page)
+    cover = by_page[0]
+    assert "Progress report · S01" in cover
+    for heading in ("Summary", "Adherence", "Main measures"):
+        assert heading in cover, heading
+    # the cover counts the sessions: 2 mirror-square + 1 ended early, 1 tunnels
+    assert "4 session(s) in 2 game(s)" in cover and "1 ended early" in cover
+    assert "0 of 5 steps done" in cover and "mirror-square-conditions" in cover
+    assert "Plan ·" in by_page[1] and "Week 1" in by_page[1] and "Day 1" in by_page[1]
+    # per game: tables, charts by session, one adaptation page per condition
+    assert sum("Sessions of S01 in Mirror square" in p for p in by_page) >= 1
+    assert any("Progress of S01 in Mirror square, by session" in p for p in by_page)
+    assert sum("Adaptation during session" in p for p in by_page) == 3  # 2 + 1 conditions
+    assert any("(a) Torque RMS error" in p and "(d) Visual feedback" in p for p in by_page)
+    assert any("Damping of the handles" in p for p in by_page)
+    assert "Therapist notes" in by_page[-1]
+    assert "Reached the corners without help today" in by_page[-1]
+    for label in ("Dissimilarity mean", "Time in symmetry (s)", "RMS error · MCP", "Gain · PIP",
+                  "Score (symmetry + laps) per minute"):  # fmt: skip
         assert label in text, label
-    assert "aborted: not in trends" in text  # the aborted session is listed and marked
-    assert "mirror-square-conditions" in text and "0 of 5 steps done" in text
-    assert "Reached the corners without help today" in text
+    assert "ended early" in text  # the aborted session is listed and marked
     assert str(history.parent) not in text  # only the database's name, never its folder
 
 
@@ -111,3 +118,24 @@ def test_video_refuses_an_unknown_type_and_session(db: Path, tmp_path: Path) -> 
         render_video(db, summary["session_id"], tmp_path / "v.gif")
     with pytest.raises(VideoError, match="no session 999"):
         render_video(db, 999, tmp_path / "v.mp4")
+
+
+def test_video_frames_carry_a_caption_and_traces_a_scale(db: Path, tmp_path: Path) -> None:
+    import pygame
+
+    from game.reports.traces import session_traces
+    from game.reports.video import caption_text, trace_panel
+
+    summary = record(db, "tunnels", seconds=3.0, seed=5)
+    with SessionStore(db) as store:
+        row = store.get_session(summary["session_id"])
+        panels = session_traces(store, summary["session_id"])
+    text = caption_text(row, 65.4, 900.0, 17.25)
+    assert text.startswith(f"S01 · session #{row['id']} · ")
+    assert text.endswith(" · time 1:05 / 15:00 · score 17.2")
+    pygame.font.init()
+    font = pygame.font.Font(None, 14)
+    surf, plot = trace_panel((640, 180), panels, font, 3.0)
+    assert surf.get_size() == (640, 180) and plot.width > 300
+    # one strip per panel, each framed inside the plot area
+    assert len(panels) == 4 and plot.height >= 4 * 20
