@@ -388,6 +388,59 @@ def progress(store: SessionStore, subject: str) -> PlanProgress | None:
     return PlanProgress(assignment["id"], subject, plan, assignment["assigned_at"], tuple(states))
 
 
+def unchanged_steps(old: Plan, new: Plan) -> int:
+    """How many leading steps ``new`` shares with ``old`` unchanged (day, game, protocol,
+    label, settings, duration and rest all equal)."""
+    a, b = old.to_dict()["step"], new.to_dict()["step"]
+    n = 0
+    for x, y in zip(a, b, strict=False):
+        if x != y:
+            break
+        n += 1
+    return n
+
+
+def save_plan(store: SessionStore, subject: str, plan: Plan) -> tuple[int, int]:
+    """Assign ``plan`` to ``subject``; when it revises the active plan, the leading steps
+    it keeps unchanged keep their attempts (a done step stays done). Returns
+    (assignment id, steps carried over)."""
+    current = store.active_plan(subject)
+    carried = 0
+    if current is not None:
+        try:
+            old = plan_from_dict(current["plan"], f"plan {current['plan_name']!r}")
+        except PlanError:
+            old = None
+        if old is not None:
+            carried = unchanged_steps(old, plan)
+    aid = store.revise_plan(subject, plan.name, plan.to_dict(), carried)
+    return aid, carried
+
+
+def plan_to_toml(plan: Plan) -> str:
+    """The plan as a plan file (the module docstring's format); :func:`load_plan` reads
+    it back to an equal plan."""
+    from game.runtime.settings import dumps_toml
+
+    def value(v: Any) -> str:
+        return dumps_toml({"v": v}).split(" = ", 1)[1].strip()
+
+    lines = [f"name = {value(plan.name)}", f"title = {value(plan.title)}"]
+    if plan.source:
+        lines.append(f"source = {value(plan.source)}")
+    for step in plan.to_dict()["step"]:
+        lines += ["", "[[step]]"]
+        for key in ("day", "game", "protocol", "label"):
+            lines.append(f"{key} = {value(step[key])}")
+        if step["set"]:
+            pairs = ", ".join(f"{k} = {value(v)}" for k, v in step["set"].items())
+            lines.append(f"set = {{ {pairs} }}")
+        if "duration_s" in step:
+            lines.append(f"duration_s = {value(step['duration_s'])}")
+        lines.append(f"rest_s = {value(step['rest_s'])}")
+    return "\n".join(lines) + "\n"
+
+
 def step_options(
     step: PlanStep,
     subject: str,

@@ -159,6 +159,28 @@ class TherapyTables(StoreTables):
         assert cur.lastrowid is not None
         return int(cur.lastrowid)
 
+    def revise_plan(
+        self, subject_id: str, name: str, plan: Mapping[str, Any], carry_steps: int
+    ) -> int:
+        """Give the subject a changed plan, keeping what was done of its first steps.
+
+        A new assignment replaces the active one (whose JSON stays as it was
+        assigned), and the attempts at steps ``0 .. carry_steps - 1`` of the old
+        one are copied to the new one: the caller vouches that those steps are
+        unchanged. Returns the new assignment's id.
+        """
+        old = self.active_plan(subject_id)
+        new_id = self.assign_plan(subject_id, name, plan)
+        if old is None or carry_steps <= 0:
+            return new_id
+        self._write(
+            "INSERT INTO plan_steps (assignment_id, step, attempt, session_id, started_at) "
+            "SELECT ?, step, attempt, session_id, started_at FROM plan_steps "
+            "WHERE assignment_id=? AND step < ?",
+            (new_id, int(old["id"]), int(carry_steps)),
+        )
+        return new_id
+
     def active_plan(self, subject_id: str) -> dict[str, Any] | None:
         """The subject's current plan assignment: id, plan_name, plan, assigned_at; or None."""
         row = self.conn.execute(

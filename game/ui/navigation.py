@@ -21,7 +21,9 @@ from game.ui.screens.history import HistoryScene
 from game.ui.screens.main_menu import MainMenu
 from game.ui.screens.pause import PauseOverlay
 from game.ui.screens.plan import PlanScene
+from game.ui.screens.plan_editor import PlanEditorScene
 from game.ui.screens.play import PlayScene
+from game.ui.screens.presets import PresetsScene
 from game.ui.screens.results import ResultsScene
 from game.ui.screens.settings_menu import SettingsMenu
 from game.ui.screens.therapist import TherapistOverlay
@@ -110,6 +112,12 @@ class Navigator:
 
     def history(self, subject: str, game: str | None = None) -> None:
         self._show(HistoryScene(subject, game), replace=False)
+
+    def plan_editor(self, subject: str, *, choice: MenuChoice | None = None) -> None:
+        self._show(PlanEditorScene(subject, choice=choice), replace=False)
+
+    def presets(self, subject: str, game: str | None = None) -> None:
+        self._show(PresetsScene(subject, game), replace=False)
 
     def settings(self, spec: LevelSpec, subject: str | None = None) -> None:
         self._show(SettingsMenu(spec, subject=subject), replace=False)

@@ -133,6 +133,13 @@ class Navigation(Protocol):
     def history(self, subject: str, game: str | None = None) -> None:
         """A subject's history, pushed over the current screen."""
 
+    def plan_editor(self, subject: str, *, choice: MenuChoice | None = None) -> None:
+        """The editor of a subject's plan (games, conditions, durations, rests, days),
+        pushed over the current screen."""
+
+    def presets(self, subject: str, game: str | None = None) -> None:
+        """A subject's presets and their history, pushed over the current screen."""
+
     def settings(self, spec: LevelSpec, subject: str | None = None) -> None:
         """A game's settings (or a subject's preset), pushed over the current screen."""
 

@@ -226,6 +226,7 @@ class MainMenu(GuiScene):
             ("start", "Start", "#primary"),
             ("settings", "Settings", None),
             ("plan", "Plan", None),  # today's plan of the subject (game/ui/screens/plan.py)
+            ("presets", "Presets", None),  # the subject's presets and their history
             ("history", "History", None),
             ("quit", "Quit", "#danger"),
         ]
@@ -242,6 +243,7 @@ class MainMenu(GuiScene):
         if not self.subjects:
             el["history"].disable()
             el["plan"].disable()
+            el["presets"].disable()
         el["last"] = UILabel(
             pygame.Rect(M, y_last, w - 2 * M, last_h),
             self.last_session_text(),
@@ -428,6 +430,8 @@ class MainMenu(GuiScene):
                 self.open_history()
             elif event.ui_element is el.get("plan"):
                 self.open_plan()
+            elif event.ui_element is el.get("presets"):
+                self.open_presets()
             elif event.ui_element is el.get("quit"):
                 self.app.running = False
         elif event.type == pygame_gui.UI_TEXT_ENTRY_FINISHED:
@@ -606,6 +610,12 @@ class MainMenu(GuiScene):
             self.say("Choose a subject to see their plan.", error=True)
             return
         self.app.nav.plan(self.choice.subject, choice=self.choice)
+
+    def open_presets(self) -> None:
+        if self.choice.subject is None:
+            self.say("Choose a subject to see their presets.", error=True)
+            return
+        self.app.nav.presets(self.choice.subject, self.choice.game)
 
     def open_settings(self) -> None:
         spec = self.games.get(self.choice.game or "")

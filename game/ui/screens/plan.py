@@ -4,7 +4,10 @@ The scene lists the active plan's steps of the current plan day with their
 status (``game/programs/plans.py``), starts the next step that is not done (an
 interrupted one again), and after each step's results counts the step's rest
 down before it starts the next one by itself; Esc or "Back" leaves the plan.
-Without a plan it offers the shipped plans to assign.
+Without a plan it offers the shipped plans to assign. Under the list, the
+plan a week per row (:func:`game.programs.plans.week_view`): each plan day
+with its date, whether it was done on its date, late or missed, and a mark
+per step. **Edit plan** opens the plan editor.
 """
 
 from __future__ import annotations
@@ -14,9 +17,13 @@ from typing import TYPE_CHECKING, Any  # Any: pygame events, pygame_gui widgets
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.format import format_clock
 from game.ui.scenes import GuiScene, MessageArea
+from levels.view import STANDARD
 
 if TYPE_CHECKING:
     from game.programs.plans import PlanProgress
+
+#: a step's mark in the week view
+STEP_MARKS = {"done": "✓", "interrupted": "✗", "running": "…", "pending": "○"}
 
 
 class PlanScene(GuiScene):
@@ -37,6 +44,8 @@ class PlanScene(GuiScene):
         self.choice = choice
         self.state: PlanProgress | None = None
         self.error: str | None = None
+        #: where the week view is drawn (set by build)
+        self.week_rect: Any = None
 
     def enter(self) -> None:
         self.load()
@@ -102,17 +111,82 @@ class PlanScene(GuiScene):
                                 "Assign this plan", m)  # fmt: skip
         body = pygame.Rect(x0, y0 + 42, w - 2 * x0, by - msg_h - 12 - (y0 + 42))
         html = "<br>".join(escape_html(line) for line in self.lines())
+        weeks = self.week_rows()
+        self.week_rect = None
+        if weeks:  # today's steps above, the plan by weeks below, where both fit whole
+            text_h = self.text_box_height(html, body.width) + 4
+            line = self.app.font(max(11, self.layout.px(15))).get_linesize()
+            week_h = body.height - text_h - 6
+            if week_h >= len(weeks) * (3 * line + 8):
+                self.week_rect = pygame.Rect(body.x, body.y + text_h + 6, body.width, week_h)
+                body = pygame.Rect(body.x, body.y, body.width, text_h)
         el["steps"] = UITextBox(html, body, m)
         el["message"] = MessageArea(
             pygame.Rect(x0, by - msg_h - 6, w - 2 * x0, msg_h), m,
             text=self.error or self.message, error=bool(self.error) or self.message_is_error,
         )  # fmt: skip
-        bw = min(260, (w - 2 * x0 - 8) // 2)
+        bw = min(260, (w - 2 * x0 - 16) // 3)
         el["start"] = UIButton(pygame.Rect(x0, by, bw, bh), self._start_text(), m,
                                object_id="#primary")  # fmt: skip
         if self.state is None or self.state.finished:
             el["start"].disable()
+        el["edit"] = UIButton(pygame.Rect((w - bw) // 2, by, bw, bh), "Edit plan", m)
         el["back"] = UIButton(pygame.Rect(w - x0 - bw, by, bw, bh), "Back (Esc)", m)
+
+    def resume(self) -> None:
+        self.load()  # back from the plan editor: the plan may have changed
+        if self.manager is not None:
+            self.rebuild()
+
+    def week_rows(self) -> list[list[tuple[str, str, str, str]]]:
+        """The plan by weeks for the view: per day (head, date, adherence, step marks)."""
+        from game.programs.plans import week_view
+
+        if self.state is None:
+            return []
+        rows = []
+        for week in week_view(self.state):
+            rows.append([
+                (f"Day {d.day}", d.scheduled.strftime("%a %d %b") if d.scheduled else "",
+                 d.adherence(), " ".join(STEP_MARKS.get(s.status, "?") for s in d.steps))
+                for d in week.days
+            ])  # fmt: skip
+        return rows
+
+    def draw_content(self, surface: Any, alpha: float) -> None:
+        """The week view: one row per plan week, one cell per plan day."""
+        import pygame
+
+        rect, rows = self.week_rect, self.week_rows()
+        if rect is None or not rows:
+            return
+        pal = STANDARD
+        colour = {"done": pal.good, "done late": pal.coin, "missed": pal.warn,
+                  "today": pal.highlight, "upcoming": pal.dim, "rest": pal.grid}  # fmt: skip
+        L = self.layout
+        px = max(11, L.px(15))
+        font = self.app.font(px)
+        line = font.get_linesize()
+        row_h = min(rect.height // len(rows), 4 * line + L.px(10))
+        cell_w = rect.width // 7
+        if row_h < 3 * line or cell_w < 40:
+            return  # too small to read: the list above says it
+        for r, week in enumerate(rows):
+            for c, (head, date, state, marks) in enumerate(week):
+                cell = pygame.Rect(rect.x + c * cell_w, rect.y + r * row_h, cell_w - 4, row_h - 4)
+                pygame.draw.rect(surface, pal.panel, cell, border_radius=4)
+                pygame.draw.rect(surface, colour.get(state, pal.dim), cell, 2, border_radius=4)
+                y = cell.y + 3
+                texts = ((f"{head} · {date}" if date else head, pal.text),
+                         (state, colour.get(state, pal.dim)), (marks, pal.text))  # fmt: skip
+                for text, col in texts:
+                    if y + line > cell.bottom:
+                        break
+                    img = font.render(text, True, col)
+                    if img.get_width() > cell.width - 6:
+                        img = img.subsurface((0, 0, cell.width - 6, img.get_height()))
+                    surface.blit(img, (cell.x + 4, y))
+                    y += line
 
     def _start_text(self) -> str:
         return (
@@ -144,6 +218,8 @@ class PlanScene(GuiScene):
                 self.assign(self.el["plans"].selected_option[0]
                             if isinstance(self.el["plans"].selected_option, tuple)
                             else self.el["plans"].selected_option)  # fmt: skip
+            elif event.ui_element is self.el.get("edit"):
+                self.app.nav.plan_editor(self.subject, choice=self.choice)
             elif event.ui_element is self.el.get("back"):
                 self.back()
 

@@ -106,7 +106,11 @@ class SettingsMenu(GuiScene):
         x0, cw = L.column(1100)
         el: dict[str, Any] = {}
         self.el = el
-        title = f"Settings · {self.spec.title}"
+        title = (
+            f"Settings · {self.spec.title}"
+            if self.subject is None
+            else f"Preset of {self.subject} · {self.spec.title}"
+        )
         title_oid = "#title" if self.text_width(title, "#title") <= cw else "#heading"
         title_h = self.line_height(title_oid) + L.px(8)
         y = L.px(10)
@@ -116,6 +120,12 @@ class SettingsMenu(GuiScene):
             "Type a value and press Enter to check it; Save keeps the changes for this game. "
             "Parameters marked live can also be changed during a session (F2)."
         )
+        if self.subject is not None:
+            hint = (
+                f"You are editing the preset of {self.subject}: Save keeps the changes for "
+                f"{self.subject} only, as a new version of their preset (Presets in the menu "
+                "lists every version). " + hint.split("; ", 1)[0] + "."
+            )
         hint_h = self.text_box_height(hint, cw, "#hint")
         el["hint"] = UITextBox(hint, pygame.Rect(x0, y, cw, hint_h), m, object_id="#hint")
         y += hint_h + L.gap
