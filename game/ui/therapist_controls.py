@@ -222,19 +222,16 @@ class TherapistControls(GuiScene):
         return y
 
     def performance_lines(self) -> tuple[str, str]:
-        """Device state and safety counts; whole-frame times (ms), dropped frames and
-        dropped fixed steps (game time the loop gave up after a stall)."""
+        """Device state and safety counts; whole-frame times (ms: the game, this console and
+        the flips of both windows) and the frames dropped (game.ui.frame_stats)."""
         stats = self.app.stats
-        loop = self.app.loop
-        dropped = loop.dropped_steps if loop is not None else 0
         device = self.session.device
         clamps = sum(v for k, v in device.counters.items() if k.startswith("clamped_"))
         state = "STALE" if device.stale else "ok"
         ramp = float(device.assistance_scale)
         return (
             f"device {state} · assist {ramp:.0%} · clamps {clamps}",
-            f"frame {stats.median:.1f}/{stats.p99:.1f} ms · dropped {stats.dropped} frames, "
-            f"{dropped} steps",
+            f"frame {stats.median:.1f}/{stats.p99:.1f} ms · dropped {stats.dropped}",
         )
 
     def performance_text(self) -> str:

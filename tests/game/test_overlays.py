@@ -86,7 +86,7 @@ def test_therapist_overlay_lets_the_game_run(app, play) -> None:
     frames(app, 5)
     assert play.session.t == pytest.approx(t + 5 * 4 / 240)
     perf = app.stack.top.el["perf"].text + app.stack.top.el["frames"].text
-    assert "dropped 0 frames, 0 steps" in perf and "device ok · assist 100%" in perf
+    assert "dropped 0" in perf and "device ok · assist 100%" in perf
     press(app, pygame.K_F2)
     assert app.stack.top is play
 
