@@ -185,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--out", type=Path, metavar="FILE.pdf", help="default: report-ID.pdf here")
     report.add_argument("--db", type=Path, metavar="PATH", default=argparse.SUPPRESS)
 
-    plan = sub.add_parser("plan", help="session plans: list, assign, show, run")
+    plan = sub.add_parser("plan", help="session plans: list, assign, show, export, run")
     psub = plan.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser)
     psub.required = True
     psub.add_parser("list", help="the shipped plans")
@@ -196,6 +196,10 @@ def build_parser() -> argparse.ArgumentParser:
     show = psub.add_parser("show", help="a subject's plan, today's steps and adherence")
     show.add_argument("--subject", metavar="ID", required=True)
     show.add_argument("--db", type=Path, metavar="PATH", default=argparse.SUPPRESS)
+    export = psub.add_parser("export", help="write a subject's plan as a plan file (TOML)")
+    export.add_argument("--subject", metavar="ID", required=True)
+    export.add_argument("--out", type=Path, metavar="FILE.toml", required=True)
+    export.add_argument("--db", type=Path, metavar="PATH", default=argparse.SUPPRESS)
     prun = psub.add_parser(
         "run", help="run today's plan steps headless (resumes at an interrupted step)"
     )

@@ -206,6 +206,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"subject {subject} has no plan")
             return EXIT_OK
         print("\n".join(plans.describe(state)))
+        print("by week (plan day, scheduled date, adherence, steps):")
+        for week in plans.week_view(state):
+            cells = [
+                f"day {d.day} {d.scheduled:%a %d %b}: {d.adherence()}"
+                if d.scheduled is not None
+                else f"day {d.day}: {d.adherence()}"
+                for d in week.days
+            ]
+            print(f"  week {week.number}: " + "; ".join(cells))
         today = state.today()
         if today:
             print(f"today (plan day {today[0].step.day}):")
@@ -213,6 +222,24 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 print(f"  {s.index + 1}. {s.step.title()}: {s.status}")
         else:
             print("the plan is finished")
+        return EXIT_OK
+    if args.action == "export":
+        out = Path(args.out)
+        if out.is_dir():
+            raise UsageError(f"--out: {out} is a directory; give a file name such as plan.toml")
+        store = open_db(args)
+        try:
+            _known_subject(store, subject)
+            current = store.active_plan(subject)
+        finally:
+            store.close()
+        if current is None:
+            raise UsageError(f"subject {subject} has no plan to export")
+        plan = plans.plan_from_dict(current["plan"], f"plan {current['plan_name']!r}")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(plans.plan_to_toml(plan), encoding="utf-8")
+        n = len(plan.steps)
+        print(f"{out}: plan {plan.name} of {subject}, {n} steps over {plan.days} days")
         return EXIT_OK
     from game.runtime.options import parse_player
     from game.store import default_db_path
