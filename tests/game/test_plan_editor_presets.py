@@ -137,8 +137,8 @@ def test_presets_show_the_history_and_edit_marks_the_subject(app) -> None:
     presets = app.stack.top
     assert isinstance(presets, PresetsScene) and presets.game == "tunnels"
     lines = history_lines(presets.history)
-    assert lines[0].startswith("v2 · ") and lines[0].endswith("cli · width0 0.2 → 0.1")
-    assert lines[1].endswith("settings menu · width0 default → 0.2")
+    assert lines[0].startswith("v2 · ") and lines[0].endswith("cli · width0 0.2 to 0.1")
+    assert lines[1].endswith("settings menu · width0 default to 0.2")
     assert presets.current_lines()[0].startswith("width0 = 0.1 N·m (default 0.08 N·m)")
     click(app, presets.el["edit"])
     settings = app.stack.top

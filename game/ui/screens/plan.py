@@ -22,8 +22,6 @@ from levels.view import STANDARD
 if TYPE_CHECKING:
     from game.programs.plans import PlanProgress
 
-#: a step's mark in the week view
-STEP_MARKS = {"done": "✓", "interrupted": "✗", "running": "…", "pending": "○"}
 
 
 class PlanScene(GuiScene):
@@ -115,7 +113,7 @@ class PlanScene(GuiScene):
         self.week_rect = None
         if weeks:  # today's steps above, the plan by weeks below, where both fit whole
             text_h = self.text_box_height(html, body.width) + 4
-            line = self.app.font(max(11, self.layout.px(15))).get_linesize()
+            line = self.app.font(max(12, self.layout.px(18))).get_linesize()
             week_h = body.height - text_h - 6
             if week_h >= len(weeks) * (3 * line + 8):
                 self.week_rect = pygame.Rect(body.x, body.y + text_h + 6, body.width, week_h)
@@ -148,7 +146,7 @@ class PlanScene(GuiScene):
         for week in week_view(self.state):
             rows.append([
                 (f"Day {d.day}", d.scheduled.strftime("%a %d %b") if d.scheduled else "",
-                 d.adherence(), " ".join(STEP_MARKS.get(s.status, "?") for s in d.steps))
+                 d.adherence(), _steps_done(d.steps))
                 for d in week.days
             ])  # fmt: skip
         return rows
@@ -164,7 +162,7 @@ class PlanScene(GuiScene):
         colour = {"done": pal.good, "done late": pal.coin, "missed": pal.warn,
                   "today": pal.highlight, "upcoming": pal.dim, "rest": pal.grid}  # fmt: skip
         L = self.layout
-        px = max(11, L.px(15))
+        px = max(12, L.px(18))
         font = self.app.font(px)
         line = font.get_linesize()
         row_h = min(rect.height // len(rows), 4 * line + L.px(10))
@@ -280,3 +278,13 @@ class PlanScene(GuiScene):
             self.say(f"Cannot start step {nxt.index + 1}: {msg}", error=True)
             return False
         return True
+
+
+def _steps_done(steps: tuple[Any, ...]) -> str:
+    """``2 of 3 steps done`` (plus those interrupted); "" for a rest day."""
+    if not steps:
+        return ""
+    done = sum(s.status == "done" for s in steps)
+    broken = sum(s.status == "interrupted" for s in steps)
+    text = f"{done} of {len(steps)} done"
+    return text + (f", {broken} interrupted" if broken else "")

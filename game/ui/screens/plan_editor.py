@@ -257,21 +257,30 @@ class PlanEditorScene(GuiScene):
         msg_h = 2 * self.line_height() + L.px(8)
         y_msg = by - msg_h - L.px(4)
         # the fields of the selected step, above the message
-        fields_h = 3 * (row_h + gap) + btn_h
+        hint_h = self.line_height("#hint") + L.px(4)
+        fields_h = hint_h + 3 * (row_h + gap) + btn_h
         list_h = max(L.px(80), y_msg - gap - fields_h - y)
         items: list[str | tuple[str, str]] = [step_text(i, s) for i, s in enumerate(self.steps)]
         items = items or ["(no steps yet: Add step)"]
         el["steps"] = UISelectionList(pygame.Rect(x0, y, cw, list_h), items, m)
         y += list_h + gap
         step = self.steps[self.selected] if self.selected is not None and self.steps else None
+        editing = (
+            f"Step {self.selected + 1} of {len(self.steps)}"
+            if step is not None and self.selected is not None
+            else "No step selected: Add step"
+        )
+        el["editing"] = UILabel(pygame.Rect(x0, y, cw, hint_h), editing, m, object_id="#hint")
+        y += hint_h
         known = registered(include_test_only=True)  # as the plan check (a test level too)
         games: list[str | tuple[str, str]] = list(known)
         third = (cw - 2 * gap) // 3
 
-        def labelled(key: str, text: str, x: int, yy: int, width: int) -> Any:
+        def labelled(key: str, text: str, x: int, yy: int, width: int, hint: str = "") -> Any:
             lw = self.text_width(text) + L.px(10)
             UILabel(pygame.Rect(x, yy, lw, row_h), text, m)
-            entry = UITextEntryLine(pygame.Rect(x + lw, yy, width - lw, row_h), m)
+            entry = UITextEntryLine(pygame.Rect(x + lw, yy, width - lw, row_h), m,
+                                    placeholder_text=hint or None)  # fmt: skip
             el[key] = entry
             return entry
 
@@ -291,9 +300,9 @@ class PlanEditorScene(GuiScene):
         labelled("day", "Day", x0 + 2 * (third + gap), y, third)
         y += row_h + gap
         labelled("label", "Label", x0, y, third * 2 + gap)
-        labelled("duration", "Minutes", x0 + 2 * (third + gap), y, third)
+        labelled("duration", "Minutes", x0 + 2 * (third + gap), y, third, "to the end")
         y += row_h + gap
-        labelled("settings", "Settings", x0, y, third * 2 + gap)
+        labelled("settings", "Settings", x0, y, third * 2 + gap, "name=value, name=value")
         labelled("rest", "Rest (s)", x0 + 2 * (third + gap), y, third)
         if step is not None:
             el["day"].set_text(str(step.get("day", 1)))

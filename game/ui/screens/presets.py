@@ -17,7 +17,7 @@ from game.ui.scenes import GuiScene, MessageArea, escape_html
 
 def history_lines(history: list[dict[str, Any]]) -> list[str]:
     """The versions of a preset, newest first: ``v3 · 2026-12-02 10:10 · settings menu ·
-    amplitude 0.4 → 0.6``."""
+    amplitude 0.4 to 0.6`` (the UI font has no arrow)."""
     from game.programs.progress import format_local
     from game.ui.format import show_value
 
@@ -26,7 +26,7 @@ def history_lines(history: list[dict[str, Any]]) -> list[str]:
 
     out = []
     for h in reversed(history):
-        changed = ", ".join(f"{k} {text(a)} → {text(b)}" for k, (a, b) in h["changed"].items())
+        changed = ", ".join(f"{k} {text(a)} to {text(b)}" for k, (a, b) in h["changed"].items())
         out.append(
             f"v{h['seq']} · {format_local(h['changed_at']) or h['changed_at']} · {h['source']} · "
             f"{changed or 'no change'}"
