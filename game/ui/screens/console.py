@@ -127,8 +127,13 @@ class TrendRecorder:
             s = g[label] = Series(group, label, unit)
         return s
 
-    def sample(self) -> bool:
-        """Add the samples that are due at the session's time; True when any was added."""
+    def sample(self, metrics: bool = True) -> bool:
+        """Add the samples that are due at the session's time; True when any was added.
+
+        ``metrics`` False defers the key metrics (``Level.metrics()`` may cost
+        milliseconds) to a later call: the console asks for them only in a frame
+        in which it does nothing else.
+        """
         session = self.session
         t = float(session.t)
         added = False
@@ -143,7 +148,7 @@ class TrendRecorder:
                     self._series(title, label, spec.unit).add(t, float(v), self.window_s)
             self._series("Score", "").add(t, float(session.score), self.window_s)
             added = True
-        if t >= self._next_metrics_t:
+        if metrics and t >= self._next_metrics_t:
             self._next_metrics_t = t + self.metrics_period_s
             self._sample_metrics(t)
             added = True
@@ -380,7 +385,7 @@ class ConsoleWindow:
         self.scene.app = app
         self._since_draw = math.inf
         self.frames_drawn = 0
-        #: the next step of a redraw in progress: "draw", "flip" or "" (none)
+        #: the next step of a redraw in progress: "content", "widgets", "flip" or "" (none)
         self._phase = ""
         self.closed = False
         self._play: Playing | None = None
@@ -402,6 +407,9 @@ class ConsoleWindow:
         """Show this game (a :class:`~game.ui.screens.play.PlayScene` with its session)."""
         self._play = play
         self.scene.attach(play)
+        # build the console's widgets now, while the game starts (a change of screen),
+        # not in one of the game's frames: making them takes 50-150 ms
+        self.scene._ensure_ui()
         self._since_draw = math.inf
 
     def detach(self, play: Playing) -> None:
@@ -480,18 +488,26 @@ class ConsoleWindow:
     def frame(self, elapsed: float) -> bool:
         """Called once per app frame: sample the trends; redraw at ``draw_hz``. True if flipped.
 
-        A redraw is spread over three app frames (the UI's update and refresh,
-        then the drawing, then the flip of the window), so that no single game
-        frame pays for more than one of them.
+        A redraw is spread over four app frames (the UI's update and refresh;
+        the background and the plots; the widgets; the flip of the window), and
+        the key metrics are sampled only in a frame with none of these, so that
+        no single game frame pays for more than one of them.
         """
         scene = self.scene
-        if scene.trends is not None and scene.play is not None and scene.play.session is not None:
-            scene.trends.sample()
-        self._since_draw += max(0.0, float(elapsed))  # the redraw period runs on meanwhile
         phase = self._phase
-        if phase == "draw":
+        if scene.trends is not None and scene.play is not None and scene.play.session is not None:
+            scene.trends.sample(metrics=phase == "")
+        self._since_draw += max(0.0, float(elapsed))  # the redraw period runs on meanwhile
+        if phase == "content":
+            self._phase = "widgets"
+            surface = self.surface
+            if scene.background is not None:
+                surface.fill(scene.background)
+            scene.draw_content(surface, 1.0)
+            return False
+        if phase == "widgets":
             self._phase = "flip"
-            scene.draw(self.surface, 1.0)
+            scene.manager.draw_ui(self.surface)
             return False
         if phase == "flip":
             self._phase = ""
@@ -506,7 +522,7 @@ class ConsoleWindow:
         self._since_draw = 0.0
         scene._ensure_ui()
         scene.update(dt)
-        self._phase = "draw"
+        self._phase = "content"
         return False
 
     def close(self) -> None:
