@@ -42,6 +42,8 @@ if TYPE_CHECKING:
 __all__ = ["CONSOLE_MODES", "parse_console_mode"]  # the setting's rule, shown by this screen
 
 CONSOLE_SIZE = (1280, 800)
+#: plots drawn in the first frame of a redraw; the rest in the next
+PLOTS_FIRST_FRAME = 5
 
 
 # -- trends (plain Python; no pygame) -----------------------------------------------
@@ -196,6 +198,8 @@ class ConsoleScene(TherapistControls):
         self.window = window
         self.trends: TrendRecorder | None = None
         self.plot_rect: Any = None
+        #: session time of the plots being drawn (a redraw may take two frames)
+        self._t_draw: float | None = None
         self._text: dict[tuple[str, int, tuple[int, int, int]], Any] = {}
 
     def ui_size(self) -> tuple[int, int]:
@@ -284,6 +288,11 @@ class ConsoleScene(TherapistControls):
         return img
 
     def draw_content(self, surface: Any, alpha: float) -> None:
+        self.draw_plots(surface, 0, None)
+
+    def draw_plots(self, surface: Any, start: int, stop: int | None) -> None:
+        """Draw plots ``start`` to ``stop`` (None: the last) of the grid; the console's window
+        draws them in two frames. The time axis is the session's time when plot 0 was drawn."""
         trends, rect = self.trends, self.plot_rect
         if trends is None or rect is None:
             return
@@ -303,9 +312,13 @@ class ConsoleScene(TherapistControls):
         gap = L.px(8)
         cell_w = (rect.width - (cols - 1) * gap) // cols
         cell_h = (rect.height - (rows - 1) * gap) // rows
-        t_now = float(trends.session.t)
+        if start == 0 or self._t_draw is None:
+            self._t_draw = float(trends.session.t)
+        t_now = self._t_draw
         t_range = (max(0.0, t_now - trends.window_s), max(t_now, 1e-6))
         for i, (name, series) in enumerate(groups):
+            if i < start or (stop is not None and i >= stop):
+                continue
             r, c = divmod(i, cols)
             cell = pygame.Rect(
                 rect.x + c * (cell_w + gap), rect.y + r * (cell_h + gap), cell_w, cell_h
@@ -385,7 +398,7 @@ class ConsoleWindow:
         self.scene.app = app
         self._since_draw = math.inf
         self.frames_drawn = 0
-        #: the next step of a redraw in progress: "content", "widgets", "flip" or "" (none)
+        #: the next step of a redraw in progress: "content", "content2", "widgets", "flip" or ""
         self._phase = ""
         self.closed = False
         self._play: Playing | None = None
@@ -488,8 +501,9 @@ class ConsoleWindow:
     def frame(self, elapsed: float) -> bool:
         """Called once per app frame: sample the trends; redraw at ``draw_hz``. True if flipped.
 
-        A redraw is spread over four app frames (the UI's update and refresh;
-        the background and the plots; the widgets; the flip of the window), and
+        A redraw is spread over five app frames (the UI's update and refresh;
+        the background and the first plots; the other plots; the widgets; the
+        flip of the window), and
         the key metrics are sampled only in a frame with none of these, so that
         no single game frame pays for more than one of them.
         """
@@ -498,12 +512,16 @@ class ConsoleWindow:
         if scene.trends is not None and scene.play is not None and scene.play.session is not None:
             scene.trends.sample(metrics=phase == "")
         self._since_draw += max(0.0, float(elapsed))  # the redraw period runs on meanwhile
-        if phase == "content":
-            self._phase = "widgets"
+        if phase == "content":  # the background and the first half of the plots
+            self._phase = "content2"
             surface = self.surface
             if scene.background is not None:
                 surface.fill(scene.background)
-            scene.draw_content(surface, 1.0)
+            scene.draw_plots(surface, 0, PLOTS_FIRST_FRAME)
+            return False
+        if phase == "content2":
+            self._phase = "widgets"
+            scene.draw_plots(self.surface, PLOTS_FIRST_FRAME, None)
             return False
         if phase == "widgets":
             self._phase = "flip"
