@@ -231,8 +231,7 @@ def _plan_pages(pdf: Any, store: SessionStore, subject: str) -> int:
                     if k < len(d.steps):
                         s = d.steps[k]
                         done = f", {s.done_at:%d %b}" if s.done_at else ""
-                        name = "\n".join(_wrap(s.step.title(), 22)[:2])
-                        row.append(f"{name}\n{STATUS_MARK.get(s.status, s.status)}{done}")
+                        row.append(f"{s.step.title()}\n{STATUS_MARK.get(s.status, s.status)}{done}")
                     else:
                         row.append("")
                 rows.append(row)
