@@ -34,6 +34,7 @@ from game.programs.progress import (
     sweep_rows,
 )
 from game.runtime.options import SessionOptions
+from game.store.therapy import NOTE_REMINDER
 from game.ui.charts import draw_rows, draw_series_chart, draw_table, rows_height
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.format import format_duration, key_metrics, short_title
@@ -43,11 +44,11 @@ from levels.view import new_surface
 
 SRCALPHA = 0x00010000  # pygame.SRCALPHA, without importing pygame at import time
 #: beside the note field: notes stay in the lab's database and must not identify anyone
-NOTE_REMINDER = (
+NOTE_HINT = (
     "Notes stay in this lab's database. Do not write names, dates of birth or anything "
     "else that identifies the subject."
 )
-NOTE_REMINDER_SHORT = "No names or identifying details in notes."
+NOTE_HINT_SHORT = "No names or identifying details in notes."
 
 __all__ = ["format_metric", "key_metrics", "ResultsScene"]
 
@@ -279,7 +280,7 @@ class ResultsScene(GuiScene):
         el["note"] = UITextEntryLine(
             pygame.Rect(M, ny, w - 2 * M - sw - gap, L.row_h),
             m,
-            placeholder_text="Therapist note for this session",
+            placeholder_text=f"Therapist note ({NOTE_REMINDER.lower()})",
         )
         if self.note:
             el["note"].set_text(self.note)
@@ -287,8 +288,8 @@ class ResultsScene(GuiScene):
         if not note_ok:
             el["note"].disable()
             el["save_note"].disable()
-        reminder = NOTE_REMINDER if self.text_width(NOTE_REMINDER, "#hint") <= w - 2 * M else (
-            NOTE_REMINDER_SHORT
+        reminder = NOTE_HINT if self.text_width(NOTE_HINT, "#hint") <= w - 2 * M else (
+            NOTE_HINT_SHORT
         )
         hint_h = self.line_height("#hint") + L.px(4)
         el["note_reminder"] = UILabel(
@@ -437,7 +438,11 @@ class ResultsScene(GuiScene):
             self.el["message"].show(f"Note not saved: {exc}", error=True)
             return False
         self.note = note.strip()
-        self.el["message"].show("Note saved." if self.note else "Note removed.")
+        self.el["message"].show(
+            "Note saved in this lab's database (left out of exports unless asked)."
+            if self.note
+            else "Note removed."
+        )
         return True
 
     def to_menu(self) -> None:
