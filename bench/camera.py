@@ -17,7 +17,7 @@ then, in the same run:
   thread to the game thread seeing its pose (``CameraInput`` playing the
   file in real time, the game side polling every millisecond).
 
-Target (issue 22): detection + pose <= 5 ms per frame on 2 cores. Figures to
+Target: detection + pose <= 5 ms per frame on 2 cores. Figures to
 read, not timed tests; on a shared machine, compare the ratios.
 
     python bench/camera.py [--frames 240] [--seed 1]

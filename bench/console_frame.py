@@ -18,7 +18,7 @@ prints, per game:
   window, and every sixth frame a fill + flip of the console window; and
   the ratio of the frame's median and p99 to it.
 
-Target (issue 23 §7): median <= 4 ms, p99 <= 8 ms, 0 dropped frames over a
+Target: median <= 4 ms, p99 <= 8 ms, 0 dropped frames over a
 60 s session of every game. Figures to read, not a timed test: this machine
 is shared, so compare with the baseline of the same run.
 

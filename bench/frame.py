@@ -7,7 +7,7 @@ and p99 of
 - ``draw``: the level view plus the HUD (what the level costs to draw);
 - ``render``: draw plus ``display.flip``, the frame's rendering, next to a
   bare ``event.get`` + ``fill`` + ``flip`` baseline measured in the same run,
-  interleaved frame by frame. Target (issue 14 §6): render median <= 2 ms
+  interleaved frame by frame. Target: render median <= 2 ms
   and p99 <= 5 ms for every game;
 - ``frame``: the whole frame (events, the frame's fixed steps with the
   virtual player and physics, draw, flip); the steps are the simulation's
@@ -18,7 +18,7 @@ Each case runs ``--repeat`` times; the figures are the medians over the runs
 
 Then the app shell's own per-frame overhead: an app whose only scene draws
 the HUD over a plain fill (loop, scene stack, input hub, HUD, flip) against
-the same baseline. Target (issue 2): overhead <= 1 ms median. Figures to read,
+the same baseline. Target: overhead <= 1 ms median. Figures to read,
 not timed tests; this machine shows isolated scheduler stalls, so look at
 medians first.
 

@@ -11,7 +11,7 @@ time / wall time) and µs per tick next to two figures measured in the same run:
 - ``noop``: the full session machinery around a level and device that do
   nothing, at the same control rate: the session's own overhead.
 
-Target (issue 2): a 15-minute session at >= 60x real time. These are figures
+Target: a 15-minute session at >= 60x real time. These are figures
 to read, not timed tests.
 
     python bench/headless.py [--seconds S] [--game NAME ...] [--no-record]

@@ -204,7 +204,7 @@ def delays(
     fixed_steps: tuple[float, ...] = (0.0005, 0.001, 0.002),
 ) -> None:
     """Adjustment delay per condition: median and range over the seeds whose L dropped
-    measurably (issue 12: fixed-step over a Δk′ sweep)."""
+    measurably (fixed-step over a Δk′ sweep)."""
     print(f"  player profile {profile!r}, {seconds:g} s trials, seeds 100..{99 + seeds}")
     conds = [("unassisted", {})]
     conds += [(f"fixed-step {fs:g}", {"fixed_step": fs}) for fs in fixed_steps]
@@ -245,7 +245,7 @@ def decay_trace(seconds: float) -> None:
 
 
 def update_vs_refit(seconds: float, seeds: int) -> None:
-    """Issue 12.3: a subject's model updated with a second sweep by partial_fit (U) against
+    """A subject's model updated with a second sweep by partial_fit (U) against
     refitted from scratch on both sweeps (R). Sweep 1 at impairment 0.6, sweep 2 at 0.55 (the
     subject improved); then BLS trials at 0.55. Raw-unit errors compare across models (their
     normalizers, and so their L, differ)."""
@@ -296,7 +296,7 @@ def update_vs_refit(seconds: float, seeds: int) -> None:
 
 
 def bls_feature_nodes(seeds: int) -> None:
-    """Issue 12.5: the BLS feature nodes with our bias and min-max scaling (Chen & Liu's
+    """The BLS feature nodes with our bias and min-max scaling (Chen & Liu's
     reference BLS) against the source's eq. 6 (linear nodes X·W, no bias, no scaling), on one
     sweep of a virtual pair (impairment 0.6): training RMSE of the step and the spread of the
     two models' predictions. The same seeds, the same maps otherwise."""

@@ -1,4 +1,4 @@
-"""Study runner: scaling over workers and overhead against a plain loop (issue 13).
+"""Study runner: scaling over workers and overhead against a plain loop.
 
     python bench/study.py                       # 8 subjects x 3 sessions x 5 min (tunnels)
     python bench/study.py --subjects 4 --minutes 1

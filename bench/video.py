@@ -8,7 +8,7 @@ baselines measured in the same run:
 - ``replay only``: the same replay ticked with no drawing (the session's share);
 - ``encode only``: as many blank 1280x720 frames through the same writer.
 
-Target (issue 14): the render takes less than the session's own duration
+Target: the render takes less than the session's own duration
 (``render / session < 1``) on 2 cores. Figures to read, not timed tests.
 
     python bench/video.py [--seconds 60] [--game NAME ...] [--size 1280x720] [--fps 30]

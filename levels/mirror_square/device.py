@@ -3,7 +3,7 @@
 Each handle is a point mass ``M`` moving in the horizontal plane under the
 hand force ``F_h`` and a viscous damping ``K`` per axis::
 
-    M q̈ + K q̇ = F_h                                   (issue 5, handle model)
+    M q̈ + K q̇ = F_h                                   (handle model)
 
 DOF layout (4 DOFs): ``[H_x, H_y, I_x, I_y]``: handle H (healthy, master)
 then handle I (impaired, slave), each in its own frame with the origin at

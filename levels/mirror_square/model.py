@@ -593,7 +593,7 @@ class MirrorSquareLevel(Level):
         return min(int(self.t // self.cfg.sweep_hold_s) + 1, n), n
 
     def metrics(self) -> dict[str, Any]:
-        """Evaluation metrics of the trial (issue 5, section 5), the key ones first.
+        """Evaluation metrics of the trial (docs/mirror-square.md, metrics), the key ones first.
 
         Bilateral errors are the means over windows of ``|x^I − x^H|``: mean
         speed (mm/s), peak speed (mm/s), number of peaks. ``force_difference_n``

@@ -1,4 +1,4 @@
-"""The safety gate under hostile commands (issue 11 §4).
+"""The safety gate under hostile commands.
 
 Whatever a level hands to :meth:`SafetyLimits.command` - any type, shape or
 dtype, huge integers in object arrays, views of buffers it keeps writing -

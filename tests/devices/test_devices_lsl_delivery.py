@@ -1,4 +1,4 @@
-"""LSL: every sample once, in order, without delay or a false stale spell (issue 11 §3).
+"""LSL: every sample once, in order, without delay or a false stale spell.
 
 A fake ``pylsl`` models the two liblsl behaviours behind the old losses: a
 ``pull_chunk`` with a timeout holds its chunk for the whole timeout (measured

@@ -1,4 +1,4 @@
-"""The safety gate's sample-age check (issue 11 §1).
+"""The safety gate's sample-age check.
 
 A command computed from a sample 3 control periods old is replaced by the
 safe command, long before the watchdog's stale timeout (100–200 ms). A short

@@ -1,4 +1,4 @@
-"""UDP peer pinning, timestamp jumps, floods and address checks (issue 11 §2).
+"""UDP peer pinning, timestamp jumps, floods and address checks.
 
 All traffic is loopback and bounded: a few hundred datagrams per test, with
 liveness waits (never timing assertions).

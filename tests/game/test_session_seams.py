@@ -1,4 +1,4 @@
-"""Issue 8 seams on the session side: state across sessions, batches, inputs, one build path."""
+"""Seams on the session side: state across sessions, batches, inputs, one build path."""
 
 from __future__ import annotations
 

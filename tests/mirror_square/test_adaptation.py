@@ -133,7 +133,7 @@ def test_sweep_law_schedule() -> None:
 
 
 def test_decay_fires_once_the_sides_match() -> None:
-    """Eq. 4.4 on the game's scale (issue 12.1): with L_th = 0.5 the decay fires in a good
+    """Eq. 4.4 on the game's scale: with L_th = 0.5 the decay fires in a good
     share of the windows of two sides that move alike (impairment 0 at the healthy damping;
     their median L is about 0.5 by construction of L_th) and hardly ever for a mismatched
     pair (impairment 0.6, whose L rarely falls below 1). The old L_th = 0.015 never fired

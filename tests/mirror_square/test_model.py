@@ -232,7 +232,7 @@ def test_adjustment_delay_of_noise_without_a_drop_is_none() -> None:
 
 
 def test_an_instant_adjustment_is_zero_and_never_is_none() -> None:
-    """Issue 12.6: "at once" and "never" differ. A noise-free series 10, 1, 1, ... with the
+    """An adjustment "at once" and "never" differ. A noise-free series 10, 1, 1, ... with the
     start level from the first 2 windows: L0 = 5.5, steady μ = 1, band μ + 0.1·4.5 = 1.45.
     Centred 5-window means: (10+1+1)/3 = 4, 13/4 = 3.25, 14/5 = 2.8, then 1.0, so the first
     window in the band is the fourth: delay t[3] = 4 s. A flat series gives None."""

@@ -27,7 +27,7 @@ def test_headless_session_summary_has_the_metrics() -> None:
     )
     m = summary["metrics"]
     for key in REQUIRED:
-        # a delay is null exactly when no adjustment was measurable (issue 12.6)
+        # a delay is null exactly when no adjustment was measurable
         unmeasured = key == "adjustment_delay_s" and m["adjustment_measurable"] is False
         assert key in m and (m[key] is not None or unmeasured), key
     assert m["condition"] == "fixed-step"

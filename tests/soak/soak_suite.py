@@ -1,4 +1,4 @@
-"""The reliability suite (issue 11 §7): fuzz, kill, stale/resume; one table.
+"""The reliability suite: fuzz, kill, stale/resume; one table.
 
 ``make soak`` runs the full sizes (not part of ``make test``):
 

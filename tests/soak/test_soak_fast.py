@@ -1,4 +1,4 @@
-"""The fast sizes of the reliability suite (issue 11 §7); ``make soak`` runs the full ones.
+"""The fast sizes of the reliability suite; ``make soak`` runs the full ones.
 
 10⁴ hostile datagrams, 3 SIGKILLed recording sessions and 3 stale/resume
 cycles of the stand-in robot, each judged by the same checks as the soak

@@ -205,7 +205,7 @@ def test_players_sit_on_both_sides_of_the_crossing_not_at_a_bound(config):
 
 
 def test_evaluation_trials_end_at_a_wall_not_at_the_cap(config):
-    """Issue 12.2: the cap (trial_max_s) is a safety net. A trained player after 15 min of
+    """The cap (trial_max_s) is a safety net. A trained player after 15 min of
     practice loses an evaluation trial to a wall (the tunnel is at its narrowest after
     (w0 − w_min)/n = 65 s), long before the cap; its outcome is survival / trial_max_s."""
     from game.runtime.build import build_session, run_session
