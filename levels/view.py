@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import importlib.util
 import weakref
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -165,11 +165,6 @@ def contrast_ratio(a: RGB, b: RGB) -> float:
 
 def palette_colours(p: Palette) -> dict[str, RGB]:
     return {f.name: getattr(p, f.name) for f in fields(p) if f.name not in ("name", "series")}
-
-
-def with_colours(p: Palette, **colours: RGB) -> Palette:
-    changes: dict[str, Any] = dict(colours)  # RGB fields of the palette, by name
-    return replace(p, **changes)
 
 
 # -- the font ------------------------------------------------------------------

@@ -34,7 +34,6 @@ offline and the streaming paths both go through it, so they agree exactly.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -284,7 +283,3 @@ def feature_labels(config: FeatureConfig, n_channels: int) -> list[str]:
         else:
             out += [f"{name}[ch{c + 1}]" for c in range(n_channels)]
     return out
-
-
-def names_of(feature_set: str | Sequence[str]) -> tuple[str, ...]:
-    return FEATURE_SETS[feature_set] if isinstance(feature_set, str) else tuple(feature_set)

@@ -14,9 +14,6 @@ import math
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-DEFAULT_LENGTH_S = 0.200
-DEFAULT_STEP_S = 0.050
-
 
 def window_samples(rate_hz: float, length_s: float, step_s: float) -> tuple[int, int]:
     """(length, step) in samples, rounded; both at least 1 and step <= length."""

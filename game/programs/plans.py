@@ -30,7 +30,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any  # Any: values of plan files and stored rows (JSON)
@@ -361,9 +361,7 @@ def week_view(state: PlanProgress) -> list[PlanWeek]:
         PlanDay(d, state.scheduled_date(d), tuple(s for s in state.steps if s.step.day == d))
         for d in range(1, state.plan.days + 1)
     ]
-    return [
-        PlanWeek(i // 7 + 1, tuple(days[i : i + 7])) for i in range(0, len(days), 7)
-    ]
+    return [PlanWeek(i // 7 + 1, tuple(days[i : i + 7])) for i in range(0, len(days), 7)]
 
 
 def progress(store: SessionStore, subject: str) -> PlanProgress | None:
@@ -552,7 +550,3 @@ def _date(text: str) -> str:
     from game.programs.progress import format_local
 
     return format_local(text, "%Y-%m-%d") or str(text)
-
-
-def plan_names() -> Sequence[str]:
-    return tuple(shipped_plans())

@@ -95,7 +95,6 @@ WAITING_MESSAGE = "Waiting for the device - paused until its first data arrive"
 #: device events whose ``message`` is said once on screen (and stays in the events):
 #: the UDP device pinned the first sender as the robot; LSL refused a stream
 NOTICE_EVENTS = ("peer_pinned", "stream_refused")
-PLAYER_STATE_KEY = "player/{game}"
 
 
 class Session:
@@ -761,7 +760,6 @@ class Session:
             }
         self._summary = jsonable(summary)
         return self._summary
-
 
     def _record_closing_events(self) -> None:
         """Record the events the device gives after :meth:`finish` closed it."""

@@ -278,9 +278,6 @@ class UserSettings:
         self.games[spec.name] = {k: v for k, v in parsed.items() if v != rows[k].default}
         return config
 
-    def reset_game(self, spec: LevelSpec) -> None:
-        self.games.pop(spec.name, None)
-
     def to_dict(self) -> dict[str, Any]:
         return {"app": dict(self.app), "games": {k: dict(v) for k, v in self.games.items() if v}}
 

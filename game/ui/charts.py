@@ -78,33 +78,6 @@ def tick_labels(lo: float, hi: float, n: int) -> list[tuple[float, str]]:
     return out
 
 
-def date_ticks(times: Sequence[_dt.datetime], n: int = 4) -> list[tuple[_dt.datetime, str]]:
-    """Ticks on day boundaries (local midnight) between the first and the last time, at
-    most ``n``, labelled with the day (``15 Dec``); within one day the hours (``14:00``)."""
-    if not times:
-        return []
-    lo, hi = min(times), max(times)
-    if lo.date() == hi.date():
-        start = lo.replace(minute=0, second=0, microsecond=0)
-        hours = max(1, math.ceil((hi - start).total_seconds() / 3600 / max(1, n - 1)))
-        out: list[tuple[_dt.datetime, str]] = []
-        t = start
-        while t <= hi and len(out) < n:
-            if t >= lo:
-                out.append((t, t.strftime("%H:%M")))
-            t += _dt.timedelta(hours=hours)
-        return out or [(lo, lo.strftime("%H:%M"))]
-    first = (lo + _dt.timedelta(days=1)).replace(hour=0, minute=0, second=0, microsecond=0)
-    days = (hi.date() - first.date()).days + 1
-    every = max(1, math.ceil(days / max(1, n)))
-    return [
-        (d, d.strftime("%d %b"))
-        for k in range(0, days, every)
-        for d in [first + _dt.timedelta(days=k)]
-        if d <= hi
-    ]
-
-
 def session_ticks(
     points: Sequence[Point], n: int
 ) -> tuple[dict[int, int], list[tuple[int, str, str]]]:
@@ -295,9 +268,7 @@ def rows_layout(
         px = max(smallest, px - step)
 
 
-def rows_height(
-    rows: Sequence[tuple[str, str]], width: int, font_for: Any, px: int = 16
-) -> int:
+def rows_height(rows: Sequence[tuple[str, str]], width: int, font_for: Any, px: int = 16) -> int:
     """The height the rows need at ``px`` in up to three columns that fit ``width``."""
     font = font_for(px)
     row_h = font.get_linesize() + 2

@@ -26,9 +26,7 @@ from levels.view import STANDARD, Palette, render_text
 __all__ = ["Hud", "format_clock", "format_countdown", "format_score", "short_title"]
 
 HUD_FG = STANDARD.text
-HUD_DIM = STANDARD.dim
 HUD_BG = STANDARD.hud_bg
-WARN_BG = (*STANDARD.banner_bg, 225)
 GAP = 20  # px between HUD items at 720 px
 
 

@@ -94,7 +94,6 @@ def parse_values(text: str, channel: str, spec: ChannelSpec) -> tuple[float, ...
         raise ValueError(f"{channel}: {text!r} is not a list of numbers") from None
 
 
-
 class TherapistControls(GuiScene):
     """The therapist's controls, shared by the F2 overlay and the console window.
 
@@ -153,9 +152,7 @@ class TherapistControls(GuiScene):
         row_h, gap = L.row_h, L.gap
         line_h = self.line_height() + L.px(4)
         hint_h = self.line_height("#hint") + L.px(4)
-        btn_w = max(self.text_width(t, kind="button") for t in ("Pin", "Unpin", "Set")) + L.px(
-            24
-        )
+        btn_w = max(self.text_width(t, kind="button") for t in ("Pin", "Unpin", "Set")) + L.px(24)
         self.rows = {}
         for channel in self.used_channels():
             spec = self.specs.get(channel)
@@ -238,9 +235,6 @@ class TherapistControls(GuiScene):
             f"device {state} · assist {ramp:.0%} · clamps {clamps}",
             f"frame {stats.median:.1f}/{stats.p99:.1f} ms · dropped {stats.dropped}",
         )
-
-    def performance_text(self) -> str:
-        return " · ".join(self.performance_lines())
 
     def refresh(self) -> None:
         """Re-read the live state into the labels (only changed texts are re-rendered)."""

@@ -390,25 +390,6 @@ class HarmonicDriveJoint:
         """J_l: exoskeleton link + subject segment, kg·m² (not for controllers)."""
         return self._jl
 
-    @property
-    def reflected_motor_inertia(self) -> float:
-        """J_m N², kg·m² at the output (not for controllers)."""
-        return self._jm * self._n**2
-
-    def gravity_torque(self, q: float) -> float:
-        """Gravity torque on the link at ``q`` rad, N·m (the term −Mgσ sin(q + φ0) of J2)."""
-        return -self._grav * math.sin(q + self.params.link.hang_angle)
-
-    def stop_torque(self, q: float, dq: float) -> float:
-        """End-stop torque (N·m) pushing back into [q_min, q_max]; damping only while
-        moving further in."""
-        lk = self.params.link
-        if q > lk.q_max:
-            return -lk.stop_stiffness * (q - lk.q_max) - (lk.stop_damping * dq if dq > 0.0 else 0.0)
-        if q < lk.q_min:
-            return -lk.stop_stiffness * (q - lk.q_min) - (lk.stop_damping * dq if dq < 0.0 else 0.0)
-        return 0.0
-
     def reset(self, q: float = 0.0, dq: float = 0.0) -> None:
         """Rest at link angle ``q`` rad and velocity ``dq`` rad/s, spring untwisted
         apart from the kinematic error."""

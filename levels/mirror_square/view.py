@@ -34,19 +34,11 @@ from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.geometry import layout
 from levels.view import STANDARD, Palette, TextCache, ViewKit
 
-# the standard palette by the old names (the comparison table and tests use them)
-BG = STANDARD.bg
+# colours by the names this view and its tests use
 SQUARE = (96, 102, 126)
-MIRROR_LINE = STANDARD.line
-HEALTHY = STANDARD.guide
-IMPAIRED = STANDARD.warn
-GOOD = STANDARD.good
-GUIDE = STANDARD.guide
 TEXT = STANDARD.text
 DIM = STANDARD.dim
-WARN = STANDARD.warn
 SPEED_MAX = 400.0  # mm/s at the top of a speed bar (healthy peaks reach ~375)
-TRACE_OLD = STANDARD.trace_old
 TOL_RING = (60, 66, 90)
 RECENT = 90  # trace points drawn bold: the last 1.5 s (the level keeps one per 4 ticks)
 

@@ -119,12 +119,6 @@ class ActiveConstraint:
         self._p = self._q = None
         self.force = self.torque = _ZERO
 
-    def filtered_target(self) -> tuple[Vec3, Quat] | None:
-        """The filtered desired tool pose ``(p in m, q)``, None while not engaged."""
-        if self._p is None or self._q is None:
-            return None
-        return self._p, self._q
-
     def update(
         self,
         p_tool: Sequence[float],

@@ -239,7 +239,3 @@ class RingWireDevice:
     @property
     def time(self) -> float:
         return self._t
-
-    def tool_pose(self, i: int) -> tuple[Vec3, Quat]:
-        """Tool ``i``'s position (m) and orientation (w, x, y, z); 0 right, 1 left."""
-        return self.tools[i].p, self.tools[i].q

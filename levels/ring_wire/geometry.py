@@ -359,12 +359,6 @@ def quat_to_matrix(q: Sequence[float]) -> np.ndarray:
     return np.column_stack([ex, ey, ez])
 
 
-def quat_angle(q: Sequence[float]) -> float:
-    """Rotation angle of a unit quaternion, rad in [0, π]."""
-    w, x, y, z = q
-    return 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
-
-
 def quat_nlerp(a: Sequence[float], b: Sequence[float], k: float) -> Quat:
     """Normalised linear interpolation from ``a`` (k = 0) to ``b`` (k = 1), shorter arc."""
     dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]

@@ -78,7 +78,6 @@ NAN = float("nan")
 START_MARKER_S = 0.02  # m of wire from the right end
 END_MARKER_GAP_S = 0.02  # m of wire before the left end
 RECORDING = ("carry_right", "handover", "carry_left")
-PHASES = ("approach", *RECORDING, "return", "break", "done")
 HINTS = {
     "approach": "Right tool: grasp the ring at the right end",
     "carry_right": "Carry the ring to the middle without touching the wire",

@@ -113,12 +113,6 @@ PROFILE = DeviceProfile(
 )
 
 
-def _frozen2(a: float, b: float) -> np.ndarray:
-    arr = np.array((a, b))
-    arr.flags.writeable = False
-    return arr
-
-
 class FingerExoSim:
     """The simulated exoskeleton (a :class:`~devices.base.SimulatedDevice`), see module doc.
 

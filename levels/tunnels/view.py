@@ -42,17 +42,12 @@ from levels.view import SOUND_FILES, STANDARD, Palette, ViewKit
 
 COIN_WAV = SOUND_FILES["coin"]
 
-# the standard palette's colours, by their old names (tests and other code read them)
-BG = STANDARD.bg
+# the standard palette's colours by the names this view and its tests use
 PANEL = STANDARD.panel
 TUNNEL = STANDARD.tunnel
-WALL = STANDARD.wall
-CENTRE = STANDARD.line
 COIN = STANDARD.coin
-CURSOR = STANDARD.accent
 TEXT = STANDARD.text
 DIM = STANDARD.dim
-WARN = STANDARD.warn
 CURSOR_X = 0.30
 FILL_STEP_PX = 24.0  # tunnel fill resolution at 1280 px wide
 GO_S = 0.6  # "Go!" is shown for the first 0.6 s of a run

@@ -18,8 +18,6 @@ from game.ui.scenes import GuiScene, MessageArea, escape_html
 from levels.base import LevelSpec
 from levels.params import Parameter
 
-ROW_H = 62
-
 
 def param_label(name: str, row: Parameter) -> str:
     """Words for a parameter, from its help text: ``training_s`` ("training protocol
