@@ -33,6 +33,7 @@ from typing import Any  # Any: JSON-like summaries
 
 from game.runtime.build import headless_session, run_headless, run_session
 from game.runtime.options import SessionOptions, parse_pair
+from game.store import SessionStore, default_db_path
 from levels.mirror_square.config import MirrorSquareConfig
 from levels.mirror_square.model import MirrorSquareLevel
 from levels.mirror_square.subject import (
@@ -59,7 +60,6 @@ def run_pretrain_sweep(
 
     Returns the session summary (its ``metrics["sweep"]`` says what was trained).
     """
-    from game.store import SessionStore, default_db_path
 
     db_path = Path(db) if db is not None else default_db_path()
     store = SessionStore(db_path)
@@ -193,7 +193,6 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(json.dumps((summary.get("metrics") or {}).get("sweep"), indent=1))
         return 0
-    from game.store import SessionStore, default_db_path
 
     store = SessionStore(args.db or default_db_path())
     try:

@@ -35,7 +35,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any  # Any: values of plan files and stored rows (JSON)
 
-from game.runtime.settings import open_store, override_text
+from game.programs.progress import format_local, local_time
+from game.runtime.build import build_session, run_session
+from game.runtime.options import SessionOptions
+from game.runtime.settings import dumps_toml, open_store, override_text
 from game.runtime.textfiles import TextFileError, parse_toml, read_text_file
 
 if TYPE_CHECKING:
@@ -281,7 +284,6 @@ class PlanProgress:
 
     def scheduled_date(self, day: int) -> _dt.date | None:
         """The calendar date plan day ``day`` was meant for: assignment date + day - 1."""
-        from game.programs.progress import local_time
 
         start = local_time(self.assigned_at)
         return None if start is None else start.date() + _dt.timedelta(days=day - 1)
@@ -366,7 +368,6 @@ def week_view(state: PlanProgress) -> list[PlanWeek]:
 
 def progress(store: SessionStore, subject: str) -> PlanProgress | None:
     """The subject's active plan and what was done of it; None without a plan."""
-    from game.programs.progress import local_time
 
     assignment = store.active_plan(subject)
     if assignment is None:
@@ -425,7 +426,6 @@ def save_plan(store: SessionStore, subject: str, plan: Plan) -> tuple[int, int]:
 def plan_to_toml(plan: Plan) -> str:
     """The plan as a plan file (the module docstring's format); :func:`load_plan` reads
     it back to an equal plan."""
-    from game.runtime.settings import dumps_toml
 
     def value(v: Any) -> str:
         return dumps_toml({"v": v}).split(" = ", 1)[1].strip()
@@ -461,7 +461,6 @@ def step_options(
     ``base_overrides`` (the subject's preset, as ``--set`` strings) go under the
     step's own values: the plan decides its conditions and durations.
     """
-    from game.runtime.options import SessionOptions
 
     overrides = {**dict(base_overrides or {}), **{k: override_text(v) for k, v in step.set.items()}}
     return SessionOptions(
@@ -496,7 +495,6 @@ def run_today(
     ``rest(seconds)`` is called between steps (headless: None, no waiting).
     ``seed`` seeds step k with ``seed + k``.
     """
-    from game.runtime.build import build_session, run_session
 
     summaries: list[dict[str, Any]] = []
     with open_store(db) as store:  # opening marks crashed attempts aborted
@@ -547,6 +545,5 @@ def describe(state: PlanProgress) -> list[str]:
 
 
 def _date(text: str) -> str:
-    from game.programs.progress import format_local
 
     return format_local(text, "%Y-%m-%d") or str(text)

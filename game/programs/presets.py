@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any  # Any: parameter values
 
+from game.runtime.settings import override_text, validate_values
 from levels.base import LevelSpec
 
 if TYPE_CHECKING:
@@ -24,7 +25,6 @@ def subject_values(store: SessionStore, subject: str, spec: LevelSpec) -> dict[s
     A stored preset that no longer passes the game's table (a range changed)
     raises :class:`~game.runtime.settings.SettingsError` naming it; none of it is used.
     """
-    from game.runtime.settings import validate_values
 
     values = store.preset(subject, spec.name)
     if not values:
@@ -44,7 +44,6 @@ def save_subject_preset(
     Values equal to the game's default are dropped (the default applies).
     Returns the preset's version; nothing is stored when validation fails.
     """
-    from game.runtime.settings import validate_values
 
     rows = spec.parameters()
     merged = {**store.preset(subject, spec.name), **dict(changes)}
@@ -55,6 +54,5 @@ def save_subject_preset(
 
 def as_overrides(values: Mapping[str, Any]) -> dict[str, str]:
     """Parsed values as ``--set`` strings (booleans as true/false)."""
-    from game.runtime.settings import override_text
 
     return {k: override_text(v) for k, v in values.items()}

@@ -20,7 +20,6 @@ import json
 import logging
 import os
 import sqlite3
-import stat
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Self  # Any: JSON-like values and SQLite row values
@@ -36,8 +35,12 @@ from game.store.errors import (
     StoreError,
     StoreLockedError,
     StorePathError,
+    lenient_text,
+    one_line,
 )
 from game.store.liveness import writer_alive, writer_identity
+from game.store.locks import describe_lock_holders, is_busy
+from game.store.opening import check_file, verify
 from game.store.records import (
     INSERT_CHANGE,
     INSERT_EVENT,
@@ -52,7 +55,7 @@ from game.store.records import (
     parse_json,
     row_decoder,
 )
-from game.store.schema import APP_NAME, PAGE_SIZE, SQLITE_MAGIC, migrate
+from game.store.schema import APP_NAME, PAGE_SIZE, migrate
 from game.store.subjects import validate_subject_id
 
 log = logging.getLogger(__name__)
@@ -96,132 +99,6 @@ def recording_loader(db: str | os.PathLike[str] | None = None) -> Callable[[int]
 def _writable(path: Path) -> bool:
     """Whether the file and its directory (for the WAL and -shm files) can be written."""
     return os.access(path, os.W_OK) and os.access(path.parent, os.W_OK | os.X_OK)
-
-
-def _is_busy(exc: sqlite3.Error) -> bool:
-    """Whether ``exc`` is SQLite's "another connection holds the lock" (BUSY or LOCKED)."""
-    code = getattr(exc, "sqlite_errorcode", None)
-    if isinstance(code, int):
-        return code & 0xFF in (sqlite3.SQLITE_BUSY, sqlite3.SQLITE_LOCKED)
-    text = str(exc).lower()
-    return "locked" in text or "busy" in text
-
-
-def _lenient_text(raw: bytes) -> str:
-    """Text read from a file that may be damaged: bytes that are not UTF-8 escaped."""
-    return raw.decode("utf-8", "backslashreplace")
-
-
-def one_line(exc: BaseException) -> str:
-    """``exc``'s message on one line. SQLite's message about a damaged file may hold
-    bytes that are not UTF-8 (a table name as the file stores it): Python then raises
-    UnicodeDecodeError in its place, whose ``object`` is the message's bytes."""
-    if isinstance(exc, UnicodeDecodeError) and isinstance(exc.object, bytes | bytearray):
-        text = bytes(exc.object).decode("utf-8", "backslashreplace")
-    else:
-        text = str(exc)
-    return " ".join(text.split())
-
-
-def _readlink(path: Path) -> str:
-    try:
-        return os.readlink(path)
-    except OSError:
-        return "?"
-
-
-def lock_holders(path: str | os.PathLike[str]) -> list[int]:
-    """Process ids holding a write lock on the database ``path`` (Linux: ``/proc/locks``).
-
-    SQLite takes POSIX advisory locks: in WAL mode a writer holds byte 120 of the
-    ``-shm`` file (``WAL_WRITE_LOCK``); in rollback mode a writer holds a write
-    lock on the database file itself. This process is left out. Empty where
-    ``/proc/locks`` cannot be read (other systems) or shows no such lock.
-    """
-    inodes: dict[int, str] = {}
-    for name, what in ((os.fspath(path), "db"), (f"{os.fspath(path)}-shm", "shm")):
-        try:
-            inodes[os.stat(name).st_ino] = what
-        except OSError:
-            continue
-    try:
-        with open("/proc/locks", encoding="ascii", errors="replace") as fh:
-            lines = fh.read().splitlines()
-    except OSError:
-        return []
-    me = os.getpid()
-    found: list[int] = []
-    for line in lines:
-        parts = line.split()
-        if len(parts) < 8 or parts[1] == "->" or parts[3] != "WRITE":
-            continue  # a waiter's entry, or a read (shared) lock
-        try:
-            pid = int(parts[4])
-            inode = int(parts[5].rsplit(":", 1)[1])
-            start = int(parts[6])
-        except (ValueError, IndexError):
-            continue
-        kind = inodes.get(inode)
-        if kind is None or pid in (me, -1) or pid in found:
-            continue
-        if kind == "shm" and start != 120:
-            continue  # a reader's or checkpointer's slot, not the write lock
-        found.append(pid)
-    return found
-
-
-def _process_name(pid: int) -> str | None:
-    try:
-        with open(f"/proc/{pid}/comm", encoding="utf-8", errors="replace") as fh:
-            return fh.read().strip() or None
-    except OSError:
-        return None
-
-
-def _recording_sessions(path: Path) -> dict[int, int]:
-    """pid -> id of the ``running`` sessions whose writer process is alive (read-only,
-    without waiting; empty when the file cannot be read now)."""
-    try:
-        uri = path.resolve().as_uri() + "?mode=ro"
-        conn = sqlite3.connect(uri, uri=True, timeout=0.0, isolation_level=None)
-    except (sqlite3.Error, OSError):
-        return {}
-    try:
-        rows = conn.execute("SELECT id, writer FROM sessions WHERE status='running'").fetchall()
-    except (sqlite3.Error, UnicodeDecodeError):
-        return {}
-    finally:
-        conn.close()
-    out: dict[int, int] = {}
-    for sid, writer in rows:
-        if not writer_alive(writer):
-            continue
-        try:
-            out[int(json.loads(writer)["pid"])] = int(sid)
-        except (ValueError, TypeError, KeyError):
-            continue
-    return out
-
-
-def describe_lock_holders(path: Path, conn: sqlite3.Connection | None = None) -> str:
-    """Who holds the write lock of the database ``path``, in words (for a one-line error):
-    the process ids with their names (:func:`lock_holders`), and the session each one
-    records when it is a session of this program (its ``writer`` column)."""
-    del conn  # a fresh read-only connection sees the sessions the holder has committed
-    sessions = _recording_sessions(path)
-    holders = lock_holders(path)
-    parts: list[str] = []
-    for pid in holders:
-        name = _process_name(pid)
-        what = f"process {pid}" + (f" ({name})" if name else "")
-        if pid in sessions:
-            what += f", recording session {sessions[pid]}"
-        parts.append(what)
-    if not parts and sessions:  # no /proc/locks here: the sessions being recorded
-        parts = [f"process {pid}, recording session {sid}" for pid, sid in sessions.items()]
-    if not parts:
-        return "a process this program cannot name: another program, or another machine"
-    return "; ".join(parts)
 
 
 def _utc_now() -> str:
@@ -318,7 +195,7 @@ class StoreTables:
         self._conn: sqlite3.Connection | None = None
         if check not in ("auto", "full", "quick"):
             raise ValueError(f"check must be 'auto', 'full' or 'quick', got {check!r}")
-        exists = self._check_file()
+        exists = check_file(self.path)
         if not exists and (read_only or not create):
             raise StorePathError(
                 f"{self.path}: no session database at this path (nothing was created)"
@@ -377,7 +254,7 @@ class StoreTables:
                 conn.execute("PRAGMA user_version").fetchone()
                 return conn
             except sqlite3.OperationalError as exc:
-                if _is_busy(exc):
+                if is_busy(exc):
                     conn.close()
                     raise self._locked(exc) from None
                 # a WAL file whose -shm cannot be created here (read-only directory)
@@ -412,7 +289,7 @@ class StoreTables:
                     conn.execute("PRAGMA user_version").fetchone()
                 except sqlite3.OperationalError as exc:
                     conn.close()
-                    if _is_busy(exc):
+                    if is_busy(exc):
                         raise self._locked(exc) from None
                     conn = sqlite3.connect(uri + "&immutable=1", uri=True, isolation_level=None)
                 except (sqlite3.DatabaseError, UnicodeDecodeError):
@@ -420,99 +297,14 @@ class StoreTables:
         except sqlite3.Error as exc:
             raise StoreError(f"{p}: cannot open session database: {one_line(exc)}") from exc
         try:
-            self._verify(conn, check)
+            verify(self.path, conn, check, self._locked)
         finally:
             conn.close()
-
-    def _verify(self, conn: sqlite3.Connection, check: str) -> None:
-        """Refuse a damaged file before anything is written to it.
-
-        SQLite's messages name tables and indexes as the file stores them; a
-        damaged file may store bytes that are not UTF-8 there, so they are read
-        with the bad bytes escaped (``\\xff``), never decoded strictly.
-        """
-        p = self.path
-        try:
-            size = p.stat().st_size
-        except OSError:
-            size = 0
-        if size == 0:
-            return  # a new (or empty) file: nothing to check yet
-        full = check == "full" or (check == "auto" and size <= schema.FULL_CHECK_MAX_BYTES)
-        pragma = "integrity_check" if full else "quick_check"
-        conn.text_factory = _lenient_text
-        try:
-            problems = [str(r[0]) for r in conn.execute(f"PRAGMA {pragma}(5)")]
-        except sqlite3.OperationalError as exc:
-            if _is_busy(exc):
-                raise self._locked(exc) from None
-            problems = [one_line(exc)]
-        except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
-            problems = [one_line(exc)]
-        finally:
-            conn.text_factory = str
-        if problems != ["ok"]:
-            found = " ".join(str(problems[0]).split())
-            raise CorruptStoreError(
-                f"{p}: damaged session database ({pragma}: {found}); the file was left "
-                "untouched. Restore it from a backup, or choose another file with --db."
-            )
-
-    def _check_file(self) -> bool:
-        """Refuse a path that cannot hold a session database; True when the file exists.
-
-        Nothing is created or changed here. A symbolic link is followed, but one
-        that points to nothing is refused (SQLite would create its target).
-        """
-        p = self.path
-        try:
-            info = os.stat(p)
-        except FileNotFoundError:
-            if os.path.islink(p):
-                raise StorePathError(
-                    f"{p}: a symbolic link to nothing ({_readlink(p)}); give the database "
-                    "file itself, or a path where a new one may be created"
-                ) from None
-            return False
-        except NotADirectoryError:
-            raise StorePathError(
-                f"{p}: a part of this path is a file, not a folder"
-            ) from None
-        except OSError as exc:  # a name too long, a loop of links, no permission
-            raise StorePathError(
-                f"{p}: cannot be used as a session database ({exc.strerror or exc})"
-            ) from None
-        if stat.S_ISDIR(info.st_mode):
-            raise StorePathError(
-                f"{p}: is a directory, not a session database file; give a file such "
-                "as sessions.db"
-            )
-        if not stat.S_ISREG(info.st_mode):  # a FIFO would block the read below, a device never end
-            raise CorruptStoreError(
-                f"{p}: not a regular file (a FIFO, device or socket), so not a session "
-                "database; it was left untouched. Choose another file with --db."
-            )
-        try:
-            fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
-            try:
-                head = os.read(fd, len(SQLITE_MAGIC))
-            finally:
-                os.close(fd)
-        except OSError as exc:  # e.g. /proc/self/mem: EIO at offset 0
-            raise StorePathError(
-                f"{p}: cannot read it as a session database ({exc.strerror or exc})"
-            ) from None
-        if head and head != SQLITE_MAGIC:
-            raise CorruptStoreError(
-                f"{p}: not a SQLite session database (unknown header); the file was left "
-                "untouched. Move it away or choose another file with --db."
-            )
-        return True
 
     def _open(self, conn: sqlite3.Connection) -> None:
         p = self.path
         try:
-            conn.text_factory = _lenient_text  # names in a damaged schema may not be UTF-8
+            conn.text_factory = lenient_text  # names in a damaged schema may not be UTF-8
             try:
                 version = conn.execute("PRAGMA user_version").fetchone()[0]
                 tables = {
@@ -521,7 +313,7 @@ class StoreTables:
             finally:
                 conn.text_factory = str
         except sqlite3.OperationalError as exc:
-            if _is_busy(exc):
+            if is_busy(exc):
                 raise self._locked(exc) from None
             raise StoreError(f"{p}: cannot read session database: {one_line(exc)}") from exc
         except (sqlite3.DatabaseError, UnicodeDecodeError) as exc:
@@ -566,7 +358,7 @@ class StoreTables:
             conn.execute("PRAGMA foreign_keys=ON")
             self.schema_version = migrate(conn)
         except sqlite3.OperationalError as exc:
-            if _is_busy(exc):
+            if is_busy(exc):
                 raise self._locked(exc) from None
             raise StoreError(f"{p}: cannot prepare session database: {one_line(exc)}") from exc
         except sqlite3.DatabaseError as exc:
@@ -612,7 +404,7 @@ class StoreTables:
         try:
             return self.conn.execute(sql, params)
         except sqlite3.OperationalError as exc:
-            if _is_busy(exc):
+            if is_busy(exc):
                 raise self._locked(exc) from None
             raise
 

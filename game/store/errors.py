@@ -33,3 +33,19 @@ class FreeTextRefused(ValueError):
 
 class SubjectIdError(StoreError, ValueError):
     """A subject ID is not a pseudonymous code."""
+
+
+def lenient_text(raw: bytes) -> str:
+    """Text read from a file that may be damaged: bytes that are not UTF-8 escaped."""
+    return raw.decode("utf-8", "backslashreplace")
+
+
+def one_line(exc: BaseException) -> str:
+    """``exc``'s message on one line. SQLite's message about a damaged file may hold
+    bytes that are not UTF-8 (a table name as the file stores it): Python then raises
+    UnicodeDecodeError in its place, whose ``object`` is the message's bytes."""
+    if isinstance(exc, UnicodeDecodeError) and isinstance(exc.object, bytes | bytearray):
+        text = bytes(exc.object).decode("utf-8", "backslashreplace")
+    else:
+        text = str(exc)
+    return " ".join(text.split())

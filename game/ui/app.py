@@ -32,7 +32,7 @@ from game.ui.layout import SCALE_CHOICES, Layout
 from game.ui.navigation import Navigator
 from game.ui.scenes import InputFeed, SceneStack
 from game.ui.screens.console import ConsoleWindow
-from game.ui.theme import ui_font
+from game.ui.theme import palette_for, ui_font
 from levels.base import InputState
 
 __all__ = ["App", "FrameInfo", "FrameStats", "Notice", "run_menu", "run_play"]
@@ -518,7 +518,6 @@ class App:
     def _draw_notices(self, surface: Any) -> None:
         """The notices, newest at the bottom right, in the UI's scale; a notice wider
         than the window is wrapped at word boundaries, never cut."""
-        from game.ui.theme import palette_for
         from levels.view import render_text
 
         L = Layout.for_window(surface.get_size(), self.ui_scale_setting)

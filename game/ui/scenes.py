@@ -34,6 +34,7 @@ from game.store import SessionStore
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.frame_stats import FrameStats
 from game.ui.layout import Layout, scaled_theme
+from game.ui.theme import palette_for
 from levels.base import InputState, LevelSpec
 from levels.view import STANDARD, Palette
 
@@ -529,7 +530,6 @@ class GuiScene(Scene):
 
     def user_palette(self) -> Palette:
         """The palette the user's settings ask for (high contrast or standard)."""
-        from game.ui.theme import palette_for
 
         try:
             return palette_for(self.app.settings)

@@ -10,7 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any  # Any: pygame surfaces and events, pygame_gui widgets, stored rows
 
-from game.programs.progress import Point, chart_series, measure_title
+from game.programs.progress import Point, chart_measures, chart_series, measure_title
+from game.runtime.build import SessionStartError, build_session
+from game.runtime.options import SessionOptions
+from game.store import StoreError
 from game.ui.charts import draw_series_chart
 from game.ui.format import session_line
 from game.ui.scenes import GuiScene, MessageArea
@@ -63,7 +66,6 @@ class HistoryScene(GuiScene):
 
     def measures(self) -> list[str]:
         """The chosen game's chartable measures (score first)."""
-        from game.programs.progress import chart_measures
 
         if self.game is None:
             return ["score"]
@@ -258,9 +260,6 @@ class HistoryScene(GuiScene):
 
     def replay(self) -> bool:
         """Play the selected session back (``--device replay:session=ID``) in its game."""
-        from game.runtime.build import SessionStartError, build_session
-        from game.runtime.options import SessionOptions
-        from game.store import StoreError
 
         if self.selected is None:
             self.say("Select a session in the list first.", error=True)

@@ -11,6 +11,11 @@ import contextlib
 from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any  # Any: pygame events, pygame_gui widgets, values
 
+from game.runtime.build import SessionStartError
+from game.runtime.options import SessionOptions, parse_options
+from game.runtime.settings import SettingsError, override_text
+from game.store import StoreError
+from game.store import validate_subject_id as store_rule
 from game.ui.choice import MenuChoice
 from game.ui.format import session_line, short_title
 from game.ui.scenes import GuiScene, MessageArea, escape_html
@@ -37,7 +42,6 @@ def validate_subject_id(text: str) -> str:
     with at least one digit (``S01``, ``P-0042``), so that a plain name such
     as ``Anna`` is refused. The menu only strips what was typed around it.
     """
-    from game.store import validate_subject_id as store_rule
 
     sid = text.strip()
     if not sid:
@@ -53,7 +57,6 @@ def parse_device_options(text: str) -> dict[str, str]:
 
     The CLI's ``key=value`` rule (:func:`game.runtime.session.parse_options`).
     """
-    from game.runtime.options import parse_options
 
     try:
         return parse_options(text, "device option")
@@ -509,7 +512,6 @@ class MainMenu(GuiScene):
 
     def add_subject(self, text: str) -> bool:
         """Validate and store a new subject; select it. Returns True on success."""
-        from game.store import StoreError
 
         try:
             sid = validate_subject_id(text)
@@ -534,7 +536,6 @@ class MainMenu(GuiScene):
 
     def session_options(self) -> SessionOptions:
         """The :class:`~game.runtime.session.SessionOptions` for the current choice."""
-        from game.runtime.options import SessionOptions
 
         c = self.choice
         if c.game is None:
@@ -554,7 +555,6 @@ class MainMenu(GuiScene):
 
     def saved_overrides(self, game: str) -> dict[str, str]:
         """The game's parameters saved by the settings menu, as ``--set`` strings."""
-        from game.runtime.settings import SettingsError, override_text
 
         spec = self.games[game]
         try:
@@ -569,7 +569,6 @@ class MainMenu(GuiScene):
 
     def remember_choice(self) -> None:
         """Keep subject/game/device/protocol in the user settings for next time."""
-        from game.runtime.settings import SettingsError
 
         settings = self.app.settings
         c = self.choice
@@ -583,8 +582,6 @@ class MainMenu(GuiScene):
 
     def start(self) -> bool:
         """Build the session and switch to the game; on error stay and say why."""
-        from game.runtime.build import SessionStartError
-        from game.store import StoreError
 
         try:
             options = self.session_options()

@@ -14,9 +14,20 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any  # Any: pygame events, pygame_gui widgets
 
+from game.programs.plans import (
+    PlanError,
+    load_plan,
+    progress,
+    shipped_plans,
+    step_options,
+    week_view,
+)
+from game.programs.presets import as_overrides, subject_values
+from game.runtime.build import SessionStartError, build_session
+from game.store import StoreError
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.format import format_clock
-from game.ui.scenes import GuiScene, MessageArea
+from game.ui.scenes import GuiScene, MessageArea, escape_html
 from levels.view import STANDARD
 
 if TYPE_CHECKING:
@@ -50,7 +61,6 @@ class PlanScene(GuiScene):
         super().enter()
 
     def load(self) -> None:
-        from game.programs.plans import PlanError, progress
 
         try:
             self.state = progress(self.app.store, self.subject)
@@ -87,8 +97,6 @@ class PlanScene(GuiScene):
         import pygame
         from pygame_gui.elements import UIButton, UIDropDownMenu, UILabel, UITextBox
 
-        from game.programs.plans import shipped_plans
-        from game.ui.scenes import escape_html
 
         m = self.manager
         w, h = self.app.size
@@ -138,7 +146,6 @@ class PlanScene(GuiScene):
 
     def week_rows(self) -> list[list[tuple[str, str, str, str]]]:
         """The plan by weeks for the view: per day (head, date, adherence, step marks)."""
-        from game.programs.plans import week_view
 
         if self.state is None:
             return []
@@ -229,7 +236,6 @@ class PlanScene(GuiScene):
             self.app.nav.main_menu(self.choice)
 
     def assign(self, name: str) -> bool:
-        from game.programs.plans import PlanError, load_plan
 
         try:
             plan = load_plan(name)
@@ -244,10 +250,6 @@ class PlanScene(GuiScene):
 
     def start_next(self) -> bool:
         """Start the next step not done; its results lead back here for the next one."""
-        from game.programs.plans import step_options
-        from game.programs.presets import as_overrides, subject_values
-        from game.runtime.build import SessionStartError, build_session
-        from game.store import StoreError
 
         self.rest_left = 0.0
         self.load()

@@ -16,7 +16,10 @@ from __future__ import annotations
 import math
 from typing import Any  # Any: pygame events, pygame_gui widgets, plan values (TOML/JSON)
 
+from game.programs.plans import PlanError, load_plan, plan_from_dict, save_plan, shipped_plans
+from game.store import StoreError
 from game.ui.choice import MenuChoice
+from game.ui.format import format_clock
 from game.ui.scenes import GuiScene, MessageArea
 
 EMPTY = "(empty plan)"
@@ -26,7 +29,6 @@ FIELDS = ("day", "label", "settings", "duration", "rest")
 
 def step_text(i: int, step: dict[str, Any]) -> str:
     """One line of the step list: ``3. Day 2 · tunnels training · 15 min · rest 2 min``."""
-    from game.ui.format import format_clock
 
     extra = ", ".join(f"{k}={v}" for k, v in step.get("set", {}).items())
     what = step.get("label") or f"{step['game']} {step.get('protocol', 'training')}"
@@ -66,7 +68,6 @@ class PlanEditorScene(GuiScene):
 
     def start_from(self, name: str) -> bool:
         """Load the subject's current plan, a shipped plan by name, or an empty plan."""
-        from game.programs.plans import PlanError, load_plan
 
         try:
             if name == CURRENT:
@@ -96,7 +97,6 @@ class PlanEditorScene(GuiScene):
 
     def check(self, steps: list[dict[str, Any]]) -> str | None:
         """The problem with the plan these steps make, None when it is valid."""
-        from game.programs.plans import PlanError, plan_from_dict
 
         if not steps:
             return None  # an empty plan is being started; saving it is refused
@@ -193,8 +193,6 @@ class PlanEditorScene(GuiScene):
 
     def save(self) -> bool:
         """Check the whole plan and give it to the subject."""
-        from game.programs.plans import PlanError, plan_from_dict, save_plan
-        from game.store import StoreError
 
         if not self.steps:
             self.say("Not saved: a plan needs at least one step.", error=True)
@@ -220,7 +218,6 @@ class PlanEditorScene(GuiScene):
             UITextEntryLine,
         )
 
-        from game.programs.plans import shipped_plans
         from levels.base import registered
 
         m = self.manager

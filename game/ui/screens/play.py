@@ -22,8 +22,10 @@ from game.runtime.session import Session
 from game.runtime.settings import UserSettings
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.hud import Hud
-from game.ui.instructions import InstructionsScene
+from game.ui.instructions import InstructionsScene, seen_before, wants_instructions
+from game.ui.layout import Layout
 from game.ui.scenes import GuiScene, Scene
+from game.ui.theme import STANDARD, apply_palette, apply_text_scale, palette_for
 from levels.base import InputState, LevelView
 from levels.view import Palette
 
@@ -101,8 +103,6 @@ class PlayScene(Scene):
             except BaseException:
                 self._finish("aborted")
                 raise
-        from game.ui.instructions import seen_before, wants_instructions
-        from game.ui.theme import apply_palette, apply_text_scale, palette_for
 
         self.palette = palette_for(self._settings())
         apply_palette(view, self.palette)
@@ -147,8 +147,6 @@ class PlayScene(Scene):
 
     def _make_hud(self, size: tuple[int, int]) -> Hud:
         """HUD text at the UI's scale (window size × the user's text size)."""
-        from game.ui.layout import Layout
-        from game.ui.theme import STANDARD
 
         L = Layout.for_window(size, self.app.ui_scale_setting)
         px = L.px(30)
@@ -165,7 +163,6 @@ class PlayScene(Scene):
             return None
 
     def resize(self, size: tuple[int, int]) -> None:
-        from game.ui.theme import apply_text_scale
 
         if self.view is not None:  # Ctrl + / Ctrl − change the text size with a "resize"
             apply_text_scale(self.view, self.app.ui_scale_setting)

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 from typing import Any  # Any: pygame events, pygame_gui widgets, parameter values
 
+from game.programs.progress import format_local
+from game.ui.format import show_value
 from game.ui.scenes import GuiScene, MessageArea, escape_html
 
 
 def history_lines(history: list[dict[str, Any]]) -> list[str]:
     """The versions of a preset, newest first: ``v3 · 2026-12-02 10:10 · settings menu ·
     amplitude 0.4 to 0.6`` (the UI font has no arrow)."""
-    from game.programs.progress import format_local
-    from game.ui.format import show_value
 
     def text(v: Any) -> str:
         return "default" if v is None else show_value(v)
@@ -77,7 +77,6 @@ class PresetsScene(GuiScene):
 
     def current_lines(self) -> list[str]:
         """Each preset value with the game's default and unit; or that the defaults apply."""
-        from game.ui.format import show_value
         from levels.base import get
 
         if self.game is None:

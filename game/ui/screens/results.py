@@ -33,12 +33,15 @@ from game.programs.progress import (
     sweep_problem,
     sweep_rows,
 )
+from game.runtime.build import SessionStartError
 from game.runtime.options import SessionOptions
+from game.store import StoreError
 from game.store.therapy import NOTE_REMINDER
 from game.ui.charts import draw_rows, draw_series_chart, draw_table, rows_height
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.format import format_duration, key_metrics, short_title
 from game.ui.scenes import GuiScene, MessageArea
+from game.ui.theme import apply_palette
 from levels.base import LevelSpec, find
 from levels.view import new_surface
 
@@ -379,7 +382,6 @@ class ResultsScene(GuiScene):
         """A game's view may draw its own results figure: ``draw_results(surface, rect,
         summary, sessions, font) -> bool`` (False: the score chart instead), in the
         user's palette."""
-        from game.ui.theme import apply_palette
 
         spec = self.spec
         try:
@@ -457,8 +459,6 @@ class ResultsScene(GuiScene):
         """Same game, subject, device and settings; a new seed."""
         import dataclasses
 
-        from game.runtime.build import SessionStartError
-        from game.store import StoreError
 
         if self.options is None:
             return False

@@ -13,7 +13,11 @@ from __future__ import annotations
 
 from typing import Any  # Any: pygame rects and events, pygame_gui widgets, parameter values
 
+from game.programs.presets import save_subject_preset
+from game.runtime.settings import SettingsError
+from game.store import StoreError
 from game.ui.format import short_title, show_value
+from game.ui.layout import SCALE_CHOICES
 from game.ui.scenes import GuiScene, MessageArea, escape_html
 from levels.base import LevelSpec
 from levels.params import Parameter
@@ -96,7 +100,6 @@ class SettingsMenu(GuiScene):
         super().enter()
 
     def _load_values(self) -> None:
-        from game.runtime.settings import SettingsError
 
         settings = self.app.settings
         self.values = {n: r.default for n, r in self.rows.items()}
@@ -234,7 +237,6 @@ class SettingsMenu(GuiScene):
         import pygame
         from pygame_gui.elements import UILabel
 
-        from game.ui.layout import SCALE_CHOICES
 
         m = self.manager
         L = self.layout
@@ -266,8 +268,6 @@ class SettingsMenu(GuiScene):
     def set_display(self, key: str, value: str) -> bool:
         """Text size (a choice of :data:`game.ui.layout.SCALE_CHOICES`) or high contrast
         (``on``/``off``): saved in the settings file and applied to every screen at once."""
-        from game.runtime.settings import SettingsError
-        from game.ui.layout import SCALE_CHOICES
 
         settings = self.app.settings
         if key == "text_size":
@@ -342,7 +342,6 @@ class SettingsMenu(GuiScene):
 
     def save(self) -> bool:
         """Validate every changed field together and write them; all or nothing."""
-        from game.runtime.settings import SettingsError
         from levels.params import ParameterError
 
         changes = self.pending()
@@ -376,9 +375,6 @@ class SettingsMenu(GuiScene):
     def save_preset(self, changes: dict[str, str], subject: str) -> bool:
         """Save for the chosen ``subject``: the changes go into the subject's preset (a new
         version), all or nothing; the menu shows what happened."""
-        from game.programs.presets import save_subject_preset
-        from game.runtime.settings import SettingsError
-        from game.store import StoreError
         from levels.params import ParameterError
 
         try:
