@@ -255,6 +255,10 @@ def normalize_pair(
     return fh / scale, fi / scale
 
 
+#: the most steps a pre-train sweep may have (71 by default; 10⁴ steps of 5 s are 14 h)
+MAX_SWEEP_STEPS = 10_000
+
+
 def sweep_schedule(
     k_start: float = 0.001, k_stop: float = 0.015, step: float = 0.0002, hold_s: float = 5.0
 ) -> np.ndarray:
@@ -263,13 +267,22 @@ def sweep_schedule(
     Returns an (n, 2) array of rows ``(start time s, k N·s/mm)``: k from
     ``k_start`` to ``k_stop`` (inclusive) in ``step`` increments, each held
     ``hold_s`` seconds. The sweep lasts ``n·hold_s`` s (71 steps, 355 s by default).
+
+    Raises:
+        ValueError: a bound that is not finite, or more than
+            :data:`MAX_SWEEP_STEPS` steps (a range that would fill the memory).
     """
     k_start = check_finite(k_start, "k_start", lo=0.0)
     k_stop = check_finite(k_stop, "k_stop", lo=k_start)
     step = check_finite(step, "step", lo=1e-12)
     hold_s = check_finite(hold_s, "hold_s", lo=1e-9)
-    n = int(math.floor((k_stop - k_start) / step + 1e-9)) + 1
-    i = np.arange(n, dtype=np.float64)
+    steps = math.floor((k_stop - k_start) / step + 1e-9) + 1
+    if steps > MAX_SWEEP_STEPS:
+        raise ValueError(
+            f"sweep_schedule: {steps:.3g} steps from k_start {k_start:g} to k_stop {k_stop:g} "
+            f"by {step:g}; at most {MAX_SWEEP_STEPS} (a larger step or a narrower range)"
+        )
+    i = np.arange(int(steps), dtype=np.float64)
     return np.column_stack([i * hold_s, np.round(k_start + i * step, 12)])
 
 

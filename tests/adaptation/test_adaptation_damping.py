@@ -100,6 +100,14 @@ def test_sweep_schedule_golden():
     assert tuple(s[-1]) == (350.0, 0.015)
 
 
+def test_a_sweep_too_long_for_memory_is_refused_not_allocated():
+    # (1 - 0) / 1e-9 + 1 = 10⁹ steps: 16 GB of rows, refused before any is made
+    with pytest.raises(ValueError, match="at most 10000"):
+        sweep_schedule(0.0, 1.0, 1e-9)
+    # the largest allowed: (0.9999 - 0) / 1e-4 + 1 = 10⁴ steps
+    assert sweep_schedule(0.0, 0.9999, 1e-4).shape == (10_000, 2)
+
+
 def test_build_training_set_golden():
     # eq. 4.10: X = X^H - X^I, y = k* - k^I
     x, y = build_training_set([[1, 2, 3], [0, 0, 0]], [[0, 1, 1], [1, 1, 1]], [0.002, 0.01], 0.006)
