@@ -128,8 +128,11 @@ class TunnelsView:
         gap = max(2, int(6 * u))
         return [pygame.Rect(0, top + j * lane_h + gap, w, lane_h - 2 * gap) for j in range(2)]
 
-    def _draw_static(self, surface: Any, size: tuple[int, int], joints: tuple[str, ...]) -> None:
-        """Background, lanes, their labels and the cursor column.
+    def _draw_static(
+        self, surface: Any, size: tuple[int, int], joints: tuple[str, ...], avoid: Any = None
+    ) -> None:
+        """Background, lanes, their labels and the cursor column; a label that the
+        message box ``avoid`` (a rect, or None) would cover is left out.
 
         Each pixel is written once by a fill (background strips, then the
         lanes): on this kind of machine that is cheaper than blitting a
@@ -151,7 +154,9 @@ class TunnelsView:
         for j, rect in enumerate(lanes):
             name = joints[j] if j < len(joints) else ""
             label = self.kit.text.render(JOINT_WORDS.get(name, name.title()), self._px(22), p.dim)
-            surface.blit(label, (int(10 * self._unit), rect.top + int(4 * self._unit)))
+            at = label.get_rect(topleft=(int(10 * self._unit), rect.top + int(4 * self._unit)))
+            if avoid is None or not at.colliderect(avoid):
+                surface.blit(label, at)
         pygame.draw.line(surface, p.dim, (cx, lanes[0].top), (cx, lanes[-1].bottom), 1)
 
     def _px(self, size_720: float) -> int:
@@ -170,7 +175,9 @@ class TunnelsView:
         self._text_unit = self.kit.scale((w, h))  # text: the window and the text size
         self.scroll = self.scroll_1280 * w / 1280.0  # the same seconds ahead at any width
         joints = tuple(snapshot.get("joints", ("mcp", "pip")))
-        self._draw_static(surface, (w, h), joints)
+        messages = self._messages(snapshot, p)
+        box = self._box_rect(messages, w, h) if messages else None
+        self._draw_static(surface, (w, h), joints, avoid=box)
         lo, hi = snapshot.get("torque_range", (-0.1, 0.3))
         cx = int(w * CURSOR_X)
         hist = np.asarray(snapshot.get("history") or np.zeros((0, 5)), dtype=float)
@@ -216,7 +223,11 @@ class TunnelsView:
             vis_j = float(vis[j]) if j < len(vis) else 1.0
             self._draw_cursor(surface, snapshot, j, cx, hist_x, y_hist, ypx, vis_j, p)
             surface.set_clip(clip)
-        self._draw_messages(surface, snapshot, w, h, p)
+        if messages:
+            self._draw_box(surface, messages, w, h, p)
+        if not snapshot.get("valid", True) and snapshot.get("state") == "run":
+            img = self.kit.text.render("No signal from the finger device", self._px(24), p.warn)
+            surface.blit(img, (w - img.get_width() - 10, h - img.get_height() - 4))
 
     def _draw_tunnel(self, surface, snap, j, cx, xs, yc, yu, yl, ypx, p: Palette) -> None:
         """The tunnel's inside, walls and centre line through the points ``xs`` (px)."""
@@ -310,7 +321,8 @@ class TunnelsView:
             time_text = f"Time left {int(left // 60):d}:{int(left % 60):02d}"
         return {"score": score, "time": time_text}
 
-    def _draw_messages(self, surface, snap, w: int, h: int, p: Palette) -> None:
+    def _messages(self, snap, p: Palette) -> list[tuple[str, int, tuple[int, int, int]]]:
+        """The lines of the centred message box (text, size px, colour); none in play."""
         state = snap.get("state")
         big, small = self._px(40), self._px(24)
         lines: list[tuple[str, int, tuple[int, int, int]]] = []
@@ -346,11 +358,15 @@ class TunnelsView:
             lines.append(("Go!", self._px(110), p.good))
         elif state == "done":
             lines.append(("Session complete", big, p.good))
-        if lines:
-            self._draw_box(surface, lines, w, h, p)
-        if not snap.get("valid", True) and state == "run":
-            img = self.kit.text.render("No signal from the finger device", small, p.warn)
-            surface.blit(img, (w - img.get_width() - 10, h - img.get_height() - 4))
+        return lines
+
+    def _box_rect(self, lines, w: int, h: int) -> Any:
+        """Where :meth:`_draw_box` puts ``lines`` in a ``w``×``h`` window."""
+        imgs = [self.kit.text.fit(t, px, c, int(w * 0.92)) for t, px, c in lines]
+        pad = int(14 * self._unit) + 4
+        bw = max(i.get_width() for i in imgs) + 2 * pad
+        bh = sum(i.get_height() for i in imgs) + 2 * pad
+        return pygame.Rect((w - bw) // 2, (h - bh) // 2, bw, bh)
 
     def _draw_box(self, surface, lines, w: int, h: int, p: Palette) -> None:
         """Centred lines of text on a dark translucent box (alpha only over the box)."""
