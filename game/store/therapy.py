@@ -2,6 +2,12 @@
 
 These tables (schema 4) record what the therapist decided for a subject; the
 session tables themselves are in :class:`~game.store.db.StoreTables`.
+
+Therapist notes are stored by default (:attr:`~game.store.db.StoreTables.keep_notes`,
+the setting ``app.store_notes``): they stay in the lab's database, next to the
+sessions they describe, and leave it only when asked (an export with
+``--with-free-text``, the subject's PDF report). Wherever a note is typed the
+screen shows :data:`NOTE_REMINDER`.
 """
 
 from __future__ import annotations
@@ -13,6 +19,11 @@ from typing import Any  # Any: JSON-like values and SQLite row values
 from game.store.db import StoreTables
 from game.store.errors import FreeTextRefused
 from game.store.records import dumps
+
+#: shown wherever a note is typed: the note is kept, so it must not identify anyone
+NOTE_REMINDER = "No names, birth dates or other details that identify the person"
+#: the longest note kept, characters
+MAX_NOTE_CHARS = 4000
 
 
 class TherapyTables(StoreTables):
@@ -86,19 +97,26 @@ class TherapyTables(StoreTables):
     def set_note(self, session_id: int, note: str) -> None:
         """Keep the therapist's note of a session (an empty note deletes it).
 
-        A note is free text a person typed: it is stored only where
-        :attr:`keep_free_text` allows it (the setting ``app.store_free_text``),
-        else :class:`FreeTextRefused` says so and nothing is written.
+        Notes are stored unless :attr:`keep_notes` is off (the setting
+        ``app.store_notes = false``); then :class:`FreeTextRefused` says so and
+        nothing is written. A note longer than :data:`MAX_NOTE_CHARS` is refused
+        (ValueError), as is text with control characters other than newlines and tabs.
         """
         self.get_session(session_id)  # KeyError for an unknown session
         if not isinstance(note, str):
             raise TypeError("a note is text")
         note = note.strip()
-        if note and not self.keep_free_text:
+        if note and not self.keep_notes:
             raise FreeTextRefused(
-                "notes are free text, which this computer does not store "
-                "(allow it with store_free_text = true in the settings file's [app])"
+                "notes are not stored on this computer "
+                "(store_notes = false in the settings file's [app])"
             )
+        if len(note) > MAX_NOTE_CHARS:
+            raise ValueError(
+                f"a note is at most {MAX_NOTE_CHARS} characters, this one has {len(note)}"
+            )
+        if any(not c.isprintable() and c not in "\n\t" for c in note):
+            raise ValueError("a note may not contain control characters")
         if not note:
             self._write("DELETE FROM session_notes WHERE session_id=?", (int(session_id),))
             return
@@ -140,6 +158,28 @@ class TherapyTables(StoreTables):
         )
         assert cur.lastrowid is not None
         return int(cur.lastrowid)
+
+    def revise_plan(
+        self, subject_id: str, name: str, plan: Mapping[str, Any], carry_steps: int
+    ) -> int:
+        """Give the subject a changed plan, keeping what was done of its first steps.
+
+        A new assignment replaces the active one (whose JSON stays as it was
+        assigned), and the attempts at steps ``0 .. carry_steps - 1`` of the old
+        one are copied to the new one: the caller vouches that those steps are
+        unchanged. Returns the new assignment's id.
+        """
+        old = self.active_plan(subject_id)
+        new_id = self.assign_plan(subject_id, name, plan)
+        if old is None or carry_steps <= 0:
+            return new_id
+        self._write(
+            "INSERT INTO plan_steps (assignment_id, step, attempt, session_id, started_at) "
+            "SELECT ?, step, attempt, session_id, started_at FROM plan_steps "
+            "WHERE assignment_id=? AND step < ?",
+            (new_id, int(old["id"]), int(carry_steps)),
+        )
+        return new_id
 
     def active_plan(self, subject_id: str) -> dict[str, Any] | None:
         """The subject's current plan assignment: id, plan_name, plan, assigned_at; or None."""

@@ -34,6 +34,7 @@ from game.store import SessionStore
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.frame_stats import FrameStats
 from game.ui.layout import Layout, scaled_theme
+from game.ui.theme import palette_for
 from levels.base import InputState, LevelSpec
 from levels.view import STANDARD, Palette
 
@@ -140,6 +141,13 @@ class Navigation(Protocol):
     def history(self, subject: str, game: str | None = None) -> None:
         """A subject's history, pushed over the current screen."""
 
+    def plan_editor(self, subject: str, *, choice: MenuChoice | None = None) -> None:
+        """The editor of a subject's plan (games, conditions, durations, rests, days),
+        pushed over the current screen."""
+
+    def presets(self, subject: str, game: str | None = None) -> None:
+        """A subject's presets and their history, pushed over the current screen."""
+
     def settings(self, spec: LevelSpec, subject: str | None = None) -> None:
         """A game's settings (or a subject's preset), pushed over the current screen."""
 
@@ -222,6 +230,10 @@ class Host(Protocol):
     def inputs(self) -> InputState: ...
 
     def notify(self, text: str, seconds: float = 4.0) -> None: ...
+
+    def record_game_frame(self, session: Session) -> None:
+        """A play scene drew ``session``'s game this frame: the app adds the whole
+        frame's time (console and both flips included) to the session's ``frame_ms``."""
 
     def start_session(
         self,
@@ -518,7 +530,6 @@ class GuiScene(Scene):
 
     def user_palette(self) -> Palette:
         """The palette the user's settings ask for (high contrast or standard)."""
-        from game.ui.theme import palette_for
 
         try:
             return palette_for(self.app.settings)

@@ -11,6 +11,11 @@ import contextlib
 from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any  # Any: pygame events, pygame_gui widgets, values
 
+from game.runtime.build import SessionStartError
+from game.runtime.options import SessionOptions, parse_options
+from game.runtime.settings import SettingsError, override_text
+from game.store import StoreError
+from game.store import validate_subject_id as store_rule
 from game.ui.choice import MenuChoice
 from game.ui.format import session_line, short_title
 from game.ui.scenes import GuiScene, MessageArea, escape_html
@@ -37,7 +42,6 @@ def validate_subject_id(text: str) -> str:
     with at least one digit (``S01``, ``P-0042``), so that a plain name such
     as ``Anna`` is refused. The menu only strips what was typed around it.
     """
-    from game.store import validate_subject_id as store_rule
 
     sid = text.strip()
     if not sid:
@@ -53,7 +57,6 @@ def parse_device_options(text: str) -> dict[str, str]:
 
     The CLI's ``key=value`` rule (:func:`game.runtime.session.parse_options`).
     """
-    from game.runtime.options import parse_options
 
     try:
         return parse_options(text, "device option")
@@ -226,6 +229,7 @@ class MainMenu(GuiScene):
             ("start", "Start", "#primary"),
             ("settings", "Settings", None),
             ("plan", "Plan", None),  # today's plan of the subject (game/ui/screens/plan.py)
+            ("presets", "Presets", None),  # the subject's presets and their history
             ("history", "History", None),
             ("quit", "Quit", "#danger"),
         ]
@@ -242,6 +246,7 @@ class MainMenu(GuiScene):
         if not self.subjects:
             el["history"].disable()
             el["plan"].disable()
+            el["presets"].disable()
         el["last"] = UILabel(
             pygame.Rect(M, y_last, w - 2 * M, last_h),
             self.last_session_text(),
@@ -428,6 +433,8 @@ class MainMenu(GuiScene):
                 self.open_history()
             elif event.ui_element is el.get("plan"):
                 self.open_plan()
+            elif event.ui_element is el.get("presets"):
+                self.open_presets()
             elif event.ui_element is el.get("quit"):
                 self.app.running = False
         elif event.type == pygame_gui.UI_TEXT_ENTRY_FINISHED:
@@ -505,7 +512,6 @@ class MainMenu(GuiScene):
 
     def add_subject(self, text: str) -> bool:
         """Validate and store a new subject; select it. Returns True on success."""
-        from game.store import StoreError
 
         try:
             sid = validate_subject_id(text)
@@ -530,7 +536,6 @@ class MainMenu(GuiScene):
 
     def session_options(self) -> SessionOptions:
         """The :class:`~game.runtime.session.SessionOptions` for the current choice."""
-        from game.runtime.options import SessionOptions
 
         c = self.choice
         if c.game is None:
@@ -550,7 +555,6 @@ class MainMenu(GuiScene):
 
     def saved_overrides(self, game: str) -> dict[str, str]:
         """The game's parameters saved by the settings menu, as ``--set`` strings."""
-        from game.runtime.settings import SettingsError, override_text
 
         spec = self.games[game]
         try:
@@ -565,7 +569,6 @@ class MainMenu(GuiScene):
 
     def remember_choice(self) -> None:
         """Keep subject/game/device/protocol in the user settings for next time."""
-        from game.runtime.settings import SettingsError
 
         settings = self.app.settings
         c = self.choice
@@ -579,8 +582,6 @@ class MainMenu(GuiScene):
 
     def start(self) -> bool:
         """Build the session and switch to the game; on error stay and say why."""
-        from game.runtime.build import SessionStartError
-        from game.store import StoreError
 
         try:
             options = self.session_options()
@@ -606,6 +607,12 @@ class MainMenu(GuiScene):
             self.say("Choose a subject to see their plan.", error=True)
             return
         self.app.nav.plan(self.choice.subject, choice=self.choice)
+
+    def open_presets(self) -> None:
+        if self.choice.subject is None:
+            self.say("Choose a subject to see their presets.", error=True)
+            return
+        self.app.nav.presets(self.choice.subject, self.choice.game)
 
     def open_settings(self) -> None:
         spec = self.games.get(self.choice.game or "")
