@@ -11,7 +11,12 @@ Prints, from one run (every figure a ratio of times measured in it):
   speed-up of 2 workers over 1 and the scaling efficiency (speed-up / 2;
   target >= 0.9), with and without the cluster's start and stop;
 - the runner's overhead per subject against the plain loop (target <= 3 %),
-  from the 1-worker run with the cluster's start-up apart.
+  from the 1-worker run with the cluster's start-up apart, in wall time and
+  in CPU time (this process's and its worker processes', from getrusage):
+  on a machine other people load, the CPU time is the figure to read, since
+  a wall time there measures the others' work as much as this one's. The
+  start-up is a cluster's start and stop with one warm-up task per worker
+  that imports what a subject's sessions import.
 
 The configurations run in ABBA order (``--repeats`` rounds, the second
 reversed) and each figure is the median of its runs, so that a load that
@@ -27,6 +32,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import resource  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -84,7 +90,16 @@ def main() -> None:
     )
     from dask.distributed import Client, LocalCluster
 
+    _warm_up(0)  # the plain loop's imports, like a worker's, are not a subject's
+
     rows_seen: dict[str, list[list[dict[str, object]]]] = {}
+    cpu: dict[str, list[float]] = {}
+
+    def cpu_now() -> float:
+        """CPU s of this process and of its finished (joined) worker processes."""
+        own = resource.getrusage(resource.RUSAGE_SELF)
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
     def plain(recorded: bool) -> Callable[[], float]:
         def run() -> float:
@@ -94,10 +109,12 @@ def main() -> None:
                     if recorded
                     else tasks
                 )
-                t0 = time.perf_counter()
+                c0, t0 = cpu_now(), time.perf_counter()
                 out = [run_subject(t) for t in todo]
                 wall = time.perf_counter() - t0
-            rows_seen["plain, recorded" if recorded else "plain"] = out
+                name = "plain, recorded" if recorded else "plain"
+                cpu.setdefault(name, []).append(cpu_now() - c0)
+            rows_seen[name] = out
             return wall
 
         return run
@@ -109,9 +126,10 @@ def main() -> None:
                     Path(tmp) / "s.sqlite", spec_key(spec, args.subjects, 1.0), resume=False
                 )
                 try:
-                    t0 = time.perf_counter()
+                    c0, t0 = cpu_now(), time.perf_counter()
                     results = execute(tasks, db, workers=workers, scheduler=None, progress=None)
                     wall = time.perf_counter() - t0
+                    cpu.setdefault(f"runner {workers}", []).append(cpu_now() - c0)
                 finally:
                     db.close()
             rows_seen[f"runner {workers}"] = [results[t.key] for t in tasks]
@@ -121,7 +139,7 @@ def main() -> None:
 
     def startup(workers: int) -> Callable[[], float]:
         def run() -> float:  # what a cluster costs to start and stop, apart from the work
-            t0 = time.perf_counter()
+            c0, t0 = cpu_now(), time.perf_counter()
             with (
                 LocalCluster(
                     n_workers=workers,
@@ -131,10 +149,16 @@ def main() -> None:
                     scheduler_kwargs={"dashboard": False},
                     silence_logs=40,
                 ) as cluster,
-                Client(cluster),
+                Client(cluster) as client,
             ):
-                pass
-            return time.perf_counter() - t0
+                # one warm-up per worker: what a subject's first session imports
+                futures = [
+                    client.submit(_warm_up, i, key=f"warm-{i}", pure=False) for i in range(workers)
+                ]
+                client.gather(futures)
+            wall = time.perf_counter() - t0
+            cpu.setdefault(f"start-up {workers}", []).append(cpu_now() - c0)
+            return wall
 
         return run
 
@@ -178,10 +202,31 @@ def main() -> None:
     over = (work[1] - t["plain"]) / t["plain"]
     print(
         f"  runner overhead against the plain loop (1 worker, start-up apart): "
-        f"{100 * over:+.1f} % ({(work[1] - t['plain']) / args.subjects:+.2f} s per subject; "
-        f"target <= 3 %); with the start-up "
-        f"{100 * (t['runner 1'] - t['plain']) / t['plain']:+.1f} %"
+        f"{100 * over:+.1f} % wall ({(work[1] - t['plain']) / args.subjects:+.2f} s per "
+        f"subject); with the start-up {100 * (t['runner 1'] - t['plain']) / t['plain']:+.1f} %"
     )
+    c = {k: statistics.median(v) for k, v in cpu.items()}
+    print(
+        f"  CPU time: plain {c['plain']:.1f} s, runner 1 worker {c['runner 1']:.1f} s, "
+        f"2 workers {c['runner 2']:.1f} s, start-up {c['start-up 1']:.1f} s (1), "
+        f"{c['start-up 2']:.1f} s (2)"
+    )
+    for w in (1, 2):
+        extra = c[f"runner {w}"] - c[f"start-up {w}"] - c["plain"]
+        print(
+            f"  runner overhead in CPU time, {w} worker{'s' if w > 1 else ''}, start-up apart: "
+            f"{100 * extra / c['plain']:+.1f} % ({extra / args.subjects:+.2f} s per subject; "
+            f"target <= 3 %); with the start-up "
+            f"{100 * (c[f'runner {w}'] - c['plain']) / c['plain']:+.1f} %"
+        )
+
+
+def _warm_up(_: int) -> None:
+    """Import what a subject's sessions import (a worker's one-off cost, not a subject's)."""
+    import game.runtime.build  # noqa: F401
+    from levels import base
+
+    base.get("tunnels")
 
 
 if __name__ == "__main__":
