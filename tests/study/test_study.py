@@ -368,3 +368,24 @@ def test_record_full_keeps_every_session_and_gives_the_same_rows(tmp_path):
     vis_a = json.loads(rows[0]["metrics_json"])["visibility"]
     vis_b = json.loads(rows[1]["metrics_json"])["visibility"]
     assert set(vis_b.values()) == {0.25} and set(vis_a.values()) != {0.25}
+
+
+def test_a_subjects_sessions_are_neither_drawn_nor_recorded_unless_asked(monkeypatch, tmp_path):
+    import game.runtime.build as build
+    from game.study.runner import run_subject
+
+    seen = []
+
+    def fake(options, *, render=False):
+        seen.append((options.record, render, options.seconds, options.player))
+        return {"status": "complete", "duration_s": options.seconds, "score": 1.0, "metrics": {}}
+
+    monkeypatch.setattr(build, "run_headless", fake)
+    spec = parse_spec(__import__("tomllib").loads(SMALL))
+    run_subject(plan_tasks(spec, 1, 0.5)[0])
+    assert [(r, d, s) for r, d, s, _ in seen] == [(False, False, 15.0), (False, False, 15.0)]
+    # the rest before each session is the design's (24 h minus the first session), not scaled
+    assert "rest_h=0," in seen[0][3] and f"rest_h={24 - 0.5 / 60:.9g}," in seen[1][3]
+    seen.clear()
+    run_subject(plan_tasks(spec, 1, 0.5, recordings=tmp_path)[0])
+    assert [(r, d) for r, d, _, _ in seen] == [(True, False), (True, False)]
