@@ -16,7 +16,7 @@ Prints, from one run (every figure a ratio of times measured in it):
   on a machine other people load, the CPU time is the figure to read, since
   a wall time there measures the others' work as much as this one's. The
   start-up is a cluster's start and stop with one warm-up task per worker
-  that imports what a subject's sessions import.
+  (a 1 s session: imports and compiled kernels, paid once per process).
 
 The configurations run in ABBA order (``--repeats`` rounds, the second
 reversed) and each figure is the median of its runs, so that a load that
@@ -32,6 +32,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import resource  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
@@ -43,7 +44,16 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from game.study.runner import StudyDB, SubjectTask, execute, plan_tasks, run_subject  # noqa: E402
+from game.study.runner import (  # noqa: E402
+    STUDY_DASK_CONFIG,
+    StudyDB,
+    SubjectTask,
+    _dask_env,
+    _local_cluster,
+    execute,
+    plan_tasks,
+    run_subject,
+)
 from game.study.spec import parse_spec, spec_key  # noqa: E402
 
 SPEC = """
@@ -88,9 +98,11 @@ def main() -> None:
         f"({session_s / 60:.0f} session-minutes), {os.cpu_count()} cores, "
         f"load average {os.getloadavg()[0]:.1f} at the start"
     )
-    from dask.distributed import Client, LocalCluster
+    import dask
+    from dask.distributed import Client
 
-    _warm_up(0)  # the plain loop's imports, like a worker's, are not a subject's
+    os.environ.update(_dask_env())  # as the runner sets it for its workers
+    _warm_up(tasks[0])  # the plain loop's one-off costs, like a worker's, are not a subject's
 
     rows_seen: dict[str, list[list[dict[str, object]]]] = {}
     cpu: dict[str, list[float]] = {}
@@ -141,19 +153,14 @@ def main() -> None:
         def run() -> float:  # what a cluster costs to start and stop, apart from the work
             c0, t0 = cpu_now(), time.perf_counter()
             with (
-                LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    host="127.0.0.1",
-                    dashboard_address="127.0.0.1:0",
-                    scheduler_kwargs={"dashboard": False},
-                    silence_logs=40,
-                ) as cluster,
+                dask.config.set(STUDY_DASK_CONFIG),
+                _local_cluster(workers) as cluster,
                 Client(cluster) as client,
             ):
                 # one warm-up per worker: what a subject's first session imports
                 futures = [
-                    client.submit(_warm_up, i, key=f"warm-{i}", pure=False) for i in range(workers)
+                    client.submit(_warm_up, tasks[0], key=f"warm-{i}", pure=False)
+                    for i in range(workers)
                 ]
                 client.gather(futures)
             wall = time.perf_counter() - t0
@@ -221,12 +228,10 @@ def main() -> None:
         )
 
 
-def _warm_up(_: int) -> None:
-    """Import what a subject's sessions import (a worker's one-off cost, not a subject's)."""
-    import game.runtime.build  # noqa: F401
-    from levels import base
-
-    base.get("tunnels")
+def _warm_up(task: SubjectTask) -> None:
+    """A 1 s session: what a process pays once (imports, compiled kernels), not per subject."""
+    (label, protocol, _, pins), *_ = task.visits
+    run_subject(dataclasses.replace(task, visits=((label, protocol, 1.0, pins),), gaps_h=(0.0,)))
 
 
 if __name__ == "__main__":

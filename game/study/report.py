@@ -21,6 +21,7 @@ from typing import Any  # Any: values of study files and metrics (JSON)
 
 import numpy as np
 
+from game.study.outcomes import flat_metric
 from game.study.spec import Statistic, StudySpec, SubjectOutcome
 
 ALPHA = 0.05
@@ -33,8 +34,6 @@ def with_outcomes(spec: StudySpec, row: Mapping[str, Any]) -> dict[str, Any]:
     out = dict(row)
     missing = [o for o in spec.session_outcomes if o not in out]
     if missing:
-        from game.study.runner import flat_metric
-
         try:
             metrics = json.loads(str(row.get("metrics_json") or "{}"))
         except ValueError:

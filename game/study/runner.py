@@ -38,6 +38,7 @@ from typing import Any, TextIO  # Any: metrics and rows (JSON)
 
 import numpy as np
 
+from game.study.outcomes import flat_metric
 from game.study.spec import StudySpec, StudySpecError, spec_key
 
 STUDY_DB = "study.sqlite"
@@ -125,29 +126,6 @@ def plan_tasks(
                 )
             )
     return tasks
-
-
-def flat_metric(metrics: Mapping[str, Any], name: str) -> float:
-    """A session outcome as one number: a scalar, ``name.key`` of a dict, or a list's mean.
-
-    ``name.key`` of a list of dicts is the mean of each element's ``key``
-    (tunnels' ``run_log.score``: the mean score of the session's trials).
-    A metric that is missing or not numeric gives NaN (reported, never invented).
-    """
-    head, _, key = name.partition(".")
-    value: Any = metrics.get(name, metrics.get(head) if key else None)
-    if key and isinstance(value, Mapping):
-        value = value.get(key)
-    elif key and isinstance(value, list | tuple):
-        value = [v.get(key) for v in value if isinstance(v, Mapping)]
-    if isinstance(value, Mapping):  # a dict metric without a key: the mean of its elements
-        value = [v for v in value.values() if isinstance(v, int | float)]
-    if isinstance(value, list | tuple):
-        nums = [float(v) for v in value if isinstance(v, int | float) and math.isfinite(v)]
-        return float(np.mean(nums)) if nums else math.nan
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return math.nan
-    return float(value)
 
 
 def resolve_pins(
@@ -367,6 +345,28 @@ def _duration(seconds: float) -> str:
     return f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s"
 
 
+#: Dask's own periodic work, slowed down for a study's local cluster: a subject is one
+#: task of minutes, and nobody watches a dashboard. The worker's statistical profiler
+#: (a thread walking the running task's stack every 10 ms) is off; the event loops'
+#: tick, the system and memory monitors run every second or five instead of every
+#: 20 ms, 500 ms and 100 ms. In the environment too, so the worker processes get them.
+STUDY_DASK_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
+def _dask_env() -> dict[str, str]:
+    """:data:`STUDY_DASK_CONFIG` as ``DASK_...`` environment variables."""
+    out = {}
+    for key, value in STUDY_DASK_CONFIG.items():
+        name = "DASK_" + key.upper().replace(".", "__").replace("-", "_")
+        out[name] = str(value)
+    return out
+
+
 def _blas_env() -> dict[str, str]:
     return {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
@@ -389,24 +389,18 @@ def execute(
     )
     if not todo:
         return results
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, as_completed
 
     t0 = time.perf_counter()
     os.environ.update(_blas_env())  # inherited by the worker processes
     cluster = None
     if scheduler is None:
+        import dask
+
+        os.environ.update(_dask_env())
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            # None would still bind the HTTP server to 8787 (and warn when that is taken):
-            # an ephemeral loopback port, and no dashboard on it
-            dashboard_address="127.0.0.1:0",
-            scheduler_kwargs={"dashboard": False},
-            silence_logs=40,
-        )
+        with dask.config.set(STUDY_DASK_CONFIG):
+            cluster = _local_cluster(n)
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -436,6 +430,23 @@ def execute(
             }
         )
     return results
+
+
+def _local_cluster(n: int) -> Any:
+    """A LocalCluster of ``n`` worker processes, one thread each, on loopback, no dashboard."""
+    from dask.distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        # None would still bind the HTTP server to 8787 (and warn when that is taken):
+        # an ephemeral loopback port, and no dashboard on it
+        dashboard_address="127.0.0.1:0",
+        scheduler_kwargs={"dashboard": False},
+        silence_logs=40,
+    )
 
 
 def ordered_rows(
