@@ -389,3 +389,13 @@ def test_a_subjects_sessions_are_neither_drawn_nor_recorded_unless_asked(monkeyp
     seen.clear()
     run_subject(plan_tasks(spec, 1, 0.5, recordings=tmp_path)[0])
     assert [(r, d) for r, d, _, _ in seen] == [(True, False), (True, False)]
+
+
+def test_the_cli_refuses_report_only_without_a_study_and_an_unknown_record_mode(tmp_path, capsys):
+    spec = write(tmp_path, SMALL)
+    assert main(["study", str(spec), "--out", str(tmp_path / "o"), "--report-only"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds no study" in err[0]
+    assert not (tmp_path / "o").exists()
+    assert main(["study", str(spec), "--record", "some"]) == 2
+    assert "--record: invalid choice: 'some'" in capsys.readouterr().err
