@@ -11,6 +11,8 @@ Commands::
     screenshots --size WxH --out DIR
                                 every screen as a PNG, and what does not fit
     db check [--db PATH]        full integrity check of the session database
+    camera print|calibrate|track
+                                the webcam markers: PDF, intrinsics, poses
     emg evaluate --train DIR [DIR ...] --test DIR
                                 cross-session evaluation of the EMG pipeline
 
@@ -162,6 +164,12 @@ def _cmd_screenshots(args: argparse.Namespace) -> int:
     return cmd_screenshots(args)
 
 
+def _cmd_camera(args: argparse.Namespace) -> int:
+    from game.cli.camera import cmd_camera  # opencv is loaded only for this command
+
+    return cmd_camera(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code.
 
@@ -196,6 +204,7 @@ def _main(argv: Sequence[str] | None) -> int:
         "plan": cmd_plan,
         "preset": cmd_preset,
         "screenshots": _cmd_screenshots,
+        "camera": _cmd_camera,
     }
     try:
         if args.command is None:

@@ -293,6 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
         "check", help="full integrity check (read-only); exit 2 when the file is damaged"
     )
     check.add_argument("--db", type=Path, metavar="PATH", default=argparse.SUPPRESS)
+    from game.cli.camera_args import add_camera_parser
+
+    add_camera_parser(sub, _Parser)
     emg = sub.add_parser("emg", help="EMG decoding tools")
     esub = emg.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser)
     esub.required = True
