@@ -38,7 +38,7 @@ def _print(args: argparse.Namespace) -> int:
 
     path = write_pdf(args.out, args.dictionary, args.marker_mm, args.table_mm, args.board)
     print(f"wrote {path.name}: markers at {args.marker_mm:g} mm and the board {args.board}")
-    print("print at 100 % (no 'fit to page') and check the 50 mm scale bar with a ruler")
+    print("print at 100 % (no 'fit to page') and check the 100 mm scale bar with a ruler")
     return EXIT_OK
 
 
