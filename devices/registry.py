@@ -34,8 +34,13 @@ from typing import Any
 from devices.base import Device, DeviceProfile, DeviceStatus, unwrap
 from devices.safety import check_profile
 
+#: the input hub's sources (``--input all``, and what a device allows by default)
 INPUT_SOURCES: tuple[str, ...] = ("keyboard", "mouse", "gamepad")
 LEGACY_INPUT_DEVICES: tuple[str, ...] = INPUT_SOURCES
+#: the camera input (``--input camera:...``, devices.camera): it adds ``InputState.hands``
+CAMERA_SOURCE = "camera"
+#: the sources of a camera session: the grip keys and the gamepad still work
+CAMERA_SOURCES: tuple[str, ...] = ("keyboard", "gamepad", CAMERA_SOURCE)
 
 DEFAULT_UDP_PORT = 50500
 #: the rendered frame rate the session runs its ticks in bursts of (game.runtime.session.FRAME_HZ)

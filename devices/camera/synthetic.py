@@ -371,3 +371,53 @@ def on_table(
     p = rt @ np.array([xy_m[0] * 1000.0, xy_m[1] * 1000.0, height_mm]) + np.asarray(table[1])
     rv, _ = cv2.Rodrigues(rt @ rotvec_to_matrix((0.0, 0.0, spin)))
     return rv.reshape(3), p
+
+
+#: one frame of a scene: marker id -> (rotvec of marker -> camera, position mm, camera frame)
+MarkerPoses = dict[int, tuple[Sequence[float], Sequence[float]]]
+
+
+def write_marker_video(
+    path: object,
+    frames: Sequence[MarkerPoses],
+    intrinsics: Intrinsics = DEFAULT_INTRINSICS,
+    fps: float = 30.0,
+    marker_mm: float = 40.0,
+    sizes: dict[int, float] | None = None,
+    dictionary: str = "4x4_50",
+    noise: float = 2.0,
+    blur_px: float = 0.6,
+    seed: int = 0,
+    supersample: int = 2,
+) -> int:
+    """Render the markers of every frame at their poses and write a lossless video.
+
+    A marker absent from a frame's dict is out of sight in it (covered, or off
+    the table). ``sizes``: marker id -> its side (mm) where it differs from
+    ``marker_mm``. The frames are written as they are rendered (no list of
+    images is kept). Returns the number of frames written.
+    """
+    import cv2
+
+    renderer = Renderer(intrinsics, supersample=supersample, seed=seed)
+    rng = np.random.default_rng(seed)
+    cards: dict[int, Target] = {}
+    w, h = intrinsics.size
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"FFV1"), float(fps), (w, h), False)
+    if not writer.isOpened():
+        raise RuntimeError(f"opencv cannot write FFV1 video to {path}")
+    n = 0
+    try:
+        for poses in frames:
+            targets = []
+            for mid, (rv, pos) in poses.items():
+                card = cards.get(mid)
+                if card is None:
+                    side = (sizes or {}).get(mid, marker_mm)
+                    card = cards[mid] = marker_target(mid, side, dictionary)
+                targets.append(card.at(rv, pos))
+            writer.write(renderer.render(targets, rng, noise, blur_px))
+            n += 1
+    finally:
+        writer.release()
+    return n

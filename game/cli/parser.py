@@ -103,7 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--input",
         metavar="SOURCE",
         help="human input that may play: keyboard, mouse, gamepad or all (default), "
-        "or several joined by + (e.g. keyboard+gamepad)",
+        "or several joined by + (e.g. keyboard+gamepad); or the webcam's markers "
+        "camera:source=0|FILE,intrinsics=FILE.json[,marker_mm=40,dictionary=4x4_50] "
+        "(with keyboard and gamepad; docs/camera.md)",
     )
     play.add_argument("--subject", metavar="ID", help="pseudonymous subject ID (must exist)")
     play.add_argument(

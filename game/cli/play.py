@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 
 def _play_options(args: argparse.Namespace) -> SessionOptions:
-    from devices.registry import INPUT_SOURCES as LEGACY_INPUT_DEVICES
+    from devices.registry import LEGACY_INPUT_DEVICES
     from game.runtime.options import SessionOptions, parse_input, parse_options, parse_player
     from levels import base as levels_base
 
@@ -198,7 +198,7 @@ def cmd_play(args: argparse.Namespace) -> int:
 
     options.saved_values = {**options.saved_values, **_preset_values(args)}
     try:
-        session = build_session(options)
+        session = build_session(options, headless=True)
     except KeyError as exc:  # e.g. a backend option naming an unknown session
         raise UsageError(one_line(exc)) from None
     summary = run_session(session, render=args.render, on_notice=_print_notice)

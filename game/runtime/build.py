@@ -37,6 +37,7 @@ from game.runtime.options import (
     SessionError,
     SessionOptions,
     SessionSeeds,
+    camera_input,
     jsonable,
     new_seed,
     parse_input,
@@ -209,12 +210,16 @@ def headless_session(
     )
 
 
-def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Session:
+def build_session(
+    options: SessionOptions, *, clock: Clock | None = None, headless: bool = False
+) -> Session:
     """Translate ``options`` into a :class:`Session` (and start recording it).
 
     Raises SessionError/KeyError/ParameterError with a one-line message.
     ``clock`` is the wall clock for the watchdog of real devices (default
     :class:`RealClock`); simulated devices always run on session time.
+    ``headless``: the session runs without a window (:func:`run_session`), so
+    a camera input from a video file is decoded on the session's clock.
     """
     spec = levels_base.get(options.game)  # KeyError lists the valid games
     if options.protocol not in spec.protocols:
@@ -228,6 +233,7 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
     if player_opts is not None and spec.make_player is None:
         raise SessionError(f"{spec.name} has no virtual player")
     sources = parse_input(options.input)
+    camera_text = camera_input(options.input)
     if sources is not None and options.device in INPUT_SOURCES and sources != (options.device,):
         raise SessionError(
             f"--device {options.device} plays with the {options.device} only; for other "
@@ -253,6 +259,7 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
         store = open_store(options.db)
     safety = None
     session_id = None
+    camera = None
     try:
         if (
             options.subject is not None
@@ -302,6 +309,10 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
             if refused is not None:  # what the options named cannot serve: a usage error
                 raise SessionError(f"device {options.device!r}: {refused}") from None
             raise OSError(f"device {options.device!r} cannot be opened: {exc}") from exc
+        if camera_text is not None:
+            from game.runtime.camera import camera_link
+
+            camera = camera_link(spec.name, camera_text, headless=headless)
         recorder = None
         if options.record:
             assert store is not None
@@ -321,7 +332,10 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
                 "device_options": scrub_device_options(options.device_options),
                 "control_hz": spec.control_hz,
             }
-            if options.input is not None:
+            if camera is not None:  # without the files' names (game/store/privacy.py)
+                stored_config["input"] = "camera"
+                stored_config["camera"] = camera.describe
+            elif options.input is not None:
                 stored_config["input"] = options.input
             if challenge is not None:
                 stored_config["challenge"] = dataclasses.asdict(challenge_settings)
@@ -348,11 +362,14 @@ def build_session(options: SessionOptions, *, clock: Clock | None = None) -> Ses
             challenge_settings=challenge_settings,
             input_sources=sources,
             fixed_player_keys=tuple(player_opts[1]) if player_opts is not None else (),
+            camera=camera,
         )
         if notice:
             session.notices.append(notice)
             session._event("notice", {"message": notice})
     except BaseException:
+        if camera is not None:
+            camera.close()
         _undo_build(store, session_id, safety)
         raise
     return session
@@ -403,7 +420,7 @@ def _undo_build(
 
 def run_headless(options: SessionOptions, *, render: bool = False) -> dict[str, Any]:
     """Build and run a whole session headless (see :func:`run_session`); return the summary."""
-    return run_session(build_session(options), render=render)
+    return run_session(build_session(options, headless=True), render=render)
 
 
 def run_session(
@@ -451,7 +468,8 @@ def run_session(
             view = session.spec.make_view(session.config)
         per_frame = session.steps_per_frame
         perf = time.perf_counter
-        paced = not session.simulated
+        # real hardware, or a webcam: the ticks follow the wall clock
+        paced = not session.simulated or (session.camera is not None and session.camera.realtime)
         if paced:
             clock = wall_clock or RealClock()
             loop = FixedStepLoop(session.control_hz, FRAME_HZ)
@@ -483,10 +501,14 @@ def run_session(
                 # one tick per control period (not a burst per frame): the device's
                 # fresh samples are read at its own rate
                 sleep(max(0.0, loop.until_next_step() - (clock.now() - last)))
-        status = "complete"
+        status = "aborted" if session.stopped else "complete"
     finally:
         summary = session.finish(status)
         if on_notice is not None:
             for message in session.take_notices():  # what closing the device said
                 on_notice(message)
+    if session.stopped:  # an input failed mid-run (the camera): the run failed, with its reason
+        from game.runtime.camera import InputStopped
+
+        raise InputStopped(session.stopped)
     return summary

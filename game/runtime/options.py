@@ -16,7 +16,7 @@ from typing import Any  # Any: plain JSON-like values
 
 import numpy as np
 
-from devices.registry import INPUT_SOURCES
+from devices.registry import CAMERA_SOURCE, CAMERA_SOURCES, INPUT_SOURCES
 
 FRAME_HZ = 60
 
@@ -57,7 +57,8 @@ class SessionOptions:
         input: which human inputs may play (``--input``): ``keyboard``,
             ``mouse``, ``gamepad``, ``all`` or several joined by ``+``; None =
             all of them (or the one a legacy ``--device keyboard|mouse|gamepad``
-            names).
+            names); ``camera:key=value,...`` is the webcam's markers plus the
+            keyboard and gamepad (:func:`camera_input`).
     """
 
     game: str
@@ -84,6 +85,8 @@ def parse_input(text: str | None) -> tuple[str, ...] | None:
     """
     if text is None:
         return None
+    if camera_input(text) is not None:
+        return CAMERA_SOURCES
     parts = [p.strip().lower() for p in text.split("+")]
     if "all" in parts and len(parts) == 1:
         return INPUT_SOURCES
@@ -94,6 +97,33 @@ def parse_input(text: str | None) -> tuple[str, ...] | None:
             "(or several joined by '+', e.g. keyboard+gamepad)"
         )
     return tuple(dict.fromkeys(parts))
+
+
+def camera_input(text: str | None) -> str | None:
+    """The camera options of ``--input camera:key=value,...`` (checked), None for
+    another input.
+
+    Raises :class:`SessionError` with the camera's one-line reason
+    (``devices.camera.CameraOptions.parse``).
+    """
+    if text is None:
+        return None
+    body = text.strip()
+    head, sep, rest = body.partition(":")
+    if head.strip().lower() != CAMERA_SOURCE:
+        return None
+    if not sep:
+        raise SessionError(
+            "--input camera needs its options: camera:source=0|FILE,intrinsics=FILE.json"
+            "[,marker_mm=40,dictionary=4x4_50] (docs/camera.md)"
+        )
+    from devices.camera import CameraError, CameraOptions
+
+    try:
+        CameraOptions.parse(rest)
+    except CameraError as exc:
+        raise SessionError(f"--input camera: {exc}") from None
+    return rest
 
 
 def parse_player(text: str | None) -> tuple[str, dict[str, str]] | None:

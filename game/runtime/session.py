@@ -86,6 +86,7 @@ from levels.base import NO_INPUT, InputState, LevelConfig, LevelSpec, Player, St
 
 if TYPE_CHECKING:  # imported where they are used, when they are
     from devices.safety import SafetyLimits
+    from game.runtime.camera import CameraLink
     from game.runtime.script import Action, Script, ScriptCursor
     from game.store import SessionRecorder, SessionStore
 
@@ -127,6 +128,9 @@ class Session:
             what the device allows (``devices.registry.input_sources``).
         fixed_player_keys: player options given explicitly; the subject's
             saved player state does not override them.
+        camera: the camera input (``--input camera:...``, :mod:`game.runtime.camera`),
+            opened; it adds the hands to every tick's inputs, pauses the game
+            while a hand is out of sight, and is closed by :meth:`finish`.
     """
 
     def __init__(
@@ -148,6 +152,7 @@ class Session:
         challenge_settings: ChallengeSettings | None = None,
         input_sources: tuple[str, ...] | None = None,
         fixed_player_keys: Sequence[str] = (),
+        camera: CameraLink | None = None,
     ) -> None:
         if options is None:
             options = SessionOptions(game=spec.name, record=False, seed=seed)
@@ -187,6 +192,11 @@ class Session:
         #: human inputs that may play this session (the app's input hub listens to these)
         self.input_sources: tuple[str, ...] = tuple(input_sources)
         self._user_pause: str | None = None
+        self.camera = camera
+        #: why a human input holds the game (a hand out of the camera's sight), or None
+        self.input_pause: str | None = None
+        #: why the session was stopped by a failed input (:meth:`stop`), or None
+        self.stopped: str | None = None
         self._stale = False
         self._summary: dict[str, Any] | None = None
         self._changes: list[ParamChange] = []
@@ -297,7 +307,7 @@ class Session:
             if self.device.status is DeviceStatus.WAITING:
                 return WAITING_MESSAGE  # no first sample yet: nothing was lost
             return STALE_MESSAGE
-        return self._user_pause
+        return self._user_pause or self.input_pause
 
     @property
     def simulated(self) -> bool:
@@ -506,6 +516,14 @@ class Session:
             self._event("pause", {"reason": reason})
             self.device.command(Command.safe())
 
+    def stop(self, message: str | None, kind: str) -> None:
+        """End the session now because an input ended (``message`` None: the event ``kind``
+        only, e.g. a video file's end) or failed (``message`` in :attr:`stopped`)."""
+        self._event(kind, {"message": message} if message else {})
+        if message:
+            self.stopped = message
+        self.done = True
+
     def resume(self) -> None:
         """Undo :meth:`pause`; a stale device still keeps the session paused."""
         if self._user_pause is not None:
@@ -558,6 +576,8 @@ class Session:
         """
         if self.done or count <= 0:
             return None
+        if self.camera is not None and not self.camera.inside:
+            return self.camera.ticks(self, count, inputs)  # one tick at a time, with the hands
         (
             clock_advance,
             drive,
@@ -595,7 +615,7 @@ class Session:
         state = engine.state  # refreshed after every update and script action
         # paused (by the user or a stale device): read once per call, then kept up to
         # date here, since only script actions and the gate's events change it mid-call
-        paused = self._stale or self._user_pause is not None
+        paused = self._stale or self._user_pause is not None or self.input_pause is not None
         result: StepResult | None = None
         try:
             for _ in range(count):
@@ -606,7 +626,7 @@ class Session:
                     for action in cursor.due_actions(t):
                         self._run_action(action)  # may pin a channel or pause
                     state = engine.state
-                    paused = self._stale or self._user_pause is not None
+                    paused = self._stale or self._user_pause is not None or bool(self.input_pause)
                     inputs = cursor.inputs(t, given)
                 if drive is not None:
                     if paused:
@@ -628,7 +648,7 @@ class Session:
                     if device.stale != self._stale:
                         self._stale = stale = not self._stale
                         event("pause" if stale else "resume", {"reason": STALE_MESSAGE})
-                        paused = stale or self._user_pause is not None
+                        paused = stale or self._user_pause is not None or bool(self.input_pause)
                 if paused:
                     command(_SAFE)
                     result = None
@@ -718,6 +738,8 @@ class Session:
                 try:
                     self.device.close()
                 finally:
+                    if self.camera is not None:
+                        self.camera.close()  # its capture thread stops with the session
                     # what closing said (a spell of invalid samples ended, a backend's
                     # last events) is the session's too, recorded before the recorder closes
                     self._record_closing_events()
@@ -761,7 +783,6 @@ class Session:
             }
         self._summary = jsonable(summary)
         return self._summary
-
 
     def _record_closing_events(self) -> None:
         """Record the events the device gives after :meth:`finish` closed it."""

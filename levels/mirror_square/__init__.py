@@ -107,6 +107,9 @@ SPEC = register(
         input_help=(
             "impaired handle: mouse (virtual spring, capped force) or left stick",
             "healthy handle: W/A/S/D or arrow keys, or right stick",
+            "camera: the left hand's marker (1) pulls the healthy handle and the right "
+            "hand's (0) the impaired one, over the table marker (4) where the squares "
+            "are drawn (camera_healthy, camera_centre_x_mm, camera_centre_y_mm)",
             "--player virtual:healthy=virtual|replay|none,impaired=virtual|none,impairment=0.6",
         ),
     )

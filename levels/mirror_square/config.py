@@ -91,6 +91,28 @@ class MirrorSquareConfig:
         2.0, min=0.0, max=10.0, unit="N", help="hand force at full gamepad stick deflection"
     )
     key_force: float = param(2.0, min=0.0, max=10.0, unit="N", help="hand force of a held key")
+    camera_healthy: str = param(
+        "left",
+        choices=("left", "right"),
+        help="camera input: the hand (marker 1 left, marker 0 right) that moves the healthy "
+        "handle; the other moves the impaired one",
+    )
+    camera_centre_x_mm: float = param(
+        150.0,
+        min=0.0,
+        max=400.0,
+        unit="mm",
+        help="camera input: each square's centre lies this far left (healthy's) and right of "
+        "the table marker, table frame",
+    )
+    camera_centre_y_mm: float = param(
+        160.0,
+        min=-400.0,
+        max=600.0,
+        unit="mm",
+        help="camera input: the squares' centres lie this far beyond the table marker "
+        "(away from the subject), table frame",
+    )
     model_path: str = param("", help="BLS model (.npz) to use; empty: the shipped default model")
     model_out: str = param(
         "", help="sweep condition: where to save the trained model (.npz); empty: not saved"

@@ -265,7 +265,9 @@ class MirrorSquareLevel(Level):
         right stick. Impaired handle: a virtual spring from the mouse pointer
         (``mouse_stiffness``, capped at ``mouse_force_cap``) plus the left stick;
         the pointer is mapped onto the impaired square where the view draws it
-        (:meth:`set_view_layout`).
+        (:meth:`set_view_layout`). Tracked hands (a camera) pull both handles with
+        the same spring instead (:meth:`_tracked_hands`); keys and sticks play a
+        handle whose hand is not tracked (or before the table marker is calibrated).
         """
         if type(player) is np.ndarray and player.dtype == np.float64 and player.shape == (4,):
             f = player.tolist()
@@ -274,6 +276,8 @@ class MirrorSquareLevel(Level):
         else:
             f = [float(v) for v in player] if player is not None else [NAN, NAN, NAN, NAN]
         cfg = self.cfg
+        if inputs.hands:
+            self._tracked_hands(inputs, f)
         if f[0] != f[0] or f[1] != f[1]:
             kx = inputs.key_axis("d", "a") + inputs.key_axis("right", "left")
             ky = inputs.key_axis("w", "s") + inputs.key_axis("up", "down")
@@ -301,6 +305,45 @@ class MirrorSquareLevel(Level):
                 fy += sy
             f[2], f[3] = fx, fy
         return np.array(f)
+
+    def _spring(
+        self, target: tuple[float, float], handle: tuple[float, ...]
+    ) -> tuple[float, float]:
+        """The mouse spring toward ``target`` (m, the handle's frame): ``mouse_stiffness``
+        (N/m) times the offset, its length capped at ``mouse_force_cap`` (N)."""
+        cfg = self.cfg
+        sx = cfg.mouse_stiffness * (target[0] - handle[0])
+        sy = cfg.mouse_stiffness * (target[1] - handle[1])
+        n = math.hypot(sx, sy)
+        cap = cfg.mouse_force_cap
+        if n > cap:
+            sx, sy = sx * cap / n, sy * cap / n
+        return sx, sy
+
+    def _tracked_hands(self, inputs: InputState, f: list[float]) -> None:
+        """Tracked hands (a camera's markers, ``InputState.hands``) pull the handles the
+        virtual player leaves (NaN entries of ``f``, N) with the mouse spring.
+
+        A hand's target is its projection on the table plane (``HandPose.on_table``,
+        m, table frame: x to the subject's right, y away) minus its square's centre:
+        ``(-camera_centre_x_mm, camera_centre_y_mm)`` for the healthy hand
+        (``camera_healthy``), ``(+camera_centre_x_mm, camera_centre_y_mm)`` for the
+        other, in mm. No table marker calibrated yet: no force from the hands.
+        """
+        cfg = self.cfg
+        cx, cy = cfg.camera_centre_x_mm / 1000.0, cfg.camera_centre_y_mm / 1000.0
+        impaired = "right" if cfg.camera_healthy == "left" else "left"
+        for name, o, handle, centre in (
+            (cfg.camera_healthy, 0, self._h, (-cx, cy)),
+            (impaired, 2, self._i, (cx, cy)),
+        ):
+            if f[o] == f[o] and f[o + 1] == f[o + 1]:
+                continue  # the virtual player plays this handle
+            h = inputs.hand(name)
+            if h is None or h.on_table is None:
+                continue
+            target = (h.on_table[0] - centre[0], h.on_table[1] - centre[1])
+            f[o], f[o + 1] = self._spring(target, handle)
 
     def set_view_layout(
         self, rect: tuple[float, float, float, float], window: tuple[float, float]

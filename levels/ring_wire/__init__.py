@@ -26,6 +26,11 @@ INPUT_HELP: tuple[str, ...] = (
     "hub provides it); right button closes the jaws",
     "keyboard: W/A/S/D or arrows move, Q/E depth, I/K J/L U/O turn the wrist, "
     "Space closes the jaws, Tab switches hands",
+    "camera: marker 0 is the right tool and marker 1 the left, position and orientation "
+    "from the marker (rot_gain=2 by default: a flat marker is seen only while it faces the "
+    "camera, and the wire turns the wrist 90-177 degrees, so the tool turns twice the "
+    "marker); "
+    "Space / RB close the right jaws, Left Shift / LB the left (or grip=markers)",
     "virtual player: --player virtual:skill=0.3,noise_mm=1.5,delay_s=0.12,rest_h=4",
     "real device: two tools' poses and jaw closures in ([x, y, z, rx, ry, rz, grasp] each, "
     "14 DOF), a wrench per tool out; the level moves the ring itself",

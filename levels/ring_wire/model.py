@@ -293,6 +293,21 @@ class RingWireLevel(Level):
                 max(-ORBIT_PITCH, min(ORBIT_PITCH, pitch + max(-1.0, min(1.0, op)) * rate)),
             )
 
+    def _track_hands(self, inputs: InputState, played: list[bool]) -> None:
+        """Tracked hands (a camera's markers, ``InputState.hands``) place the hands directly:
+        marker 0 the right tool (k = 0), marker 1 the left (k = 1); position (m, tool
+        space), orientation (rotation vector, the marker's turn times the camera's
+        ``rot_gain``) and grip (0..1). A hand out of sight keeps its last pose; one the
+        virtual player plays is left to it."""
+        for k, name in ((0, "right"), (1, "left")):
+            h = inputs.hand(name)
+            if h is None or played[k]:
+                continue
+            hand = self.hands[k]
+            hand.p = h.position
+            hand.q = rotvec_to_quat(h.rotvec)
+            hand.grip = min(max(float(h.grip), 0.0), 1.0)
+
     def human_effort(self, inputs: InputState, player: np.ndarray | None) -> np.ndarray:
         """Force and torque of both hands on their tools (N, N·m) plus grip (0..1).
 
@@ -316,7 +331,9 @@ class RingWireLevel(Level):
                     hand.q = rotvec_to_quat(chunk[3:6])
                     hand.grip = min(max(chunk[6], 0.0), 1.0)
             self._played = played
-        if not played[self.active]:
+        if inputs.hands:
+            self._track_hands(inputs, played)
+        elif not played[self.active]:
             self._move_active_hand(inputs)
         out: list[float] = []
         hm = self.hand_model

@@ -318,7 +318,9 @@ class PlayScene(Scene):
         if not session.done:
             session.tick(self._frame_inputs())
         if session.done:
-            self.end("complete")
+            if session.stopped:  # an input failed (the camera): said on screen, kept as aborted
+                self.app.notify(session.stopped)
+            self.end("aborted" if session.stopped else "complete")
 
     def _finish(self, status: str) -> dict[str, Any]:
         """Finish the session; the app keeps the summary as ``last_summary`` (``play --json``)."""
