@@ -89,6 +89,7 @@ class CameraLink:
             if session.done:
                 break
             t = (session.ticks + 1) * dt  # the time of the tick about to run
+            session.t = t  # the events below are this tick's (the tick sets the same time)
             cam.poll(t)
             status = cam.status(t)
             if status.error:

@@ -180,6 +180,7 @@ class ScriptCursor:
             keys=live.keys | seg.keys,
             pointer=seg.pointer if seg.pointer is not None else live.pointer,
             buttons=live.buttons | seg.buttons,
+            hands=live.hands,  # a camera's hands: a script has none of its own
         )
         self._merged_for = (i, live)
         self._merged = merged

@@ -102,8 +102,8 @@ class MirrorSquareConfig:
         min=0.0,
         max=400.0,
         unit="mm",
-        help="camera input: each square's centre lies this far left (healthy's) and right of "
-        "the table marker, table frame",
+        help="camera input: the left hand's square is centred this far left of the table "
+        "marker, the right hand's this far right (table frame)",
     )
     camera_centre_y_mm: float = param(
         160.0,

@@ -326,17 +326,16 @@ class MirrorSquareLevel(Level):
 
         A hand's target is its projection on the table plane (``HandPose.on_table``,
         m, table frame: x to the subject's right, y away) minus its square's centre:
-        ``(-camera_centre_x_mm, camera_centre_y_mm)`` for the healthy hand
-        (``camera_healthy``), ``(+camera_centre_x_mm, camera_centre_y_mm)`` for the
-        other, in mm. No table marker calibrated yet: no force from the hands.
+        ``(-camera_centre_x_mm, camera_centre_y_mm)`` for the left hand,
+        ``(+camera_centre_x_mm, camera_centre_y_mm)`` for the right, in mm. The
+        ``camera_healthy`` hand moves the healthy handle, the other the impaired one.
+        No table marker calibrated yet: no force from the hands.
         """
         cfg = self.cfg
         cx, cy = cfg.camera_centre_x_mm / 1000.0, cfg.camera_centre_y_mm / 1000.0
         impaired = "right" if cfg.camera_healthy == "left" else "left"
-        for name, o, handle, centre in (
-            (cfg.camera_healthy, 0, self._h, (-cx, cy)),
-            (impaired, 2, self._i, (cx, cy)),
-        ):
+        for name, o, handle in ((cfg.camera_healthy, 0, self._h), (impaired, 2, self._i)):
+            centre = (-cx if name == "left" else cx, cy)  # each hand's square on its side
             if f[o] == f[o] and f[o + 1] == f[o + 1]:
                 continue  # the virtual player plays this handle
             h = inputs.hand(name)
