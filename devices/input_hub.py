@@ -166,9 +166,10 @@ class InputHub:
     @sources.setter
     def sources(self, value: Iterable[str]) -> None:
         sources = tuple(value)
-        bad = [s for s in sources if s not in SOURCES]
+        bad = [s for s in sources if s not in SOURCES and s != CAMERA]  # camera: hands only
         if bad:
-            raise ValueError(f"unknown input source(s) {bad}; valid: {', '.join(SOURCES)}")
+            valid = ", ".join((*SOURCES, CAMERA))
+            raise ValueError(f"unknown input source(s) {bad}; valid: {valid}")
         self._sources = sources
         self._version = getattr(self, "_version", 0) + 1
 
