@@ -317,7 +317,7 @@ def play_lsl(game: str, tmp_path: Path) -> None:
         summary = main_py(
             "play", game, "--headless", "--device",
             f"lsl:type=EMG,source_id={source_id},timeout=2", "--seconds", str(SECONDS + 2),
-            "--no-record", "--json",
+            "--set", "emg_rate=200", "--no-record", "--json",
         )  # fmt: skip
     finally:
         stop.set()
@@ -341,7 +341,7 @@ def play_recordings(game: str, tmp_path: Path) -> None:
         csv = emg_recording(tmp_path / "emg.csv")
         played = main_py(
             "play", game, "--headless", "--device", f"emgfile:path={csv}", "--seconds",
-            str(SECONDS), "--no-record", "--json",
+            str(SECONDS), "--set", "emg_rate=200", "--no-record", "--json",
         )  # fmt: skip
         assert played["samples"] > 0, played
 
