@@ -27,7 +27,7 @@ test: $(TEST_STAMP)
 	$(BIN)/mypy
 	SDL_VIDEODRIVER=dummy SDL_AUDIODRIVER=dummy $(BIN)/python -m pytest
 
-BENCHES := adaptation safety store tunnels mirror_square ring_wire emg emg_joint emg_trigger frame headless startup video study
+BENCHES := adaptation safety store tunnels mirror_square ring_wire emg emg_joint emg_trigger frame headless startup video study camera
 
 bench: $(STAMP)
 	@for b in $(BENCHES); do echo "== bench/$$b.py"; \

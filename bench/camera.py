@@ -15,7 +15,12 @@ then, in the same run:
 - the One Euro filter's jitter at rest and lag in motion at its defaults;
 - latency inside the process: from a frame being available to the capture
   thread to the game thread seeing its pose (``CameraInput`` playing the
-  file in real time, the game side polling every millisecond).
+  file in real time, the game side polling every millisecond);
+- input-to-hand latency through a game session: a ring-wire session with
+  ``--input camera:`` playing a video of the right hand's marker stepping
+  5 cm sideways every second, ticked in real time in 60 Hz frames as the app
+  does; from the step's frame being available to the level's right hand
+  having moved half (and 90 %) of the step.
 
 Target (issue 22): detection + pose <= 5 ms per frame on 2 cores. Figures to
 read, not timed tests; on a shared machine, compare the ratios.
@@ -58,6 +63,7 @@ from devices.camera.synthetic import (  # noqa: E402
     write_video,
 )
 from devices.camera.tracker import MarkerTracker, track  # noqa: E402
+from levels.base import NO_INPUT  # noqa: E402
 
 CAMERA = Intrinsics(640, 480, 600.0, 598.0, 321.0, 238.5, (-0.06, 0.05, 0.0, 0.0, 0.0))
 FPS = 30.0
@@ -220,6 +226,7 @@ def main() -> None:
         )
         filter_figures(grays, truth)
         latency(video, kfile)
+        hand_latency(Path(tmp), kfile)
 
 
 def filter_figures(grays: list[np.ndarray], truth: list[dict]) -> None:
@@ -282,6 +289,69 @@ def latency(video: Path, kfile: Path) -> None:
         f"exposure) + frame to game thread (above) + the next game frame (up to {frame_ms:.1f} "
         "ms at 60 Hz, half on average) + display (one refresh, 16.7 ms) + the One Euro lag "
         "(above; about 1/(2 pi f_c): 160 ms at rest, 14 ms at 200 mm/s)"
+    )
+
+
+def hand_latency(folder: Path, kfile: Path, steps: int = 6, hold_s: float = 1.0) -> None:
+    """A marker's step in the video -> the ring-wire level's hand, through the session."""
+    from devices.camera.synthetic import hand_in_camera, write_marker_video
+    from game.runtime.build import build_session
+    from game.runtime.options import SessionOptions
+
+    a, b = (0.18, 0.05, 0.0), (0.23, 0.05, 0.0)
+    frames = []
+    per = round(hold_s * FPS)
+    for i in range(steps * per):
+        right = a if (i // per) % 2 == 0 else b
+        frames.append({0: hand_in_camera(right), 1: hand_in_camera((-0.2, 0.05, 0.0))})
+    video = folder / "steps.avi"
+    write_marker_video(video, frames, CAMERA, FPS)
+    opts = SessionOptions(
+        game="ring-wire",
+        seed=1,
+        record=False,
+        seconds=steps * hold_s + 5.0,
+        input=f"camera:source={video},intrinsics={kfile}",  # paced=thread: a webcam's pace
+    )
+    session = build_session(opts)
+    cam = session.camera.camera  # type: ignore[union-attr]
+    level = session.level
+    frame_t: dict[int, float] = {}
+    trace: list[tuple[float, float]] = []
+    start = time.monotonic()
+    n = 0
+    try:
+        while not session.done and not cam.status().ended:
+            n += 1
+            due = start + n / 60.0
+            time.sleep(max(0.0, due - time.monotonic()))
+            session._ticks(session.steps_per_frame, NO_INPUT)
+            snap = cam.snapshot()
+            frame_t.setdefault(snap.frame, snap.t)
+            trace.append((time.monotonic(), level.hands[0].p[0]))
+    finally:
+        session.finish("complete")
+    half, ninety = [], []
+    t = np.array([x for x, _ in trace])
+    x = np.array([v for _, v in trace])
+    for k in range(1, steps):
+        j = k * per  # the step's frame
+        if j not in frame_t:
+            continue
+        t0 = frame_t[j]  # when the capture thread had the frame (its due time, monotonic)
+        x0, x1 = (a[0], b[0]) if k % 2 else (b[0], a[0])
+        u = (x - x0) / (x1 - x0)
+        after = t >= t0
+        for frac, out in ((0.5, half), (0.9, ninety)):
+            hit = np.nonzero(after & (u >= frac))[0]
+            if hit.size:
+                out.append(t[hit[0]] - t0)
+    h, q = np.asarray(half) * 1e3, np.asarray(ninety) * 1e3
+    print(
+        f"  input-to-hand latency through a session (ring-wire, 60 Hz frames, {len(h)} steps of "
+        f"5 cm): frame available -> the level's hand half-way median {np.median(h):.0f} ms "
+        f"(max {h.max():.0f}), 90 % median {np.median(q):.0f} ms (max {q.max():.0f}); add the "
+        "webcam's own 33-100 ms and one display refresh (16.7 ms)"
     )
 
 
