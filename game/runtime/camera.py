@@ -27,15 +27,33 @@ Only the games whose levels read ``InputState.hands`` take the camera
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from game.runtime.options import SessionError
 
 if TYPE_CHECKING:
     from devices.camera import CameraInput, GateState, TrackingGate
-    from game.runtime.session import Session
     from levels.base import InputState, StepResult
+
+
+class Ticked(Protocol):
+    """What the link needs of :class:`game.runtime.session.Session` (which imports this
+    module, so it is not imported back)."""
+
+    done: bool
+    ticks: int
+    dt: float
+    t: float
+    input_pause: str | None
+
+    def stop(self, message: str | None, kind: str) -> None: ...
+
+    def _event(self, kind: str, data: Mapping[str, Any] | None = None) -> None: ...
+
+    def _ticks(self, count: int, inputs: InputState) -> StepResult | None: ...
+
 
 #: the games whose levels read ``InputState.hands``, and the hands each needs in sight
 CAMERA_GAMES: dict[str, tuple[str, ...]] = {
@@ -79,7 +97,7 @@ class CameraLink:
     def close(self) -> None:
         self.camera.close()
 
-    def ticks(self, session: Session, count: int, inputs: InputState) -> StepResult | None:
+    def ticks(self, session: Ticked, count: int, inputs: InputState) -> StepResult | None:
         """Run up to ``count`` ticks of ``session``, one at a time, with the camera's hands."""
         cam = self.camera
         gate = self.gate
@@ -108,7 +126,7 @@ class CameraLink:
                 self.inside = False
         return result
 
-    def _follow(self, session: Session, before: GateState, now: GateState) -> None:
+    def _follow(self, session: Ticked, before: GateState, now: GateState) -> None:
         """The session's pause, message and events after the gate moved from ``before``."""
         if now.state == "paused" and (before.state != "paused" or now.lost != before.lost):
             session._event("tracking_lost", {"hands": list(now.lost), "message": now.message})
