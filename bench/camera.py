@@ -22,7 +22,7 @@ then, in the same run:
   does; from the step's frame being available to the level's right hand
   having moved half (and 90 %) of the step.
 
-Target (issue 22): detection + pose <= 5 ms per frame on 2 cores. Figures to
+Target: detection + pose <= 5 ms per frame on 2 cores. Figures to
 read, not timed tests; on a shared machine, compare the ratios.
 
     python bench/camera.py [--frames 240] [--seed 1]

@@ -1245,10 +1245,12 @@ class UDPDevice:
                             break
                         except ConnectionRefusedError:
                             continue  # ICMP from a peer that went away; the watchdog handles it
-                        counters["packets"] += 1
+                        # "packets" counts a datagram once it is handled (every exit below),
+                        # so a reader that saw N packets sees all that they did
                         pinned = self._peer
                         if pinned is not None and addr != pinned:
                             counters["foreign"] += 1  # not the robot: never decoded
+                            counters["packets"] += 1
                             continue
                         try:
                             pkt = decode_sample(data, n, key)
@@ -1259,9 +1261,11 @@ class UDPDevice:
                             self.malformed_reasons[exc.reason] = (
                                 self.malformed_reasons.get(exc.reason, 0) + 1
                             )
+                            counters["packets"] += 1
                             continue
                         t = order.admit(pkt.seq, pkt.t, rx, CRC.unpack_from(data, len(data) - 4)[0])
                         if t is None:
+                            counters["packets"] += 1
                             continue
                         finite = bool(np.isfinite(pkt.position).all()) and (
                             bool(np.isfinite(pkt.velocity).all())
@@ -1291,6 +1295,7 @@ class UDPDevice:
                             fresh_rx = rx
                         if pinned is None:
                             self._pin(addr)
+                        counters["packets"] += 1
                 now = time.monotonic()
                 order.check_spells(now)
                 if last_rx is not None:

@@ -30,12 +30,15 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any  # Any: values of plan files and stored rows (JSON)
 
-from game.runtime.settings import open_store, override_text
+from game.programs.progress import format_local, local_time
+from game.runtime.build import build_session, run_session
+from game.runtime.options import SessionOptions
+from game.runtime.settings import dumps_toml, open_store, override_text
 from game.runtime.textfiles import TextFileError, parse_toml, read_text_file
 
 if TYPE_CHECKING:
@@ -281,7 +284,6 @@ class PlanProgress:
 
     def scheduled_date(self, day: int) -> _dt.date | None:
         """The calendar date plan day ``day`` was meant for: assignment date + day - 1."""
-        from game.programs.progress import local_time
 
         start = local_time(self.assigned_at)
         return None if start is None else start.date() + _dt.timedelta(days=day - 1)
@@ -314,9 +316,58 @@ class PlanProgress:
         }
 
 
+# -- the plan by weeks -------------------------------------------------------------------
+@dataclass(frozen=True)
+class PlanDay:
+    """One plan day in the week view.
+
+    Attributes:
+        day: plan day, from 1.
+        scheduled: the calendar date it was meant for (None: no assignment date).
+        steps: its steps with their status (empty: a rest day).
+    """
+
+    day: int
+    scheduled: _dt.date | None
+    steps: tuple[StepState, ...]
+
+    def adherence(self, today: _dt.date | None = None) -> str:
+        """``rest`` (no steps), ``done`` (every step done, the last on the scheduled date
+        or before), ``done late``, ``missed`` (its date has passed with a step not done),
+        ``today``, ``upcoming`` (``today``: the local date, by default today's)."""
+        if not self.steps:
+            return "rest"
+        today = today or _dt.date.today()
+        if all(s.status == DONE for s in self.steps):
+            last = max((s.done_at for s in self.steps if s.done_at is not None), default=None)
+            late = self.scheduled is not None and last is not None and last > self.scheduled
+            return "done late" if late else "done"
+        if self.scheduled is None:
+            return "upcoming"
+        if self.scheduled < today:
+            return "missed"
+        return "today" if self.scheduled == today else "upcoming"
+
+
+@dataclass(frozen=True)
+class PlanWeek:
+    """Seven plan days (the last week may be shorter)."""
+
+    number: int
+    days: tuple[PlanDay, ...]
+
+
+def week_view(state: PlanProgress) -> list[PlanWeek]:
+    """The plan a week per row: plan days 1-7, 8-14, ...; days without steps are rest days."""
+    days = [
+        PlanDay(d, state.scheduled_date(d), tuple(s for s in state.steps if s.step.day == d))
+        for d in range(1, state.plan.days + 1)
+    ]
+    return [PlanWeek(i // 7 + 1, tuple(days[i : i + 7])) for i in range(0, len(days), 7)]
+
+
 def progress(store: SessionStore, subject: str) -> PlanProgress | None:
     """The subject's active plan and what was done of it; None without a plan."""
-    from game.programs.progress import local_time
 
     assignment = store.active_plan(subject)
     if assignment is None:
@@ -343,6 +394,58 @@ def progress(store: SessionStore, subject: str) -> PlanProgress | None:
     return PlanProgress(assignment["id"], subject, plan, assignment["assigned_at"], tuple(states))
 
 
+def unchanged_steps(old: Plan, new: Plan) -> int:
+    """How many leading steps ``new`` shares with ``old`` unchanged (day, game, protocol,
+    label, settings, duration and rest all equal)."""
+    a, b = old.to_dict()["step"], new.to_dict()["step"]
+    n = 0
+    for x, y in zip(a, b, strict=False):
+        if x != y:
+            break
+        n += 1
+    return n
+
+
+def save_plan(store: SessionStore, subject: str, plan: Plan) -> tuple[int, int]:
+    """Assign ``plan`` to ``subject``; when it revises the active plan, the leading steps
+    it keeps unchanged keep their attempts (a done step stays done). Returns
+    (assignment id, steps carried over)."""
+    current = store.active_plan(subject)
+    carried = 0
+    if current is not None:
+        try:
+            old = plan_from_dict(current["plan"], f"plan {current['plan_name']!r}")
+        except PlanError:
+            old = None
+        if old is not None:
+            carried = unchanged_steps(old, plan)
+    aid = store.revise_plan(subject, plan.name, plan.to_dict(), carried)
+    return aid, carried
+
+
+def plan_to_toml(plan: Plan) -> str:
+    """The plan as a plan file (the module docstring's format); :func:`load_plan` reads
+    it back to an equal plan."""
+
+    def value(v: Any) -> str:
+        return dumps_toml({"v": v}).split(" = ", 1)[1].strip()
+
+    lines = [f"name = {value(plan.name)}", f"title = {value(plan.title)}"]
+    if plan.source:
+        lines.append(f"source = {value(plan.source)}")
+    for step in plan.to_dict()["step"]:
+        lines += ["", "[[step]]"]
+        for key in ("day", "game", "protocol", "label"):
+            lines.append(f"{key} = {value(step[key])}")
+        if step["set"]:
+            pairs = ", ".join(f"{k} = {value(v)}" for k, v in step["set"].items())
+            lines.append(f"set = {{ {pairs} }}")
+        if "duration_s" in step:
+            lines.append(f"duration_s = {value(step['duration_s'])}")
+        lines.append(f"rest_s = {value(step['rest_s'])}")
+    return "\n".join(lines) + "\n"
+
+
 def step_options(
     step: PlanStep,
     subject: str,
@@ -358,7 +461,6 @@ def step_options(
     ``base_overrides`` (the subject's preset, as ``--set`` strings) go under the
     step's own values: the plan decides its conditions and durations.
     """
-    from game.runtime.options import SessionOptions
 
     overrides = {**dict(base_overrides or {}), **{k: override_text(v) for k, v in step.set.items()}}
     return SessionOptions(
@@ -393,7 +495,6 @@ def run_today(
     ``rest(seconds)`` is called between steps (headless: None, no waiting).
     ``seed`` seeds step k with ``seed + k``.
     """
-    from game.runtime.build import build_session, run_session
 
     summaries: list[dict[str, Any]] = []
     with open_store(db) as store:  # opening marks crashed attempts aborted
@@ -444,10 +545,5 @@ def describe(state: PlanProgress) -> list[str]:
 
 
 def _date(text: str) -> str:
-    from game.programs.progress import format_local
 
     return format_local(text, "%Y-%m-%d") or str(text)
-
-
-def plan_names() -> Sequence[str]:
-    return tuple(shipped_plans())

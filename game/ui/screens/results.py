@@ -33,21 +33,25 @@ from game.programs.progress import (
     sweep_problem,
     sweep_rows,
 )
+from game.runtime.build import SessionStartError
 from game.runtime.options import SessionOptions
+from game.store import StoreError
+from game.store.therapy import NOTE_REMINDER
 from game.ui.charts import draw_rows, draw_series_chart, draw_table, rows_height
 from game.ui.choice import MenuChoice, PlanReturn
 from game.ui.format import format_duration, key_metrics, short_title
 from game.ui.scenes import GuiScene, MessageArea
+from game.ui.theme import apply_palette
 from levels.base import LevelSpec, find
 from levels.view import new_surface
 
 SRCALPHA = 0x00010000  # pygame.SRCALPHA, without importing pygame at import time
 #: beside the note field: notes stay in the lab's database and must not identify anyone
-NOTE_REMINDER = (
+NOTE_HINT = (
     "Notes stay in this lab's database. Do not write names, dates of birth or anything "
     "else that identifies the subject."
 )
-NOTE_REMINDER_SHORT = "No names or identifying details in notes."
+NOTE_HINT_SHORT = "No names or identifying details in notes."
 
 __all__ = ["format_metric", "key_metrics", "ResultsScene"]
 
@@ -279,7 +283,7 @@ class ResultsScene(GuiScene):
         el["note"] = UITextEntryLine(
             pygame.Rect(M, ny, w - 2 * M - sw - gap, L.row_h),
             m,
-            placeholder_text="Therapist note for this session",
+            placeholder_text=f"Therapist note ({NOTE_REMINDER.lower()})",
         )
         if self.note:
             el["note"].set_text(self.note)
@@ -287,8 +291,8 @@ class ResultsScene(GuiScene):
         if not note_ok:
             el["note"].disable()
             el["save_note"].disable()
-        reminder = NOTE_REMINDER if self.text_width(NOTE_REMINDER, "#hint") <= w - 2 * M else (
-            NOTE_REMINDER_SHORT
+        reminder = NOTE_HINT if self.text_width(NOTE_HINT, "#hint") <= w - 2 * M else (
+            NOTE_HINT_SHORT
         )
         hint_h = self.line_height("#hint") + L.px(4)
         el["note_reminder"] = UILabel(
@@ -378,7 +382,6 @@ class ResultsScene(GuiScene):
         """A game's view may draw its own results figure: ``draw_results(surface, rect,
         summary, sessions, font) -> bool`` (False: the score chart instead), in the
         user's palette."""
-        from game.ui.theme import apply_palette
 
         spec = self.spec
         try:
@@ -437,7 +440,11 @@ class ResultsScene(GuiScene):
             self.el["message"].show(f"Note not saved: {exc}", error=True)
             return False
         self.note = note.strip()
-        self.el["message"].show("Note saved." if self.note else "Note removed.")
+        self.el["message"].show(
+            "Note saved in this lab's database (left out of exports unless asked)."
+            if self.note
+            else "Note removed."
+        )
         return True
 
     def to_menu(self) -> None:
@@ -452,8 +459,6 @@ class ResultsScene(GuiScene):
         """Same game, subject, device and settings; a new seed."""
         import dataclasses
 
-        from game.runtime.build import SessionStartError
-        from game.store import StoreError
 
         if self.options is None:
             return False
