@@ -192,6 +192,24 @@ def test_tracking_loss_holds_the_hand_pauses_and_resumes_after_a_countdown(
     assert after and all(row[1] is None for row in after) and after[-1][2] > paused[0][2]
 
 
+def test_grip_keys_and_the_gamepad_still_close_the_jaws(still_hands_video) -> None:
+    """With ``grip=keys`` (the default) the hub's keys and buttons close each hand's
+    jaws: Space or RB the right, Left Shift or LB the left; Tab (switch hands) is
+    nothing for tracked hands, and the pose stays the camera's."""
+    from levels.base import InputState
+
+    session = camera_session("ring-wire", still_hands_video, 0.9)
+    level = session.level
+    session.run(0.3, InputState(keys=frozenset({"space"})))
+    assert [h.grip for h in level.hands] == [1.0, 0.0]
+    session.run(0.3, InputState(buttons=frozenset({"lb"})))
+    assert [h.grip for h in level.hands] == [0.0, 1.0]
+    before = level.hands[0].p
+    session.run(0.2, InputState(keys=frozenset({"d", "tab"})))  # keys do not move them
+    assert level.hands[0].p == pytest.approx(before, abs=1e-3)
+    session.finish()
+
+
 def test_tracking_events_are_recorded(still_hands_video, tmp_path: Path) -> None:
     from game.store import SessionStore
 
