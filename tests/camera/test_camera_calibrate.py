@@ -77,3 +77,30 @@ def test_board_spec_defaults_and_parsing() -> None:
     assert list(board.getIds().ravel()) == list(range(10, 27))  # clear of the hand markers
     other = BoardSpec.parse("charuco: squares = 5x4 , square_mm=40, marker_mm=30, first_id=0")
     assert other.squares == (5, 4) and other.first_id == 0
+
+
+def test_the_calibrate_command_writes_the_intrinsics_and_prints_the_error(
+    board_video, tmp_path
+) -> None:
+    """``python main.py camera calibrate SOURCE --out F.json``: the issue's JSON keys,
+    the reprojection error printed, exit 0."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "cam.json"
+    proc = subprocess.run(
+        [sys.executable, str(root / "main.py"), "camera", "calibrate", str(board_video)]
+        + ["--board", DEFAULT_BOARD, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text(encoding="utf-8"))
+    assert {"width", "height", "fx", "fy", "cx", "cy", "dist"} <= set(data)
+    assert len(data["dist"]) == 5 and data["views"] >= 10
+    assert data["fx"] == pytest.approx(TRUE.fx, rel=0.01)
+    assert f"reprojection error {data['rms_px']:.3f} px" in proc.stdout

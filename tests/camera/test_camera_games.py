@@ -230,6 +230,37 @@ def test_tracking_events_are_recorded(still_hands_video, tmp_path: Path) -> None
     assert "still" not in str(config["camera"]) and str(tmp_path) not in str(config)
 
 
+# ------------------------------------------------------------------ the commands
+def test_track_and_print_commands(still_hands_video, tmp_path: Path) -> None:
+    """``camera track --json``: one object per frame with each marker's centre (mm, camera
+    frame) and rotation vector; ``camera print``: a PDF."""
+    import json
+
+    opts = dict(p.split("=", 1) for p in still_hands_video.removeprefix("camera:").split(","))
+    main = [sys.executable, str(ROOT / "main.py"), "camera"]
+    proc = subprocess.run(
+        [*main, "track", opts["source"], "--intrinsics", opts["intrinsics"], "--json"]
+        + ["--frames", "5"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    recs = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert [r["frame"] for r in recs] == [0, 1, 2, 3, 4]
+    assert recs[1]["t"] == pytest.approx(1.0 / FPS, abs=1e-6)  # s, rounded to 1 µs
+    _rv, p_right = hand_in_camera((0.2, 0.05, 0.0))
+    m = recs[0]["markers"]["0"]
+    assert set(m) == {"position_mm", "rotvec"} and set(recs[0]["markers"]) == {"0", "1"}
+    assert np.linalg.norm(np.asarray(m["position_mm"]) - p_right) < 10.0  # 320x240 camera
+    pdf = tmp_path / "markers.pdf"
+    proc = subprocess.run(
+        [*main, "print", "--out", str(pdf)], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert pdf.read_bytes()[:5] == b"%PDF-"
+
+
 # ------------------------------------------------------------------ failures
 class FailingSource:
     """A webcam that gives a few blank frames, then fails."""
