@@ -181,9 +181,11 @@ def _start(argv: list[str], ready: str) -> subprocess.Popen[str]:
 
 @pytest.fixture
 def held(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Iterator[tuple[Path, int]]:
-    """A database whose write lock another process holds: (path, its pid)."""
+    """A database whose write lock another process holds: (path, its pid). It knows
+    subject S01 (a preset is set only for a known subject)."""
     db = tmp_path / "sessions.db"
     record(capsys, db)
+    assert run(capsys, "subjects", "add", "S01", "--db", str(db))[0] == 0
     proc = _start([sys.executable, "-c", HOLDER, str(db)], "held")
     try:
         yield db, proc.pid
@@ -208,7 +210,7 @@ def test_a_locked_database_is_one_line_naming_the_holder(
 
 @pytest.mark.parametrize(
     "command",
-    [["subjects", "add", "S02"], ["preset", "set", GAME, "--subject", "S02", "damping=6"]],
+    [["subjects", "add", "S02"], ["preset", "set", GAME, "--subject", "S01", "damping=6"]],
 )
 def test_every_write_to_a_locked_database_is_one_line(
     capsys: pytest.CaptureFixture[str],
