@@ -15,6 +15,7 @@ def run(capsys, *argv: str) -> tuple[int, str, str]:
 
 
 def test_preset_set_and_show_with_history(capsys, db: Path) -> None:
+    assert run(capsys, "--db", str(db), "subjects", "add", "S01")[0] == 0
     code, out, _ = run(capsys, "--db", str(db), "preset", "set", "tunnels", "--subject", "S01",
                        "rest_s=2.5")  # fmt: skip
     assert code == 0 and "version 1" in out
@@ -34,6 +35,7 @@ def test_preset_set_and_show_with_history(capsys, db: Path) -> None:
 
 
 def test_a_headless_session_of_the_subject_uses_their_preset(capsys, db: Path) -> None:
+    assert run(capsys, "--db", str(db), "subjects", "add", "S01")[0] == 0
     run(capsys, "--db", str(db), "preset", "set", "mirror-square", "--subject", "S01",
         "condition=fixed-step")  # fmt: skip
     play = ("--db", str(db), "play", "mirror-square", "--headless", "--subject", "S01",
