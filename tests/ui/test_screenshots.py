@@ -12,7 +12,6 @@ import json
 import os
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import pytest
@@ -24,9 +23,6 @@ SETTINGS = [
     ("3840x2160", ()),
     ("1280x720", ("--text-size", "huge", "--high-contrast")),
 ]
-#: screens another part of the app lays out (the plan screen is being rebuilt with its
-#: editor): their findings are reported as a warning, not failed here
-ELSEWHERE = ("plan",)
 
 
 def shoot(tmp_path: Path, size: str, extra: tuple[str, ...]) -> list[dict]:
@@ -48,10 +44,6 @@ def shoot(tmp_path: Path, size: str, extra: tuple[str, ...]) -> list[dict]:
     ("size", "extra"), SETTINGS, ids=["640x360", "1280x720", "4k", "huge-high-contrast"]
 )
 def test_every_screen_fits(tmp_path: Path, size: str, extra: tuple[str, ...]) -> None:
-    found = shoot(tmp_path, size, extra)
-    elsewhere = [p for p in found if p["screen"] in ELSEWHERE]
-    if elsewhere:  # shown in the test report, not failed here
-        warnings.warn(f"{len(elsewhere)} problem(s) on the plan screen at {size}", stacklevel=1)
-    problems = [p for p in found if p["screen"] not in ELSEWHERE]
+    problems = shoot(tmp_path, size, extra)
     text = "\n".join(f"{p['screen']} {p['size']}: {p['widget']} {p['problem']}" for p in problems)
     assert problems == [], text

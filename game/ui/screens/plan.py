@@ -97,25 +97,32 @@ class PlanScene(GuiScene):
         import pygame
         from pygame_gui.elements import UIButton, UIDropDownMenu, UILabel, UITextBox
 
-
         m = self.manager
-        w, h = self.app.size
+        L = self.layout
+        w, h = L.size
+        gap, row_h = L.gap, L.row_h
         el: dict[str, Any] = {}
         self.el = el
-        title_h = 50 if h >= 480 else 48
-        el["title"] = UILabel(pygame.Rect(0, 8, w, title_h), f"Plan · {self.subject}", m,
-                              object_id="#title")  # fmt: skip
-        x0 = max(12, min(40, w // 32))
-        bh = 48 if h >= 480 else 34
-        by = h - bh - 10
-        msg_h = 44 if h >= 480 else 30
-        y0 = 8 + title_h + 6
+        title = f"Plan · {self.subject}"
+        x0 = L.margin
+        title_oid = "#title" if self.text_width(title, "#title") <= w - 2 * x0 else "#heading"
+        title_h = self.line_height(title_oid) + L.px(8)
+        el["title"] = UILabel(pygame.Rect(x0, L.px(4), w - 2 * x0, title_h), title, m,
+                              object_id=title_oid)  # fmt: skip
+        bh = row_h + L.px(10)
+        by = h - bh - L.px(8)
+        msg_h = self.line_height() + L.px(12)
+        y0 = L.px(4) + title_h + gap
         names: list[str | tuple[str, str]] = [*(shipped_plans() or ["(none)"])]
-        half = min(420, (w - 2 * x0) // 2)
-        el["plans"] = UIDropDownMenu(names, names[0], pygame.Rect(x0, y0, half, 34), m)
-        el["assign"] = UIButton(pygame.Rect(x0 + half + 8, y0, min(220, w - 2 * x0 - half - 8), 34),
-                                "Assign this plan", m)  # fmt: skip
-        body = pygame.Rect(x0, y0 + 42, w - 2 * x0, by - msg_h - 12 - (y0 + 42))
+        assign_text = "Assign this plan"
+        assign_w = min(self.text_width(assign_text, kind="button") + L.px(32), (w - 2 * x0) // 2)
+        widest = max(self.text_width(str(n), kind="drop_down_menu") for n in names)
+        drop_w = min(max(widest + L.px(56), L.px(300)), w - 2 * x0 - assign_w - gap)
+        el["plans"] = UIDropDownMenu(names, names[0], pygame.Rect(x0, y0, drop_w, row_h), m)
+        el["assign"] = UIButton(pygame.Rect(x0 + drop_w + gap, y0, assign_w, row_h),
+                                assign_text, m)  # fmt: skip
+        top = y0 + row_h + gap
+        body = pygame.Rect(x0, top, w - 2 * x0, by - msg_h - 2 * gap - top)
         html = "<br>".join(escape_html(line) for line in self.lines())
         weeks = self.week_rows()
         self.week_rect = None
@@ -128,16 +135,18 @@ class PlanScene(GuiScene):
                 body = pygame.Rect(body.x, body.y, body.width, text_h)
         el["steps"] = UITextBox(html, body, m)
         el["message"] = MessageArea(
-            pygame.Rect(x0, by - msg_h - 6, w - 2 * x0, msg_h), m,
+            pygame.Rect(x0, by - msg_h - gap, w - 2 * x0, msg_h), m,
             text=self.error or self.message, error=bool(self.error) or self.message_is_error,
         )  # fmt: skip
-        bw = min(260, (w - 2 * x0 - 16) // 3)
-        el["start"] = UIButton(pygame.Rect(x0, by, bw, bh), self._start_text(), m,
+        labels = (self._start_text(), "Edit plan", "Back (Esc)")
+        need = max(self.text_width(t, kind="button") for t in labels) + L.px(32)
+        bw = min(max(need, L.px(260)), (w - 2 * x0 - 2 * gap) // 3)
+        el["start"] = UIButton(pygame.Rect(x0, by, bw, bh), labels[0], m,
                                object_id="#primary")  # fmt: skip
         if self.state is None or self.state.finished:
             el["start"].disable()
-        el["edit"] = UIButton(pygame.Rect((w - bw) // 2, by, bw, bh), "Edit plan", m)
-        el["back"] = UIButton(pygame.Rect(w - x0 - bw, by, bw, bh), "Back (Esc)", m)
+        el["edit"] = UIButton(pygame.Rect((w - bw) // 2, by, bw, bh), labels[1], m)
+        el["back"] = UIButton(pygame.Rect(w - x0 - bw, by, bw, bh), labels[2], m)
 
     def resume(self) -> None:
         self.load()  # back from the plan editor: the plan may have changed
