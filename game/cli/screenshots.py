@@ -8,7 +8,7 @@ per game the main menu, its settings, the subject's preset, the instruction
 page, the countdown, play mid-session, pause, the therapist side panel, the
 console window, the results, the history, a replay of the session and its
 results; once the subject's plan. The virtual player plays. Each screen is
-saved as ``DIR/<game>-<screen>.png`` (``plan.png`` once).
+saved as ``DIR/<game>-<screen>.png`` (``plan.png`` and ``plan-editor.png`` once).
 
 ``DIR/problems.json`` lists what the checks found, as
 ``{screen, size, widget, problem}``:
@@ -244,6 +244,7 @@ def run(
     out.mkdir(parents=True, exist_ok=True)
     for old in [
         out / "plan.png",
+        out / "plan-editor.png",
         *(out / f"{g}-{s}.png" for g in registered() for s in GAME_SCREENS),
     ]:
         old.unlink(missing_ok=True)  # the shots of an earlier run, never anything else
@@ -306,7 +307,7 @@ def _shoot_all(
         current = ["start"]
         try:
             with shooter.warnings_as_problems(lambda: current[0]):
-                _shoot_plan(app, shooter, current)
+                _shoot_plan(app, shooter, current, db)
                 for i, name in enumerate(names):
                     _shoot_game(app, shooter, name, db, seconds, seed + i, current)
         finally:
@@ -314,15 +315,31 @@ def _shoot_all(
     return shooter.problems
 
 
-def _shoot_plan(app: Any, shooter: Shooter, current: list[str]) -> None:
+def _shoot_plan(app: Any, shooter: Shooter, current: list[str], db: Path) -> None:
+    """The plan screen with the first shipped plan assigned (its week view), and the
+    plan editor on it."""
+    from game.programs.plans import load_plan, shipped_plans
+    from game.store import SessionStore
     from game.ui.choice import MenuChoice
 
+    shipped = shipped_plans()
+    if shipped:
+        plan = load_plan(next(iter(shipped.values())))
+        store = SessionStore(db)
+        try:
+            store.assign_plan(SUBJECT, plan.name, plan.to_dict())
+        finally:
+            store.close()
     current[0] = "plan"
     app.nav.main_menu(MenuChoice(subject=SUBJECT))
     frames(app, 2)
     app.nav.plan(SUBJECT, choice=MenuChoice(subject=SUBJECT))
     frames(app, 2)
     shooter.shoot("plan")
+    current[0] = "plan-editor"
+    app.nav.plan_editor(SUBJECT, choice=MenuChoice(subject=SUBJECT))
+    frames(app, 2)
+    shooter.shoot("plan-editor")
 
 
 def _shoot_game(

@@ -181,7 +181,7 @@ class PlanScene(GuiScene):
         px = max(12, L.px(18))
         font = self.app.font(px)
         line = font.get_linesize()
-        row_h = min(rect.height // len(rows), 4 * line + L.px(10))
+        row_h = min(rect.height // len(rows), 5 * line + L.px(10))
         cell_w = rect.width // 7
         if row_h < 3 * line or cell_w < 40:
             return  # too small to read: the list above says it
@@ -191,8 +191,12 @@ class PlanScene(GuiScene):
                 pygame.draw.rect(surface, pal.panel, cell, border_radius=4)
                 pygame.draw.rect(surface, colour.get(state, pal.dim), cell, 2, border_radius=4)
                 y = cell.y + 3
-                texts = ((f"{head} · {date}" if date else head, pal.text),
-                         (state, colour.get(state, pal.dim)), (marks, pal.text))  # fmt: skip
+                room = cell.width - 6
+                # "Tue 22 Dec", else "22 Dec", else "22": a date is never cut off
+                while date and font.size(date)[0] > room and " " in date:
+                    date = date.split(" ", 1)[1] if date[0].isalpha() else date.split(" ")[0]
+                texts = [(head, pal.text), (date, pal.dim)] if date else [(head, pal.text)]
+                texts += [(state, colour.get(state, pal.dim)), (marks, pal.text)]
                 for text, col in texts:
                     if y + line > cell.bottom:
                         break
