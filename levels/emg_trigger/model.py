@@ -118,7 +118,6 @@ class EmgTriggerLevel(Level):
     def __init__(self, config: EmgTriggerConfig, protocol: str = "training") -> None:
         self.config = config
         self.protocol = protocol
-        self.dt_control = 1.0 / CONTROL_HZ
         # what calibration will train with is imported now, not mid-session
         load_training_modules(self._pipeline_config(8))
         self.reset(0)
@@ -157,7 +156,6 @@ class EmgTriggerLevel(Level):
         # decoder stream
         self._buf: list[np.ndarray] = []  # EMG chunks (n, channels) not yet decoded
         self._buf_n = 0  # rows in them
-        self._n_seen = 0
         self._label = 0
         self._confidence = 0.0
         self._proba = [1.0, 0.0, 0.0]

@@ -17,9 +17,6 @@ def mirror(x: float, y: float) -> tuple[float, float]:
     return -x, y
 
 
-def perimeter(a: float) -> float:
-    """Path length of one lap around a square of half side ``a`` (same unit)."""
-    return 8.0 * a
 
 
 def point_at(s: float, a: float) -> tuple[float, float]:
