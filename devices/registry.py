@@ -446,6 +446,12 @@ def _make_lsl(spec: Any, config: Any, options: Mapping[str, Any], ctx: DeviceCon
     for key in ("type", "name", "source_id"):  # refused here, not first in open()
         if "'" in str(options.get(key) or ""):
             raise DeviceOptionError(f"device 'lsl': {key} must not contain quotes")
+    if not options.get("fields") and profile.emg_channels is None:
+        # an EMG stream would give this game zeros for every DOF it reads
+        raise DeviceOptionError(
+            f"device 'lsl': {getattr(spec, 'title', 'this game')} reads no EMG; map a "
+            f"stream's channels to its {profile.n_dof} DOF with fields=position[,velocity,force]"
+        )
     try:
         return LSLDevice(
             profile,

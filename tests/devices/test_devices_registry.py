@@ -135,7 +135,8 @@ def test_udp_default_frame_rate_is_the_sessions() -> None:
 @pytest.mark.parametrize("name", ["udp", "lsl"])
 def test_watchdog_options_only_tighten_the_profile(name: str) -> None:
     base = PointMassDevice().profile  # stale_after_s 0.05 s, resume_ramp_s 0.5 s
-    dev = make_device(name, SPEC, None, {"stale_after": "0.02", "ramp": "2.5"})
+    layout = {"fields": "position"} if name == "lsl" else {}  # it reads no EMG
+    dev = make_device(name, SPEC, None, {"stale_after": "0.02", "ramp": "2.5", **layout})
     assert dev.profile.stale_after_s == 0.02 and dev.profile.resume_ramp_s == 2.5
     assert dev.profile.max_force == base.max_force  # nothing else changes
     gate = SafetyLimits(dev, ManualClock())
@@ -149,7 +150,7 @@ def test_watchdog_options_only_tighten_the_profile(name: str) -> None:
         ("ramp", "soon", "not a float"),
     ]:
         with pytest.raises(DeviceOptionError, match=why):
-            make_device(name, SPEC, None, {option: value})
+            make_device(name, SPEC, None, {option: value, **layout})
     with pytest.raises(DeviceOptionError, match="unknown option"):
         make_device("sim", SPEC, None, {"ramp": "2"})
 
@@ -159,8 +160,11 @@ def test_lsl_from_options() -> None:
     assert isinstance(dev, LSLDevice)
     assert dev.fields == ("force", "position") and dev.stream_type == "EMG"
     assert dev.resolve_timeout_s == 0.5
-    by_id = make_device("lsl", SPEC, None, {"source_id": "amp-1"})
+    by_id = make_device("lsl", SPEC, None, {"source_id": "amp-1", "fields": "position"})
     assert by_id.stream_type is None and by_id.source_id == "amp-1"
+    # a device without EMG channels would read an EMG stream as zeros for every DOF
+    with pytest.raises(DeviceOptionError, match="reads no EMG.*fields=position"):
+        make_device("lsl", SPEC, None, {"type": "EMG"})
 
 
 def _store_context(db: Path) -> DeviceContext:

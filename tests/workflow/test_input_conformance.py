@@ -247,6 +247,18 @@ def main_py(*args: str, timeout: float = 120.0) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def refused_lsl(game: str) -> None:
+    """An EMG stream for a game that reads no EMG is refused in one line, exit 2 (it
+    would play on zeros)."""
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "main.py"), "play", game, "--headless", "--no-record",
+         "--device", "lsl:type=EMG,timeout=0.2", "--seconds", "1"],
+        capture_output=True, text=True, timeout=120, cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert "reads no EMG" in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
+
+
 def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -358,6 +370,8 @@ def test_cell(row: str, game: str, plays: bool, tmp_path: Path, request) -> None
     elif row == "camera":
         scenes = request.getfixturevalue("camera_scenes")
         play_camera(game, plays, scenes.get(game, scenes["other"]))
+    elif row == "LSL" and not plays:
+        refused_lsl(game)
     elif not plays:
         pytest.skip(f"{row} does not play {game} (the table's –)")
     elif row == "virtual player":
