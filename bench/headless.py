@@ -40,6 +40,7 @@ from adaptation.engine import AdaptationEngine  # noqa: E402
 from game.runtime.build import build_session, run_session  # noqa: E402
 from game.runtime.options import SessionOptions  # noqa: E402
 from levels import base as levels_base  # noqa: E402
+from devices.base import Batched, SampleBatch, SampleBlock  # noqa: E402
 from levels.base import NO_INPUT  # noqa: E402
 from tests.support.stubs import noop_spec  # noqa: E402
 
@@ -69,7 +70,9 @@ def run_full(game: str, seconds: float, db: Path | None, seed: int) -> tuple[flo
 def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
     """The game's own loop: player -> device physics -> level step -> adaptation laws.
 
-    No safety wrapper, no recorder, no session bookkeeping.
+    No safety wrapper, no recorder, no session bookkeeping. A level with
+    ``wants_batches`` steps on the device's batch of every sample since the
+    last tick (``step_batch``), as the session steps it.
     """
     spec = levels_base.get(game)
     config = spec.default_config()
@@ -86,6 +89,9 @@ def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
     )
     dt = 1.0 / spec.control_hz
     n = round(seconds * spec.control_hz)
+    # a level that wants every sample since its last tick (emg-trigger) gets the
+    # device's batch, as in the session: the same game work on both sides
+    batched = bool(level.wants_batches) and isinstance(device, Batched)
     ran = 0
     t0 = time.perf_counter()
     for _ in range(n):
@@ -93,7 +99,12 @@ def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
         act = player.act(level.observation(), dt) if player is not None else None
         device.drive(level.human_effort(NO_INPUT, act))
         device.advance(dt)
-        result = level.step(device.read(), NO_INPUT, engine.state, dt)
+        if batched:
+            raw = device.read_batch()
+            batch = SampleBatch(block=raw) if type(raw) is SampleBlock else SampleBatch(tuple(raw))
+            result = level.step_batch(batch, NO_INPUT, engine.state, dt)
+        else:
+            result = level.step(device.read(), NO_INPUT, engine.state, dt)
         device.command(level.device_command())
         engine.update(result.perf, dt)
         if result.done:

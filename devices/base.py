@@ -67,6 +67,7 @@ def _reading(values: object) -> np.ndarray:
 
 
 _PACKERS: dict[int, Any] = {}
+_frombuffer = np.frombuffer
 
 
 def immutable(values: Sequence[float]) -> np.ndarray:
@@ -83,7 +84,7 @@ def immutable(values: Sequence[float]) -> np.ndarray:
         pack = struct.Struct(f"<{n}d").pack
         if n <= 64:
             _PACKERS[n] = pack
-    return np.frombuffer(pack(*values), dtype=np.float64)
+    return _frombuffer(pack(*values), _F64)  # positional dtype: the keyword costs ~0.5 µs
 
 
 def receive_clock() -> float:

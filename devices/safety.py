@@ -112,6 +112,10 @@ from devices.base import (
 )
 
 _INF = math.inf
+# the enum's members as module constants: ``DeviceStatus.LOST`` is a class attribute
+# look-up through the enum's metaclass, read on every tick by read() and command()
+_LOST = DeviceStatus.LOST
+_CLOSED = DeviceStatus.CLOSED
 # continuous fields: one clamp event per episode (set points log each new value)
 _FORCE_FIELDS = frozenset(("force", "force_rate"))
 
@@ -239,6 +243,12 @@ def _normalise(cmd: object) -> Command | None:
     return Command(**out)
 
 
+def _bytes_backed(arr: np.ndarray) -> bool:
+    """True for a read-only array over ``bytes`` (:func:`devices.base.immutable`): nobody
+    can make it writeable again, so its values are those it had when it was checked."""
+    return type(arr.base) is bytes and not arr.flags.writeable
+
+
 def _plain(value: object) -> bool:
     """True for a field the fast path can read: None or a 1-D float64 ndarray."""
     return value is None or (type(value) is np.ndarray and value.dtype == _F64)
@@ -326,9 +336,12 @@ class SafetyLimits:
         # the last array the gate sent per field, with its values (see _owned)
         self._sent_arrays: dict[str, tuple[list[float], np.ndarray]] = {}
         # per set-point field (position, damping, stiffness): the last checked request
-        # and what the gate made of it, (values, clamped values, their array, clamped?);
-        # a request of the same values skips the checks and the clamp (see _command)
-        self._memo: dict[str, tuple[list[float], list[float], np.ndarray, bool]] = {}
+        # and what the gate made of it, (values, clamped values, their array, clamped?,
+        # the request's array when its values cannot change, else None); a request of
+        # the same values skips the checks and the clamp (see _command)
+        self._memo: dict[
+            str, tuple[list[float], list[float], np.ndarray, bool, np.ndarray | None]
+        ] = {}
         self._events: list[tuple[str, dict]] = []
         # field -> [commands clamped in this episode, last requested value logged]
         self._clamping: dict[str, list] = {}
@@ -409,7 +422,7 @@ class SafetyLimits:
     @property
     def status(self) -> DeviceStatus:
         inner = self._dev.status
-        if inner is DeviceStatus.CLOSED or inner is DeviceStatus.LOST:
+        if inner is _CLOSED or inner is _LOST:
             return inner
         if self._stale:
             return DeviceStatus.STALE
@@ -524,7 +537,7 @@ class SafetyLimits:
                 self._events.append(
                     ("device_waiting", {"since_s": now - first, "stale_after_s": self._stale_after})
                 )
-        if self._dev.status is DeviceStatus.LOST:
+        if self._dev.status is _LOST:
             self._go_stale(now, "lost")
 
     def read(self) -> Sample | None:
@@ -553,7 +566,7 @@ class SafetyLimits:
             if (
                 last is None
                 or now - last > self._stale_after
-                or self._dev.status is DeviceStatus.LOST
+                or self._dev.status is _LOST
             ):
                 self._check_timeout(now)
         if self._resume_at is not None:
@@ -771,7 +784,7 @@ class SafetyLimits:
             if self._waiting:  # the first sample: nothing to ramp back to
                 self._waiting = False
                 self._events.append(("device_ok", {"t": s.t, "ramp_s": 0.0}))
-            if self._stale and self._dev.status is not DeviceStatus.LOST:
+            if self._stale and self._dev.status is not _LOST:
                 self._stale = False
                 self._resume_at = now
                 self._events.append(("device_ok", {"t": s.t, "ramp_s": self._ramp_s}))
@@ -870,7 +883,7 @@ class SafetyLimits:
             if (
                 last is None
                 or now - last > self._stale_after
-                or self._dev.status is DeviceStatus.LOST
+                or self._dev.status is _LOST
             ):
                 self._check_timeout(now)
         if self._stale or not self._ever_fresh:
@@ -915,35 +928,59 @@ class SafetyLimits:
             ):  # each field None or a float64 ndarray (what _plain tests), inline
                 raise TypeError("not plain float64 fields")
             force = None if force_a is None else force_a.tolist()
-            position = None if position_a is None else position_a.tolist()
-            damping = None if damping_a is None else damping_a.tolist()
-            stiffness = None if stiffness_a is None else stiffness_a.tolist()
             # a set point equal to the last one checked is known good: its checks and
-            # clamp are not done again (a NaN never matches: NaN != NaN)
-            if position is not None:
+            # clamp are not done again (a NaN never matches: NaN != NaN). The very array
+            # checked last time, when it is a view of bytes (devices.base.immutable: its
+            # values cannot change), is known without reading it (memo entry [4])
+            position = damping = stiffness = None
+            if position_a is not None:
                 pos_m = memo.get("position")
-                if pos_m is not None and pos_m[0] != position:
-                    pos_m = None
-            if damping is not None:
+                if pos_m is not None and position_a is pos_m[4]:
+                    position = pos_m[0]
+                else:
+                    position = position_a.tolist()
+                    if pos_m is not None and pos_m[0] != position:
+                        pos_m = None
+            if damping_a is not None:
                 damp_m = memo.get("damping")
-                if damp_m is not None and damp_m[0] != damping:
-                    damp_m = None
-            if stiffness is not None:
+                if damp_m is not None and damping_a is damp_m[4]:
+                    damping = damp_m[0]
+                else:
+                    damping = damping_a.tolist()
+                    if damp_m is not None and damp_m[0] != damping:
+                        damp_m = None
+            if stiffness_a is not None:
                 stiff_m = memo.get("stiffness")
-                if stiff_m is not None and stiff_m[0] != stiffness:
-                    stiff_m = None
+                if stiff_m is not None and stiffness_a is stiff_m[4]:
+                    stiffness = stiff_m[0]
+                else:
+                    stiffness = stiffness_a.tolist()
+                    if stiff_m is not None and stiff_m[0] != stiffness:
+                        stiff_m = None
             isfinite = math.isfinite
-            for vals, known in (
-                (force, None), (position, pos_m), (damping, damp_m), (stiffness, stiff_m)
-            ):  # fmt: skip
-                if vals is not None and known is None:
-                    if len(vals) != n:
-                        return self._bad_command(
-                            now, "bad_shape_commands", f"expected {n} values, got {len(vals)}"
-                        )
-                    # one sum on the fast path; huge finite values may overflow it, so recheck
-                    if not isfinite(sum(vals)) and not all(map(isfinite, vals)):
-                        return self._bad_command(now, "nonfinite_commands", "NaN or inf in command")
+            if force is not None:
+                if len(force) != n:
+                    return self._bad_command(
+                        now, "bad_shape_commands", f"expected {n} values, got {len(force)}"
+                    )
+                # one sum on the fast path; huge finite values may overflow it, so recheck
+                if not isfinite(sum(force)) and not all(map(isfinite, force)):
+                    return self._bad_command(now, "nonfinite_commands", "NaN or inf in command")
+            if (
+                (position is not None and pos_m is None)
+                or (damping is not None and damp_m is None)
+                or (stiffness is not None and stiff_m is None)
+            ):
+                for vals, known in ((position, pos_m), (damping, damp_m), (stiffness, stiff_m)):
+                    if vals is not None and known is None:
+                        if len(vals) != n:
+                            return self._bad_command(
+                                now, "bad_shape_commands", f"expected {n} values, got {len(vals)}"
+                            )
+                        if not isfinite(sum(vals)) and not all(map(isfinite, vals)):
+                            return self._bad_command(
+                                now, "nonfinite_commands", "NaN or inf in command"
+                            )
         except (AttributeError, TypeError, ValueError):
             # lists, tuples, ints or odd arrays: normalise once (into plain arrays), or refuse
             normalised = _normalise(cmd)
@@ -985,7 +1022,24 @@ class SafetyLimits:
         rate = self._rate
         prev = self._prev_force
         limited = False
-        if rate is not None:
+        if rate is not None and n == 2:  # the loop below, unrolled for two DOF
+            dfmax = rate * span
+            p0, p1 = prev
+            d = out[0] - p0
+            if d > dfmax:
+                out[0] = p0 + dfmax
+                limited = True
+            elif d < -dfmax:
+                out[0] = p0 - dfmax
+                limited = True
+            d = out[1] - p1
+            if d > dfmax:
+                out[1] = p1 + dfmax
+                limited = True
+            elif d < -dfmax:
+                out[1] = p1 - dfmax
+                limited = True
+        elif rate is not None:
             dfmax = rate * span
             for i in range(n):
                 d = out[i] - prev[i]
@@ -1033,6 +1087,7 @@ class SafetyLimits:
                     pos_out,
                     owned("position", pos_out),
                     pos_out != position,
+                    position_a if _bytes_backed(position_a) else None,
                 )
             pos_arr = pos_m[2]
             if pos_m[3]:
@@ -1055,6 +1110,7 @@ class SafetyLimits:
                     d_out,
                     owned("damping", d_out),
                     d_out != damping,
+                    damping_a if _bytes_backed(damping_a) else None,
                 )
             damp_arr = damp_m[2]
             if damp_m[3]:
@@ -1076,6 +1132,7 @@ class SafetyLimits:
                     k_out,
                     owned("stiffness", k_out),
                     k_out != stiffness,
+                    stiffness_a if _bytes_backed(stiffness_a) else None,
                 )
             if stiff_m[3]:
                 self._clamped("stiffness", stiffness, list(stiff_m[1]), now)

@@ -285,3 +285,119 @@ def task_preview(
     for j in range(out.shape[0]):
         a = ztab[j, i]
         out[j] = ym[j] + sr * (a + fr * (ztab[j, i + 1] - a))
+
+
+# -- the virtual player (player.py P1-P6) ----------------------------------------------
+
+#: slots of the player's constant vector (``TorqueTrackerPlayer._kv``), refreshed when
+#: the skill, the gains or the amplitudes change (session start, each learning trial)
+(
+    P_AN,  # AR(1) noise pole dt / τ_n
+    P_SN,  # AR(1) noise input sqrt(2·an)
+    P_AA,  # activation low-pass dt / τ_a
+    P_KI_DT,  # integral gain times dt
+    P_KP,  # proportional gain
+    P_LIM,  # effort limit, N·m
+    P_SIGMA0,  # motor noise floor
+    P_SIGMA_SD,  # signal-dependent motor noise
+    P_BREAKDOWN,  # challenge-point noise factor n_b >= 1
+    P_M0,  # internal model amplitudes m_j
+    P_M1,
+    P_WP,  # weight of the online correction with the cursor hidden
+    P_CONST,
+) = range(13)
+#: slots of the player's state vector: PI integrators, AR(1) noise, activations
+PS_I0, PS_I1, PS_N0, PS_N1, PS_U0, PS_U1, P_STATE = range(7)
+
+
+@njit(
+    "boolean(float64[::1], float64[::1], float64[:, ::1], int64, float64[::1], int64,"
+    " float64[::1], float64[::1], float64, float64, float64, float64, float64, float64,"
+    " float64, float64, boolean, float64, float64, float64, float64)",
+    cache=True,
+)
+def player_act(
+    kv: np.ndarray,
+    st: np.ndarray,
+    buf: np.ndarray,
+    bi: int,
+    nz: np.ndarray,
+    ni: int,
+    tr: np.ndarray,
+    out: np.ndarray,
+    yd0: float,
+    yd1: float,
+    y0: float,
+    y1: float,
+    vis0: float,
+    vis1: float,
+    tg0: float,
+    tg1: float,
+    in_run: bool,
+    g0: float,
+    g1: float,
+    dt: float,
+    trial_s: float,
+) -> bool:
+    """One tick of the tunnels player (player.py P1-P5, and P6's sums during a run).
+
+    ``kv`` the constants (slots ``P_*``), ``st`` the state (``PS_*``, updated),
+    ``buf`` the perception delay line (rows y_d0, y_d1, perceived y0, y1; row
+    ``bi`` is read, then overwritten with this tick's), ``nz`` standard-normal
+    draws of which ``nz[ni:ni + 4]`` are this tick's, ``tr`` the trial's sums
+    (player.py ``_trial``, updated while ``in_run``), ``out`` the effort per joint
+    (N·m, filled). ``yd``, ``y`` the observed torques (N·m), ``vis`` the cursor
+    visibility, ``tg`` y_d at the anticipation horizon, ``g`` the applied gains,
+    ``dt`` s. Returns True when the trial reached ``trial_s`` (time to learn).
+    """
+    # (P1) perception with noise when the cursor is faint, then the delay line
+    o0, o1, o2, o3 = buf[bi, 0], buf[bi, 1], buf[bi, 2], buf[bi, 3]
+    buf[bi, 0] = yd0
+    buf[bi, 1] = yd1
+    buf[bi, 2] = y0 + 0.01 * (1.0 - vis0) * nz[ni]
+    buf[bi, 3] = y1 + 0.01 * (1.0 - vis1) * nz[ni + 1]
+    an, sn, aa, ki_dt, kp = kv[P_AN], kv[P_SN], kv[P_AA], kv[P_KI_DT], kv[P_KP]
+    lim, breakdown = kv[P_LIM], kv[P_BREAKDOWN]
+    sigma0, sigma_sd = kv[P_SIGMA0], kv[P_SIGMA_SD]
+    wp = kv[P_WP]
+    w0 = wp + (1.0 - wp) * vis0
+    w1 = wp + (1.0 - wp) * vis1
+    for j in range(2):
+        if j == 0:
+            v, g, ydj, yj, tj, mj = w0, nz[ni + 2], o0, o2, tg0, kv[P_M0]
+        else:
+            v, g, ydj, yj, tj, mj = w1, nz[ni + 3], o1, o3, tg1, kv[P_M1]
+        err = v * (ydj - yj)
+        # (P3) PI feedback
+        ij = st[PS_I0 + j] + ki_dt * err
+        ij = lim if ij > lim else (-lim if ij < -lim else ij)
+        st[PS_I0 + j] = ij
+        # (P4) signal-dependent AR(1) motor noise, (P5) activation low-pass
+        uj = st[PS_U0 + j]
+        sigma = (sigma0 + sigma_sd * (uj if uj > 0.0 else -uj)) * breakdown
+        n = st[PS_N0 + j]
+        n += -an * n + sn * sigma * g
+        st[PS_N0 + j] = n
+        uj += aa * (mj * tj + kp * err + ij + n - uj)
+        uj = lim if uj > lim else (-lim if uj < -lim else uj)
+        st[PS_U0 + j] = uj
+        out[j] = uj
+    if not in_run:
+        return False
+    # (P6) what this tick of the trial taught; rests teach nothing
+    for j in range(2):
+        if j == 0:
+            ydj, yj, gj, vj = yd0, y0, g0, vis0
+        else:
+            ydj, yj, gj, vj = yd1, y1, g1, vis1
+        e = ydj - yj
+        tr[1 + j] += e if ydj >= 0.0 else -e
+        tr[3 + j] += ydj if ydj >= 0.0 else -ydj
+        own = (1.0 - gj) * ydj - (1.0 - (gj if gj > 0.0 else 0.0)) * (yj - gj * ydj)
+        tr[5] += own * own
+        tr[6] += ydj * ydj
+        tr[7 + j] += gj
+        tr[9 + j] += vj
+    tr[11] += 1.0
+    tr[0] += dt
+    return tr[0] >= trial_s - 1e-9

@@ -43,7 +43,7 @@ import numpy as np
 
 from adaptation.engine import Performance
 from adaptation.state import AdaptState
-from devices.base import Command, Sample
+from devices.base import Command, Sample, immutable
 from levels.base import Event, InputState, Level, StepResult
 from levels.tunnels.config import JOINTS, TunnelsConfig
 from levels.tunnels.device import FingerExoParams
@@ -81,9 +81,10 @@ class TunnelsLevel(Level):
         self.device_params = device_params or FingerExoParams()
         self.control_hz = control_hz
         self._range: tuple[float, tuple[float, float]] | None = None
-        self._rest_posture = _frozen(self.device_params.rest)
-        self._stiffness = _frozen([config.hold_stiffness] * 2)
-        self._damping = _frozen([config.hold_damping] * 2)
+        # over bytes (immutable): the safety gate knows these set points by identity
+        self._rest_posture = immutable([float(q) for q in self.device_params.rest])
+        self._stiffness = immutable([float(config.hold_stiffness)] * 2)
+        self._damping = immutable([float(config.hold_damping)] * 2)
         self.set_protocol(protocol)
         self.reset(0)
 

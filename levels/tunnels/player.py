@@ -64,6 +64,9 @@ import numpy as np
 
 from levels.human.impairment import Impairment
 from levels.human.learning import LearnerParams, MotorLearner
+from levels.tunnels import kernels as K
+
+_player_act = K.player_act
 
 TRIAL_S = 2.0  # s of a run per learning trial (about one movement of the pattern)
 _NO_GAIN = (0.0, 0.0)
@@ -176,6 +179,7 @@ class TorqueTrackerPlayer:
         self._gains(s)
         self.m = [self._amplitude(0), self._amplitude(1)]
         self._lim = self.impairment.force_limit * self.strength
+        self._packed = False
 
     def _gains(self, s: float) -> None:
         # the loop has the reaction delay in it: kp < 1 keeps it stable, and the
@@ -191,18 +195,21 @@ class TorqueTrackerPlayer:
     def reset(self, rng: np.random.Generator) -> None:
         self._rng = rng
         self._derive()
-        self._buf: list[tuple[float, float, float, float]] | None = None
+        self._buf: np.ndarray | None = None
+        self._buf_n = 0
         self._bi = 0
         self._dt = 0.0
-        self.integ = [0.0, 0.0]
-        self.noise = [0.0, 0.0]
-        self.u = [0.0, 0.0]
-        self._nz: list[float] = []
+        # PI integrators, AR(1) noise and activations per joint (kernels.PS_*)
+        self._st = np.zeros(K.P_STATE)
+        self._kv = np.zeros(K.P_CONST)
+        self._nz = np.empty(0)
+        self._nz_n = 0
         self._ni = 0
         self._breakdown = 1.0
+        self._packed = False
         # run time, Σ e·sgn(y_d) and Σ|y_d| per joint, Σ e_own², Σ y_d², Σ g and Σ v per
         # joint, ticks (P6)
-        self._trial = [0.0] * 12
+        self._trial = np.zeros(12)
         self.trials = 0
 
     def _start(self) -> None:
@@ -214,7 +221,12 @@ class TorqueTrackerPlayer:
             self._derive()
 
     def act(self, observation: Mapping[str, Any], dt: float) -> np.ndarray:
-        """Effort per joint, N·m, for this tick (P1–P5); learning per trial (P6)."""
+        """Effort per joint, N·m, for this tick (P1–P5); learning per trial (P6).
+
+        The per-tick arithmetic is :func:`levels.tunnels.kernels.player_act`
+        (compiled); this method gathers what the player sees and learns when a
+        trial is complete.
+        """
         if not self._rested:
             self._start()
         yd = observation["yd"]
@@ -222,84 +234,66 @@ class TorqueTrackerPlayer:
         vis = observation["visibility"]
         vis0 = vis[0]
         vis1 = vis[1] if len(vis) > 1 else vis0
-        buf = self._buf
-        if buf is None or self._dt != dt:
+        if self._buf is None or self._dt != dt:
             self._setup(dt, yd, y)
-            buf = self._buf
-        nz = self._nz
+        if not self._packed:
+            self._pack()
         ni = self._ni
-        if ni + 4 > len(nz):
-            nz = self._nz = self._rng.standard_normal(4096).tolist()
+        if ni + 4 > self._nz_n:
+            self._nz = self._rng.standard_normal(4096)
+            self._nz_n = 4096
             ni = 0
         self._ni = ni + 4
-        # (P1) perception with noise when the cursor is faint, then the delay line
         bi = self._bi
-        old = buf[bi]
-        buf[bi] = (
-            yd[0],
-            yd[1],
-            y[0] + 0.01 * (1.0 - vis0) * nz[ni],
-            y[1] + 0.01 * (1.0 - vis1) * nz[ni + 1],
-        )
-        bi += 1
-        self._bi = 0 if bi == len(buf) else bi
+        self._bi = 0 if bi + 1 == self._buf_n else bi + 1
         # (P2) the tunnel is seen τ_r late; anticipation looks ahead of that
         target = observation["preview"](self._horizon)
-        lim = self._lim
-        an, sn, aa, ki_dt, kp = self._k
-        m = self.m
-        integ = self.integ
-        noise = self.noise
-        u = self.u
-        out = [0.0, 0.0]
-        tr = self._trial
         in_run = observation.get("in_run", True)
-        breakdown = self._breakdown
-        wp = PROPRIOCEPTION
-        w0 = wp + (1.0 - wp) * vis0
-        w1 = wp + (1.0 - wp) * vis1
-        for j, v, g in ((0, w0, nz[ni + 2]), (1, w1, nz[ni + 3])):
-            ydj = old[j]
-            err = v * (ydj - old[2 + j])
-            # (P3) PI feedback
-            ij = integ[j] + ki_dt * err
-            ij = lim if ij > lim else (-lim if ij < -lim else ij)
-            integ[j] = ij
-            # (P4) signal-dependent AR(1) motor noise, (P5) activation low-pass
-            uj = u[j]
-            sigma = (self.sigma0 + self.sigma_sd * (uj if uj > 0.0 else -uj)) * breakdown
-            n = noise[j]
-            n += -an * n + sn * sigma * g
-            noise[j] = n
-            uj += aa * (m[j] * target[j] + kp * err + ij + n - uj)
-            uj = lim if uj > lim else (-lim if uj < -lim else uj)
-            u[j] = uj
-            out[j] = uj
-        if in_run:  # (P6) what this tick of the trial taught; rests teach nothing
-            gains = observation.get("assistance", _NO_GAIN)
-            for j, vj in ((0, vis0), (1, vis1)):
-                ydj = yd[j]
-                e = ydj - y[j]
-                gj = gains[j]
-                tr[1 + j] += e if ydj >= 0.0 else -e
-                tr[3 + j] += ydj if ydj >= 0.0 else -ydj
-                # the subject's own share: y − g·y_d is its own torque; guidance takes a
-                # share g⁺ of its error off it, a resistance (g < 0) raises its demand
-                own = (1.0 - gj) * ydj - (1.0 - (gj if gj > 0.0 else 0.0)) * (y[j] - gj * ydj)
-                tr[5] += own * own
-                tr[6] += ydj * ydj
-                tr[7 + j] += gj
-                tr[9 + j] += vj
-            tr[11] += 1.0
-            tr[0] += dt
-            if tr[0] >= TRIAL_S - 1e-9:
-                self._learn()
+        if in_run:
+            g0, g1 = observation.get("assistance", _NO_GAIN)
+        else:
+            g0 = g1 = 0.0
+        out = np.empty(2)
+        if _player_act(
+            self._kv, self._st, self._buf, bi, self._nz, ni, self._trial, out,
+            yd[0], yd[1], y[0], y[1], vis0, vis1, target[0], target[1],
+            bool(in_run), g0, g1, dt, TRIAL_S,
+        ):  # fmt: skip
+            self._learn()
         self.practice_min += dt / 60.0
-        return np.array(out)
+        return out
+
+    @property
+    def integ(self) -> list[float]:
+        """The PI integrators per joint, N·m (P3)."""
+        return self._st[K.PS_I0 : K.PS_I1 + 1].tolist()
+
+    @property
+    def noise(self) -> list[float]:
+        """The AR(1) motor noise per joint, N·m (P4)."""
+        return self._st[K.PS_N0 : K.PS_N1 + 1].tolist()
+
+    @property
+    def u(self) -> list[float]:
+        """The activation (effort) per joint, N·m (P5)."""
+        return self._st[K.PS_U0 : K.PS_U1 + 1].tolist()
+
+    def _pack(self) -> None:
+        """The constants of :func:`~levels.tunnels.kernels.player_act` (slots ``P_*``)."""
+        an, sn, aa, ki_dt, kp = self._k
+        kv = self._kv
+        kv[K.P_AN], kv[K.P_SN], kv[K.P_AA], kv[K.P_KI_DT], kv[K.P_KP] = an, sn, aa, ki_dt, kp
+        kv[K.P_LIM] = self._lim
+        kv[K.P_SIGMA0] = self.sigma0
+        kv[K.P_SIGMA_SD] = self.sigma_sd
+        kv[K.P_BREAKDOWN] = self._breakdown
+        kv[K.P_M0], kv[K.P_M1] = self.m
+        kv[K.P_WP] = PROPRIOCEPTION
+        self._packed = True
 
     def _learn(self) -> None:
         """(P6): one trial's errors update the learners (levels/human, H1–H4)."""
-        tr = self._trial
+        tr = self._trial.tolist()
         n = tr[11]
         for j, learner in enumerate(self.amp):
             if tr[3 + j] > 1e-12:
@@ -321,18 +315,22 @@ class TorqueTrackerPlayer:
         self.m[0], self.m[1] = self._amplitude(0), self._amplitude(1)
         self._k = (*self._k[:3], self.ki * self._dt, self.kp)
         self._horizon = self.anticipation * (self.delay_s + self.tau_a) - self.delay_s
-        self._trial = [0.0] * 12
+        self._trial[:] = 0.0
         self.trials += 1
+        self._packed = False
 
     def _setup(self, dt: float, yd, y) -> None:
         n = max(1, round(self.delay_s / dt))
-        self._buf = [(yd[0], yd[1], y[0], y[1])] * n
+        self._buf = np.empty((n, 4))
+        self._buf[:] = (yd[0], yd[1], y[0], y[1])
+        self._buf_n = n
         self._bi = 0
         self._dt = dt
         tau_n = 0.08  # s, motor-noise correlation time (corner ≈ 2 Hz)
         an = dt / tau_n
         self._k = (an, math.sqrt(2.0 * an), dt / self.tau_a, self.ki * dt, self.kp)
         self._horizon = self.anticipation * (self.delay_s + self.tau_a) - self.delay_s
+        self._packed = False
 
 
 def _check(value: Any, name: str, lo: float, hi: float) -> float:

@@ -156,3 +156,78 @@ def test_preview_at_no_horizon_is_the_cycle_shape():
     expect = m.y_m + math.sqrt(0.64) * m.shape(1.0)
     np.testing.assert_allclose(gen.preview(0.0), expect, atol=1e-6)
     np.testing.assert_allclose(gen.preview(0.0), gen.y, rtol=0, atol=1e-15)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**31),
+    in_run=st.booleans(),
+    vis=st.floats(0.0, 1.0),
+    gain=st.floats(-1.0, 1.0),
+    lim=st.floats(0.05, 0.5),
+)
+def test_player_kernel_is_its_python_source(seed, in_run, vis, gain, lim):
+    """The virtual player's tick, compiled and as Python, on the same inputs: the same
+    floats in the state, the delay line, the trial sums and the effort, bit for bit."""
+    rng = np.random.default_rng(seed)
+    kv = rng.uniform(0.01, 1.0, K.P_CONST)
+    kv[K.P_LIM] = lim
+    kv[K.P_BREAKDOWN] = 1.0 + rng.uniform(0.0, 2.0)
+    nbuf = int(rng.integers(1, 90))
+    first = (np.zeros(K.P_STATE), rng.normal(0.0, 0.2, (nbuf, 4)), np.zeros(12))
+    state = {"c": first, "p": tuple(a.copy() for a in first)}
+    nz = rng.standard_normal(4 * 200)
+    bi = 0
+    for k in range(200):
+        yd = rng.normal(0.0, 0.3, 2).tolist()
+        y = rng.normal(0.0, 0.3, 2).tolist()
+        tg = rng.normal(0.0, 0.3, 2).tolist()
+        outs = {}
+        for name, fn in (("c", K.player_act), ("p", K.player_act.py_func)):
+            st_, buf, tr = state[name]
+            out = np.empty(2)
+            done = fn(
+                kv, st_, buf, bi, nz, 4 * k, tr, out, yd[0], yd[1], y[0], y[1],
+                vis, 1.0 - vis, tg[0], tg[1], in_run, gain, -gain, DT, 0.5,
+            )  # fmt: skip
+            outs[name] = (bool(done), out.tobytes())
+            if done:
+                tr[:] = 0.0
+        assert outs["c"] == outs["p"]
+        for a, b in zip(state["c"], state["p"], strict=True):
+            assert a.tobytes() == b.tobytes()
+        bi = (bi + 1) % nbuf
+
+
+def test_player_kernel_by_hand():
+    """One tick against the player's equations (P1-P5) evaluated by hand."""
+    kv = np.zeros(K.P_CONST)
+    kv[K.P_AN], kv[K.P_SN], kv[K.P_AA], kv[K.P_KI_DT], kv[K.P_KP] = 0.5, 1.0, 0.25, 0.1, 0.6
+    kv[K.P_LIM], kv[K.P_SIGMA0], kv[K.P_SIGMA_SD] = 1.0, 0.01, 0.1
+    kv[K.P_BREAKDOWN], kv[K.P_M0], kv[K.P_M1], kv[K.P_WP] = 2.0, 0.8, 0.9, 0.25
+    st_ = np.array([0.05, -0.05, 0.01, 0.0, 0.2, -0.1])
+    buf = np.array([[0.3, -0.2, 0.1, -0.1], [9.0, 9.0, 9.0, 9.0]])
+    nz = np.array([1.0, -1.0, 0.5, -0.5])
+    tr = np.zeros(12)
+    out = np.empty(2)
+    done = K.player_act(
+        kv, st_, buf, 0, nz, 0, tr, out, 0.4, -0.3, 0.35, -0.2, 1.0, 0.5, 0.45, -0.25,
+        True, 0.2, 0.0, DT, 2.0,
+    )  # fmt: skip
+    assert not done
+    # the delay line: row 0 now holds this tick's y_d and perceived y (noise 0.01·(1−v)·z)
+    assert buf[0].tolist() == [0.4, -0.3, 0.35, -0.2 + 0.01 * 0.5 * -1.0]
+    # joint 0: visibility 1 -> weight 1; err = 0.3 - 0.1 = 0.2 (the delayed row)
+    err = 1.0 * (0.3 - 0.1)
+    integ = 0.05 + 0.1 * err
+    sigma = (0.01 + 0.1 * 0.2) * 2.0
+    noise = 0.01 + (-0.5 * 0.01 + 1.0 * sigma * 0.5)
+    u = 0.2 + 0.25 * (0.8 * 0.45 + 0.6 * err + integ + noise - 0.2)
+    assert math.isclose(out[0], u, rel_tol=0, abs_tol=1e-15)
+    assert math.isclose(st_[K.PS_I0], integ, abs_tol=1e-15)
+    # the trial sums of joint 0 (y_d >= 0): e = 0.4 - 0.35; own share with g = 0.2
+    assert math.isclose(tr[1], 0.05, abs_tol=1e-15)
+    own0 = 0.8 * 0.4 - 0.8 * (0.35 - 0.2 * 0.4)
+    own1 = 1.0 * -0.3 - 1.0 * (-0.2 - 0.0)
+    assert math.isclose(tr[5], own0 * own0 + own1 * own1, abs_tol=1e-15)
+    assert tr[11] == 1.0 and tr[0] == DT
