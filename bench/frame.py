@@ -11,7 +11,11 @@ and p99 of
   and p99 <= 5 ms for every game;
 - ``frame``: the whole frame (events, the frame's fixed steps with the
   virtual player and physics, draw, flip); the steps are the simulation's
-  cost, not the view's.
+  cost, not the view's. The same frames are also timed in CPU time of the
+  thread (``time.thread_time``): on a loaded machine the wall-clock p99 is the
+  scheduler's (waits for a core), the CPU-time p99 the frame's own work (a
+  garbage collection included); the collections that ran during the measured
+  frames are counted, with the longest.
 
 Each case runs ``--repeat`` times; the figures are the medians over the runs
 (of each run's median and p99), so one scheduler stall does not decide them.
@@ -36,6 +40,7 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
 import argparse  # noqa: E402
+import gc  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -91,20 +96,29 @@ def bench_level(name: str, n_frames: int) -> dict[str, float]:
         render_ms: list[float] = []
         base_ms: list[float] = []
         frame_ms: list[float] = []
+        cpu_ms: list[float] = []
+        render_cpu_ms: list[float] = []
         perf = time.perf_counter
+        cpu = time.thread_time
+        pauses = GcPauses()
+        gc.callbacks.append(pauses)
         for _ in range(n_frames):
             if app.stack.top is not play:
                 break  # the protocol ended early
+            c0 = cpu()
             t0 = perf()
             app.step_frame([], FRAME)
             t1 = perf()
+            cpu_ms.append((cpu() - c0) * 1000.0)
             frame_ms.append((t1 - t0) * 1000.0)
             draw_ms.append(play.draw_ms)
             # the rendering alone (no steps): the same frame drawn again and flipped
+            c2 = cpu()
             t2 = perf()
             play.draw(surface, 1.0)
             flip()
             t3 = perf()
+            render_cpu_ms.append((cpu() - c2) * 1000.0)
             get_events()
             surface.fill((18, 22, 30))
             flip()
@@ -112,7 +126,11 @@ def bench_level(name: str, n_frames: int) -> dict[str, float]:
             render_ms.append((t3 - t2) * 1000.0)
             base_ms.append((t4 - t3) * 1000.0)
     finally:
+        if pauses in gc.callbacks:
+            gc.callbacks.remove(pauses)
         app.close()
+    c_med, c_p99 = stats(cpu_ms)
+    rc_med, rc_p99 = stats(render_cpu_ms)
     d_med, d_p99 = stats(draw_ms)
     r_med, r_p99 = stats(render_ms)
     b_med, b_p99 = stats(base_ms)
@@ -128,7 +146,32 @@ def bench_level(name: str, n_frames: int) -> dict[str, float]:
         "base_p99": b_p99,
         "frame_median": f_med,
         "frame_p99": f_p99,
+        "cpu_median": c_med,
+        "cpu_p99": c_p99,
+        "render_cpu_median": rc_med,
+        "render_cpu_p99": rc_p99,
+        "gc_collections": float(pauses.count),
+        "gc_gen2": float(pauses.gen2),
+        "gc_longest_ms": pauses.longest_ms,
     }
+
+
+class GcPauses:
+    """A ``gc.callbacks`` entry: how many collections ran, of generation 2, the longest (ms)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.gen2 = 0
+        self.longest_ms = 0.0
+        self._t0 = 0.0
+
+    def __call__(self, phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            self._t0 = time.perf_counter()
+            return
+        self.count += 1
+        self.gen2 += info.get("generation") == 2
+        self.longest_ms = max(self.longest_ms, (time.perf_counter() - self._t0) * 1000.0)
 
 
 def repeated(fn: Any, repeat: int, *args: Any) -> dict[str, float]:
@@ -245,6 +288,15 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{'':>20}   frame (steps+draw+flip) median {r['frame_median']:6.2f} ms"
             f" p99 {r['frame_p99']:6.2f} ms ({r['frames']:.0f} frames)"
+        )
+        print(
+            f"{'':>20}   in CPU time of the thread (no waits for a core on a loaded machine):"
+            f" render median {r['render_cpu_median']:6.2f} ms p99 {r['render_cpu_p99']:6.2f} ms,"
+            f" frame median {r['cpu_median']:6.2f} ms p99 {r['cpu_p99']:6.2f} ms"
+        )
+        print(
+            f"{'':>20}   gc during the frames: {r['gc_collections']:.0f} collections"
+            f" ({r['gc_gen2']:.0f} of generation 2), longest {r['gc_longest_ms']:.2f} ms"
         )
     s = repeated(bench_shell, args.repeat, args.frames)
     print(

@@ -59,6 +59,8 @@ class VirtualEmgPlayer:
         self._plan: tuple[float, int, float] | None = None  # (start s, class, level)
         self._age = 0.0
         self._a = [0.0, 0.0]
+        self._k_dt = 0.0  # the tick length of the activation factor _k (V2)
+        self._k = 0.0
         self.trials = 0
 
     # -- persistence ------------------------------------------------------------
@@ -140,15 +142,22 @@ class VirtualEmgPlayer:
             self._new_cue(target, hold)
         else:
             self._age += dt
-        want = [0.0, 0.0]
+        w0 = w1 = 0.0
         plan = self._plan
         if plan is not None and self._age >= plan[0]:
-            want[plan[1] - 1] = plan[2]
+            if plan[1] == 1:
+                w0 = plan[2]
+            else:
+                w1 = plan[2]
             if target == 0 and self._age > plan[0] + 0.4:  # a spurious twitch is short
                 self._plan = None
-        k = 1.0 - math.exp(-dt / TAU_ACTIVATION_S)  # (V2)
-        self._a = [a + k * (w - a) for a, w in zip(self._a, want, strict=True)]
-        return np.array(self._a)
+        if dt != self._k_dt:  # the same tick length every tick: its factor once
+            self._k_dt = dt
+            self._k = 1.0 - math.exp(-dt / TAU_ACTIVATION_S)  # (V2)
+        k = self._k
+        a0, a1 = self._a
+        self._a = a = [a0 + k * (w0 - a0), a1 + k * (w1 - a1)]
+        return np.array(a)
 
 
 def _number(key: str, raw: str, lo: float, hi: float) -> float:

@@ -328,3 +328,97 @@ def ideal_pose(
     out[I_TERR] = math.sqrt(dx * dx + dy * dy + dz * dz)
     out[I_RERR] = math.acos(1.0 if dot > 1.0 else dot)  # min(dot, 1.0)
     return IDEAL_OK
+
+
+# -- the view's moving parts (render3d.RigidParts) --------------------------------------
+
+
+@njit(
+    "int64(float64[:, :, ::1], int64[::1], float64[:, ::1], float64[:, ::1], boolean[::1],"
+    " float64[:, :, ::1], float64[:, ::1], boolean[::1], float64[::1], float64[:, ::1],"
+    " float64, float64, float64, float64[:, ::1], float64[::1], float64,"
+    " float64[:, :, ::1], float64[::1], int32[:, ::1], int64[::1])",
+    cache=True,
+)
+def project_parts(
+    local: np.ndarray,
+    part: np.ndarray,
+    normal: np.ndarray,
+    centre: np.ndarray,
+    ok: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    visible: np.ndarray,
+    eye: np.ndarray,
+    rot: np.ndarray,
+    width: float,
+    height: float,
+    f: float,
+    colours: np.ndarray,
+    light: np.ndarray,
+    ambient: float,
+    screen: np.ndarray,
+    depth: np.ndarray,
+    shaded: np.ndarray,
+    face: np.ndarray,
+) -> int:
+    """Cull, project and shade the faces of rigid parts; returns how many are drawn.
+
+    ``local`` ``(F, 4, 3)`` the faces in their part's frame (m), ``part`` ``(F,)``
+    each face's part, ``normal``/``centre`` ``(F, 3)`` its unit normal and centre,
+    ``ok`` faces with a normal; ``R`` ``(P, 3, 3)``, ``t`` ``(P, 3)`` each part's
+    pose, ``visible`` the parts drawn; ``eye``, ``rot`` the camera
+    (render3d.Camera.basis), ``f`` its focal length (px). A face is drawn when
+    it faces the eye (n·(eye − c) > 0) and all four corners are more than 1 mm
+    in front of the camera. Fills, for the k-th drawn face in face order,
+    ``screen[k]`` its corners (px, not rounded), ``depth[k]`` the mean depth of
+    its corners (m), ``shaded[k]`` its colour (Lambert with ``light`` plus
+    ``ambient``, clipped to 0..255, truncated) and ``face[k]`` its index. The
+    same formulas as render3d.shade_and_sort's numpy; sums of three products
+    in x, y, z order (numpy's matmul may add them otherwise: screen points
+    agree to ~1e-12 px, below the rounding to whole pixels but for ties).
+    """
+    n_faces = local.shape[0]
+    k = 0
+    for i in range(n_faces):
+        p = part[i]
+        if not (visible[p] and ok[i]):
+            continue
+        r = R[p]
+        nx = r[0, 0] * normal[i, 0] + r[0, 1] * normal[i, 1] + r[0, 2] * normal[i, 2]
+        ny = r[1, 0] * normal[i, 0] + r[1, 1] * normal[i, 1] + r[1, 2] * normal[i, 2]
+        nz = r[2, 0] * normal[i, 0] + r[2, 1] * normal[i, 1] + r[2, 2] * normal[i, 2]
+        cx = r[0, 0] * centre[i, 0] + r[0, 1] * centre[i, 1] + r[0, 2] * centre[i, 2] + t[p, 0]
+        cy = r[1, 0] * centre[i, 0] + r[1, 1] * centre[i, 1] + r[1, 2] * centre[i, 2] + t[p, 1]
+        cz = r[2, 0] * centre[i, 0] + r[2, 1] * centre[i, 1] + r[2, 2] * centre[i, 2] + t[p, 2]
+        if not (nx * (eye[0] - cx) + ny * (eye[1] - cy) + nz * (eye[2] - cz) > 0.0):
+            continue
+        front = True
+        dsum = 0.0
+        for c in range(4):
+            lx, ly, lz = local[i, c, 0], local[i, c, 1], local[i, c, 2]
+            wx = lx * r[0, 0] + ly * r[0, 1] + lz * r[0, 2] + t[p, 0] - eye[0]
+            wy = lx * r[1, 0] + ly * r[1, 1] + lz * r[1, 2] + t[p, 1] - eye[1]
+            wz = lx * r[2, 0] + ly * r[2, 1] + lz * r[2, 2] + t[p, 2] - eye[2]
+            qx = wx * rot[0, 0] + wy * rot[0, 1] + wz * rot[0, 2]
+            qy = wx * rot[1, 0] + wy * rot[1, 1] + wz * rot[1, 2]
+            d = -(wx * rot[2, 0] + wy * rot[2, 1] + wz * rot[2, 2])
+            if not d > 1e-3:
+                front = False
+                break
+            screen[k, c, 0] = 0.5 * width + f * qx / d
+            screen[k, c, 1] = 0.5 * height - f * qy / d
+            dsum += d
+        if not front:
+            continue
+        depth[k] = dsum / 4.0
+        lam = nx * light[0] + ny * light[1] + nz * light[2]
+        lam = 0.0 if lam < 0.0 else (1.0 if lam > 1.0 else lam)
+        lam = ambient + (1.0 - ambient) * lam
+        for j in range(3):
+            v = colours[p, j] * lam
+            v = 0.0 if v < 0.0 else (255.0 if v > 255.0 else v)
+            shaded[k, j] = np.int32(v)
+        face[k] = i
+        k += 1
+    return k

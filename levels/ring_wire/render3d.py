@@ -1,8 +1,8 @@
 """A small 3D pipeline for the ring-wire view: meshes, a perspective camera, painter's order.
 
-Pure numpy (no pygame): it turns quads in world space (m) into screen
-polygons with a flat shade, sorted far to near, for ``view.py`` to fill
-with ``pygame.draw.polygon``. Not pybullet's TinyRenderer, which managed
+numpy, and one compiled pass for the moving parts (no pygame): it turns quads
+in world space (m) into screen polygons with a flat shade, sorted far to near,
+for ``view.py`` to fill with ``pygame.draw.polygon``. Not pybullet's TinyRenderer, which managed
 about 18 frames/s at 640x480 here.
 
 - :class:`Camera`: looks at ``target`` from ``distance`` m, turned by
@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from levels.ring_wire.kernels import project_parts
 
 LIGHT = np.array([0.35, 0.8, 0.55]) / np.linalg.norm([0.35, 0.8, 0.55])
 AMBIENT = 0.35
@@ -211,6 +213,16 @@ class RigidParts:
         self.normal = normal
         self.centre = self.local.mean(axis=1)
         self.n_parts = len(parts)
+        # the compiled pass's buffers (levels.ring_wire.kernels.project_parts)
+        n = len(self.local)
+        self._part64 = np.ascontiguousarray(self.part, dtype=np.int64)
+        self._R = np.zeros((self.n_parts, 3, 3))
+        self._t = np.zeros((self.n_parts, 3))
+        self._visible = np.zeros(self.n_parts, dtype=bool)
+        self._screen = np.zeros((n, 4, 2))
+        self._depth = np.zeros(n)
+        self._shaded = np.zeros((n, 3), dtype=np.int32)
+        self._face = np.zeros(n, dtype=np.int64)
 
     def shade_and_sort(
         self,
@@ -221,6 +233,40 @@ class RigidParts:
         """``(polygons, colours, depths)`` far to near (see :func:`shade_and_sort`) of the
         parts at ``poses`` (``(R, p)`` per part, None: not drawn), ``colours`` ``(P, 3)``
         each part's base colour."""
+        R, t, visible = self._R, self._t, self._visible
+        visible[:] = False
+        for k, pose in enumerate(poses):
+            if pose is not None:
+                rot, pos = pose
+                R[k] = rot
+                t[k] = pos
+                visible[k] = True
+        if not visible.any():
+            return [], [], []
+        eye, rot = camera.basis()
+        f = 0.5 * camera.height / math.tan(math.radians(camera.fov_deg) / 2.0)
+        n = project_parts(
+            self.local, self._part64, self.normal, self.centre, self.ok, R, t, visible,
+            eye, rot, float(camera.width), float(camera.height), f,
+            np.ascontiguousarray(colours, dtype=float), LIGHT, AMBIENT,
+            self._screen, self._depth, self._shaded, self._face,
+        )  # fmt: skip
+        if n == 0:
+            return [], [], []
+        depth = self._depth[:n]
+        order = np.argsort(-depth, kind="stable")
+        polys = np.round(self._screen[:n][order]).astype(np.int32).tolist()
+        cols = [tuple(c) for c in self._shaded[:n][order].tolist()]
+        return polys, cols, depth[order].tolist()
+
+    def shade_and_sort_numpy(
+        self,
+        poses: Sequence[tuple[np.ndarray, Sequence[float]] | None],
+        colours: np.ndarray,
+        camera: Camera,
+    ) -> tuple[list[Any], list[Any], list[float]]:
+        """:meth:`shade_and_sort` in numpy: the reference the compiled pass is tested
+        against (tests/ring_wire), and what it replaced (~0.5 ms a frame against ~0.1)."""
         shown = [k for k, pose in enumerate(poses) if pose is not None]
         if not shown:
             return [], [], []

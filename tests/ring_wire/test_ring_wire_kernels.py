@@ -126,3 +126,48 @@ def test_ideal_pose_refuses_a_zero_quaternion_as_before() -> None:
     wire = default_wire()
     with pytest.raises(ValueError, match="quaternion"):
         ideal_pose(wire, wire.point_tuple(0.05), (0.0, 0.0, 0.0, 0.0), s_hint=0.05)
+
+
+def _view_parts():
+    from levels.ring_wire.view import RingWireView
+
+    return RingWireView()._parts
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**31),
+    yaw=st.floats(-0.6, 0.6),
+    pitch=st.floats(-0.3, 0.9),
+    hidden=st.integers(0, 5),
+)
+def test_projected_parts_match_the_numpy_pipeline(seed, yaw, pitch, hidden):
+    """The compiled pass of the view's moving parts against render3d's numpy version: the
+    same faces in the same order, the same colours, depths to 1e-15 m; a corner may land
+    on the other whole pixel only where numpy's matmul adds the products in another order
+    and the point sits on a pixel's half (never more than 1 px)."""
+    from levels.ring_wire.render3d import Camera
+
+    rng = np.random.default_rng(seed)
+    parts = _view_parts()
+    poses = []
+    for k in range(parts.n_parts):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        w, x, y, z = q
+        rot = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        poses.append(None if k == hidden else (rot, rng.uniform(-0.05, 0.05, 3)))
+    colours = rng.uniform(0.0, 255.0, (parts.n_parts, 3))
+    cam = Camera(yaw=yaw, pitch=pitch)
+    p_c, c_c, d_c = parts.shade_and_sort(poses, colours, cam)
+    p_n, c_n, d_n = parts.shade_and_sort_numpy(poses, colours, cam)
+    assert len(p_c) == len(p_n) > 0
+    assert c_c == c_n
+    assert np.allclose(d_c, d_n, rtol=0, atol=1e-15)
+    assert np.abs(np.array(p_c) - np.array(p_n)).max() <= 1
