@@ -161,7 +161,19 @@ class HealthyPlayer:
 
     def force(self, state: tuple[float, ...], a: float, dt: float) -> tuple[float, float]:
         x, y, vx, vy = state
-        tx, ty, tvx, tvy = self.target(a)
+        # self.target(a), inline (the same operations): it runs every tick
+        phase = self.phase
+        n = math.floor(phase)
+        t_side = self._t_side if n == self._side else self._side_time()
+        tau = phase - n
+        t2 = tau * tau
+        p = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)  # geometry.min_jerk
+        dp = 30.0 * t2 * (1.0 - tau) ** 2
+        s = (n + p) * 2.0 * a
+        tx, ty = point_at(s, a)
+        ux, uy = direction_at(s, a)
+        v = dp * 2.0 * a / t_side
+        tvx, tvy = ux * v, uy * v
         lag = math.hypot(tx - x, ty - y)
         # the target waits while the hand lags 15..45 mm behind
         rate = min(1.0, max(0.0, (0.045 - lag) / 0.03))
