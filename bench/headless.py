@@ -15,6 +15,7 @@ Target (issue 2): a 15-minute session at >= 60x real time. These are figures
 to read, not timed tests.
 
     python bench/headless.py [--seconds S] [--game NAME ...] [--no-record]
+        [--clock wall|cpu] [--repeat N]
 """
 
 from __future__ import annotations
@@ -37,16 +38,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from adaptation.engine import AdaptationEngine  # noqa: E402
+from devices.base import Batched, SampleBatch, SampleBlock  # noqa: E402
 from game.runtime.build import build_session, run_session  # noqa: E402
 from game.runtime.options import SessionOptions  # noqa: E402
 from levels import base as levels_base  # noqa: E402
-from devices.base import Batched, SampleBatch, SampleBlock  # noqa: E402
 from levels.base import NO_INPUT  # noqa: E402
 from tests.support.stubs import noop_spec  # noqa: E402
 
 TARGET_RTF = 60.0
 #: CPU time of this process, for the private-runner comparison
 CPU = time.process_time
+#: the clock of the noop / bare / full figures: wall time, or CPU time with --clock cpu
+CLOCK = time.perf_counter
 
 
 def run_full(game: str, seconds: float, db: Path | None, seed: int) -> tuple[float, float, int]:
@@ -61,9 +64,9 @@ def run_full(game: str, seconds: float, db: Path | None, seed: int) -> tuple[flo
         player="virtual" if spec.make_player is not None else None,
     )
     session = build_session(options)
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     summary = run_session(session)
-    wall = time.perf_counter() - t0
+    wall = CLOCK() - t0
     return wall, float(summary["duration_s"]), session.ticks
 
 
@@ -93,7 +96,7 @@ def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
     # device's batch, as in the session: the same game work on both sides
     batched = bool(level.wants_batches) and isinstance(device, Batched)
     ran = 0
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     for _ in range(n):
         ran += 1
         act = player.act(level.observation(), dt) if player is not None else None
@@ -109,7 +112,7 @@ def run_bare(game: str, seconds: float, seed: int) -> tuple[float, float, int]:
         engine.update(result.perf, dt)
         if result.done:
             break
-    wall = time.perf_counter() - t0
+    wall = CLOCK() - t0
     device.close()
     return wall, ran * dt, ran
 
@@ -217,12 +220,29 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-record", action="store_true", help="run without the session store")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="time the runs in wall time (default) or in CPU time of this process, which a"
+        " loaded machine disturbs less (the real-time factors are then of CPU time)",
+    )
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="runs of each figure, interleaved (no-op, bare, full); the fastest counts",
+    )
+    p.add_argument(
         "--compare-seconds",
         type=float,
         default=120.0,
         help="session time of the private-runner vs Session comparison (mirror-square), s",
     )
     args = p.parse_args(argv)
+    if args.repeat < 1:
+        p.error("--repeat must be >= 1")
+    global CLOCK
+    CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     try:
         from threadpoolctl import threadpool_limits
 
@@ -237,26 +257,48 @@ def main(argv: list[str] | None = None) -> int:
     rates = sorted({levels_base.get(g).control_hz for g in games} or {600, 240})
     with tempfile.TemporaryDirectory() as tmp:
         db = None if args.no_record else Path(tmp) / "bench.db"
-        print(f"headless sessions of {args.seconds:g} s, recorder {'off' if db is None else 'on'}")
+        print(
+            f"headless sessions of {args.seconds:g} s, recorder {'off' if db is None else 'on'},"
+            f" {args.clock} time, fastest of {args.repeat}"
+        )
+        base: dict[int, tuple[float, float, int]] = {}
+        bare: dict[str, tuple[float, float, int]] = {}
+        full: dict[str, tuple[float, float, int]] = {}
+
+        def best(
+            old: tuple[float, float, int] | None, new: tuple[float, float, int]
+        ) -> tuple[float, float, int]:
+            if old is None or new[0] / max(new[2], 1) < old[0] / max(old[2], 1):
+                return new
+            return old
+
+        for _ in range(args.repeat):  # interleaved, so that a busy minute hits every figure
+            for hz in rates:
+                name = noop_spec(hz).name
+                noop_run = run_full(name, min(args.seconds, 120.0), db, args.seed)
+                base[hz] = best(base.get(hz), noop_run)
+            for game in games:
+                bare[game] = best(bare.get(game), run_bare(game, args.seconds, args.seed))
+                full[game] = best(full.get(game), run_full(game, args.seconds, db, args.seed))
         print("baseline (no-op level and device, full session machinery):")
         base_us: dict[int, float] = {}
         for hz in rates:
-            name = noop_spec(hz).name
-            wall, sim_s, ticks = run_full(name, min(args.seconds, 120.0), db, args.seed)
+            wall, sim_s, ticks = base[hz]
             base_us[hz] = 1e6 * wall / max(ticks, 1)
             print(row(f"noop @ {hz} Hz", wall, sim_s, ticks))
         for game in games:
             spec = levels_base.get(game)
             print(f"{game} @ {spec.control_hz} Hz:")
-            wall_b, sim_b, ticks_b = run_bare(game, args.seconds, args.seed)
+            wall_b, sim_b, ticks_b = bare[game]
             print(row("bare game loop (+ laws)", wall_b, sim_b, ticks_b))
-            wall, sim_s, ticks = run_full(game, args.seconds, db, args.seed)
+            wall, sim_s, ticks = full[game]
             print(row("full session", wall, sim_s, ticks))
             rtf = sim_s / wall if wall > 0 else float("inf")
             over = 1e6 * (wall / max(ticks, 1) - wall_b / max(ticks_b, 1))
+            noop = base_us[spec.control_hz]
             print(
-                f"  safety + recorder + session: {over:.1f} µs/tick (no-op session: "
-                f"{base_us[spec.control_hz]:.1f} µs/tick); "
+                f"  safety + recorder + session: {over:.1f} µs/tick, {over / noop:.2f}x the"
+                f" no-op session's {noop:.1f} µs/tick (target <= 1.5x); "
                 f"{'meets' if rtf >= TARGET_RTF else 'MISSES'} the {TARGET_RTF:.0f}x target"
             )
     return 0
