@@ -120,6 +120,7 @@ class AdaptationEngine:
         self._pins: dict[str, tuple[float, ...]] = {}
         # what update() does, worked out once per configuration (None: to be made)
         self._plan: _Plan | None = None
+        self._fixed_pending = False
         for channel, law in (laws or {}).items():
             self.set_law(channel, law)
         for channel, values in (fixed or {}).items():
@@ -243,6 +244,9 @@ class AdaptationEngine:
             if law is not None:
                 channels.append((channel, None, index[id(law)], self.specs.get(channel)))
         self._plan = plan = (tuple(laws), tuple(channels))
+        # the first update with this plan sets the fixed channels; until the plan is made
+        # anew nothing else writes them, so later updates leave them out (see update)
+        self._fixed_pending = any(fixed is not None for _, fixed, _, _ in channels)
         return plan
 
     def update(self, perf: Performance, dt: float) -> AdaptState:
@@ -274,6 +278,11 @@ class AdaptationEngine:
                 continue  # a law never pushes NaN into the state; keep the old value
             assert spec is not None  # a law's channel has its spec in the plan
             self._set(channel, spec.clamp(tuple(values)), "engine")
+        if self._fixed_pending:
+            # the fixed values hold now; only pin, unpin, set_law and set_fixed (which drop
+            # the plan) or reset (which applies them again) touch those channels
+            self._fixed_pending = False
+            self._plan = (laws, tuple(c for c in channels if c[1] is None))
         return self._state
 
     def laws(self) -> list[tuple[tuple[str, ...], Law]]:

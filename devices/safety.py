@@ -560,7 +560,8 @@ class SafetyLimits:
             self._started = now
         if s is not None and s is not self._raw:
             self._raw = s
-            self._take(s, now)
+            if not (type(s) is Sample and self._take_fresh(s, now)):
+                self._take(s, now)
         if not self._stale:
             last = self._last_fresh_now
             if (
@@ -723,6 +724,43 @@ class SafetyLimits:
         self._spell = None
         data = {"count": int(spell[0]), "since_s": spell[2] - spell[1], "now": now}
         self._events.append(("invalid_sample_end", data))
+
+    def _take_fresh(self, s: Sample, now: float) -> bool:
+        """:meth:`_take`'s usual case on its own: a new valid reading of ``n_dof`` finite
+        values, its force within a sensor range shared by every DOF, while no spell of
+        invalid samples, wait or stale spell runs; fed to the watchdog. False (nothing
+        done) for anything else, which :meth:`_take` then checks in full."""
+        try:
+            t = s.t
+            if not (
+                type(t) is float
+                and t > self._last_t
+                and s.valid is True
+                and self._spell is None
+                and not self._waiting
+                and not self._stale
+                and self._max_reading is not None
+                and s.position.size == self._n
+            ):
+                return False
+            force = s.force.tolist()
+            if not math.isfinite(
+                t + sum(s.position.tolist()) + sum(s.velocity.tolist()) + sum(force)
+            ) or (self._check_reading and max(map(abs, force)) > self._max_reading):
+                return False
+        except (AttributeError, TypeError, ValueError):
+            return False
+        self._latest = s
+        self._seen = True
+        self._last_t = t
+        self._last_fresh_now = now
+        rx = s.rx
+        if rx is not None and not (type(rx) is float and rx == rx):
+            rx = -_INF  # not a time: as old as can be (as in _fresh)
+        self._fresh_rx = rx
+        self._n_fresh += 1
+        self._ever_fresh = True
+        return True
 
     def _take(self, s: Any, now: float) -> None:
         """Check one new sample from the backend; sets ``_latest`` and feeds the watchdog."""
