@@ -1040,6 +1040,13 @@ class SafetyLimits:
             fmax = self._fmax
             if fmax is not None:
                 out = [fmax if f > fmax else (-fmax if f < -fmax else f) for f in force]
+            elif n == 2:  # per-DOF limits of two DOF, unrolled
+                m0, m1 = self._fmax_dof
+                f0, f1 = force
+                out = [
+                    m0 if f0 > m0 else (-m0 if f0 < -m0 else f0),
+                    m1 if f1 > m1 else (-m1 if f1 < -m1 else f1),
+                ]
             else:
                 out = [
                     m if f > m else (-m if f < -m else f)
@@ -1060,9 +1067,10 @@ class SafetyLimits:
         rate = self._rate
         prev = self._prev_force
         limited = False
-        if rate is not None and n == 2:  # the loop below, unrolled for two DOF
-            dfmax = rate * span
+        if n == 2:  # the loops below, unrolled for two DOF
+            r0, r1 = (rate, rate) if rate is not None else self._rate_dof
             p0, p1 = prev
+            dfmax = r0 * span
             d = out[0] - p0
             if d > dfmax:
                 out[0] = p0 + dfmax
@@ -1070,6 +1078,7 @@ class SafetyLimits:
             elif d < -dfmax:
                 out[0] = p0 - dfmax
                 limited = True
+            dfmax = r1 * span
             d = out[1] - p1
             if d > dfmax:
                 out[1] = p1 + dfmax

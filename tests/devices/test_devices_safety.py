@@ -673,3 +673,62 @@ def test_a_remembered_stiffness_still_follows_the_resume_ramp() -> None:
         seen.append(safety.command(cmd).stiffness.tolist()[0])
     scale = safety.assistance_scale
     assert 0.0 < seen[0] < seen[1] < seen[2] == pytest.approx(20.0 * scale)
+
+
+# ---------------------------------------------------------------- short paths
+
+
+@given(
+    forces=st.lists(
+        st.tuples(st.floats(-20.0, 20.0), st.floats(-20.0, 20.0)), min_size=1, max_size=30
+    ),
+    limits=st.tuples(st.floats(0.5, 5.0), st.floats(0.5, 5.0)),
+    rates=st.tuples(st.floats(1.0, 100.0), st.floats(1.0, 100.0)),
+)
+def test_two_dof_force_with_per_dof_limits_is_clamped_then_rate_limited(
+    forces, limits, rates
+) -> None:
+    """Each DOF of a two-DOF device: clamped to its own ±max_force, then moved at most
+    max_force_rate·dt from what was sent last (the unrolled two-DOF path)."""
+    from dataclasses import replace
+
+    dev = PointMassDevice()
+    profile = replace(dev.profile, max_force=limits, max_force_rate=rates)  # tighter only
+    clock = ManualClock()
+    safety = SafetyLimits(dev, clock, profile)
+    safety.open()
+    prev = [0.0, 0.0]
+    last_now = clock.now()  # the rate limit counts from the gate's opening
+    tick(safety, dev, clock)
+    for f in forces:
+        tick(safety, dev, clock)
+        span = clock.now() - last_now
+        want = []
+        for i in range(2):
+            c = min(max(f[i], -limits[i]), limits[i])
+            step = rates[i] * span
+            want.append(min(max(c, prev[i] - step), prev[i] + step))
+        sent = safety.command(Command(force=arr(*f)))
+        assert sent.force is not None
+        assert sent.force.tolist() == pytest.approx(want, rel=0, abs=1e-12)
+        prev, last_now = sent.force.tolist(), clock.now()
+
+
+def test_a_set_point_over_bytes_is_known_by_identity_and_a_writeable_one_is_read_again() -> None:
+    """The gate skips re-reading only an array whose values cannot change (a view of
+    bytes, devices.base.immutable); an array that was writeable is read every time."""
+    from devices.base import immutable
+
+    safety, dev, clock = running()
+    fixed = immutable([1.5, 0.5])
+    for _ in range(3):
+        tick(safety, dev, clock)
+        assert safety.command(Command(damping=fixed)).damping.tolist() == [1.5, 0.5]
+    plain = frozen(1.5, 0.5)
+    tick(safety, dev, clock)
+    safety.command(Command(damping=plain))
+    plain.flags.writeable = True  # the level writes its buffer again
+    plain[0] = 9.0  # beyond the range: clamped to 2.0
+    tick(safety, dev, clock)
+    assert safety.command(Command(damping=plain)).damping.tolist() == [2.0, 0.5]
+    assert safety.counters["clamped_damping"] == 1
