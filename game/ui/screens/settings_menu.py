@@ -13,12 +13,14 @@ from __future__ import annotations
 
 from typing import Any  # Any: pygame rects and events, pygame_gui widgets, parameter values
 
+from game.programs.presets import save_subject_preset
+from game.runtime.settings import SettingsError
+from game.store import StoreError
 from game.ui.format import short_title, show_value
+from game.ui.layout import SCALE_CHOICES
 from game.ui.scenes import GuiScene, MessageArea, escape_html
 from levels.base import LevelSpec
 from levels.params import Parameter
-
-ROW_H = 62
 
 
 def param_label(name: str, row: Parameter) -> str:
@@ -98,7 +100,6 @@ class SettingsMenu(GuiScene):
         super().enter()
 
     def _load_values(self) -> None:
-        from game.runtime.settings import SettingsError
 
         settings = self.app.settings
         self.values = {n: r.default for n, r in self.rows.items()}
@@ -131,7 +132,11 @@ class SettingsMenu(GuiScene):
         x0, cw = L.column(1100)
         el: dict[str, Any] = {}
         self.el = el
-        title = f"Settings · {self.spec.title}"
+        title = (
+            f"Settings · {self.spec.title}"
+            if self.subject is None
+            else f"Preset of {self.subject} · {self.spec.title}"
+        )
         title_oid = "#title" if self.text_width(title, "#title") <= cw else "#heading"
         title_h = self.line_height(title_oid) + L.px(8)
         y = L.px(10)
@@ -141,6 +146,12 @@ class SettingsMenu(GuiScene):
             "Type a value and press Enter to check it; Save keeps the changes for this game. "
             "Parameters marked live can also be changed during a session (F2)."
         )
+        if self.subject is not None:
+            hint = (
+                f"You are editing the preset of {self.subject}: Save keeps the changes for "
+                f"{self.subject} only, as a new version of their preset (Presets in the menu "
+                "lists every version). " + hint.split("; ", 1)[0] + "."
+            )
         hint_h = self.text_box_height(hint, cw, "#hint")
         el["hint"] = UITextBox(hint, pygame.Rect(x0, y, cw, hint_h), m, object_id="#hint")
         y += hint_h + L.gap
@@ -226,7 +237,6 @@ class SettingsMenu(GuiScene):
         import pygame
         from pygame_gui.elements import UILabel
 
-        from game.ui.layout import SCALE_CHOICES
 
         m = self.manager
         L = self.layout
@@ -258,8 +268,6 @@ class SettingsMenu(GuiScene):
     def set_display(self, key: str, value: str) -> bool:
         """Text size (a choice of :data:`game.ui.layout.SCALE_CHOICES`) or high contrast
         (``on``/``off``): saved in the settings file and applied to every screen at once."""
-        from game.runtime.settings import SettingsError
-        from game.ui.layout import SCALE_CHOICES
 
         settings = self.app.settings
         if key == "text_size":
@@ -334,7 +342,6 @@ class SettingsMenu(GuiScene):
 
     def save(self) -> bool:
         """Validate every changed field together and write them; all or nothing."""
-        from game.runtime.settings import SettingsError
         from levels.params import ParameterError
 
         changes = self.pending()
@@ -368,9 +375,6 @@ class SettingsMenu(GuiScene):
     def save_preset(self, changes: dict[str, str], subject: str) -> bool:
         """Save for the chosen ``subject``: the changes go into the subject's preset (a new
         version), all or nothing; the menu shows what happened."""
-        from game.programs.presets import save_subject_preset
-        from game.runtime.settings import SettingsError
-        from game.store import StoreError
         from levels.params import ParameterError
 
         try:
