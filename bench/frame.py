@@ -27,6 +27,7 @@ not timed tests; this machine shows isolated scheduler stalls, so look at
 medians first.
 
     python bench/frame.py [--frames N] [--repeat R] [--game NAME ...] [--include-test-only]
+        [--orbit]
 """
 
 from __future__ import annotations
@@ -67,7 +68,20 @@ def make_app() -> Any:
     return App(clock=ManualClock(), input_hub=InputHub(), console="off")  # the game alone
 
 
-def bench_level(name: str, n_frames: int) -> dict[str, float]:
+def orbiting(session: Any, rate: float = 0.5) -> None:
+    """Make ``session``'s snapshots carry a camera turning at ``rate`` rad/s of session
+    time (a held orbit key: ring-wire's Z/C), so that every frame draws a new view."""
+    snapshot = session.snapshot
+
+    def turning() -> dict[str, Any]:
+        snap = snapshot()
+        snap["camera"] = [rate * float(session.t), 0.0]
+        return snap
+
+    session.snapshot = turning
+
+
+def bench_level(name: str, n_frames: int, orbit: bool = False) -> dict[str, float]:
     import pygame
 
     from game.runtime.build import build_session
@@ -86,6 +100,8 @@ def bench_level(name: str, n_frames: int) -> dict[str, float]:
     app = make_app()
     try:
         session = build_session(options, clock=app.clock)
+        if orbit:
+            orbiting(session)
         play = app.stack.push(PlayScene(options, session=session))
         surface = app.surface
         flip = pygame.display.flip
@@ -248,6 +264,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--include-test-only", action="store_true", help="also the test-only levels"
     )
+    parser.add_argument(
+        "--orbit",
+        action="store_true",
+        help="also each level with its camera turning (a held orbit key): ring-wire redraws"
+        " its static scene every frame then",
+    )
     args = parser.parse_args(argv)
     if args.frames < 10:
         parser.error("--frames must be >= 10")
@@ -267,12 +289,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     if not names:
         print("no levels registered (use --include-test-only for the probe level)")
-    for name in names:
+    cases = [(name, False) for name in names]
+    if args.orbit:
+        cases += [(name, True) for name in names]
+    for name, orbit in cases:
         try:
-            r = repeated(bench_level, args.repeat, name, args.frames)
+            r = repeated(bench_level, args.repeat, name, args.frames, orbit)
         except Exception as exc:  # one broken level must not hide the others' figures
             print(f"{name:>20}: cannot run: {type(exc).__name__}: {exc}")
             continue
+        if orbit:
+            print(f"{name:>20}   with the camera turning (0.5 rad/s):")
         ok = r["render_median"] <= 2.0 and r["render_p99"] <= 5.0
         times_base = r["render_median"] / max(r["base_median"], 1e-9)
         print(

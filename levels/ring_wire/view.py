@@ -34,6 +34,7 @@ pygame only here; imported lazily by the level spec. Text images are cached.
 
 from __future__ import annotations
 
+import gc
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -47,7 +48,6 @@ from levels.ring_wire.render3d import (
     Camera,
     RigidParts,
     box,
-    shade_and_sort,
     torus,
     transform,
     tube,
@@ -115,6 +115,15 @@ class RingWireView:
         self._parts = RigidParts(
             [self._torus, self._jaw, self._shaft, self._jaw, self._shaft, self._cube]
         )
+        # the static scene (the wire, the two marker posts) as parts that never move: the
+        # compiled pass of the moving parts projects it too when the camera turns
+        self._static_parts = RigidParts(
+            [self._wire_quads, *(transform(self._post, np.eye(3), at) for at in self._markers)]
+        )
+        self._static_poses = [(np.eye(3), (0.0, 0.0, 0.0))] * 3
+        #: the static layer's surface, kept while the size and pixel format stay: a camera
+        #: that turns redraws it every frame without allocating a window-sized surface
+        self._layer_surface: tuple[tuple[Any, ...], Any] | None = None
         self._overlay: Any = None
         #: the static scene drawn for one (camera, size, palette): (key, surface, polygons,
         #: colours, depths, screen boxes, marker label points)
@@ -154,25 +163,44 @@ class RingWireView:
     # -- the scene --------------------------------------------------------------------
     def _static_layer(self, target: Any, w: int, h: int) -> tuple[Any, ...]:
         """The wire and markers projected, shaded and drawn for this camera and size."""
-        import pygame
-
         cam = self.camera
         p = self.kit.palette
         key = (w, h, round(cam.yaw, 4), round(cam.pitch, 4), p.name, target.get_bitsize())
         layer = self._layer
         if layer is not None and layer[0] == key:
             return layer
-        wire_col = _shade(p.dim, 0.95)
-        quads = [self._wire_quads]
-        cols = [np.tile(wire_col, (len(self._wire_quads), 1))]
-        for at, col in zip(self._markers, (p.good, p.warn), strict=True):
-            post = transform(self._post, np.eye(3), at)
-            quads.append(post)
-            cols.append(np.tile(col, (len(post), 1)))
-        q = np.concatenate(quads)
-        c = np.concatenate(cols).astype(float)
-        polys, shaded, depths = shade_and_sort(q, c, cam, with_depth=True)
-        surf = pygame.Surface((w, h), 0, target)  # the target's pixel format: a plain copy
+        # a new layer holds ~1,200 small lists (its polygons) that replace the old
+        # layer's. Built with the collector off and the old layer freed after it (the
+        # collector's count of new objects never goes below zero, so freeing first would
+        # not make room), it triggers no collection and the count ends where it began:
+        # while the camera turns this runs every frame, and it made one collection a
+        # frame and a generation-2 sweep every ~150 frames
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            new = self._build_layer(target, key, w, h)
+            layer = None  # the old layer, freed now: the count is back
+            return new
+        finally:
+            if collecting:
+                gc.enable()
+
+    def _build_layer(self, target: Any, key: tuple[Any, ...], w: int, h: int) -> tuple[Any, ...]:
+        import pygame
+
+        cam = self.camera
+        p = self.kit.palette
+        colours = np.array([_shade(p.dim, 0.95), p.good, p.warn], dtype=float)
+        polys, shaded, depths = self._static_parts.shade_and_sort(
+            self._static_poses, colours, cam
+        )
+        fmt = (w, h, target.get_bitsize(), target.get_masks())
+        kept = self._layer_surface
+        if kept is not None and kept[0] == fmt:
+            surf = kept[1]
+        else:
+            surf = pygame.Surface((w, h), 0, target)  # the target's pixel format: a plain copy
+            self._layer_surface = (fmt, surf)
         surf.fill(p.bg)
         draw = pygame.draw.polygon
         for poly, col in zip(polys, shaded, strict=True):
