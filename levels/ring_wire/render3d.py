@@ -223,6 +223,8 @@ class RigidParts:
         self._depth = np.zeros(n)
         self._shaded = np.zeros((n, 3), dtype=np.int32)
         self._face = np.zeros(n, dtype=np.int64)
+        #: the polygons of the last :meth:`shade_and_sort` as an ``(n, 4, 2)`` int32 array
+        self.last_polygons = np.zeros((0, 4, 2), dtype=np.int32)
 
     def shade_and_sort(
         self,
@@ -242,6 +244,7 @@ class RigidParts:
                 t[k] = pos
                 visible[k] = True
         if not visible.any():
+            self.last_polygons = np.zeros((0, 4, 2), dtype=np.int32)
             return [], [], []
         eye, rot = camera.basis()
         f = 0.5 * camera.height / math.tan(math.radians(camera.fov_deg) / 2.0)
@@ -252,10 +255,13 @@ class RigidParts:
             self._screen, self._depth, self._shaded, self._face,
         )  # fmt: skip
         if n == 0:
+            self.last_polygons = np.zeros((0, 4, 2), dtype=np.int32)
             return [], [], []
         depth = self._depth[:n]
         order = np.argsort(-depth, kind="stable")
-        polys = np.round(self._screen[:n][order]).astype(np.int32).tolist()
+        pixels = np.round(self._screen[:n][order]).astype(np.int32)
+        self.last_polygons = pixels
+        polys = pixels.tolist()
         cols = [tuple(c) for c in self._shaded[:n][order].tolist()]
         return polys, cols, depth[order].tolist()
 

@@ -121,6 +121,7 @@ class RingWireView:
             [self._wire_quads, *(transform(self._post, np.eye(3), at) for at in self._markers)]
         )
         self._static_poses = [(np.eye(3), (0.0, 0.0, 0.0))] * 3
+        self._label_points = np.array(self._markers) + np.array([0.0, -0.014, 0.0])
         #: the static layer's surface, kept while the size and pixel format stay: a camera
         #: that turns redraws it every frame without allocating a window-sized surface
         self._layer_surface: tuple[tuple[Any, ...], Any] | None = None
@@ -205,9 +206,9 @@ class RingWireView:
         draw = pygame.draw.polygon
         for poly, col in zip(polys, shaded, strict=True):
             draw(surf, col, poly)
-        arr = np.asarray(polys, dtype=np.int32).reshape(-1, 4, 2) if polys else np.zeros((0, 4, 2))
+        arr = self._static_parts.last_polygons  # polys as an array
         boxes = np.concatenate([arr.min(axis=1), arr.max(axis=1)], axis=1) if len(arr) else arr
-        labels = [cam.project(at + np.array([0.0, -0.014, 0.0]))[0] for at in self._markers]
+        labels = list(cam.project(self._label_points)[0])
         self._layer = (key, surf, polys, shaded, np.asarray(depths), boxes, labels)
         return self._layer
 
@@ -253,7 +254,7 @@ class RingWireView:
         poses, cols = self._moving(snapshot)
         polys, shaded, depths = self._parts.shade_and_sort(poses, cols, cam)
         if polys:
-            arr = np.asarray(polys, dtype=np.int32).reshape(-1, 4, 2)
+            arr = self._parts.last_polygons  # polys as an array
             lo, hi = arr.min(axis=1), arr.max(axis=1)  # each moving face's screen box
             # the wire faces under a moving face, drawn again in depth order with them
             if len(s_boxes):
