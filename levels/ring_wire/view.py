@@ -125,6 +125,8 @@ class RingWireView:
         #: the static layer's surface, kept while the size and pixel format stay: a camera
         #: that turns redraws it every frame without allocating a window-sized surface
         self._layer_surface: tuple[tuple[Any, ...], Any] | None = None
+        #: the layer key of the last frame drawn: a new one each frame means a turning camera
+        self._drawn_key: tuple[Any, ...] | None = None
         self._overlay: Any = None
         #: the static scene drawn for one (camera, size, palette): (key, surface, polygons,
         #: colours, depths, screen boxes, marker label points)
@@ -162,11 +164,15 @@ class RingWireView:
         return draw_results(surface, rect, summary, sessions, font, self.kit.palette)
 
     # -- the scene --------------------------------------------------------------------
+    def _layer_key(self, target: Any, w: int, h: int) -> tuple[Any, ...]:
+        """What the static layer depends on: size, camera pose, palette, pixel depth."""
+        cam = self.camera
+        return (w, h, round(cam.yaw, 4), round(cam.pitch, 4), self.kit.palette.name,
+                target.get_bitsize())  # fmt: skip
+
     def _static_layer(self, target: Any, w: int, h: int) -> tuple[Any, ...]:
         """The wire and markers projected, shaded and drawn for this camera and size."""
-        cam = self.camera
-        p = self.kit.palette
-        key = (w, h, round(cam.yaw, 4), round(cam.pitch, 4), p.name, target.get_bitsize())
+        key = self._layer_key(target, w, h)
         layer = self._layer
         if layer is not None and layer[0] == key:
             return layer
@@ -249,6 +255,16 @@ class RingWireView:
         yaw, pitch = snapshot.get("camera", (0.0, 0.0))
         cam.yaw = float(yaw)
         cam.pitch = 0.35 + float(pitch)
+        key = self._layer_key(surface, w, h)
+        layer_ok = self._layer is not None and self._layer[0] == key
+        if not layer_ok and key != self._drawn_key:
+            # the camera moved since the last frame: a layer made now would serve this
+            # frame only, so the whole scene is drawn straight (the layer is made once
+            # the camera holds still for a frame)
+            self._drawn_key = key
+            self._draw_direct(surface, snapshot)
+            return
+        self._drawn_key = key
         _key, layer, s_polys, s_cols, s_depth, s_boxes, labels = self._static_layer(surface, w, h)
         surface.blit(layer, (0, 0))
         poses, cols = self._moving(snapshot)
@@ -277,6 +293,39 @@ class RingWireView:
                     draw(surface, s_cols[j], s_polys[j])
                 else:
                     draw(surface, shaded[i - n_static], polys[i - n_static])
+        self._hud(surface, snapshot, w, h, labels)
+
+    def _draw_direct(self, surface: Any, snapshot: Mapping[str, Any]) -> None:
+        """The scene without the static layer: the wire, the markers and the moving parts
+        projected together and drawn far to near, then the HUD."""
+        import pygame
+
+        w, h = surface.get_size()
+        cam = self.camera
+        p = self.kit.palette
+        colours = np.array([_shade(p.dim, 0.95), p.good, p.warn], dtype=float)
+        poses, cols = self._moving(snapshot)
+        # the static faces' ~1,200 lists live for this call only: made with the collector
+        # off they trigger no collection, and they are gone before it is on again
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            s_polys, s_cols, s_depth = self._static_parts.shade_and_sort(
+                self._static_poses, colours, cam
+            )
+            polys, shaded, depths = self._parts.shade_and_sort(poses, cols, cam)
+            surface.fill(p.bg)
+            all_polys = s_polys + polys
+            all_cols = s_cols + shaded
+            order = np.argsort(-np.asarray(s_depth + depths), kind="stable")
+            draw = pygame.draw.polygon
+            for i in order.tolist():
+                draw(surface, all_cols[i], all_polys[i])
+            del s_polys, s_cols, polys, shaded, all_polys, all_cols
+        finally:
+            if collecting:
+                gc.enable()
+        labels = list(cam.project(self._label_points)[0])
         self._hud(surface, snapshot, w, h, labels)
 
     def status(self, snap: Mapping[str, Any]) -> dict[str, str]:
