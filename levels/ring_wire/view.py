@@ -34,6 +34,7 @@ pygame only here; imported lazily by the level spec. Text images are cached.
 
 from __future__ import annotations
 
+import gc
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -47,7 +48,6 @@ from levels.ring_wire.render3d import (
     Camera,
     RigidParts,
     box,
-    shade_and_sort,
     torus,
     transform,
     tube,
@@ -115,6 +115,18 @@ class RingWireView:
         self._parts = RigidParts(
             [self._torus, self._jaw, self._shaft, self._jaw, self._shaft, self._cube]
         )
+        # the static scene (the wire, the two marker posts) as parts that never move: the
+        # compiled pass of the moving parts projects it too when the camera turns
+        self._static_parts = RigidParts(
+            [self._wire_quads, *(transform(self._post, np.eye(3), at) for at in self._markers)]
+        )
+        self._static_poses = [(np.eye(3), (0.0, 0.0, 0.0))] * 3
+        self._label_points = np.array(self._markers) + np.array([0.0, -0.014, 0.0])
+        #: the static layer's surface, kept while the size and pixel format stay: a camera
+        #: that turns redraws it every frame without allocating a window-sized surface
+        self._layer_surface: tuple[tuple[Any, ...], Any] | None = None
+        #: the layer key of the last frame drawn: a new one each frame means a turning camera
+        self._drawn_key: tuple[Any, ...] | None = None
         self._overlay: Any = None
         #: the static scene drawn for one (camera, size, palette): (key, surface, polygons,
         #: colours, depths, screen boxes, marker label points)
@@ -152,34 +164,57 @@ class RingWireView:
         return draw_results(surface, rect, summary, sessions, font, self.kit.palette)
 
     # -- the scene --------------------------------------------------------------------
+    def _layer_key(self, target: Any, w: int, h: int) -> tuple[Any, ...]:
+        """What the static layer depends on: size, camera pose, palette, pixel depth."""
+        cam = self.camera
+        return (w, h, round(cam.yaw, 4), round(cam.pitch, 4), self.kit.palette.name,
+                target.get_bitsize())  # fmt: skip
+
     def _static_layer(self, target: Any, w: int, h: int) -> tuple[Any, ...]:
         """The wire and markers projected, shaded and drawn for this camera and size."""
+        key = self._layer_key(target, w, h)
+        layer = self._layer
+        if layer is not None and layer[0] == key:
+            return layer
+        # a new layer holds ~1,200 small lists (its polygons) that replace the old
+        # layer's. Built with the collector off and the old layer freed after it (the
+        # collector's count of new objects never goes below zero, so freeing first would
+        # not make room), it triggers no collection and the count ends where it began:
+        # while the camera turns this runs every frame, and it made one collection a
+        # frame and a generation-2 sweep every ~150 frames
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            new = self._build_layer(target, key, w, h)
+            layer = None  # the old layer, freed now: the count is back
+            return new
+        finally:
+            if collecting:
+                gc.enable()
+
+    def _build_layer(self, target: Any, key: tuple[Any, ...], w: int, h: int) -> tuple[Any, ...]:
         import pygame
 
         cam = self.camera
         p = self.kit.palette
-        key = (w, h, round(cam.yaw, 4), round(cam.pitch, 4), p.name, target.get_bitsize())
-        layer = self._layer
-        if layer is not None and layer[0] == key:
-            return layer
-        wire_col = _shade(p.dim, 0.95)
-        quads = [self._wire_quads]
-        cols = [np.tile(wire_col, (len(self._wire_quads), 1))]
-        for at, col in zip(self._markers, (p.good, p.warn), strict=True):
-            post = transform(self._post, np.eye(3), at)
-            quads.append(post)
-            cols.append(np.tile(col, (len(post), 1)))
-        q = np.concatenate(quads)
-        c = np.concatenate(cols).astype(float)
-        polys, shaded, depths = shade_and_sort(q, c, cam, with_depth=True)
-        surf = pygame.Surface((w, h), 0, target)  # the target's pixel format: a plain copy
+        colours = np.array([_shade(p.dim, 0.95), p.good, p.warn], dtype=float)
+        polys, shaded, depths = self._static_parts.shade_and_sort(
+            self._static_poses, colours, cam
+        )
+        fmt = (w, h, target.get_bitsize(), target.get_masks())
+        kept = self._layer_surface
+        if kept is not None and kept[0] == fmt:
+            surf = kept[1]
+        else:
+            surf = pygame.Surface((w, h), 0, target)  # the target's pixel format: a plain copy
+            self._layer_surface = (fmt, surf)
         surf.fill(p.bg)
         draw = pygame.draw.polygon
         for poly, col in zip(polys, shaded, strict=True):
             draw(surf, col, poly)
-        arr = np.asarray(polys, dtype=np.int32).reshape(-1, 4, 2) if polys else np.zeros((0, 4, 2))
+        arr = self._static_parts.last_polygons  # polys as an array
         boxes = np.concatenate([arr.min(axis=1), arr.max(axis=1)], axis=1) if len(arr) else arr
-        labels = [cam.project(at + np.array([0.0, -0.014, 0.0]))[0] for at in self._markers]
+        labels = list(cam.project(self._label_points)[0])
         self._layer = (key, surf, polys, shaded, np.asarray(depths), boxes, labels)
         return self._layer
 
@@ -220,12 +255,22 @@ class RingWireView:
         yaw, pitch = snapshot.get("camera", (0.0, 0.0))
         cam.yaw = float(yaw)
         cam.pitch = 0.35 + float(pitch)
+        key = self._layer_key(surface, w, h)
+        layer_ok = self._layer is not None and self._layer[0] == key
+        if not layer_ok and key != self._drawn_key:
+            # the camera moved since the last frame: a layer made now would serve this
+            # frame only, so the whole scene is drawn straight (the layer is made once
+            # the camera holds still for a frame)
+            self._drawn_key = key
+            self._draw_direct(surface, snapshot)
+            return
+        self._drawn_key = key
         _key, layer, s_polys, s_cols, s_depth, s_boxes, labels = self._static_layer(surface, w, h)
         surface.blit(layer, (0, 0))
         poses, cols = self._moving(snapshot)
         polys, shaded, depths = self._parts.shade_and_sort(poses, cols, cam)
         if polys:
-            arr = np.asarray(polys, dtype=np.int32).reshape(-1, 4, 2)
+            arr = self._parts.last_polygons  # polys as an array
             lo, hi = arr.min(axis=1), arr.max(axis=1)  # each moving face's screen box
             # the wire faces under a moving face, drawn again in depth order with them
             if len(s_boxes):
@@ -248,6 +293,39 @@ class RingWireView:
                     draw(surface, s_cols[j], s_polys[j])
                 else:
                     draw(surface, shaded[i - n_static], polys[i - n_static])
+        self._hud(surface, snapshot, w, h, labels)
+
+    def _draw_direct(self, surface: Any, snapshot: Mapping[str, Any]) -> None:
+        """The scene without the static layer: the wire, the markers and the moving parts
+        projected together and drawn far to near, then the HUD."""
+        import pygame
+
+        w, h = surface.get_size()
+        cam = self.camera
+        p = self.kit.palette
+        colours = np.array([_shade(p.dim, 0.95), p.good, p.warn], dtype=float)
+        poses, cols = self._moving(snapshot)
+        # the static faces' ~1,200 lists live for this call only: made with the collector
+        # off they trigger no collection, and they are gone before it is on again
+        collecting = gc.isenabled()
+        gc.disable()
+        try:
+            s_polys, s_cols, s_depth = self._static_parts.shade_and_sort(
+                self._static_poses, colours, cam
+            )
+            polys, shaded, depths = self._parts.shade_and_sort(poses, cols, cam)
+            surface.fill(p.bg)
+            all_polys = s_polys + polys
+            all_cols = s_cols + shaded
+            order = np.argsort(-np.asarray(s_depth + depths), kind="stable")
+            draw = pygame.draw.polygon
+            for i in order.tolist():
+                draw(surface, all_cols[i], all_polys[i])
+            del s_polys, s_cols, polys, shaded, all_polys, all_cols
+        finally:
+            if collecting:
+                gc.enable()
+        labels = list(cam.project(self._label_points)[0])
         self._hud(surface, snapshot, w, h, labels)
 
     def status(self, snap: Mapping[str, Any]) -> dict[str, str]:
